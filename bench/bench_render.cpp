@@ -102,7 +102,7 @@ int main(int argc, char** argv) {
       so.overrides.push_back("camera.resolution=[" + std::to_string(c.w) + "," + std::to_string(c.h) + "]");
       so.overrides.push_back("render.step=" + std::to_string(c.step));
       const shaft::Scene scene = shaft::load_scene(scene_path, so);
-      const shaft::Medium medium(scene.volume, scene.model.is_gain > 0);
+      const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
       const shaft::Geometry geometry(scene.geometry);
       tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
       std::vector<double> times, march;

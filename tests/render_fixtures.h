@@ -79,7 +79,7 @@ inline void write_grid(const std::string& path, const GridSpec& s) {
 /// Renders a scene document in-process (relative paths resolve against `dir`).
 inline shaft::Frame render_doc(const shaft::Json& doc, const std::string& dir, shaft::Scene* out_scene = nullptr) {
   const shaft::Scene scene = shaft::parse_scene(doc, dir + "/scene.json", dir);
-  const shaft::Medium medium(scene.volume, scene.model.is_gain > 0);
+  const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
   const shaft::Geometry geometry(scene.geometry);
   if (out_scene) *out_scene = scene;
   return shaft::render(scene, medium, geometry, shaft::null_progress());

@@ -42,9 +42,9 @@ TEST(Scene, PresetsAreCoherentAndOverridable) {
   shaft::Scene s = shaft::parse_scene(doc, "s.json", ".", o);
   EXPECT_EQ(s.render.step_voxels, 0.25);
   EXPECT_EQ(s.render.shadow, shaft::ShadowMode::kExact);
-  EXPECT_TRUE(s.render.sun05_exact);
+  EXPECT_EQ(s.render.sun05, shaft::Sun05Mode::kFine);
   EXPECT_EQ(s.render.filter, shaft::DensityFilter::kTrilinear);
-  EXPECT_EQ(s.model.neighbours, 2);
+  EXPECT_EQ(s.model.neighbours, 4);
   EXPECT_EQ(s.resolved["render"]["preset"], "reference");
   // ...and --set wins over both.
   o.overrides = {"render.step=0.3", "model.neighbours=3"};

@@ -2,13 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <optional>
 
 #include <glm/geometric.hpp>
 
+#include "integrator_impl.h"
 #include "shaft/error.h"
 #include "shaft/hash.h"
-#include "shaft/sun05.h"
 
 namespace shaft {
 namespace {
@@ -29,27 +28,17 @@ double neighbour_reach(const ModelParams& model, double voxel_size) {
   return (model.is_gain > 0 ? model.k_c : 0.0) * voxel_size * 1.01 + voxel_size;
 }
 
-struct Integrator::Impl {
-  // Built only when the I_s term is on (table mode builds its tables on first use).
-  std::optional<sun05::Evaluator> sun;
-  Impl(bool needed, bool exact) {
-    if (needed) sun.emplace(exact ? sun05::Mode::exact : sun05::Mode::table);
-  }
-  double Lp(double k_d, double beta, double T_sp, double D_sp, double cos_s) const {
-    return sun->surface_radiance(1.0, k_d, beta, T_sp, D_sp, cos_s).total();
-  }
-};
-
 Integrator::Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-                       std::vector<LitLight> lights)
+                       std::vector<LitLight> lights, Progress* progress)
     : model_(model),
       render_(render),
       medium_(medium),
       lights_(std::move(lights)),
       voxel_size_(medium.info().voxel_size),
       step_(render.step_voxels * medium.info().voxel_size),
-      impl_(std::make_unique<Impl>(model.is_gain > 0, render.sun05_exact)) {
+      impl_(std::make_unique<Impl>(needs_direction(model), render.sun05)) {
   reach_ = neighbour_reach(model_, voxel_size_);
+  if (model_.kind == ModelKind::kPhysical) build_physical(*impl_, model_, render_, medium_, lights_, progress);
 }
 
 Integrator::~Integrator() = default;
@@ -123,6 +112,7 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
 
 void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, double jitter,
                        RayResult& out) const {
+  if (model_.kind == ModelKind::kPhysical) return march_physical(st, o, d, t_end, jitter, out);
   out = RayResult{};
   // The lights' reach along the ray: the hull of each light's (dilated) interval.
   double lit0 = 0, lit1 = t_end;

@@ -14,6 +14,7 @@
 #include "shaft/error.h"
 #include "shaft/hash.h"
 #include "shaft/integrator.h"
+#include "shaft/light_volume.h"
 #include "shaft/lights.h"
 #include "shaft/output_file.h"
 #include "shaft/visibility.h"
@@ -66,20 +67,24 @@ std::string vec_text(const dvec3& v) {
   return os.str();
 }
 
+// Lambertian surface lit by every light through its occluders and (physical model) the medium.
 dvec3 surface_radiance(const SurfaceHit& hit, const dvec3& P, const std::vector<LitLight>& lights, double eps,
-                       uint64_t& queries) {
+                       const Integrator& integrator, Integrator::State& state, double jitter) {
   const dvec3 Pn = P + hit.normal * eps;  // off the surface: no self-shadowing
   dvec3 e(0);
-  for (const auto& l : lights) {
+  for (size_t i = 0; i < lights.size(); ++i) {
+    const LitLight& l = lights[i];
     double dist = 0;
     const dvec3 to = l.model->to_light(P, dist);
     const double c = glm::dot(hit.normal, to);
     if (!(c > 0)) continue;
     const dvec3 a = l.model->arriving(P);
     if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;
-    e += a * (c * l.visibility->visible(Pn, queries));
+    const double v = l.visibility->visible(Pn, state.stats.shadow_queries);
+    if (!(v > 0)) continue;
+    e += a * (c * v * integrator.light_transmittance(state, i, Pn, jitter));
   }
-  return hit.albedo / kPi * e;  // Lambertian
+  return hit.albedo / kPi * e;
 }
 
 float finite_or_zero(double v, uint64_t& bad) {
@@ -170,15 +175,17 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     ++td.rays;
     double t_end = std::numeric_limits<double>::infinity();
     SurfaceHit hit;
+    dvec3 s_rad(0);
     if (c.geometry.intersect(c.cam.origin, d, 0.0, t_end, hit)) {
       t_end = hit.t;
       ++td.hits;
-      surf += surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, td.state.stats.shadow_queries);
+      s_rad = surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, c.integrator, td.state, jitter);
       depth += hit.t;
       coverage += 1;
     }
     RayResult r;
     c.integrator.march(td.state, c.cam.origin, d, t_end, jitter, r);
+    surf += s_rad * r.transmittance;  // seen through the medium (1 in the paper's model)
     io += r.io;
     is += r.is;
     steps += r.steps;
@@ -210,11 +217,21 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
 
   // The frame's 12 float layers (and the shadow maps, a few per light) must fit.
   const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
-  check_memory(48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size()), 0,
-               "the frame buffers and shadow maps");
+  // Physical model: a light volume per light, about the bounds' voxels per cell³ (capped).
+  double volume_bytes = 0;
+  if (scene.model.kind == ModelKind::kPhysical && scene.render.transmittance == LightTransmittance::kVolume) {
+    const dvec3 ext = (info.world_max - info.world_min) / (scene.render.light_volume_cell * info.voxel_size) + 3.0;
+    volume_bytes = std::min(4.0 * ext.x * ext.y * ext.z, LightVolumeOptions{}.max_bytes);
+  }
+  check_memory(48.0 * scene.camera.width * scene.camera.height +
+                   (map_bytes + volume_bytes) * double(scene.lights.size()),
+               0, "the frame buffers, shadow maps and light volumes");
   Frame frame;
   const LightRig rig = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
-  const Integrator integrator(scene.model, scene.render, medium, rig.lit);
+  const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress);
+  const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
+  for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
+    frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
   const CameraFrame cam(scene.camera);
   const int W = cam.width, H = cam.height, T = scene.render.tile_size;
   frame.width = W;

@@ -131,7 +131,21 @@ VolumeDesc read_volume(ParamReader r, const std::string& base_dir) {
 
 ModelParams read_model(ParamReader r) {
   ModelParams m;
-  r.choice("name", "shaft", {"shaft"}, "the rendering model (the paper's)");
+  const std::string name = r.choice("name", "shaft", {"shaft", "physical"},
+                                    "the rendering model: the paper's, or single scattering (docs/physical.md)");
+  m.kind = name == "physical" ? ModelKind::kPhysical : ModelKind::kShaft;
+  // A preset knob of both models (the physical model ignores it).
+  m.neighbours = int(r.integer("neighbours", 1, "", "neighbour particles per step (paper §5: first and second closest)", 1, 8));
+  if (m.kind == ModelKind::kPhysical) {
+    m.density_scale = r.number("density_scale", 10.0, "1/world unit",
+                               "physical: scattering coefficient σ_s = density_scale · d̄", Range::non_negative());
+    m.absorption = r.number("absorption", 0.0, "1/world unit",
+                            "physical: absorption coefficient σ_a = absorption · d̄", Range::non_negative());
+    m.g = r.number("g", 0.0, "", "physical: Henyey–Greenstein anisotropy (0 isotropic, > 0 forward)",
+                   Range::open(-1.0, 1.0));
+    r.finish();
+    return m;
+  }
   m.k_c = r.number("k_c", 7.0, "voxels", "neighbour distance scale, D_i = k_c (1 - d̄) (Eq. 3)", Range::non_negative());
   m.c1 = r.number("c1", 0.05, "", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
   m.c2 = r.number("c2", 0.03, "1/voxel", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
@@ -145,7 +159,6 @@ ModelParams read_model(ParamReader r) {
   m.t_sp_min = r.number("t_sp_min", 1e-2, "", "lower clamp of T_sp (the paper form → 0 as d̄ → 0)", Range::positive());
   m.t_sp_max = r.number("t_sp_max", 50.0, "", "upper clamp of T_sp (the paper form → ∞ as d̄ → 1)", Range::positive());
   if (m.t_sp_max < m.t_sp_min) r.fail("t_sp_max", "a value >= t_sp_min");
-  m.neighbours = int(r.integer("neighbours", 1, "", "neighbour particles per step (paper §5: first and second closest)", 1, 8));
   r.finish();
   return m;
 }
@@ -164,7 +177,9 @@ RenderParams read_render(ParamReader r) {
   p.shadow_pcf = int(r.integer("shadow_pcf", 1, "texels", "PCF filter radius (0: one bilinear tap)", 0, 8));
   p.spp = int(r.integer("spp", 1, "", "samples per pixel", 1, 4096));
   p.seed = uint64_t(r.integer("seed", 0, "", "seed of the jitter hashes", 0, std::numeric_limits<int64_t>::max()));
-  p.sun05_exact = r.choice("sun05", "table", {"table", "exact"}, "Sun05 G0 evaluation") == "exact";
+  const std::string sun = r.choice("sun05", "table", {"table", "fine", "exact"},
+                                   "Sun05 G0: default tables, 4x finer tables, or quadrature (ms per call)");
+  p.sun05 = sun == "exact" ? Sun05Mode::kExact : sun == "fine" ? Sun05Mode::kFine : Sun05Mode::kTable;
   p.filter = r.choice("density_filter", "nearest", {"nearest", "trilinear"}, "density lookup") == "trilinear"
                  ? DensityFilter::kTrilinear
                  : DensityFilter::kNearest;
@@ -172,6 +187,17 @@ RenderParams read_render(ParamReader r) {
   p.exposure = r.number("exposure", 0.0, "stops", "exposure of the --preview PNG", Range::closed(-64, 64));
   p.skip_dark = r.boolean("skip_dark", true,
                           "skip march samples that a shadow map proves dark within the neighbour reach (same image, faster)");
+  p.transmittance = r.choice("transmittance", "volume", {"volume", "march"},
+                             "physical: medium transmittance toward the lights from a light-space volume, or marched") ==
+                            "march"
+                        ? LightTransmittance::kMarch
+                        : LightTransmittance::kVolume;
+  p.light_volume_cell = r.number("light_volume_cell", 1.0, "voxels",
+                                 "physical: cell of the light-space transmittance volume (march: the shadow-ray step)",
+                                 Range::closed(0.05, 64));
+  p.min_transmittance = r.number("min_transmittance", 1e-4, "",
+                                 "physical: a ray stops when its transmittance falls below this (0: never)",
+                                 Range::closed(0, 0.5));
   r.finish();
   return p;
 }
@@ -192,18 +218,23 @@ const std::vector<std::string>& preset_names() {
 }
 
 Json preset_values(const std::string& name) {
+  // Coarse to fine; docs/trade.md measures each against `reference` (the converged answer).
   if (name == "draft")
     return {{"step", 2.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 512}, {"shadow_pcf", 1},
-            {"sun05", "table"}, {"density_filter", "nearest"}, {"spp", 1}, {"neighbours", 1}};
+            {"sun05", "table"}, {"density_filter", "nearest"}, {"spp", 1}, {"neighbours", 1},
+            {"transmittance", "volume"}, {"light_volume_cell", 2.0}, {"min_transmittance", 1e-2}};
   if (name == "preview")
     return {{"step", 1.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 1024}, {"shadow_pcf", 1},
-            {"sun05", "table"}, {"density_filter", "nearest"}, {"spp", 1}, {"neighbours", 1}};
+            {"sun05", "table"}, {"density_filter", "nearest"}, {"spp", 1}, {"neighbours", 1},
+            {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-3}};
   if (name == "final")
     return {{"step", 0.5}, {"shadow", "shadow_map"}, {"shadow_map_size", 2048}, {"shadow_pcf", 2},
-            {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 4}, {"neighbours", 2}};
+            {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 4}, {"neighbours", 2},
+            {"transmittance", "volume"}, {"light_volume_cell", 0.5}, {"min_transmittance", 1e-4}};
   if (name == "reference")
-    return {{"step", 0.25}, {"shadow", "exact"}, {"shadow_map_size", 2048}, {"shadow_pcf", 2},
-            {"sun05", "exact"}, {"density_filter", "trilinear"}, {"spp", 16}, {"neighbours", 2}};
+    return {{"step", 0.25}, {"shadow", "exact"}, {"shadow_map_size", 4096}, {"shadow_pcf", 2},
+            {"sun05", "fine"}, {"density_filter", "trilinear"}, {"spp", 8}, {"neighbours", 4},
+            {"transmittance", "volume"}, {"light_volume_cell", 0.25}, {"min_transmittance", 1e-6}};
   const std::string near = nearest_word(name, preset_names());
   throw InputError("preset \"" + name + "\": expected one of draft, preview, final, reference" +
                    (near.empty() ? "" : " (did you mean \"" + near + "\"?)"));
@@ -211,6 +242,8 @@ Json preset_values(const std::string& name) {
 
 Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir, const SceneOptions& options) {
   if (!doc.is_object()) throw InputError(file + ": top level: expected an object");
+  // "model": "physical" is short for "model": {"name": "physical"}.
+  if (doc.contains("model") && doc["model"].is_string()) doc["model"] = Json{{"name", doc["model"]}};
   // Presets: "neighbours" is a model knob but belongs to the speed/accuracy trade.
   {
     Json& render = doc["render"];
@@ -247,7 +280,7 @@ Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir
   for (auto& gr : root.object_array("geometry", "occluders and receiving surfaces"))
     s.geometry.push_back(read_geometry(gr, base_dir));
   s.volume = read_volume(root.object("volume", "the dust grids"), base_dir);
-  s.model = read_model(root.object("model", "the paper's model constants"));
+  s.model = read_model(root.object("model", "the rendering model and its constants"));
   s.render = read_render(root.object("render", "render knobs (presets set most of them)"));
   root.finish();
   s.resolved = scene_to_json(s);
@@ -309,10 +342,14 @@ Json scene_to_json(const Scene& s) {
                  {"direction_grid", s.volume.direction_grid}, {"translate", j3(s.volume.translate)},
                  {"scale", s.volume.scale}};
   const ModelParams& m = s.model;
-  j["model"] = {{"name", "shaft"}, {"k_c", m.k_c}, {"c1", m.c1}, {"c2", m.c2}, {"k_d", m.k_d},
-                {"exponent", m.exponent}, {"io_gain", m.io_gain}, {"is_gain", m.is_gain},
-                {"t_sp", m.t_sp == TspForm::kPaper ? "paper" : "sun05"}, {"t_sp_min", m.t_sp_min},
-                {"t_sp_max", m.t_sp_max}, {"neighbours", m.neighbours}};
+  if (m.kind == ModelKind::kPhysical)
+    j["model"] = {{"name", "physical"}, {"density_scale", m.density_scale}, {"absorption", m.absorption},
+                  {"g", m.g}, {"neighbours", m.neighbours}};
+  else
+    j["model"] = {{"name", "shaft"}, {"k_c", m.k_c}, {"c1", m.c1}, {"c2", m.c2}, {"k_d", m.k_d},
+                  {"exponent", m.exponent}, {"io_gain", m.io_gain}, {"is_gain", m.is_gain},
+                  {"t_sp", m.t_sp == TspForm::kPaper ? "paper" : "sun05"}, {"t_sp_min", m.t_sp_min},
+                  {"t_sp_max", m.t_sp_max}, {"neighbours", m.neighbours}};
   const RenderParams& r = s.render;
   const char* shadow = r.shadow == ShadowMode::kAuto ? "auto"
                        : r.shadow == ShadowMode::kShadowMap ? "shadow_map"
@@ -320,10 +357,12 @@ Json scene_to_json(const Scene& s) {
                                                         : "none";
   j["render"] = {{"preset", r.preset}, {"step", r.step_voxels}, {"shadow", shadow},
                  {"shadow_map_size", r.shadow_map_size}, {"shadow_pcf", r.shadow_pcf}, {"spp", r.spp},
-                 {"seed", r.seed}, {"sun05", r.sun05_exact ? "exact" : "table"},
+                 {"seed", r.seed}, {"sun05", r.sun05 == Sun05Mode::kExact ? "exact" : r.sun05 == Sun05Mode::kFine ? "fine" : "table"},
                  {"density_filter", r.filter == DensityFilter::kTrilinear ? "trilinear" : "nearest"},
                  {"tile_size", r.tile_size}, {"exposure", r.exposure},
-                 {"skip_dark", r.skip_dark}};
+                 {"skip_dark", r.skip_dark},
+                 {"transmittance", r.transmittance == LightTransmittance::kMarch ? "march" : "volume"},
+                 {"light_volume_cell", r.light_volume_cell}, {"min_transmittance", r.min_transmittance}};
   return j;
 }
 
@@ -336,6 +375,8 @@ std::string scene_reference() {
   ParamDocs docs;
   SceneOptions opt;
   opt.docs = &docs;
+  parse_scene(doc, "(reference)", ".", opt);
+  doc["model"] = {{"name", "physical"}};  // the physical model's keys too
   parse_scene(doc, "(reference)", ".", opt);
   for (auto& d : docs) {
     for (const char* k : {"lights[", "geometry["}) {

@@ -63,7 +63,7 @@ int render_main(const Options& o) {
     if (o.preview == o.output) throw shaft::InputError("--preview: must differ from -o");
   }
 
-  const bool need_direction = scene.model.is_gain > 0;
+  const bool need_direction = shaft::needs_direction(scene.model);
   const shaft::Medium medium(scene.volume, need_direction);
   const shaft::MediumInfo& mi = medium.info();
   if (!o.quiet) {
@@ -80,7 +80,7 @@ int render_main(const Options& o) {
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
 
-  if (!o.quiet && scene.render.sun05_exact && scene.model.is_gain > 0)
+  if (!o.quiet && scene.render.sun05 == shaft::Sun05Mode::kExact && shaft::needs_direction(scene.model))
     std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
                          "each); --set render.sun05=table is ~10^4 times faster at ~1e-4 relative error\n");
   shaft::StreamProgress progress(stderr, o.quiet);

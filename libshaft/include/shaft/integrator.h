@@ -8,6 +8,7 @@
 
 #include "shaft/lights.h"
 #include "shaft/medium.h"
+#include "shaft/progress.h"
 #include "shaft/scene.h"
 #include "shaft/visibility.h"
 
@@ -25,10 +26,12 @@ struct MarchStats {
   }
 };
 
-/// What one ray gathers: Eq. 1 summed over the march, split into its two terms.
+/// What one ray gathers: Eq. 1 summed over the march, split into its two terms; in the
+/// physical model `io` is the single-scattered radiance and `is` stays 0.
 struct RayResult {
-  dvec3 io{0};       ///< Σ I_o·Δ
+  dvec3 io{0};       ///< Σ I_o·Δ (physical: Σ T·σ_s·p·E·T_light·(1 − e^{−σ_t Δ})/σ_t)
   dvec3 is{0};       ///< Σ (1 − (1 − d̄)^0.4)·I_s·Δ
+  double transmittance = 1;  ///< physical: of the medium up to t_end (what a surface behind is seen through)
   uint32_t steps = 0;
 };
 
@@ -45,14 +48,15 @@ struct LitLight {
 
 class Integrator {
  public:
+  /// The physical model's light volumes are built here (reporting through `progress`).
   Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-             std::vector<LitLight> lights);
+             std::vector<LitLight> lights, Progress* progress = nullptr);
   ~Integrator();
 
   /// Per-thread state: the medium's accessors and scratch buffers.
   struct State {
     std::unique_ptr<Medium::Sampler> sampler;
-    std::vector<Span> spans;
+    std::vector<Span> spans, shadow_spans;
     MarchStats stats;
   };
   State make_state() const;
@@ -60,6 +64,11 @@ class Integrator {
   /// Marches o + t·d (|d| = 1) over t ∈ [0, t_end): samples t_k = (k + jitter)·Δ, k ≥ 0,
   /// restricted to active leaf nodes ∩ the lights' reach dilated by the neighbour radius.
   void march(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter, RayResult& out) const;
+  /// The physical model's march (march() dispatches to it): midpoint segments of length Δ
+  /// at t_k = (k + jitter)·Δ over every active span, each integrated exactly for its
+  /// constant density; stops once the transmittance is below render.min_transmittance.
+  void march_physical(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter,
+                      RayResult& out) const;
 
   /// Light scattered by one sample at R with density d̄ (exposed for tests):
   /// I_o (with visibility, times io_gain) and I_s (Eq. 9 averaged over the neighbours).
@@ -67,6 +76,17 @@ class Integrator {
 
   /// Step Δ in world units.
   double step() const { return step_; }
+
+  /// Physical model: the medium's transmittance from p toward light `index` (1 in the
+  /// paper's model, which has no medium shadow). Surfaces use it for their lighting.
+  double light_transmittance(State& state, size_t index, const dvec3& p, double jitter) const;
+
+  /// Henyey–Greenstein phase function (1/sr) for the cosine between the light's direction of
+  /// travel and the direction toward the viewer; g = 0 gives 1/4π.
+  static double hg_phase(double g, double cos_theta);
+
+  /// One line per light on how the medium shadows it (empty in the paper's model).
+  std::vector<std::string> describe_transmittance() const;
 
   struct Impl;
 

@@ -57,8 +57,13 @@ struct VolumeDesc {
 
 enum class TspForm { kPaper, kSun05 };
 
-/// The paper's model constants (§4, Eq. 1, 3–5, 9; MODEL.md).
+/// `kShaft`: the paper's model (default). `kPhysical`: single scattering in the same grids,
+/// the reference the paper's model and other renderers are measured against (docs/physical.md).
+enum class ModelKind { kShaft, kPhysical };
+
+/// The model constants: the paper's (§4, Eq. 1, 3–5, 9; MODEL.md) and the physical model's.
 struct ModelParams {
+  ModelKind kind = ModelKind::kShaft;
   double k_c = 7.0;          ///< neighbour distance scale, voxels (Eq. 3)
   double c1 = 0.05, c2 = 0.03;  ///< β = ((1 − d̄) + c1)·c2 (Eq. 5), per voxel
   double k_d = 1.0;          ///< diffuse coefficient of L_p (Eq. 9)
@@ -68,10 +73,22 @@ struct ModelParams {
   TspForm t_sp = TspForm::kPaper;
   double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (MODEL.md: the paper form diverges)
   int neighbours = 1;
+  // The physical model: σ_s = density_scale·d̄, σ_a = absorption·d̄ (1/world unit).
+  double density_scale = 10.0;
+  double absorption = 0.0;
+  double g = 0.0;            ///< Henyey–Greenstein anisotropy, (−1, 1)
 };
+
+/// True when the model reads the direction grid (the paper's I_s term).
+inline bool needs_direction(const ModelParams& m) { return m.kind == ModelKind::kShaft && m.is_gain > 0; }
 
 enum class ShadowMode { kAuto, kShadowMap, kExact, kNone };
 enum class DensityFilter { kNearest, kTrilinear };
+/// Sun05 evaluation: default tables, 4× finer tables (G0 error ~5e-5), or quadrature (ms per call).
+enum class Sun05Mode { kTable, kFine, kExact };
+/// The physical model's transmittance toward a light through the medium: a precomputed
+/// light-space volume (Dobashi's light map in 3D) or a march along every shadow ray.
+enum class LightTransmittance { kVolume, kMarch };
 
 struct RenderParams {
   std::string preset = "preview";
@@ -81,11 +98,15 @@ struct RenderParams {
   int shadow_pcf = 1;        ///< PCF radius, texels
   int spp = 1;
   uint64_t seed = 0;
-  bool sun05_exact = false;
+  Sun05Mode sun05 = Sun05Mode::kTable;
   DensityFilter filter = DensityFilter::kNearest;
   int tile_size = 16;
   double exposure = 0.0;     ///< preview PNG exposure, stops
   bool skip_dark = true;     ///< skip samples shadowed within the neighbour reach (same image)
+  // The physical model.
+  LightTransmittance transmittance = LightTransmittance::kVolume;
+  double light_volume_cell = 1.0;  ///< voxels: light-volume cell, or the shadow-ray step when marching
+  double min_transmittance = 1e-4; ///< a ray stops once its transmittance falls below this
 };
 
 struct Scene {
