@@ -136,16 +136,14 @@ ModelParams read_model(ParamReader r) {
   m.kind = name == "physical" ? ModelKind::kPhysical : ModelKind::kShaft;
   // A preset knob of both models (the physical model ignores it).
   m.neighbours = int(r.integer("neighbours", 1, "", "neighbour particles per step (paper §5: first and second closest)", 1, 8));
-  if (m.kind == ModelKind::kPhysical) {
-    m.density_scale = r.number("density_scale", 10.0, "1/world unit",
-                               "physical: scattering coefficient σ_s = density_scale · d̄", Range::non_negative());
-    m.absorption = r.number("absorption", 0.0, "1/world unit",
-                            "physical: absorption coefficient σ_a = absorption · d̄", Range::non_negative());
-    m.g = r.number("g", 0.0, "", "physical: Henyey–Greenstein anisotropy (0 isotropic, > 0 forward)",
-                   Range::open(-1.0, 1.0));
-    r.finish();
-    return m;
-  }
+  // Both models' keys are read whatever the name, so that one scene renders with either
+  // (`--set model.name=physical`); each model uses its own.
+  m.density_scale = r.number("density_scale", 10.0, "1/world unit",
+                             "physical: scattering coefficient σ_s = density_scale · d̄", Range::non_negative());
+  m.absorption = r.number("absorption", 0.0, "1/world unit",
+                          "physical: absorption coefficient σ_a = absorption · d̄", Range::non_negative());
+  m.g = r.number("g", 0.0, "", "physical: Henyey–Greenstein anisotropy (0 isotropic, > 0 forward)",
+                 Range::open(-1.0, 1.0));
   m.k_c = r.number("k_c", 7.0, "voxels", "neighbour distance scale, D_i = k_c (1 - d̄) (Eq. 3)", Range::non_negative());
   m.c1 = r.number("c1", 0.05, "", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
   m.c2 = r.number("c2", 0.03, "1/voxel", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
@@ -342,14 +340,12 @@ Json scene_to_json(const Scene& s) {
                  {"direction_grid", s.volume.direction_grid}, {"translate", j3(s.volume.translate)},
                  {"scale", s.volume.scale}};
   const ModelParams& m = s.model;
-  if (m.kind == ModelKind::kPhysical)
-    j["model"] = {{"name", "physical"}, {"density_scale", m.density_scale}, {"absorption", m.absorption},
-                  {"g", m.g}, {"neighbours", m.neighbours}};
-  else
-    j["model"] = {{"name", "shaft"}, {"k_c", m.k_c}, {"c1", m.c1}, {"c2", m.c2}, {"k_d", m.k_d},
-                  {"exponent", m.exponent}, {"io_gain", m.io_gain}, {"is_gain", m.is_gain},
-                  {"t_sp", m.t_sp == TspForm::kPaper ? "paper" : "sun05"}, {"t_sp_min", m.t_sp_min},
-                  {"t_sp_max", m.t_sp_max}, {"neighbours", m.neighbours}};
+  j["model"] = {{"name", m.kind == ModelKind::kPhysical ? "physical" : "shaft"},
+                {"k_c", m.k_c}, {"c1", m.c1}, {"c2", m.c2}, {"k_d", m.k_d},
+                {"exponent", m.exponent}, {"io_gain", m.io_gain}, {"is_gain", m.is_gain},
+                {"t_sp", m.t_sp == TspForm::kPaper ? "paper" : "sun05"}, {"t_sp_min", m.t_sp_min},
+                {"t_sp_max", m.t_sp_max}, {"neighbours", m.neighbours},
+                {"density_scale", m.density_scale}, {"absorption", m.absorption}, {"g", m.g}};
   const RenderParams& r = s.render;
   const char* shadow = r.shadow == ShadowMode::kAuto ? "auto"
                        : r.shadow == ShadowMode::kShadowMap ? "shadow_map"
@@ -375,8 +371,6 @@ std::string scene_reference() {
   ParamDocs docs;
   SceneOptions opt;
   opt.docs = &docs;
-  parse_scene(doc, "(reference)", ".", opt);
-  doc["model"] = {{"name", "physical"}};  // the physical model's keys too
   parse_scene(doc, "(reference)", ".", opt);
   for (auto& d : docs) {
     for (const char* k : {"lights[", "geometry["}) {
