@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <glm/geometric.hpp>
 
@@ -45,7 +46,8 @@ Integrator::~Integrator() = default;
 
 Integrator::State Integrator::make_state() const {
   State s;
-  s.sampler = medium_.make_sampler();
+  // The physical model reads densities as they are (a fog grid from elsewhere may exceed 1).
+  s.sampler = medium_.make_sampler(model_.kind == ModelKind::kPhysical ? std::numeric_limits<float>::max() : 1.f);
   return s;
 }
 

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include <glm/geometric.hpp>
 #include <tbb/blocked_range.h>
@@ -138,7 +139,8 @@ LightVolume::LightVolume(const LightModel& light, const Medium& medium, const Li
   // independent: deterministic for any thread count.
   const int sub = std::max(1, int(std::ceil(ds_ / (0.5 * voxel_))));
   const double h = ds_ / sub;
-  tbb::enumerable_thread_specific<std::unique_ptr<Medium::Sampler>> samplers([&] { return medium.make_sampler(); });
+  tbb::enumerable_thread_specific<std::unique_ptr<Medium::Sampler>> samplers(
+      [&] { return medium.make_sampler(std::numeric_limits<float>::max()); });
   tbb::enumerable_thread_specific<std::vector<Span>> span_buf;
   const int columns = na_ * nb_;
   progress.begin("light volume", uint64_t(columns));

@@ -117,8 +117,9 @@ namespace {
 class VdbSampler final : public Medium::Sampler {
  public:
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
-             double voxel_size)
-      : density_(density),
+             double voxel_size, float max_value)
+      : max_value_(max_value),
+        density_(density),
         dacc_(density.getConstAccessor()),
         direction_(direction),
         inter_(master),
@@ -142,7 +143,7 @@ class VdbSampler final : public Medium::Sampler {
     if (trilinear) v = openvdb::tools::BoxSampler::sample(dacc_, x);
     // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (MODEL.md).
     if (!(v > 0.f)) return 0.f;
-    return v < 1.f ? v : 1.f;
+    return v < max_value_ ? v : max_value_;
   }
 
   dvec3 direction(const dvec3& p, const glm::ivec3& off) override {
@@ -180,6 +181,7 @@ class VdbSampler final : public Medium::Sampler {
   }
 
  private:
+  float max_value_;
   const openvdb::FloatGrid& density_;
   openvdb::FloatGrid::ConstAccessor dacc_;
   const openvdb::Vec3SGrid* direction_;
@@ -192,9 +194,9 @@ class VdbSampler final : public Medium::Sampler {
 
 }  // namespace
 
-std::unique_ptr<Medium::Sampler> Medium::make_sampler() const {
+std::unique_ptr<Medium::Sampler> Medium::make_sampler(float max_value) const {
   return std::make_unique<VdbSampler>(*impl_->density, impl_->direction.get(), *impl_->intersector,
-                                      impl_->voxel_size);
+                                      impl_->voxel_size, max_value);
 }
 
 std::string grid_report(const std::string& path) {

@@ -43,7 +43,8 @@ class Medium {
   class Sampler {
    public:
     virtual ~Sampler() = default;
-    /// d̄ at p, clamped to [0, 1] (NaN → 0). `active`: the voxel containing p is active.
+    /// d̄ at p, clamped to [0, max_value] (NaN → 0; max_value 1 unless the sampler was made
+    /// with another). `active`: the voxel containing p is active.
     virtual float density(const dvec3& p, bool trilinear, bool& active) = 0;
     /// The stored unit direction of the voxel containing p, offset by `cell_offset`
     /// voxels (0 for the voxel itself); (0,0,0) where there is none.
@@ -54,7 +55,9 @@ class Medium {
     /// (dilated by one voxel), merged and sorted. Cleared first.
     virtual void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) = 0;
   };
-  std::unique_ptr<Sampler> make_sampler() const;
+  /// `max_value`: the clamp of density(): 1 for d̄ (a fraction; the paper's model), FLT_MAX
+  /// for the physical model, which reads any fog grid's density as it is.
+  std::unique_ptr<Sampler> make_sampler(float max_value = 1.f) const;
 
   struct Impl;
 
