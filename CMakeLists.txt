@@ -101,11 +101,29 @@ endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------
 if(SHAFT_FUZZ)
+  # A target compiles only the modules it drives (instrumenting the whole library under
+  # ASan takes long, and coverage outside them only dilutes the fuzzer's feedback); a
+  # target without a list links the whole library.
+  set(SHAFT_FUZZ_MODULES_fuzz_scene scene params)
+  set(SHAFT_FUZZ_MODULES_fuzz_recipe recipe params)
+  set(SHAFT_FUZZ_MODULES_fuzz_vdb vdb_io output_file progress)
   file(GLOB SHAFT_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
   foreach(src ${SHAFT_FUZZ_SOURCES})
     get_filename_component(name ${src} NAME_WE)
-    add_executable(${name} ${src})
-    target_link_libraries(${name} PRIVATE shaft shaft_warnings)
+    if(DEFINED SHAFT_FUZZ_MODULES_${name})
+      set(_mods ${SHAFT_FUZZ_MODULES_${name}})
+      list(TRANSFORM _mods PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src/)
+      list(TRANSFORM _mods APPEND .cpp)
+      add_executable(${name} ${src} ${_mods})
+      target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/include
+                                 ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src)
+      target_compile_definitions(${name} PRIVATE SHAFT_VERSION="${PROJECT_VERSION}")
+      target_link_libraries(${name} PRIVATE TBB::tbb glm::glm nlohmann_json::nlohmann_json OpenVDB::openvdb
+                            shaft_warnings)
+    else()
+      add_executable(${name} ${src})
+      target_link_libraries(${name} PRIVATE shaft shaft_warnings)
+    endif()
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
   endforeach()
 endif()

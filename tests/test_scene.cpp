@@ -1,6 +1,11 @@
 // Scene parsing: defaults filled in, presets and their precedence, strictness.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <filesystem>
+
+#include <glm/geometric.hpp>
+
 #include "shaft/error.h"
 #include "tool_runner.h"
 #include "shaft/scene.h"
@@ -91,6 +96,60 @@ TEST(Scene, ReferenceDocumentsEveryKeyWithUnits) {
   for (const char* k : {"camera.fov", "lights[].soft_edge", "geometry[].casts_shadow", "volume.direction_grid",
                         "model.t_sp_max", "render.shadow_pcf", "[voxels]", "[degrees]"})
     EXPECT_NE(ref.find(k), std::string::npos) << k;
+}
+
+// Fuzz findings, spelled out: each is refused by name or comes out usable.
+TEST(Scene, OverflowingVectorsAndInvalidUtf8) {
+  Json doc = minimal();
+  doc["lights"][0] = {{"type", "spot"}, {"direction", {1e200, 1e200, 0}}};
+  const shaft::Scene s = shaft::parse_scene(doc, "s.json", ".");
+  EXPECT_NEAR(s.lights[0].direction.x, std::sqrt(0.5), 1e-12);  // not the zero vector
+  EXPECT_NEAR(glm::length(s.lights[0].direction), 1.0, 1e-12);
+  doc = minimal();
+  doc["camera"] = {{"from", {-1e308, 0, 0}}, {"to", {1e308, 0, 0}}};
+  EXPECT_NE(input_error_of([&] { shaft::parse_scene(doc, "s.json", "."); })
+                .find("s.json: camera.from: expected an array of 3 numbers, each a number in [-1e+15, 1e+15]"),
+            std::string::npos)
+      << input_error_of([&] { shaft::parse_scene(doc, "s.json", "."); });
+  doc = minimal();
+  doc["camera"] = {{"up", {1e200, 1e200, 1e200}}};
+  EXPECT_NE(input_error_of([&] { shaft::parse_scene(doc, "s.json", "."); }).find("camera.up"), std::string::npos);
+  shaft::SceneOptions o;
+  o.overrides = {"model.t_sp=\xCAsun05"};
+  EXPECT_NE(input_error_of([&] { shaft::parse_scene(minimal(), "s.json", ".", o); }).find("not valid UTF-8"),
+            std::string::npos);
+  o.overrides = {"render.step=1e999"};  // beyond double: a string, then refused as not a number
+  EXPECT_NE(input_error_of([&] { shaft::parse_scene(minimal(), "s.json", ".", o); }).find("render.step: expected a number"),
+            std::string::npos);
+}
+
+// The fuzz corpus of tests/fuzz/fuzz_scene.cpp, replayed: every input (scene text, then
+// NUL-separated --set overrides) parses to a scene whose resolved form parses back to
+// itself, or fails with an InputError. Inputs that once broke the parser are kept here.
+TEST(Scene, FuzzCorpusParsesOrFailsCleanly) {
+  int files = 0, accepted = 0;
+  for (const auto& e : std::filesystem::directory_iterator(std::string(SHAFT_SOURCE_DIR) + "/tests/fuzz/corpus/scene")) {
+    SCOPED_TRACE(e.path().string());
+    const std::string bytes = shaft_test::slurp(e.path().string());
+    const size_t nul = bytes.find('\0');
+    shaft::SceneOptions options;
+    for (size_t at = nul; at != std::string::npos && at < bytes.size();) {
+      const size_t next = bytes.find('\0', at + 1);
+      options.overrides.push_back(bytes.substr(at + 1, next == std::string::npos ? std::string::npos : next - at - 1));
+      at = next;
+    }
+    ++files;
+    try {
+      const shaft::Scene s = shaft::parse_scene(shaft::parse_json_text(bytes.substr(0, nul), "fuzz.json"),
+                                                "/tmp/fuzz/scene.json", "/tmp/fuzz", options);
+      EXPECT_EQ(shaft::parse_scene(s.resolved, "/tmp/fuzz/scene.json", "/tmp/fuzz").resolved.dump(), s.resolved.dump());
+      for (const auto& l : s.lights) EXPECT_NEAR(glm::length(l.direction), 1.0, 1e-9);
+      ++accepted;
+    } catch (const shaft::InputError&) {
+    }
+  }
+  EXPECT_GE(files, 7);
+  EXPECT_GE(accepted, 6);  // the bundled scenes and the seeds are valid
 }
 
 }  // namespace

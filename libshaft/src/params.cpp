@@ -11,7 +11,8 @@ namespace shaft {
 namespace {
 
 std::string short_value(const Json& v) {
-  std::string s = v.dump();
+  // Replace, not throw, on invalid UTF-8: a message must never fail to print.
+  std::string s = v.dump(-1, ' ', false, Json::error_handler_t::replace);
   if (s.size() > 60) s = s.substr(0, 57) + "...";
   return s;
 }
@@ -105,8 +106,16 @@ void apply_override(Json& doc, const std::string& assignment) {
   Json value;
   try {
     value = Json::parse(text);
-  } catch (const Json::parse_error&) {
-    value = text;  // a bare word: a string
+  } catch (const Json::exception&) {  // parse_error, or out_of_range for 1e999
+    value = text;                       // a bare word: a string
+  }
+  // Strings from the command line skip the JSON parser's UTF-8 check; the resolved scene
+  // must dump (it goes into the output's header).
+  try {
+    (void)value.dump();
+  } catch (const Json::exception&) {
+    throw InputError("--set " + Json(key).dump(-1, ' ', false, Json::error_handler_t::replace) +
+                     ": the value is not valid UTF-8");
   }
   if (!doc.is_object()) doc = Json::object();
   Json* node = &doc;

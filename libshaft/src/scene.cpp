@@ -3,6 +3,7 @@
 // the file's render keys), --set.
 #include "shaft/scene.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -24,18 +25,26 @@ std::string resolve_path(const std::string& p, const std::string& base_dir) {
   return path.lexically_normal().string();
 }
 
+// Positions and edges: Embree and the shadow maps work in float, and differences and
+// squared distances of ±1e15 still fit (fuzz finding: [-1e308, ...] to [1e308, ...]
+// made the camera's forward vector infinite, then NaN).
+Range world_range() { return Range::closed(-1e15, 1e15); }
+
 dvec3 unit_vector(ParamReader& r, const std::string& key, const dvec3& fallback, const char* doc) {
   const dvec3 v = v3(r.vec3(key, {fallback.x, fallback.y, fallback.z}, "", doc));
-  const double len = glm::length(v);
-  if (!(len > 1e-12)) r.fail(key, "a non-zero vector");
-  return v / len;
+  // Scale by the largest component first: |v|² of [1e200, 1e200, 0] overflows to inf, and
+  // v / inf is the zero vector.
+  const double m = std::max({std::fabs(v.x), std::fabs(v.y), std::fabs(v.z)});
+  if (!(m > 1e-300)) r.fail(key, "a non-zero vector");
+  const dvec3 u = v / m;
+  return u / glm::length(u);
 }
 
 Camera read_camera(ParamReader r, const Json& raw, ParamDocs* docs) {
   Camera c;
-  c.from = v3(r.vec3("from", {0, -5, 1}, "world units", "camera position"));
-  c.to = v3(r.vec3("to", {0, 0, 1}, "world units", "point the camera looks at"));
-  c.up = v3(r.vec3("up", {0, 0, 1}, "", "up vector (Z up by convention)"));
+  c.from = v3(r.vec3("from", {0, -5, 1}, "world units", "camera position", world_range()));
+  c.to = v3(r.vec3("to", {0, 0, 1}, "world units", "point the camera looks at", world_range()));
+  c.up = v3(r.vec3("up", {0, 0, 1}, "", "up vector (Z up by convention)", world_range()));
   c.fov_deg = r.number("fov", 40.0, "degrees", "VERTICAL field of view", Range::open(0.0, 179.0));
   r.declare("resolution");
   if (docs) docs->push_back({r.path() + ".resolution", "array", "[640, 360]", "pixels", "image size [width, height]"});
@@ -68,7 +77,7 @@ Light read_light(ParamReader r) {
                          "radiant intensity; for directional lights the irradiance", Range::non_negative());
   l.color = v3(r.vec3("color", {1, 1, 1}, "", "linear RGB colour", Range::non_negative()));
   if (l.type != LightType::kDirectional)
-    l.position = v3(r.vec3("position", {0, 0, 3}, "world units", "light position"));
+    l.position = v3(r.vec3("position", {0, 0, 3}, "world units", "light position", world_range()));
   if (l.type != LightType::kPoint)
     l.direction = unit_vector(r, "direction", {0, 0, -1}, "spot axis / direction the light travels");
   if (l.type == LightType::kSpot) {
@@ -96,21 +105,21 @@ GeometryItem read_geometry(ParamReader r, const std::string& base_dir) {
     g.path = resolve_path(r.required_string("path", "OBJ file, relative to the scene file"), base_dir);
   }
   if (g.kind == GeometryKind::kQuad) {
-    g.corner = v3(r.vec3("corner", {0, 0, 0}, "world units", "quad: one corner"));
-    g.edge_u = v3(r.vec3("u", {1, 0, 0}, "world units", "quad: first edge from the corner"));
-    g.edge_v = v3(r.vec3("v", {0, 1, 0}, "world units", "quad: second edge from the corner"));
+    g.corner = v3(r.vec3("corner", {0, 0, 0}, "world units", "quad: one corner", world_range()));
+    g.edge_u = v3(r.vec3("u", {1, 0, 0}, "world units", "quad: first edge from the corner", world_range()));
+    g.edge_v = v3(r.vec3("v", {0, 1, 0}, "world units", "quad: second edge from the corner", world_range()));
     if (glm::length(glm::cross(g.edge_u, g.edge_v)) < 1e-20) r.fail("v", "an edge not parallel to u");
   }
   if (g.kind == GeometryKind::kBox) {
-    g.box_min = v3(r.vec3("min", {0, 0, 0}, "world units", "box: minimum corner (before rotation)"));
-    g.box_max = v3(r.vec3("max", {1, 1, 1}, "world units", "box: maximum corner (before rotation)"));
+    g.box_min = v3(r.vec3("min", {0, 0, 0}, "world units", "box: minimum corner (before rotation)", world_range()));
+    g.box_max = v3(r.vec3("max", {1, 1, 1}, "world units", "box: maximum corner (before rotation)", world_range()));
     for (int i = 0; i < 3; ++i)
       if (!(g.box_max[i] > g.box_min[i])) r.fail("max", "a corner greater than min on every axis");
   }
   if (g.kind != GeometryKind::kQuad) {
     g.rotate_deg = v3(r.vec3("rotate", {0, 0, 0}, "degrees",
                              "rotation about X, then Y, then Z (box: about its centre; obj: about the origin)"));
-    g.translate = v3(r.vec3("translate", {0, 0, 0}, "world units", "translation, applied last"));
+    g.translate = v3(r.vec3("translate", {0, 0, 0}, "world units", "translation, applied last", world_range()));
     g.scale = v3(r.vec3("scale", {1, 1, 1}, "", "per-axis scale, applied first", Range::positive()));
   }
   r.finish();
@@ -123,7 +132,7 @@ VolumeDesc read_volume(ParamReader r, const std::string& base_dir) {
                         base_dir);
   v.density_grid = r.string("density_grid", "density", "name of the FloatGrid of d̄");
   v.direction_grid = r.string("direction_grid", "direction", "name of the Vec3SGrid of neighbour directions");
-  v.translate = v3(r.vec3("translate", {0, 0, 0}, "world units", "moves the volume, applied after scale"));
+  v.translate = v3(r.vec3("translate", {0, 0, 0}, "world units", "moves the volume, applied after scale", world_range()));
   v.scale = r.number("scale", 1.0, "", "uniform scale of the volume about the origin", Range::positive());
   r.finish();
   return v;

@@ -138,12 +138,17 @@ void check_vdb_structure(const std::string& path) {
     grids.push_back({uint64_t(grid_pos), uint64_t(block_pos)});
     r.seek(uint64_t(end_pos), "a grid's end offset");
   }
-  // Each grid starts with its compression flags and its own metadata, before its data.
+  // Each grid starts with its compression flags, its own metadata and its transform, whose
+  // map type name is a length-prefixed string too (third fuzz finding: a corrupted length
+  // there made OpenVDB read for more than 10 s), all before its data.
   for (const auto& [grid_pos, block_pos] : grids) {
     r.seek(grid_pos, "a grid offset");
     r.set_limit(block_pos);
     r.read<uint32_t>("a grid's compression flags");
     check_metadata(r, path, size);
+    const std::string map_type = r.string("a grid's transform type");
+    if (map_type.size() > 64 || map_type.find('\0') != std::string::npos)
+      throw InputError(path + ": corrupted .vdb file (a grid's transform type is not a name)");
   }
 }
 

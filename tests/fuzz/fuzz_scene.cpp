@@ -31,8 +31,12 @@ bool finite(const shaft::dvec3& v) { return std::isfinite(v.x) && std::isfinite(
 void check_usable(const shaft::Scene& s) {
   const shaft::Camera& c = s.camera;
   require(finite(c.from) && finite(c.to) && finite(c.up), "a non-finite camera vector");
-  const shaft::dvec3 fwd = glm::normalize(c.to - c.from);
-  require(finite(fwd) && finite(glm::normalize(glm::cross(fwd, c.up))), "a degenerate camera frame");
+  // The frame render.cpp builds: both axes must come out as unit vectors (normalising an
+  // overflowed vector gives 0 or NaN).
+  const shaft::dvec3 fwd = glm::normalize(c.to - c.from), right = glm::normalize(glm::cross(fwd, c.up));
+  require(finite(fwd) && finite(right) && std::fabs(glm::length(fwd) - 1) < 1e-6 &&
+              std::fabs(glm::length(right) - 1) < 1e-6,
+          "a degenerate camera frame");
   require(c.width >= 1 && c.height >= 1, "an empty image");
   for (const auto& l : s.lights) {
     require(finite(l.position) && finite(l.color) && std::isfinite(l.intensity), "a non-finite light");
