@@ -47,6 +47,62 @@ TEST(Obj, ErrorsNameFileAndLine) {
   EXPECT_NE(input_error_of([&] { shaft::read_obj(dir + "/missing.obj"); }).find("cannot open"), std::string::npos);
 }
 
+TEST(Obj, HostileFilesAreRefusedOrCleaned) {
+  const std::string dir = test_dir();
+  const auto error_of = [&](const std::string& name, const std::string& text, size_t max_triangles = shaft::kMaxObjTriangles) {
+    write_text(dir + "/" + name, text);
+    return input_error_of([&] { shaft::read_obj(dir + "/" + name, max_triangles); });
+  };
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+  EXPECT_NE(error_of("e.obj", "").find("e.obj: the OBJ file is empty"), std::string::npos);
+  EXPECT_NE(error_of("c.obj", "# only a comment\n\n").find("c.obj: no faces in OBJ file"), std::string::npos);
+  EXPECT_NE(error_of("n.obj", "v 0 nan 0\n").find("n.obj:1: expected \"v x y z\" with finite numbers, found \"v 0 nan 0\""),
+            std::string::npos);
+  EXPECT_NE(error_of("i.obj", "v 0 0 -inf\n").find("i.obj:1: expected"), std::string::npos);
+  EXPECT_NE(error_of("o.obj", "v 0 0 1e999\n").find("o.obj:1: expected"), std::string::npos);
+  EXPECT_NE(error_of("h.obj", "v 1e300 0 0\n").find("h.obj:1: vertex (1e+300, 0, 0) lies beyond the ±1e15"),
+            std::string::npos);
+  EXPECT_EQ(error_of("ok.obj", tri + "v 1e15 -1e15 0\nf 1 2 4\n"), "");  // the limit itself is fine
+  EXPECT_NE(error_of("z.obj", tri + "f 1 2 0\n").find("z.obj:4: bad vertex reference \"0\""), std::string::npos);
+  EXPECT_NE(error_of("r.obj", tri + "f 1 2 99999999999999999999\n").find("r.obj:4: vertex index"), std::string::npos);
+  EXPECT_NE(error_of("m.obj", tri + "f -1 -2 -3\nf -1 -2 -4\n").find("m.obj:5: vertex index -4 out of range (3 vertices so far)"),
+            std::string::npos);
+  EXPECT_NE(error_of("d.obj", tri + "v 2 0 0\nf 1 2 4\nf 3 3 3\nf 1 1 2\n").find("d.obj: all 3 triangles are degenerate"),
+            std::string::npos);
+  // Degenerate faces among good ones are dropped and counted; a polygon keeps its good fans.
+  write_text(dir + "/mixed.obj", tri + "v 2 0 0\nf 1 2 4\nf 1 2 3\nf 1 1 2 3\n");
+  const shaft::Mesh m = shaft::read_obj(dir + "/mixed.obj");
+  EXPECT_EQ(m.triangles.size(), 2u);  // (1 2 3) and the fan (1 2 3) of the quad "1 1 2 3"
+  EXPECT_EQ(m.degenerate, 2u);        // (1 2 4) is collinear, (1 1 2) repeats a vertex
+  // The triangle limit: refused at the first triangle beyond it, naming the line.
+  std::string many = tri;
+  for (int i = 0; i < 5; ++i) many += "f 1 2 3\n";
+  EXPECT_EQ(error_of("many.obj", many, 5), "");
+  EXPECT_NE(error_of("many.obj", many + "f 1 2 3\n", 5).find("many.obj:9: more than 5 triangles"), std::string::npos);
+  EXPECT_NE(error_of("verts.obj", tri + "v 0 0 1\n", 1).find("verts.obj:4: more than 3 vertices"), std::string::npos);
+  // A directory is not an OBJ file.
+  EXPECT_NE(input_error_of([&] { shaft::read_obj(dir); }).find("not a regular file"), std::string::npos);
+}
+
+TEST(Geometry, WorldCoordinatesBeyondFloatRangeAreRefused) {
+  shaft::GeometryItem box;
+  box.kind = shaft::GeometryKind::kBox;
+  box.scale = {1e16, 1, 1};
+  EXPECT_NE(input_error_of([&] { shaft::Geometry g({box}); }).find("geometry[0]: box: corner lies at (-5e+15"),
+            std::string::npos)
+      << input_error_of([&] { shaft::Geometry g({box}); });
+  shaft::GeometryItem quad;
+  quad.kind = shaft::GeometryKind::kQuad;
+  quad.corner = {0, 0, 2e15};
+  EXPECT_NE(input_error_of([&] { shaft::Geometry g({quad, quad}); }).find("geometry[0]: quad: corner lies at"),
+            std::string::npos);
+  // Huge but representable scenes still build and intersect.
+  box.scale = {1e12, 1e12, 1e12};
+  const shaft::Geometry g({box});
+  shaft::SurfaceHit hit;
+  EXPECT_TRUE(g.intersect({0.5, 0.5, 1e13}, {0, 0, -1}, 0, 1e30, hit));
+}
+
 TEST(Geometry, BoxAndQuadHitsAndOcclusion) {
   shaft::GeometryItem box;
   box.kind = shaft::GeometryKind::kBox;

@@ -1,7 +1,9 @@
 #include "shaft/geometry.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -47,12 +49,77 @@ void error_handler(void*, RTCError code, const char* str) {
 
 }  // namespace
 
-Mesh read_obj(const std::string& path) {
+namespace {
+
+std::string vec_text(const dvec3& v) {
+  std::ostringstream os;
+  os.precision(6);
+  os << "(" << v.x << ", " << v.y << ", " << v.z << ")";
+  return os.str();
+}
+
+bool within_limit(const dvec3& v) {
+  for (int i = 0; i < 3; ++i)
+    if (!(std::fabs(v[i]) <= kMaxCoordinate)) return false;  // NaN fails too
+  return true;
+}
+
+// "v x y z [w]": three finite numbers within ±kMaxCoordinate (the stream refuses nan and
+// inf text, and 1e999 sets failbit).
+dvec3 parse_vertex(std::istringstream& ss, const std::string& line, const std::string& where) {
+  dvec3 v;
+  if (!(ss >> v.x >> v.y >> v.z) || !std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
+    throw InputError(where + ": expected \"v x y z\" with finite numbers, found \"" + line.substr(0, 80) + "\"");
+  if (!within_limit(v))
+    throw InputError(where + ": vertex " + vec_text(v) + " lies beyond the ±1e15 that the renderer's float "
+                     "geometry can hold");
+  return v;
+}
+
+// A triangle with a repeated vertex or collinear vertices (sin of the angle at the first
+// vertex below 1e-12) has no area to hit. Long thin slivers are kept.
+bool degenerate(const std::vector<dvec3>& v, const glm::uvec3& t) {
+  const dvec3 e1 = v[t[1]] - v[t[0]], e2 = v[t[2]] - v[t[0]];
+  return !(glm::length(glm::cross(e1, e2)) > 1e-12 * glm::length(e1) * glm::length(e2));
+}
+
+void check_obj_file(const std::string& path) {
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (!std::filesystem::exists(status)) throw InputError(path + ": cannot open OBJ file for reading: no such file");
+  if (!std::filesystem::is_regular_file(status))
+    throw InputError(path + ": cannot open OBJ file for reading: not a regular file");
+  const double bytes = double(std::filesystem::file_size(path, ec));
+  if (ec) throw InputError(path + ": cannot open OBJ file for reading: " + ec.message());
+  if (bytes == 0) throw InputError(path + ": the OBJ file is empty");
+  if (bytes > kMaxObjBytes)
+    throw InputError(path + ": the OBJ file is " + std::to_string(uint64_t(bytes)) +
+                     " bytes, more than the 1 GiB (about 2^24 triangles) shaft-render reads");
+}
+
+// After the item's transform, every vertex must still fit the float geometry.
+void check_world(const Mesh& m, const GeometryItem& g) {
+  for (size_t i = 0; i < m.vertices.size(); ++i) {
+    if (within_limit(m.vertices[i])) continue;
+    const std::string what = g.kind == GeometryKind::kObj ? g.path + ": vertex " + std::to_string(i + 1)
+                             : g.kind == GeometryKind::kBox ? std::string("box: corner")
+                                                             : std::string("quad: corner");
+    throw InputError(what + " lies at " + vec_text(m.vertices[i]) +
+                     " in world space (after scale, rotate, translate), beyond the ±1e15 that the renderer's "
+                     "float geometry can hold");
+  }
+}
+
+}  // namespace
+
+Mesh read_obj(const std::string& path, size_t max_triangles) {
+  check_obj_file(path);
   std::ifstream in(path);
   if (!in) throw InputError(path + ": cannot open OBJ file for reading");
   Mesh mesh;
   std::string line;
   size_t lineno = 0;
+  std::vector<uint32_t> idx;
   while (std::getline(in, line)) {
     ++lineno;
     if (!line.empty() && line.back() == '\r') line.pop_back();
@@ -63,24 +130,37 @@ Mesh read_obj(const std::string& path) {
     if (!(ss >> kw)) continue;
     const std::string where = path + ":" + std::to_string(lineno);
     if (kw == "v") {
-      dvec3 v;
-      if (!(ss >> v.x >> v.y >> v.z) || !std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
-        throw InputError(where + ": expected \"v x y z\" with finite numbers");
-      mesh.vertices.push_back(v);
+      if (mesh.vertices.size() >= 3 * max_triangles)
+        throw InputError(where + ": more than " + std::to_string(3 * max_triangles) + " vertices (the limit is 3 per triangle of " +
+                         std::to_string(max_triangles) + ")");
+      mesh.vertices.push_back(parse_vertex(ss, line, where));
     } else if (kw == "f") {
-      std::vector<uint32_t> idx;
+      idx.clear();
       std::string tok;
       while (ss >> tok) idx.push_back(parse_index(tok, mesh.vertices.size(), where));
       if (idx.size() < 3) throw InputError(where + ": a face needs at least 3 vertices");
-      for (size_t k = 1; k + 1 < idx.size(); ++k) mesh.triangles.push_back({idx[0], idx[k], idx[k + 1]});
+      for (size_t k = 1; k + 1 < idx.size(); ++k) {
+        const glm::uvec3 t{idx[0], idx[k], idx[k + 1]};
+        if (degenerate(mesh.vertices, t)) {
+          ++mesh.degenerate;
+          continue;
+        }
+        if (mesh.triangles.size() >= max_triangles)
+          throw InputError(where + ": more than " + std::to_string(max_triangles) +
+                           " triangles, the most shaft-render reads from one OBJ file (about 150 bytes each)");
+        mesh.triangles.push_back(t);
+      }
     } else if (kw == "vt" || kw == "vn" || kw == "vp" || kw == "g" || kw == "o" || kw == "s" || kw == "usemtl" ||
                kw == "mtllib" || kw == "l" || kw == "p") {
       continue;  // attributes and grouping do not matter to shading with one albedo
     } else {
-      throw InputError(where + ": unknown OBJ statement \"" + kw + "\"");
+      throw InputError(where + ": unknown OBJ statement \"" + kw.substr(0, 40) + "\"");
     }
   }
   if (in.bad()) throw InputError(path + ": read error");
+  if (mesh.triangles.empty() && mesh.degenerate > 0)
+    throw InputError(path + ": all " + std::to_string(mesh.degenerate) +
+                     " triangles are degenerate (zero area); nothing to intersect");
   if (mesh.triangles.empty()) throw InputError(path + ": no faces in OBJ file");
   return mesh;
 }
@@ -90,6 +170,7 @@ Mesh build_mesh(const GeometryItem& g) {
   if (g.kind == GeometryKind::kQuad) {
     m.vertices = {g.corner, g.corner + g.edge_u, g.corner + g.edge_u + g.edge_v, g.corner + g.edge_v};
     m.triangles = {{0, 1, 2}, {0, 2, 3}};
+    check_world(m, g);
     return m;
   }
   dvec3 pivot(0);
@@ -107,6 +188,7 @@ Mesh build_mesh(const GeometryItem& g) {
     }
   }
   for (auto& v : m.vertices) v = rotate_xyz((v - pivot) * g.scale, g.rotate_deg) + pivot + g.translate;
+  check_world(m, g);
   return m;
 }
 
@@ -168,8 +250,15 @@ Geometry::Geometry(const std::vector<GeometryItem>& items) : impl_(std::make_uni
   rtcSetDeviceErrorFunction(impl_->device, error_handler, nullptr);
   impl_->visible = rtcNewScene(impl_->device);
   impl_->casters = rtcNewScene(impl_->device);
-  for (const auto& item : items) {
-    const Mesh m = build_mesh(item);
+  for (size_t i = 0; i < items.size(); ++i) {
+    const GeometryItem& item = items[i];
+    Mesh m;
+    try {
+      m = build_mesh(item);
+    } catch (const InputError& e) {
+      throw InputError("geometry[" + std::to_string(i) + "]: " + e.what());
+    }
+    degenerate_ += m.degenerate;
     if (item.visible) {
       const unsigned id = attach(impl_->device, impl_->visible, m);
       if (impl_->albedo.size() <= id) impl_->albedo.resize(id + 1);

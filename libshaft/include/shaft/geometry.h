@@ -16,13 +16,26 @@ namespace shaft {
 struct Mesh {
   std::vector<dvec3> vertices;
   std::vector<glm::uvec3> triangles;
+  size_t degenerate = 0;  ///< zero-area faces the reader dropped (repeated or collinear vertices)
 };
+
+/// Limits of the OBJ reader, refused with an InputError before the memory is spent: a
+/// triangle costs about 150 bytes once Embree has built its BVH, so 2^24 triangles is
+/// about 2.5 GB; 1 GiB of OBJ text is about that many faces.
+constexpr size_t kMaxObjTriangles = size_t(1) << 24;
+constexpr double kMaxObjBytes = 1024.0 * 1024 * 1024;
+/// Largest |coordinate| of a world-space vertex: Embree works in float, and squared
+/// distances of 1e30 still fit (FLT_MAX ≈ 3.4e38).
+constexpr double kMaxCoordinate = 1e15;
 
 /// Reads the v and f statements of an OBJ file (polygons fan-triangulated, negative
 /// indices relative to the end, "v/vt/vn" forms accepted; vt, vn, g, o, s, usemtl, mtllib
-/// ignored). Throws InputError "FILE:LINE: ..." for malformed lines or bad indices.
-Mesh read_obj(const std::string& path);
-/// The item's triangles in world space (OBJ read from disk, quad: 2, box: 12).
+/// ignored; zero-area triangles dropped and counted). Throws InputError "FILE:LINE: ..."
+/// for malformed lines, non-finite or huge coordinates and bad indices; "FILE: ..." for a
+/// missing, empty, oversized or all-degenerate file and beyond `max_triangles`.
+Mesh read_obj(const std::string& path, size_t max_triangles = kMaxObjTriangles);
+/// The item's triangles in world space (OBJ read from disk, quad: 2, box: 12). Throws
+/// InputError when a transformed vertex lies beyond ±kMaxCoordinate.
 Mesh build_mesh(const GeometryItem& item);
 
 struct SurfaceHit {
@@ -41,6 +54,8 @@ class Geometry {
   bool has_casters() const { return caster_triangles_ > 0; }
   bool has_visible() const { return visible_triangles_ > 0; }
   size_t triangle_count() const { return caster_triangles_ + visible_triangles_; }
+  /// Zero-area OBJ faces dropped while reading (for the tool's report).
+  size_t degenerate_count() const { return degenerate_; }
   /// Bounds of the shadow casters (empty → min > max).
   dvec3 caster_min() const { return caster_min_; }
   dvec3 caster_max() const { return caster_max_; }
@@ -56,7 +71,7 @@ class Geometry {
 
  private:
   std::unique_ptr<Impl> impl_;
-  size_t caster_triangles_ = 0, visible_triangles_ = 0;
+  size_t caster_triangles_ = 0, visible_triangles_ = 0, degenerate_ = 0;
   dvec3 caster_min_{1e300}, caster_max_{-1e300};
 };
 
