@@ -4,10 +4,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <limits>
 #include <sstream>
 
 #include <openvdb/openvdb.h>
-#include <openvdb/tools/Count.h>
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/RayIntersector.h>
 
@@ -33,15 +34,74 @@ openvdb::GridBase::Ptr read_grid(openvdb::io::File& file, const std::string& pat
   return file.readGrid(name);
 }
 
-// A uniform linear transform with the scene's volume scale and translation applied.
+std::string vec_text(const openvdb::Vec3d& v) {
+  std::ostringstream os;
+  os.precision(6);
+  os << "(" << v[0] << ", " << v[1] << ", " << v[2] << ")";
+  return os.str();
+}
+
+// A uniform linear transform with the scene's volume scale and translation applied. A
+// mirrored (negative-scale) or rotated transform is fine: lookups and the ray intersector
+// go through the full affine map, and voxel lengths are the columns' norms.
 openvdb::math::Transform::Ptr place(const openvdb::math::Transform& xf, const VolumeDesc& d,
                                     const std::string& grid) {
-  if (!xf.isLinear() || !xf.hasUniformScale())
-    throw InputError(d.path + ": grid \"" + grid + "\": expected a linear transform with uniform voxels");
+  if (!xf.isLinear())
+    throw InputError(d.path + ": grid \"" + grid + "\": expected a linear (affine) transform, found " +
+                     xf.mapType());
+  if (!xf.hasUniformScale())
+    throw InputError(d.path + ": grid \"" + grid + "\": expected uniform (cubic) voxels, found voxel size " +
+                     vec_text(xf.voxelSize()) + "; resample the grid (e.g. vdb_tool or Houdini's VDB Resample)");
   auto out = xf.copy();
   if (d.scale != 1.0) out->postScale(d.scale);
   out->postTranslate(openvdb::Vec3d(d.translate.x, d.translate.y, d.translate.z));
   return out;
+}
+
+// The direction of a voxel belongs to the density voxel at the same index (MODEL.md): the
+// two grids must share one transform.
+void check_same_transform(const openvdb::GridBase& density, const openvdb::GridBase& direction, const VolumeDesc& d) {
+  if (density.transform() == direction.transform()) return;
+  throw InputError(d.path + ": grid \"" + d.direction_grid + "\" has a different transform from grid \"" +
+                   d.density_grid + "\" (voxel size " + vec_text(direction.voxelSize()) + " vs " +
+                   vec_text(density.voxelSize()) + ", index origin at world " +
+                   vec_text(direction.indexToWorld(openvdb::Vec3d(0))) + " vs " +
+                   vec_text(density.indexToWorld(openvdb::Vec3d(0))) + "); they must match voxel for voxel");
+}
+
+std::string coord_text(const openvdb::Coord& c) {
+  return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")";
+}
+
+// One pass over the active density values: range, voxels outside [0, 1], no NaN or Inf.
+void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& info) {
+  const std::string where = d.path + ": grid \"" + d.density_grid + "\": ";
+  if (!std::isfinite(g.background()))
+    throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (auto it = g.cbeginValueOn(); it; ++it) {
+    const float v = *it;
+    if (!std::isfinite(v))
+      throw InputError(where + "non-finite value (" + std::to_string(v) + ") at voxel " + coord_text(it.getCoord()) +
+                       "; expected d̄ in [0, 1]");
+    lo = std::min(lo, double(v));
+    hi = std::max(hi, double(v));
+    if (v < 0.f || v > 1.f) info.out_of_range += it.getVoxelCount();
+  }
+  info.value_min = lo;
+  info.value_max = hi;
+}
+
+void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
+  const std::string where = d.path + ": grid \"" + d.direction_grid + "\": ";
+  const auto finite = [](const openvdb::Vec3s& v) {
+    return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+  };
+  if (!finite(g.background())) throw InputError(where + "non-finite background value; expected a unit vector or 0");
+  for (auto it = g.cbeginValueOn(); it; ++it)
+    if (!finite(*it))
+      throw InputError(where + "non-finite vector at voxel " + coord_text(it.getCoord()) +
+                       "; expected a unit vector or 0");
 }
 
 }  // namespace
@@ -80,6 +140,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   file.close();
 
   auto& dg = *impl_->density;
+  if (impl_->direction) check_same_transform(dg, *impl_->direction, desc);
   dg.setTransform(place(dg.transform(), desc, desc.density_grid));
   if (impl_->direction)
     impl_->direction->setTransform(place(impl_->direction->transform(), desc, desc.direction_grid));
@@ -95,9 +156,8 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   info_.active_voxels = dg.activeVoxelCount();
   if (info_.active_voxels == 0)
     throw InputError(desc.path + ": grid \"" + desc.density_grid + "\" has no active voxels; nothing to render");
-  const auto mm = openvdb::tools::minMax(dg.tree());
-  info_.value_min = mm.min();
-  info_.value_max = mm.max();
+  scan_density(dg, desc, info_);
+  if (impl_->direction) scan_direction(*impl_->direction, desc);
   const openvdb::CoordBBox box = dg.evalActiveVoxelBoundingBox();
   const openvdb::Vec3d lo = dg.indexToWorld(box.min().asVec3d() - openvdb::Vec3d(0.5));
   const openvdb::Vec3d hi = dg.indexToWorld(box.max().asVec3d() + openvdb::Vec3d(0.5));
@@ -195,6 +255,24 @@ class VdbSampler final : public Medium::Sampler {
 std::unique_ptr<Medium::Sampler> Medium::make_sampler() const {
   return std::make_unique<VdbSampler>(*impl_->density, impl_->direction.get(), *impl_->intersector,
                                       impl_->voxel_size);
+}
+
+double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
+  double bytes = 0;
+  bool unknown = false;
+  for (const GridInfo& g : read_grid_infos(desc.path)) {
+    if (g.name != desc.density_grid && !(need_direction && g.name == desc.direction_grid)) continue;
+    const double value_bytes = g.name == desc.density_grid ? 4.0 : 12.0;
+    if (g.mem_bytes > 0)
+      bytes += double(g.mem_bytes);
+    else if (g.active_voxels > 0)
+      bytes += 2.0 * double(g.active_voxels) * value_bytes;  // leaf nodes at least half full
+    else
+      unknown = true;
+  }
+  std::error_code ec;
+  if (unknown) bytes = std::max(bytes, 4.0 * double(std::filesystem::file_size(desc.path, ec)));
+  return bytes;
 }
 
 std::string grid_report(const std::string& path) {

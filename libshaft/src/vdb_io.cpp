@@ -219,6 +219,7 @@ std::vector<GridInfo> read_grid_infos(const std::string& path) {
     auto hi = g->getMetadata<openvdb::Vec3IMetadata>("file_bbox_max");
     if (lo && hi) info.index_bounds = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
     info.voxel_size = g->transform().voxelSize()[0];
+    if (auto m = g->getMetadata<openvdb::Int64Metadata>("file_mem_bytes")) info.mem_bytes = uint64_t(std::max<int64_t>(0, m->value()));
     out.push_back(info);
   }
   return out;

@@ -20,6 +20,7 @@ struct MediumInfo {
   uint64_t active_voxels = 0;
   dvec3 world_min{0}, world_max{0};  ///< bounds of the active voxels (cell edges), world units
   double value_min = 0, value_max = 0;  ///< of the active density values (before clamping)
+  uint64_t out_of_range = 0;         ///< active density voxels outside [0, 1] (clamped when sampled)
   double voxel_size = 1;             ///< world units (after the scene's volume.scale)
 };
 
@@ -31,7 +32,10 @@ struct Span {
 class Medium {
  public:
   /// Loads and checks the grids. `need_direction`: a missing direction grid is an error.
-  /// Throws InputError naming the file and grid (missing, wrong type, non-uniform voxels).
+  /// Throws InputError naming the file and grid: missing, wrong type, non-linear transform,
+  /// non-uniform voxels, density and direction transforms that differ, NaN/Inf values
+  /// (active or background), no active voxels. Mirrored and rotated transforms are fine;
+  /// d̄ outside [0, 1] is counted in info().out_of_range and clamped when sampled.
   Medium(const VolumeDesc& desc, bool need_direction);
   ~Medium();
   Medium(const Medium&) = delete;
@@ -62,6 +66,11 @@ class Medium {
   std::unique_ptr<Impl> impl_;
   MediumInfo info_;
 };
+
+/// Memory the grids of `desc` will take once loaded, from the file's grid descriptors
+/// alone (no voxel is read): OpenVDB's "file_mem_bytes", else 2 × active voxels × value
+/// size, else 4 × the file size. Throws InputError when the file cannot be read.
+double estimate_grid_memory(const VolumeDesc& desc, bool need_direction);
 
 /// One line per grid of a .vdb file: name, type, class, active voxels, index and world
 /// bounds. Throws InputError when the file cannot be read.

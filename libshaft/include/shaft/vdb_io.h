@@ -34,6 +34,7 @@ struct GridInfo {
   uint64_t active_voxels = 0;
   openvdb::CoordBBox index_bounds;
   double voxel_size = 0;
+  uint64_t mem_bytes = 0;  ///< in-memory size when written ("file_mem_bytes"; 0: unknown)
 };
 std::vector<GridInfo> read_grid_infos(const std::string& path);
 
