@@ -3,7 +3,9 @@
 // its header, and an sRGB PNG preview.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cstdlib>
+#include <vector>
 #include <fstream>
 #include <sstream>
 
@@ -189,6 +191,123 @@ TEST_F(Tool, ListGridsAndHelpScene) {
   ASSERT_EQ(r.code, 0);
   for (const char* key : {"camera.fov", "VERTICAL", "lights[].cone_angle", "model.k_c", "render.shadow", "degrees"})
     EXPECT_NE(r.out.find(key), std::string::npos) << key;
+}
+
+// Hostile OBJ files through the real binary: each fails with one line naming the file
+// (and line) and exit 2, before any output exists; a mesh with some zero-area faces renders
+// with a warning that counts them.
+TEST_F(Tool, HostileObjFilesFailWithOneClearLine) {
+  const std::string tri = "v 0 0 0\nv 1 0 0\nv 0 1 0\n";
+  const std::vector<std::array<std::string, 3>> cases{
+      {"empty", "", "empty.obj: the OBJ file is empty"},
+      {"nan", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "nan.obj:2: expected \"v x y z\" with finite numbers"},
+      {"inf", "v 0 0 0\nv 1 inf 0\nv 0 1 0\nf 1 2 3\n", "inf.obj:2: expected \"v x y z\" with finite numbers"},
+      {"overflow", "v 0 0 1e999\n", "overflow.obj:1: expected \"v x y z\" with finite numbers"},
+      {"huge", "v 0 0 0\nv 1e300 0 0\nv 0 1 0\nf 1 2 3\n", "huge.obj:2: vertex (1e+300, 0, 0) lies beyond the ±1e15"},
+      {"zero", tri + "f 0 1 2\n", "zero.obj:4: bad vertex reference \"0\""},
+      {"range", tri + "f 1 2 4\n", "range.obj:4: vertex index 4 out of range (3 vertices so far)"},
+      {"relative", tri + "f -1 -2 -4\n", "relative.obj:4: vertex index -4 out of range"},
+      {"degenerate", tri + "f 1 1 2\nv 2 0 0\nf 1 2 4\n", "degenerate.obj: all 2 triangles are degenerate"},
+      {"nofaces", tri, "nofaces.obj: no faces in OBJ file"}};
+  for (const auto& [name, text, message] : cases) {
+    write_text(dir_ + "/" + name + ".obj", text);
+    Json j = good_scene();
+    j["geometry"].push_back({{"type", "obj"}, {"path", name + ".obj"}});
+    expect_failure("obj_" + name, j.dump(), message);
+  }
+  // Too big to read: refused by its size before a byte is parsed (a sparse file, no disk).
+  { std::ofstream(dir_ + "/big.obj") << "v 0 0 0\n"; }
+  fs::resize_file(dir_ + "/big.obj", uint64_t(1) << 31);
+  Json j = good_scene();
+  j["geometry"].push_back({{"type", "obj"}, {"path", "big.obj"}});
+  expect_failure("obj_big", j.dump(), "big.obj: the OBJ file is 2147483648 bytes, more than the 1 GiB");
+  fs::remove(dir_ + "/big.obj");
+  j = good_scene();
+  j["geometry"].push_back({{"type", "obj"}, {"path", "."}});
+  expect_failure("obj_dir", j.dump(), "cannot open OBJ file for reading: not a regular file");
+  // A box scaled beyond what float geometry holds.
+  j = good_scene();
+  j["geometry"].push_back({{"type", "box"}, {"scale", {1e20, 1, 1}}});
+  expect_failure("box_huge", j.dump(), "geometry[1]: box: corner lies at (-5e+19, 0, 0) in world space");
+
+  // Some degenerate faces among good ones: rendered, and the warning counts them.
+  write_text(dir_ + "/mixed.obj", "v 5 5 2\nv 6 5 2\nv 5 6 2\nv 7 5 2\nf 1 2 3\nf 1 2 4\nf 3 3 1\n");
+  j = good_scene();
+  j["geometry"].push_back({{"type", "obj"}, {"path", "mixed.obj"}});
+  write_text(dir_ + "/mixed.json", j.dump());
+  const ToolRun r = run(dir_, dir_ + "/mixed.json -o " + dir_ + "/mixed.exr");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning: 2 degenerate (zero-area) OBJ triangles were skipped"), std::string::npos) << r.err;
+}
+
+// --max-memory: the frame, shadow maps and grids are estimated before anything is loaded,
+// and a render over the limit is refused with one line that names both sizes.
+TEST_F(Tool, MaxMemoryRefusesBeforeRendering) {
+  const std::string scene = dir_ + "/s.json";
+  write_text(scene, good_scene().dump());
+  // 1024² shadow maps: 6 faces × 2 float layers = 48 MiB, far over 10M.
+  expect_failure("over", good_scene().dump(), "would need about", "--max-memory 10M");
+  ToolRun r = run(dir_, scene + " -o " + dir_ + "/o.exr --quiet --max-memory 10M");
+  EXPECT_NE(r.err.find("more than the --max-memory limit of 10.0 MiB"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("lower camera.resolution or render.shadow_map_size"), std::string::npos) << r.err;
+  // The same scene with small shadow maps fits in 10M (the 16³ grid is a few hundred KiB).
+  r = run(dir_, scene + " -o " + dir_ + "/o.exr --quiet --max-memory 10M --set render.shadow_map_size=64");
+  EXPECT_EQ(r.code, 0) << r.err;
+  // The grids count: a 1M limit with the tiniest frame is exceeded by the grids alone.
+  GridSpec g;
+  g.hi = openvdb::Coord(63);
+  write_grid(dir_ + "/big.vdb", g);  // 64³ voxels: 1 MiB of density + 3 MiB of directions
+  Json j = good_scene();
+  j["volume"]["path"] = "big.vdb";
+  j["camera"]["resolution"] = {4, 4};
+  j["render"] = {{"shadow_map_size", 16}};
+  j["model"]["is_gain"] = 1.0;
+  expect_failure("grids", j.dump(), "(frame and 1 shadow map(s) 12.8 KiB, grids ", "--max-memory 1M");
+  expect_failure("bad_size", good_scene().dump(), "--max-memory", "--max-memory lots");
+}
+
+// SIGINT stops a long render within a second: exit 130, the previous output untouched,
+// no temporary file left behind.
+TEST_F(Tool, InterruptStopsCleanly) {
+  Json j = good_scene();
+  j["camera"]["resolution"] = {1600, 1200};
+  j["render"] = {{"spp", 64}, {"step", 0.25}};
+  write_text(dir_ + "/long.json", j.dump());
+  const std::string out = dir_ + "/long.exr";
+  write_text(out, "previous");
+  // Signal once the progress line shows the render is under way, then time the exit.
+  const std::string cmd = "'" + std::string(SHAFT_RENDER_EXE) + "' '" + dir_ + "/long.json' -o '" + out + "' 2>'" + dir_ +
+                          "/err' & pid=$!; for i in $(seq 1200); do grep -q 'rendering:' '" + dir_ +
+                          "/err' && break; sleep 0.05; done; start=$(date +%s%N); kill -INT $pid; wait $pid; "
+                          "code=$?; end=$(date +%s%N); echo $code $(( (end - start) / 1000000 )) > '" + dir_ + "/result'";
+  write_text(dir_ + "/run.sh", cmd + "\n");
+  ASSERT_EQ(std::system(("bash '" + dir_ + "/run.sh'").c_str()), 0);
+  int code = -1, ms = -1;
+  std::istringstream(slurp(dir_ + "/result")) >> code >> ms;
+  const std::string err = slurp(dir_ + "/err");
+  EXPECT_NE(err.find("rendering:"), std::string::npos) << "the render never started: " << err;
+  EXPECT_EQ(code, 130) << err;
+  EXPECT_LT(ms, 1000);
+  EXPECT_EQ(slurp(out), "previous") << "the previous output was replaced";
+  for (const auto& e : fs::directory_iterator(dir_))
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << e.path();
+}
+
+// d̄ outside [0, 1] in a foreign grid renders (clamped) with a warning that counts it.
+TEST_F(Tool, OutOfRangeDensityWarnsAndClamps) {
+  GridSpec g;
+  g.hi = openvdb::Coord(15);
+  g.field = [](const openvdb::Coord& c) { return c.x() < 4 ? 1.5f : c.x() < 8 ? -0.25f : 0.5f; };
+  write_grid(dir_ + "/wild.vdb", g);
+  Json j = good_scene();
+  j["volume"]["path"] = "wild.vdb";
+  write_text(dir_ + "/wild.json", j.dump());
+  const ToolRun r = run(dir_, dir_ + "/wild.json -o " + dir_ + "/wild.exr --quiet");
+  EXPECT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.err.find("warning: " + dir_ + "/wild.vdb: grid \"density\": 2048 active voxels hold d̄ outside [0, 1] "
+                       "(range [-0.25, 1.5]); they are clamped"),
+            std::string::npos)
+      << r.err;
 }
 
 }  // namespace

@@ -64,13 +64,13 @@ double available_memory_bytes() {
   return 8.0 * 1024 * 1024 * 1024;  // unknown: assume a modest machine
 }
 
-void check_memory(double bytes, double limit_bytes, const std::string& what) {
+void check_memory(double bytes, double limit_bytes, const std::string& what, const std::string& hint) {
   const bool explicit_limit = limit_bytes > 0;
   const double limit = explicit_limit ? limit_bytes : available_memory_bytes();
   if (bytes > limit)
     throw InputError(what + " would need about " + format_bytes(bytes) + " of memory, more than the " +
                      (explicit_limit ? "--max-memory limit of " : "machine's available ") + format_bytes(limit) +
-                     "; reduce the domain or raise voxel_size");
+                     "; " + hint);
 }
 
 double peak_memory_bytes() {

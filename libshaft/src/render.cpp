@@ -198,6 +198,12 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
 
 }  // namespace
 
+double estimate_frame_memory(const Scene& scene) {
+  // The frame's 12 float layers, and per light a cube of 6 float maps, two layers each.
+  const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
+  return 48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size());
+}
+
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress) {
   const auto t_start = std::chrono::steady_clock::now();
   check_camera_sees_volume(scene, medium.info());
@@ -208,10 +214,8 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
   const double eps = 2e-5 * extent;
 
-  // The frame's 12 float layers (and the shadow maps, a few per light) must fit.
-  const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
-  check_memory(48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size()), 0,
-               "the frame buffers and shadow maps");
+  check_memory(estimate_frame_memory(scene), 0, "the frame buffers and shadow maps",
+               "lower camera.resolution or render.shadow_map_size");
   Frame frame;
   const LightRig rig = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
   const Integrator integrator(scene.model, scene.render, medium, rig.lit);
@@ -238,8 +242,10 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     for (int tile = range.begin(); tile < range.end(); ++tile) {
       progress.check_cancel();
       const int x0 = (tile % tiles_x) * T, y0 = (tile / tiles_x) * T;
-      for (int y = y0; y < std::min(H, y0 + T); ++y)
+      for (int y = y0; y < std::min(H, y0 + T); ++y) {
+        progress.check_cancel();  // per row too: a tile of slow pixels (sun05 exact) takes seconds
         for (int x = x0; x < std::min(W, x0 + T); ++x) render_pixel(ctx, td, x, y, frame);
+      }
       progress.advance(1);
     }
   });

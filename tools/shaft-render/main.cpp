@@ -23,7 +23,7 @@
 namespace {
 
 struct Options {
-  std::string scene, output, preset, preview, list_grids;
+  std::string scene, output, preset, preview, list_grids, max_memory;
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
@@ -64,6 +64,15 @@ int render_main(const Options& o) {
   }
 
   const bool need_direction = scene.model.is_gain > 0;
+  // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
+  // descriptors) against --max-memory or the machine's available memory.
+  const double max_memory = o.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(o.max_memory, "--max-memory");
+  const double frame_bytes = shaft::estimate_frame_memory(scene);
+  const double grid_bytes = shaft::estimate_grid_memory(scene.volume, need_direction);
+  shaft::check_memory(frame_bytes + grid_bytes, max_memory,
+                      o.scene + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
+                          shaft::format_bytes(frame_bytes) + ", grids " + shaft::format_bytes(grid_bytes) + ")",
+                      "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
   const shaft::Medium medium(scene.volume, need_direction);
   const shaft::MediumInfo& mi = medium.info();
   if (!o.quiet) {
@@ -74,11 +83,20 @@ int render_main(const Options& o) {
                  mi.world_min.x, mi.world_min.y, mi.world_min.z, mi.world_max.x, mi.world_max.y, mi.world_max.z,
                  mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none");
   }
+  if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
+    std::fprintf(stderr,
+                 "shaft-render: warning: %s: grid \"%s\": %llu active voxels hold d̄ outside [0, 1] (range [%g, %g]); "
+                 "they are clamped to [0, 1]\n",
+                 mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,
+                 mi.value_max);
   const shaft::Geometry geometry(scene.geometry);
   if (!o.quiet)
     std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
+  if (geometry.degenerate_count() > 0)
+    std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
+                 geometry.degenerate_count());
 
   if (!o.quiet && scene.render.sun05_exact && scene.model.is_gain > 0)
     std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
@@ -129,6 +147,8 @@ int main(int argc, char** argv) {
     app.add_option("--threads", o.threads, "worker threads (0: all cores)");
     app.add_option("--seed", o.seed, "seed of the jitter hashes (render.seed)");
     app.add_option("--preview", o.preview, "also write an exposed sRGB 8-bit PNG");
+    app.add_option("--max-memory", o.max_memory,
+                   "refuse renders whose frame, shadow maps and grids need more memory than this (e.g. 4G)");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");

@@ -37,8 +37,9 @@ void refuse_output_over_input(const std::string& output, const std::vector<std::
 double available_memory_bytes();
 
 /// Throws InputError naming `what` and both sizes when `bytes` exceeds `limit_bytes`
-/// (limit ≤ 0: the machine's available memory).
-void check_memory(double bytes, double limit_bytes, const std::string& what);
+/// (limit ≤ 0: the machine's available memory); `hint` says how to need less.
+void check_memory(double bytes, double limit_bytes, const std::string& what,
+                  const std::string& hint = "reduce the domain or raise voxel_size");
 
 /// Peak resident memory of this process so far, in bytes.
 double peak_memory_bytes();

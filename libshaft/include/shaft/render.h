@@ -39,6 +39,9 @@ struct Frame {
 /// follow), naming the bounds and the camera.
 void check_camera_sees_volume(const Scene& scene, const MediumInfo& info);
 
+/// Memory the frame buffers (12 float layers) and the shadow maps will take, in bytes.
+double estimate_frame_memory(const Scene& scene);
+
 /// Renders the scene. Throws Cancelled when progress.check_cancel() fires.
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress);
 
