@@ -26,7 +26,7 @@ glm::ivec3 neighbour_cell(const glm::ivec3& voxel, int k, uint64_t seed) {
 }  // namespace
 
 double neighbour_reach(const ModelParams& model, double voxel_size) {
-  return (model.is_gain > 0 ? model.k_c : 0.0) * voxel_size * 1.01 + voxel_size;
+  return (needs_direction(model) ? model.k_c : 0.0) * voxel_size * 1.01 + voxel_size;
 }
 
 Integrator::Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
