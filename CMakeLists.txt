@@ -67,7 +67,7 @@ add_library(shaft_tool_common STATIC tools/common/tool_common.cpp)
 target_include_directories(shaft_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools/common)
 target_link_libraries(shaft_tool_common PUBLIC shaft CLI11::CLI11 PRIVATE shaft_warnings)
 
-foreach(tool shaft-bake shaft-render)
+foreach(tool shaft-bake shaft-render shaft-diff)
   file(GLOB _tool_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/${tool}/*.cpp)
   if(_tool_src)
     add_executable(${tool} ${_tool_src})
@@ -88,7 +88,7 @@ if(SHAFT_BUILD_TESTS)
   target_compile_definitions(shaft_tests PRIVATE
     SHAFT_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
     SHAFT_BUILD_DIR="${CMAKE_CURRENT_BINARY_DIR}")
-  foreach(tool shaft-bake shaft-render)
+  foreach(tool shaft-bake shaft-render shaft-diff)
     if(TARGET ${tool})
       string(TOUPPER ${tool} _up)
       string(REPLACE "-" "_" _up ${_up})

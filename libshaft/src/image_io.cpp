@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <memory>
 
@@ -95,16 +96,24 @@ ExrImage read_exr(const std::string& path) {
     img.width = dw.max.x - dw.min.x + 1;
     img.height = dw.max.y - dw.min.y + 1;
     Imf::FrameBuffer fb;
+    // Every channel is read into a FLOAT slice: OpenEXR converts HALF (what vdb_render
+    // writes) and UINT on the way in. Sub-sampled channels would need another layout.
     for (auto it = file.header().channels().begin(); it != file.header().channels().end(); ++it) {
+      if (it.channel().xSampling != 1 || it.channel().ySampling != 1)
+        throw InputError(path + ": channel \"" + std::string(it.name()) + "\" is sub-sampled, which is not supported");
       auto& v = img.channels[it.name()];
       v.assign(size_t(img.width) * img.height, 0.f);
-      fb.insert(it.name(), Imf::Slice(Imf::FLOAT, (char*)(v.data() - dw.min.x - size_t(dw.min.y) * img.width),
-                                      sizeof(float), sizeof(float) * size_t(img.width)));
+      // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
+      const ptrdiff_t origin = (ptrdiff_t(dw.min.x) + ptrdiff_t(dw.min.y) * img.width) * ptrdiff_t(sizeof(float));
+      fb.insert(it.name(), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(v.data()) - origin, sizeof(float),
+                                      sizeof(float) * size_t(img.width)));
     }
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
     for (auto it = file.header().begin(); it != file.header().end(); ++it)
       if (const auto* s = dynamic_cast<const Imf::StringAttribute*>(&it.attribute())) img.attributes[it.name()] = s->value();
+  } catch (const InputError&) {
+    throw;
   } catch (const std::exception& e) {
     throw InputError(path + ": cannot read EXR (" + e.what() + ")");
   }

@@ -1,0 +1,81 @@
+// shaft-diff: compares a test EXR with a reference EXR over the reference's lit region
+// (the metrics of libshaft/include/shaft/compare.h) and prints one line or one JSON object.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+
+#include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
+
+#include "shaft/compare.h"
+#include "shaft/error.h"
+#include "shaft/image_io.h"
+#include "shaft/version.h"
+#include "tool_common.h"
+
+namespace {
+
+struct Options {
+  std::string test, reference, channels = "R,G,B";
+  double lit_fraction = 0.01;
+  bool json = false;
+};
+
+/// The test render's own timing (`shaft:render_seconds`), or NaN when the header has none.
+double render_seconds(const shaft::ExrImage& img) {
+  const auto it = img.attributes.find("shaft:render_seconds");
+  if (it == img.attributes.end()) return std::nan("");
+  char* end = nullptr;
+  const double v = std::strtod(it->second.c_str(), &end);
+  return end != it->second.c_str() && std::isfinite(v) ? v : std::nan("");
+}
+
+int diff_main(const Options& o) {
+  shaft::CompareOptions co;
+  co.channels = shaft::parse_channel_list(o.channels);
+  co.lit_fraction = o.lit_fraction;
+  const shaft::ExrImage test = shaft::read_exr(o.test);
+  const shaft::ExrImage reference = shaft::read_exr(o.reference);
+  const shaft::CompareResult r = shaft::compare_images(test, reference, co, o.test, o.reference);
+  const double seconds = render_seconds(test);
+  if (o.json) {
+    nlohmann::json j{{"rel_rmse", r.rel_rmse},   {"rel_bias", r.rel_bias}, {"max_err", r.max_err},
+                     {"lit_pixels", r.lit_pixels}, {"pixels", r.pixels},   {"nonfinite", r.nonfinite},
+                     {"reference_p999", r.reference_p999}};
+    if (std::isfinite(seconds)) j["test_seconds"] = seconds;
+    std::printf("%s\n", j.dump().c_str());
+  } else {
+    std::printf("rel_rmse %.6g  rel_bias %+.6g  max_err %.6g  lit %llu/%llu pixels  nonfinite %llu%s\n", r.rel_rmse,
+                r.rel_bias, r.max_err, (unsigned long long)r.lit_pixels, (unsigned long long)r.pixels,
+                (unsigned long long)r.nonfinite,
+                std::isfinite(seconds) ? ("  test " + std::to_string(seconds) + " s").c_str() : "");
+  }
+  return shaft::kExitOk;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  return shaft::tool::run("shaft-diff", [&]() -> int {
+    Options o;
+    CLI::App app{"shaft-diff " + shaft::version() +
+                 ": error of a test EXR against a reference EXR over the reference's lit region\n"
+                 "(pixels brighter than lit-fraction x the reference's 99.9th-percentile luminance).\n"
+                 "rel_rmse = sqrt(sum (a-r)^2 / sum r^2), rel_bias = (sum a - sum r) / sum r,\n"
+                 "max_err = max |a-r| / 99.9th-percentile luminance.\n"
+                 "Exit codes: 0 ok, 2 bad input, 3 runtime failure."};
+    app.add_option("test", o.test, "the EXR to judge")->required();
+    app.add_option("reference", o.reference, "the reference EXR (same size)")->required();
+    app.add_option("--channels", o.channels, "comma-separated channels to compare, e.g. Io.R,Io.G,Io.B")
+        ->capture_default_str();
+    app.add_option("--lit-fraction", o.lit_fraction,
+                   "lit region: reference luminance > this x its 99.9th percentile (0 <= f < 1)")
+        ->capture_default_str();
+    app.add_flag("--json", o.json, "print one JSON object (rel_rmse, rel_bias, max_err, lit_pixels, pixels, "
+                                   "nonfinite, reference_p999, test_seconds when the header has it)");
+    app.set_version_flag("--version", "shaft-diff " + shaft::version());
+    if (const auto done = shaft::tool::parse_command_line(app, argc, argv, "shaft-diff")) return *done;
+    return diff_main(o);
+  });
+}
