@@ -73,13 +73,17 @@ CompareResult compare_images(const ExrImage& test, const ExrImage& reference, co
   CompareResult res;
   res.pixels = n;
   std::vector<char> finite(n, 1);
-  std::vector<double> lum;
+  std::vector<double> lum;  // P depends on the reference alone, not on the test's NaNs
   lum.reserve(n);
   for (size_t i = 0; i < n; ++i) {
-    for (size_t c = 0; c < a.size(); ++c)
-      if (!std::isfinite((*a[c])[i]) || !std::isfinite((*r[c])[i])) finite[i] = 0;
+    bool ref_finite = true, test_finite = true;
+    for (size_t c = 0; c < a.size(); ++c) {
+      ref_finite = ref_finite && std::isfinite((*r[c])[i]);
+      test_finite = test_finite && std::isfinite((*a[c])[i]);
+    }
+    finite[i] = ref_finite && test_finite;
     res.nonfinite += !finite[i];
-    if (finite[i]) lum.push_back(luminance(r, i));
+    if (ref_finite) lum.push_back(luminance(r, i));
   }
   res.reference_p999 = percentile_999(lum);
   const double threshold = options.lit_fraction * res.reference_p999;
