@@ -153,6 +153,10 @@ TEST_F(Tool, WritesExrLayersHeaderAndPreview) {
   EXPECT_NE(img.attributes.at("shaft:libraries").find("OpenVDB"), std::string::npos);
   EXPECT_EQ(img.attributes.at("shaft:seed"), "3");
   EXPECT_TRUE(img.attributes.count("shaft:render_seconds"));
+  // The setup is part of the render time; without the I_s term no Sun05 table is built,
+  // so the header has no table time (bench/trade_study.py subtracts it where there is one).
+  EXPECT_LE(std::stod(img.attributes.at("shaft:setup_seconds")), std::stod(img.attributes.at("shaft:render_seconds")));
+  EXPECT_EQ(img.attributes.count("shaft:sun05_table_seconds"), 0u);
   double sum = 0;
   for (float v : img.channels.at("R")) {
     ASSERT_TRUE(std::isfinite(v));

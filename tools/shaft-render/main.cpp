@@ -17,6 +17,7 @@
 #include "shaft/progress.h"
 #include "shaft/render.h"
 #include "shaft/scene.h"
+#include "shaft/sun05.h"
 #include "shaft/version.h"
 #include "tool_common.h"
 
@@ -93,6 +94,11 @@ int render_main(const Options& o) {
   attrs["shaft:libraries"] = shaft::library_versions();
   attrs["shaft:seed"] = std::to_string(scene.render.seed);
   attrs["shaft:render_seconds"] = std::to_string(st.seconds);
+  attrs["shaft:setup_seconds"] = std::to_string(st.setup_seconds);
+  // The once-per-process Sun05 table build is part of the setup but no knob's cost
+  // (bench/trade_study.py takes it out); it was built during setup iff the table is used.
+  if (scene.model.is_gain > 0 && !scene.render.sun05_exact)
+    attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
   attrs["shaft:date"] = iso_time();
   attrs["shaft:volume"] = mi.path;
   shaft::write_exr(o.output, frame, attrs);
