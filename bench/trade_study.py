@@ -1,0 +1,341 @@
+#!/usr/bin/python3
+"""The speed/accuracy trade of shaft-render, measured (docs/trade.md).
+
+For each scene: render the `reference` preset, every other preset, and each knob swept
+alone from the `preview` preset; time every configuration (median of --runs renders) and
+measure its error against the reference with `shaft-diff --json` (relative RMSE, bias and
+max error over the lit region, libshaft/include/shaft/compare.h). Writes
+docs/trade/trade.csv and docs/img/trade_<scene>.png, prints the observed convergence order
+of the error in the march step, and reports every preset that another measured point beats
+in both time and error (with --check that is an exit code of 1).
+
+    /usr/bin/python3 bench/trade_study.py                 # the study of docs/trade.md
+    /usr/bin/python3 bench/trade_study.py --quick         # smoke test: tiny images, 1 run, few values
+"""
+
+import argparse
+import csv
+import json
+import math
+import os
+import re
+import statistics
+import struct
+import subprocess
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# Each knob alone, swept from `preview` (values in the knob's own unit, docs/render.md).
+SWEEPS_COMMON = [
+    ("render.step", [4, 2, 1, 0.5, 0.25]),                # voxels
+    ("render.spp", [1, 2, 4, 8]),                         # samples per pixel
+    ("render.density_filter", ["nearest", "trilinear"]),
+]
+SWEEPS_SHADOW = [                                         # only where something casts a shadow
+    ("render.shadow_map_size", [256, 512, 1024, 2048, 4096]),  # texels
+    ("render.shadow_pcf", [0, 1, 2, 3]),                  # texels
+    ("render.shadow", ["shadow_map", "exact"]),
+]
+SWEEPS_SHAFT = [("model.neighbours", [1, 2, 4])]          # the paper's model only
+SWEEPS_PHYSICAL = [
+    ("render.transmittance", ["volume", "march"]),
+    ("render.light_volume_cell", [4, 2, 1, 0.5]),         # voxels
+    ("render.min_transmittance", [1e-2, 1e-3, 1e-4]),
+]
+QUICK_SWEEPS = {  # --quick: the ends of each sweep
+    "render.step": [2, 0.5], "render.spp": [1, 4], "render.shadow_map_size": [256, 2048],
+    "render.shadow_pcf": [0, 2], "render.light_volume_cell": [2, 1], "render.min_transmittance": [1e-2, 1e-4],
+}
+
+# The scenes: file, model, and how to make the grid it reads when it is missing.
+SCENES = [
+    {"name": "default", "scene": "grids/default_scene.json", "model": "shaft",
+     "vdb": "grids/default_dust.vdb", "recipe": "grids/default.recipe.json"},
+    {"name": "fig5_mu2_thick", "scene": "grids/fig5_mu2_thick.json", "model": "shaft",
+     "vdb": "grids/fig5_mu2.vdb", "recipe": "grids/fig5_mu2.recipe.json"},
+    {"name": "fog_paper", "scene": "bench/trade/fog_paper_scene.json", "model": "shaft",
+     "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json"},
+    # The physical model's fog (branch `peer`, then main): used when its files exist.
+    {"name": "fog_physical", "scene": "grids/fog_scene.json", "model": "physical",
+     "vdb": "grids/fog.vdb", "recipe": "grids/fog.recipe.json", "optional": True},
+]
+
+PRESETS = ["draft", "preview", "final"]
+CSV_FIELDS = ["scene", "model", "series", "value", "seconds_median", "seconds_all", "rel_rmse", "rel_bias",
+              "max_err", "steps", "total_seconds_median", "lit_pixels", "nonfinite"]
+
+
+def exr_string_attributes(path):
+    """The string attributes of an EXR header (OpenEXR file layout: magic, version, then
+    name\\0 type\\0 int32 size, value, ... up to an empty name)."""
+    with open(path, "rb") as f:
+        data = f.read(1 << 20)
+    if data[:4] != b"\x76\x2f\x31\x01":
+        raise RuntimeError(f"{path}: not an EXR file")
+    pos, attrs = 8, {}
+    while True:
+        end = data.index(b"\0", pos)
+        name = data[pos:end].decode()
+        if not name:
+            return attrs
+        tend = data.index(b"\0", end + 1)
+        kind = data[end + 1:tend].decode()
+        (size,) = struct.unpack_from("<i", data, tend + 1)
+        value = data[tend + 5:tend + 5 + size]
+        if kind == "string":
+            attrs[name] = value.decode(errors="replace")
+        pos = tend + 5 + size
+
+
+def fmt_value(v):
+    return json.dumps(v) if not isinstance(v, str) else v
+
+
+class Study:
+    def __init__(self, args):
+        self.args = args
+        self.build = os.path.abspath(args.build)
+        self.render_exe = os.path.join(self.build, "shaft-render")
+        self.diff_exe = os.path.join(self.build, "shaft-diff")
+        self.bake_exe = os.path.join(self.build, "shaft-bake")
+        for exe in (self.render_exe, self.diff_exe, self.bake_exe):
+            if not os.access(exe, os.X_OK):
+                sys.exit(f"trade_study: {exe} not found; build first (scripts/build.sh)")
+        self.work = os.path.abspath(args.work)
+        os.makedirs(self.work, exist_ok=True)
+
+    def log(self, msg):
+        print(msg, flush=True)
+
+    def grid(self, sc):
+        vdb = sc["vdb"].replace("WORK", self.work)
+        vdb = vdb if os.path.isabs(vdb) else os.path.join(ROOT, vdb)
+        if not os.path.exists(vdb):
+            self.log(f"  baking {os.path.relpath(vdb, ROOT)} from {sc['recipe']}")
+            subprocess.run([self.bake_exe, os.path.join(ROOT, sc["recipe"]), "-o", vdb, "--quiet"], check=True)
+        return vdb
+
+    def render(self, sc, vdb, tag, preset, sets, runs):
+        """Renders `runs` times; returns the EXR of the last run and the timings."""
+        exr = os.path.join(self.work, f"{sc['name']}__{tag}.exr")
+        cmd = [self.render_exe, os.path.join(ROOT, sc["scene"]), "-o", exr, "--preset", preset,
+               "--threads", str(self.args.threads), "--set", f"volume.path={vdb}"]
+        if self.args.resolution:
+            cmd += ["--set", f"camera.resolution=[{self.args.resolution[0]},{self.args.resolution[1]}]"]
+        for s in sets:
+            cmd += ["--set", s]
+        frame, total, steps = [], [], 0
+        for _ in range(runs):
+            p = subprocess.run(cmd, capture_output=True, text=True)
+            if p.returncode != 0:
+                raise RuntimeError(f"{' '.join(cmd)}\n{p.stderr.strip()}")
+            m = re.search(r"(\d+) march steps", p.stderr)
+            steps = int(m.group(1)) if m else 0
+            a = exr_string_attributes(exr)
+            seconds = float(a["shaft:render_seconds"])
+            frame.append(seconds - float(a.get("shaft:sun05_table_seconds", 0)))
+            total.append(seconds)
+        return exr, frame, total, steps
+
+    def diff(self, exr, ref):
+        p = subprocess.run([self.diff_exe, exr, ref, "--json", "--lit-fraction", str(self.args.lit_fraction)],
+                           capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(p.stderr.strip())
+        return json.loads(p.stdout)
+
+    def configurations(self, sc):
+        """(series, value, preset, sets) for every point of the study of scene `sc`."""
+        yield ("preset", "reference", "reference", self.reference_sets())
+        for p in PRESETS:
+            yield ("preset", p, p, [])
+        sweeps = list(SWEEPS_COMMON)
+        if scene_has_shadow_casters(os.path.join(ROOT, sc["scene"])):
+            sweeps += SWEEPS_SHADOW
+        sweeps += SWEEPS_SHAFT if sc["model"] == "shaft" else SWEEPS_PHYSICAL
+        # Convergence in the step alone: every other knob at the reference's values.
+        for v in ([1] if self.args.quick else [2, 1, 0.5]):
+            yield ("convergence_step", v, "reference", self.reference_sets() + [f"render.step={v}"])
+        for key, values in sweeps:
+            if self.args.quick:
+                values = QUICK_SWEEPS.get(key, values)
+            for v in values:
+                yield (key, v, "preview", [f"{key}={fmt_value(v)}"])
+
+    def reference_sets(self):
+        # Sun05 exact costs ~1 ms per particle (docs/render.md); the table is ~1e-4 off in G0.
+        return [] if self.args.exact_sun05 else ["render.sun05=table"]
+
+    def run_scene(self, sc):
+        vdb = self.grid(sc)
+        rows, ref = [], None
+        for series, value, preset, sets in self.configurations(sc):
+            tag = f"{series}={value}".replace("/", "_")
+            slow = series == "convergence_step" or (series == "preset" and value == "reference")
+            runs = 1 if slow else self.args.runs
+            exr, frame, total, steps = self.render(sc, vdb, tag, preset, sets, runs)
+            if ref is None:
+                ref = exr
+            err = self.diff(exr, ref)
+            row = {"scene": sc["name"], "model": sc["model"], "series": series, "value": value,
+                   "seconds_median": statistics.median(frame), "seconds_all": ";".join(f"{t:.3f}" for t in frame),
+                   "rel_rmse": err["rel_rmse"], "rel_bias": err["rel_bias"], "max_err": err["max_err"],
+                   "steps": steps, "total_seconds_median": statistics.median(total),
+                   "lit_pixels": err["lit_pixels"], "nonfinite": err["nonfinite"]}
+            rows.append(row)
+            self.log(f"  {series:24s} {str(value):>10s}  {row['seconds_median']:8.3f} s  rel_rmse "
+                     f"{row['rel_rmse']:.4g}  bias {row['rel_bias']:+.3g}  max {row['max_err']:.3g}")
+        return rows
+
+
+def scene_has_shadow_casters(path):
+    with open(path) as f:
+        text = f.read()
+    doc = json.loads(re.sub(r"^\s*//.*$", "", text, flags=re.M))
+    return any(g.get("casts_shadow", True) for g in doc.get("geometry", []))
+
+
+def dominated_presets(rows, time_margin, err_margin):
+    """Presets beaten by another measured point: time·(1 + margin) below and error below."""
+    found = []
+    for p in rows:
+        if p["series"] != "preset" or p["value"] == "reference":
+            continue
+        for q in rows:
+            if q is p or (q["series"] == "preset" and q["value"] == "reference"):
+                continue
+            if q["seconds_median"] * (1 + time_margin) < p["seconds_median"] and \
+                    q["rel_rmse"] * (1 + err_margin) < p["rel_rmse"]:
+                found.append((p, q))
+                break
+    return found
+
+
+def pareto_front(points):
+    """The points no other point beats in both time and error, by time."""
+    front, best = [], math.inf
+    for t, e, label in sorted(points):
+        if e < best:
+            front.append((t, e, label))
+            best = e
+    return front
+
+
+def convergence_order(rows, series):
+    """Slope of log(rel_rmse) vs log(step) over a step series (steps above the reference's)."""
+    pts = [(float(r["value"]), r["rel_rmse"]) for r in rows
+           if r["series"] == series and r["rel_rmse"] > 0 and float(r["value"]) > 0.25]
+    if len(pts) < 2:
+        return None, pts
+    xs = [math.log(s) for s, _ in pts]
+    ys = [math.log(e) for _, e in pts]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+    return slope, pts
+
+
+def plot_scene(rows, path, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
+    series = [s for s in dict.fromkeys(r["series"] for r in rows) if s != "preset"]
+    for s in series:
+        pts = [(r["seconds_median"], r["rel_rmse"], r["value"]) for r in rows if r["series"] == s and r["rel_rmse"] > 0]
+        if not pts:
+            continue
+        line, = ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", ms=4, lw=1.2, label=s)
+        for t, e, v in (pts[0], pts[-1]):
+            ax.annotate(str(v), (t, e), textcoords="offset points", xytext=(4, -9), fontsize=7, color=line.get_color())
+    pts = [(r["seconds_median"], r["rel_rmse"], f"{r['series']}={r['value']}") for r in rows if r["rel_rmse"] > 0]
+    front = pareto_front(pts)
+    ax.step([p[0] for p in front], [p[1] for p in front], "k--", where="post", lw=1, label="Pareto front")
+    for r in rows:
+        if r["series"] == "preset" and r["rel_rmse"] > 0:
+            ax.plot(r["seconds_median"], r["rel_rmse"], "*", ms=14, mfc="gold", mec="k", zorder=5)
+            ax.annotate(r["value"], (r["seconds_median"], r["rel_rmse"]), textcoords="offset points",
+                        xytext=(7, 5), fontsize=9, weight="bold")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("render time, s (median; Sun05 table build excluded)")
+    ax.set_ylabel("relative RMSE vs reference (lit region)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.25)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--build", default=os.path.join(ROOT, "build"), help="build folder with the tools")
+    ap.add_argument("--scenes", default="", help="comma-separated scene names (default: all available)")
+    ap.add_argument("--runs", type=int, default=3, help="renders per configuration; the median time is kept")
+    ap.add_argument("--threads", type=int, default=2, help="shaft-render --threads (0: all cores)")
+    ap.add_argument("--resolution", default="320x180", help="WxH of every render ('' keeps the scene's)")
+    ap.add_argument("--lit-fraction", type=float, default=0.01, help="shaft-diff --lit-fraction")
+    ap.add_argument("--quick", action="store_true", help="smoke test: 64x36, 1 run, the ends of each sweep")
+    ap.add_argument("--check", action="store_true", help="exit 1 when a preset is dominated")
+    ap.add_argument("--time-margin", type=float, default=0.10, help="noise allowance in time for the check")
+    ap.add_argument("--err-margin", type=float, default=0.0, help="allowance in error for the check")
+    ap.add_argument("--exact-sun05", action="store_true", help="reference with render.sun05=exact (very slow)")
+    ap.add_argument("--csv", default=os.path.join(ROOT, "docs/trade/trade.csv"))
+    ap.add_argument("--img-dir", default=os.path.join(ROOT, "docs/img"))
+    ap.add_argument("--work", default=os.path.join(ROOT, "build/trade"), help="folder for the EXRs")
+    args = ap.parse_args()
+    if args.quick:
+        args.runs, args.resolution = 1, "64x36"
+        if args.csv == ap.get_default("csv"):
+            args.csv = os.path.join(args.work, "trade.csv")
+        if args.img_dir == ap.get_default("img_dir"):
+            args.img_dir = args.work
+    args.resolution = [int(x) for x in args.resolution.split("x")] if args.resolution else None
+
+    study = Study(args)
+    wanted = [s for s in args.scenes.split(",") if s]
+    scenes = [s for s in SCENES if (not wanted or s["name"] in wanted)
+              and (not s.get("optional") or os.path.exists(os.path.join(ROOT, s["scene"])))]
+    if wanted and len(scenes) != len(wanted):
+        sys.exit(f"trade_study: unknown or unavailable scene in {wanted}; have {[s['name'] for s in SCENES]}")
+
+    all_rows, problems = [], []
+    t0 = time.time()
+    for sc in scenes:
+        study.log(f"{sc['name']} ({sc['model']} model, {sc['scene']}):")
+        rows = study.run_scene(sc)
+        all_rows += rows
+        os.makedirs(args.img_dir, exist_ok=True)
+        plot_scene(rows, os.path.join(args.img_dir, f"trade_{sc['name']}.png"),
+                   f"{sc['name']} ({sc['model']} model), {'x'.join(map(str, args.resolution or []))}")
+        for series, what in (("convergence_step", "reference knobs"), ("render.step", "preview knobs")):
+            slope, pts = convergence_order(rows, series)
+            if slope is not None:
+                study.log(f"  convergence ({what}): rel_rmse ~ step^{slope:.2f} over steps {[p[0] for p in pts]}")
+        for p, q in dominated_presets(rows, args.time_margin, args.err_margin):
+            msg = (f"{sc['name']}: preset {p['value']} ({p['seconds_median']:.3g} s, rel_rmse {p['rel_rmse']:.3g}) "
+                   f"is dominated by {q['series']}={q['value']} ({q['seconds_median']:.3g} s, {q['rel_rmse']:.3g})")
+            problems.append(msg)
+        if any(r["nonfinite"] for r in rows):
+            problems.append(f"{sc['name']}: non-finite pixels in a render")
+
+    os.makedirs(os.path.dirname(args.csv), exist_ok=True)
+    with open(args.csv, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+        w.writeheader()
+        for r in all_rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    study.log(f"wrote {os.path.relpath(args.csv, ROOT)} and {len(scenes)} plot(s) in "
+              f"{os.path.relpath(args.img_dir, ROOT)}; {time.time() - t0:.0f} s")
+    for m in problems:
+        study.log("DOMINATED: " + m if "dominated" in m else "PROBLEM: " + m)
+    if not problems:
+        study.log("every preset is on the measured Pareto front (within the margins)")
+    return 1 if (args.check and problems) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
