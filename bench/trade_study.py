@@ -57,9 +57,9 @@ SCENES = [
      "vdb": "grids/fig5_mu2.vdb", "recipe": "grids/fig5_mu2.recipe.json"},
     {"name": "fog_paper", "scene": "bench/trade/fog_paper_scene.json", "model": "shaft",
      "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json"},
-    # The physical model's fog (branch `peer`, then main): used when its files exist.
-    {"name": "fog_physical", "scene": "grids/fog_scene.json", "model": "physical",
-     "vdb": "grids/fog.vdb", "recipe": "grids/fog.recipe.json", "optional": True},
+    # The same fog with MODEL.md's physical single scattering (σ_s = density_scale · d̄).
+    {"name": "fog_physical", "scene": "bench/trade/fog_paper_scene.json", "model": "physical",
+     "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json", "sets": ["model.name=physical"]},
 ]
 
 PRESETS = ["draft", "preview", "final"]
@@ -124,7 +124,7 @@ class Study:
                "--threads", str(self.args.threads), "--set", f"volume.path={vdb}"]
         if self.args.resolution:
             cmd += ["--set", f"camera.resolution=[{self.args.resolution[0]},{self.args.resolution[1]}]"]
-        for s in sets:
+        for s in sc.get("sets", []) + sets:
             cmd += ["--set", s]
         frame, total, steps = [], [], 0
         for _ in range(runs):
@@ -165,8 +165,8 @@ class Study:
                 yield (key, v, "preview", [f"{key}={fmt_value(v)}"])
 
     def reference_sets(self):
-        # Sun05 exact costs ~1 ms per particle (docs/render.md); the table is ~1e-4 off in G0.
-        return [] if self.args.exact_sun05 else ["render.sun05=table"]
+        # The preset's fine tables are ~5e-5 off in G0; exact quadrature costs ~1 ms per particle.
+        return ["render.sun05=exact"] if self.args.exact_sun05 else []
 
     def run_scene(self, sc):
         vdb = self.grid(sc)
@@ -282,7 +282,7 @@ def main():
     ap.add_argument("--check", action="store_true", help="exit 1 when a preset is dominated")
     ap.add_argument("--time-margin", type=float, default=0.10, help="noise allowance in time for the check")
     ap.add_argument("--err-margin", type=float, default=0.0, help="allowance in error for the check")
-    ap.add_argument("--exact-sun05", action="store_true", help="reference with render.sun05=exact (very slow)")
+    ap.add_argument("--exact-sun05", action="store_true", help="reference with render.sun05=exact (hours)")
     ap.add_argument("--csv", default=os.path.join(ROOT, "docs/trade/trade.csv"))
     ap.add_argument("--img-dir", default=os.path.join(ROOT, "docs/img"))
     ap.add_argument("--work", default=os.path.join(ROOT, "build/trade"), help="folder for the EXRs")
@@ -297,8 +297,7 @@ def main():
 
     study = Study(args)
     wanted = [s for s in args.scenes.split(",") if s]
-    scenes = [s for s in SCENES if (not wanted or s["name"] in wanted)
-              and (not s.get("optional") or os.path.exists(os.path.join(ROOT, s["scene"])))]
+    scenes = [s for s in SCENES if not wanted or s["name"] in wanted]
     if wanted and len(scenes) != len(wanted):
         sys.exit(f"trade_study: unknown or unavailable scene in {wanted}; have {[s['name'] for s in SCENES]}")
 
@@ -330,6 +329,11 @@ def main():
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
     study.log(f"wrote {os.path.relpath(args.csv, ROOT)} and {len(scenes)} plot(s) in "
               f"{os.path.relpath(args.img_dir, ROOT)}; {time.time() - t0:.0f} s")
+    study.log("\n| scene | preset | time, s | rel_rmse | rel_bias | max_err |\n|---|---|---|---|---|---|")
+    for r in all_rows:
+        if r["series"] == "preset":
+            study.log(f"| {r['scene']} | {r['value']} | {r['seconds_median']:.3g} | {r['rel_rmse']:.3g} | "
+                      f"{r['rel_bias']:+.3g} | {r['max_err']:.3g} |")
     for m in problems:
         study.log("DOMINATED: " + m if "dominated" in m else "PROBLEM: " + m)
     if not problems:

@@ -30,7 +30,8 @@ shaft::Json small_scene() {
 shaft::Frame render_preset(const std::string& dir, const std::string& preset) {
   shaft::SceneOptions so;
   so.preset = preset;
-  // The reference's exact Sun05 quadrature costs ~1 ms per particle; the table is 1e-4 off.
+  // The reference's fine Sun05 tables take seconds to build (more under ASan); the default
+  // table is ~1e-4 off in G0, far below the differences between presets.
   so.overrides = {"render.sun05=table"};
   const shaft::Scene scene = shaft::parse_scene(small_scene(), dir + "/scene.json", dir, so);
   const shaft::Medium medium(scene.volume, true);

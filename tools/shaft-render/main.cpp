@@ -97,7 +97,7 @@ int render_main(const Options& o) {
   attrs["shaft:setup_seconds"] = std::to_string(st.setup_seconds);
   // The once-per-process Sun05 table build is part of the setup but no knob's cost
   // (bench/trade_study.py takes it out); it was built during setup iff the table is used.
-  if (scene.model.is_gain > 0 && !scene.render.sun05_exact)
+  if (shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable)
     attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
   attrs["shaft:date"] = iso_time();
   attrs["shaft:volume"] = mi.path;
