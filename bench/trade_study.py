@@ -119,7 +119,7 @@ class Study:
 
     def render(self, sc, vdb, tag, preset, sets, runs):
         """Renders `runs` times; returns the EXR of the last run and the timings."""
-        exr = os.path.join(self.work, f"{sc['name']}__{tag}.exr")
+        exr = exr_name(self.work, sc["name"], *tag)
         cmd = [self.render_exe, os.path.join(ROOT, sc["scene"]), "-o", exr, "--preset", preset,
                "--threads", str(self.args.threads), "--set", f"volume.path={vdb}"]
         if self.args.resolution:
@@ -172,7 +172,7 @@ class Study:
         vdb = self.grid(sc)
         rows, ref = [], None
         for series, value, preset, sets in self.configurations(sc):
-            tag = f"{series}={value}".replace("/", "_")
+            tag = (series, value)
             slow = series == "convergence_step" or (series == "preset" and value == "reference")
             runs = 1 if slow else self.args.runs
             exr, frame, total, steps = self.render(sc, vdb, tag, preset, sets, runs)
@@ -195,6 +195,29 @@ def scene_has_shadow_casters(path):
         text = f.read()
     doc = json.loads(re.sub(r"^\s*//.*$", "", text, flags=re.M))
     return any(g.get("casts_shadow", True) for g in doc.get("geometry", []))
+
+
+def exr_name(work, scene, series, value):
+    return os.path.join(work, f"{scene}__{series}={value}".replace("/", "_") + ".exr")
+
+
+def pool_identical(rows, work):
+    """Gives every row whose render was the same configuration (the same resolved scene in
+    the EXR header, e.g. preview, render.step=1 and render.spp=1) the median of all their
+    runs: on a shared machine one configuration's time varies more than 10% between series."""
+    groups = {}
+    for r in rows:
+        path = exr_name(work, r["scene"], r["series"], r["value"])
+        if not os.path.exists(path):
+            return
+        doc = json.loads(exr_string_attributes(path)["shaft:scene"])
+        doc.get("render", {}).pop("preset", None)
+        groups.setdefault(json.dumps(doc, sort_keys=True), []).append(r)
+    for same in groups.values():
+        if len(same) > 1:
+            times = [float(t) for r in same for t in str(r["seconds_all"]).split(";") if t]
+            for r in same:
+                r["seconds_median"] = statistics.median(times)
 
 
 def dominated_presets(rows, time_margin, err_margin):
@@ -236,6 +259,22 @@ def convergence_order(rows, series):
     return slope, pts
 
 
+def knob_value(rows):
+    """What each knob buys from `preview`: for each swept value that costs more and errs less,
+    the slope −Δlog(err)/Δlog(time) (1: the error halves when the time doubles), best first."""
+    base = next(r for r in rows if r["series"] == "preset" and r["value"] == "preview")
+    out = []
+    for r in rows:
+        if r["series"] in ("preset", "convergence_step"):
+            continue
+        dt = math.log(max(r["seconds_median"], 1e-6) / max(base["seconds_median"], 1e-6))
+        if r["rel_rmse"] <= 0 or r["rel_rmse"] >= base["rel_rmse"]:
+            continue
+        de = math.log(base["rel_rmse"] / r["rel_rmse"])
+        out.append((de / dt if dt > 0.05 else math.inf, r, de, dt))
+    return sorted(out, key=lambda x: -x[0])
+
+
 def plot_scene(rows, path, title):
     import matplotlib
     matplotlib.use("Agg")
@@ -270,6 +309,19 @@ def plot_scene(rows, path, title):
     plt.close(fig)
 
 
+def load_csv(path):
+    """Rows of a trade.csv by scene, numbers as numbers."""
+    by_scene = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            for k in ("seconds_median", "total_seconds_median", "rel_rmse", "rel_bias", "max_err"):
+                r[k] = float(r[k])
+            for k in ("steps", "lit_pixels", "nonfinite"):
+                r[k] = int(r[k])
+            by_scene.setdefault(r["scene"], []).append(r)
+    return by_scene
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--build", default=os.path.join(ROOT, "build"), help="build folder with the tools")
@@ -286,6 +338,7 @@ def main():
     ap.add_argument("--csv", default=os.path.join(ROOT, "docs/trade/trade.csv"))
     ap.add_argument("--img-dir", default=os.path.join(ROOT, "docs/img"))
     ap.add_argument("--work", default=os.path.join(ROOT, "build/trade"), help="folder for the EXRs")
+    ap.add_argument("--from-csv", default="", help="render nothing: plot and check the rows of this CSV")
     args = ap.parse_args()
     if args.quick:
         args.runs, args.resolution = 1, "64x36"
@@ -295,17 +348,22 @@ def main():
             args.img_dir = args.work
     args.resolution = [int(x) for x in args.resolution.split("x")] if args.resolution else None
 
-    study = Study(args)
+    study = Study(args) if not args.from_csv else None
+    loaded = load_csv(args.from_csv) if args.from_csv else {}
+    if loaded:
+        args.csv = args.from_csv
+    log = print if study is None else study.log
     wanted = [s for s in args.scenes.split(",") if s]
-    scenes = [s for s in SCENES if not wanted or s["name"] in wanted]
+    scenes = [s for s in SCENES if (not wanted or s["name"] in wanted) and (not loaded or s["name"] in loaded)]
     if wanted and len(scenes) != len(wanted):
         sys.exit(f"trade_study: unknown or unavailable scene in {wanted}; have {[s['name'] for s in SCENES]}")
 
     all_rows, problems = [], []
     t0 = time.time()
     for sc in scenes:
-        study.log(f"{sc['name']} ({sc['model']} model, {sc['scene']}):")
-        rows = study.run_scene(sc)
+        log(f"{sc['name']} ({sc['model']} model, {sc['scene']}):")
+        rows = loaded[sc["name"]] if loaded else study.run_scene(sc)
+        pool_identical(rows, os.path.abspath(args.work))
         all_rows += rows
         os.makedirs(args.img_dir, exist_ok=True)
         plot_scene(rows, os.path.join(args.img_dir, f"trade_{sc['name']}.png"),
@@ -313,7 +371,10 @@ def main():
         for series, what in (("convergence_step", "reference knobs"), ("render.step", "preview knobs")):
             slope, pts = convergence_order(rows, series)
             if slope is not None:
-                study.log(f"  convergence ({what}): rel_rmse ~ step^{slope:.2f} over steps {[p[0] for p in pts]}")
+                log(f"  convergence ({what}): rel_rmse ~ step^{slope:.2f} over steps {[p[0] for p in pts]}")
+        for slope, r, de, dt in knob_value(rows):
+            log(f"  from preview, {r['series']}={r['value']}: error x{math.exp(-de):.3g} for time "
+                      f"x{math.exp(dt):.3g}" + (f" (slope {slope:.2f})" if math.isfinite(slope) else " (free)"))
         for p, q in dominated_presets(rows, args.time_margin, args.err_margin):
             msg = (f"{sc['name']}: preset {p['value']} ({p['seconds_median']:.3g} s, rel_rmse {p['rel_rmse']:.3g}) "
                    f"is dominated by {q['series']}={q['value']} ({q['seconds_median']:.3g} s, {q['rel_rmse']:.3g})")
@@ -321,23 +382,24 @@ def main():
         if any(r["nonfinite"] for r in rows):
             problems.append(f"{sc['name']}: non-finite pixels in a render")
 
-    os.makedirs(os.path.dirname(args.csv), exist_ok=True)
-    with open(args.csv, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
-        w.writeheader()
-        for r in all_rows:
-            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    study.log(f"wrote {os.path.relpath(args.csv, ROOT)} and {len(scenes)} plot(s) in "
+    if not loaded:
+        os.makedirs(os.path.dirname(args.csv), exist_ok=True)
+        with open(args.csv, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
+            w.writeheader()
+            for r in all_rows:
+                w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    log(f"{'read' if loaded else 'wrote'} {os.path.relpath(args.csv, ROOT)}; {len(scenes)} plot(s) in "
               f"{os.path.relpath(args.img_dir, ROOT)}; {time.time() - t0:.0f} s")
-    study.log("\n| scene | preset | time, s | rel_rmse | rel_bias | max_err |\n|---|---|---|---|---|---|")
+    log("\n| scene | preset | time, s | rel_rmse | rel_bias | max_err |\n|---|---|---|---|---|---|")
     for r in all_rows:
         if r["series"] == "preset":
-            study.log(f"| {r['scene']} | {r['value']} | {r['seconds_median']:.3g} | {r['rel_rmse']:.3g} | "
+            log(f"| {r['scene']} | {r['value']} | {r['seconds_median']:.3g} | {r['rel_rmse']:.3g} | "
                       f"{r['rel_bias']:+.3g} | {r['max_err']:.3g} |")
     for m in problems:
-        study.log("DOMINATED: " + m if "dominated" in m else "PROBLEM: " + m)
+        log("DOMINATED: " + m if "dominated" in m else "PROBLEM: " + m)
     if not problems:
-        study.log("every preset is on the measured Pareto front (within the margins)")
+        log("every preset is on the measured Pareto front (within the margins)")
     return 1 if (args.check and problems) else 0
 
 
