@@ -328,7 +328,7 @@ def main():
     ap.add_argument("--scenes", default="", help="comma-separated scene names (default: all available)")
     ap.add_argument("--runs", type=int, default=3, help="renders per configuration; the median time is kept")
     ap.add_argument("--threads", type=int, default=2, help="shaft-render --threads (0: all cores)")
-    ap.add_argument("--resolution", default="320x180", help="WxH of every render ('' keeps the scene's)")
+    ap.add_argument("--resolution", default="160x90", help="WxH of every render ('' keeps the scene's)")
     ap.add_argument("--lit-fraction", type=float, default=0.01, help="shaft-diff --lit-fraction")
     ap.add_argument("--quick", action="store_true", help="smoke test: 64x36, 1 run, the ends of each sweep")
     ap.add_argument("--check", action="store_true", help="exit 1 when a preset is dominated")
