@@ -226,18 +226,22 @@ const std::vector<std::string>& preset_names() {
 
 Json preset_values(const std::string& name) {
   // Coarse to fine; docs/trade.md measures each against `reference` (the converged answer).
+  // Values follow the measured trade study (docs/trade.md): trilinear density everywhere
+  // (nearest is a different answer, not a coarser one: −65 % bias on sparse dust), small
+  // shadow maps at low spp (PCF's blur is closer to the converged edge than a sharp map),
+  // and light volumes at 4/2/1 voxels (finer cells cost time below the march's own error).
   if (name == "draft")
-    return {{"step", 2.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 512}, {"shadow_pcf", 1},
-            {"sun05", "table"}, {"density_filter", "nearest"}, {"spp", 1}, {"neighbours", 1},
-            {"transmittance", "volume"}, {"light_volume_cell", 2.0}, {"min_transmittance", 1e-2}};
+    return {{"step", 2.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 256}, {"shadow_pcf", 1},
+            {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 1}, {"neighbours", 1},
+            {"transmittance", "volume"}, {"light_volume_cell", 4.0}, {"min_transmittance", 1e-2}};
   if (name == "preview")
-    return {{"step", 1.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 1024}, {"shadow_pcf", 1},
-            {"sun05", "table"}, {"density_filter", "nearest"}, {"spp", 1}, {"neighbours", 1},
-            {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-3}};
+    return {{"step", 1.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 512}, {"shadow_pcf", 1},
+            {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 1}, {"neighbours", 2},
+            {"transmittance", "volume"}, {"light_volume_cell", 2.0}, {"min_transmittance", 1e-3}};
   if (name == "final")
     return {{"step", 0.5}, {"shadow", "shadow_map"}, {"shadow_map_size", 2048}, {"shadow_pcf", 2},
             {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 4}, {"neighbours", 2},
-            {"transmittance", "volume"}, {"light_volume_cell", 0.5}, {"min_transmittance", 1e-4}};
+            {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-4}};
   if (name == "reference")
     return {{"step", 0.25}, {"shadow", "exact"}, {"shadow_map_size", 4096}, {"shadow_pcf", 2},
             {"sun05", "fine"}, {"density_filter", "trilinear"}, {"spp", 8}, {"neighbours", 4},
