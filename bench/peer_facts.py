@@ -20,7 +20,7 @@ import tempfile
 
 import numpy as np
 
-from exr_read import read_exr
+from exrio import read_exr
 
 try:
     import pyopenvdb as vdb

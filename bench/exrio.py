@@ -1,4 +1,4 @@
-"""A minimal reader for single-part scanline OpenEXR files (what vdb_render and
+"""A minimal reader and writer for single-part scanline OpenEXR files (what vdb_render and
 shaft-render write): NONE, ZIPS and ZIP compression, HALF / FLOAT / UINT channels.
 
 Debian 12 has no Python OpenEXR binding, and the bench must run with /usr/bin/python3
@@ -96,3 +96,32 @@ def read_exr(path):
                 p += n
     text = {k: v[1].decode("utf-8", "replace") for k, v in attrs.items() if v[0] == "string"}
     return images, text
+
+
+def _attr(name, typ, payload):
+    return name.encode() + b"\0" + typ.encode() + b"\0" + struct.pack("<i", len(payload)) + payload
+
+
+def write_exr(path, channels):
+    """Writes float32 channels (name -> (height, width) array) as an uncompressed scanline
+    EXR (enough for a derived image such as an extrapolated reference)."""
+    names = sorted(channels)
+    height, width = channels[names[0]].shape
+    chlist = b"".join(n.encode() + b"\0" + struct.pack("<iB3xii", 2, 0, 1, 1) for n in names) + b"\0"
+    box = struct.pack("<iiii", 0, 0, width - 1, height - 1)
+    header = (struct.pack("<ii", _MAGIC, 2) + _attr("channels", "chlist", chlist) +
+              _attr("compression", "compression", b"\0") + _attr("dataWindow", "box2i", box) +
+              _attr("displayWindow", "box2i", box) + _attr("lineOrder", "lineOrder", b"\0") +
+              _attr("pixelAspectRatio", "float", struct.pack("<f", 1.0)) +
+              _attr("screenWindowCenter", "v2f", struct.pack("<ff", 0, 0)) +
+              _attr("screenWindowWidth", "float", struct.pack("<f", 1.0)) + b"\0")
+    line_bytes = 4 * width * len(names)
+    first = len(header) + 8 * height
+    offsets = struct.pack(f"<{height}Q", *[first + y * (8 + line_bytes) for y in range(height)])
+    body = bytearray()
+    for y in range(height):
+        body += struct.pack("<ii", y, line_bytes)
+        for n in names:
+            body += np.asarray(channels[n][y], dtype="<f4").tobytes()
+    with open(path, "wb") as f:
+        f.write(header + offsets + bytes(body))
