@@ -81,6 +81,41 @@ def check_box_closed_forms(peer, d, out):
     return front, back
 
 
+def check_integrator(peer, d, out):
+    """vdb_render's sums exactly (RayTracer.h, VolumeRender): view samples at t_i = i dt
+    from the eye; each adds C s/(s+a) T_i (1 - e^{-(s+a) rho_i dt}) T_light,i and then
+    T_i+1 = T_i e^{-(s+a) rho_i dt}; the shadow ray's samples lie at k ds, k >= 1 (its t0 is
+    a tiny epsilon, so the sample's own position is skipped: a right Riemann sum that
+    underestimates tau_light by ~ (s+a) rho ds / 2 and makes the image brighter, first order
+    in -shadowstep). Predicted here for the axis ray through the box of the first check."""
+    n, s, a, dt, ds = 40, 0.05, 0.01, 0.7, 4.0
+    st = s + a
+    grid = os.path.join(d, "box.vdb")
+    c = (3 + (n - 1) / 2) * H
+    img = peer.render(grid, _axis_view(c, 5, +1, s, a)[:-4] + ["-step", dt, "-shadowstep", ds])
+    rho = lambda z: np.clip(np.minimum(z - 2, 43 - z), 0, 1)  # trilinear profile, voxels 3..42  # noqa: E731
+    z_eye = 5 / H
+
+    def predict(k0):
+        lum, trans = 0.0, 1.0
+        for i in range(1, int(z_eye / dt) + 1):
+            z = z_eye - i * dt
+            r = float(rho(z))
+            if r <= 0:
+                continue
+            ks = np.arange(k0, int((43 - z) / ds) + 2)
+            tau_l = st * float(np.sum(rho(z + ks * ds))) * ds
+            lum += s / st * trans * -math.expm1(-st * r * dt) * math.exp(-tau_l)
+            trans *= math.exp(-st * r * dt)
+        return lum
+
+    right, left = predict(1), predict(0)
+    out.append(("discrete sum, shadow samples at k ds, k >= 1 (step 0.7, shadowstep 4)", img["R"][1, 1],
+                right, 1e-5))
+    out.append(("... and not k >= 0 (the sample's own voxel): relative gap, expected > 1%",
+                abs(left / img["R"][1, 1] - 1), None, (1e-2, math.inf)))
+
+
 def check_voxel_units(peer, d, out, front):
     """Coefficients and steps are per voxel: the same box at twice the voxel size, seen
     from twice the distance, gives the same pixel."""
@@ -227,6 +262,7 @@ def verify(verbose=True):
     with tempfile.TemporaryDirectory(prefix="peer_facts_") as d:
         peer = Peer(d)
         front, back = check_box_closed_forms(peer, d, rows)
+        check_integrator(peer, d, rows)
         check_voxel_units(peer, d, rows, front)
         check_gain_and_cutoff(peer, d, rows, back)
         check_lattice(peer, d, rows)
