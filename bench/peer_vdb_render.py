@@ -166,7 +166,8 @@ class Bench:
         for step in ((2, 1) if q else (4, 2, 1, 0.5)):
             for cell in ((4, 1) if q else (4, 2, 1)):
                 shaft.append(dict(step=step, light_volume_cell=cell, transmittance="volume", spp=1))
-        shaft += [dict(step=s, transmittance="march", spp=1) for s in ((2,) if q else (2, 1))]
+        # marched shadow rays (light_volume_cell is then the shadow step): vdb_render's way
+        shaft += [dict(step=s, light_volume_cell=s, transmittance="march", spp=1) for s in ((2,) if q else (2, 1))]
         return [("vdb_render", c) for c in vdb] + [("shaft-render", c) for c in shaft]
 
     def sweep(self):
@@ -215,7 +216,7 @@ def _label(who, cfg):
     if who == "vdb_render":
         return f"step {cfg[0]:g} / shadowstep {cfg[1]:g}"
     if cfg["transmittance"] == "march":
-        return f"step {cfg['step']:g} / march"
+        return f"step {cfg['step']:g} / march {cfg['light_volume_cell']:g}"
     return f"step {cfg['step']:g} / cell {cfg['light_volume_cell']:g}"
 
 
