@@ -143,12 +143,13 @@ class Bench:
 
     def agreement(self):
         out = os.path.join(self.work, "shaft_converged.exr")
-        cfg = dict(step=self.a.ref_step, light_volume_cell=1, transmittance="volume", spp=4)
+        # spp 1: the pixel centre, as vdb_render (more samples would average over the pixel)
+        cfg = dict(step=self.a.ref_step, light_volume_cell=0.5, transmittance="volume", spp=1)
         self.run_shaft(cfg, 2, out)
         self.converged_report = self.last_shaft_report
         res = {"shaft_vs_ref": self.diff(out, self.ref), "shaft_vs_vdb_fine": self.diff(out, self.vdb_fine)}
         march = os.path.join(self.work, "shaft_converged_march.exr")
-        self.run_shaft(dict(cfg, transmittance="march"), 2, march)
+        self.run_shaft(dict(cfg, transmittance="march", light_volume_cell=self.a.ref_step), 2, march)
         res["shaft_march_vs_ref"] = self.diff(march, self.ref)
         r = res["shaft_vs_ref"]
         res["ok"] = r["rel_rmse"] <= AGREE_RMSE and abs(r["rel_bias"]) <= AGREE_BIAS
@@ -161,10 +162,10 @@ class Bench:
         if q:
             vdb = [(4, 4), (4, 1), (1, 3), (1, 1)]
         else:
-            vdb = [(p, sh) for p in (4, 2, 1) for sh in (4, 2, 1, 0.5)] + [(4, 0.25), (2, 0.25), (1, 3)]
+            vdb = [(p, sh) for p in (4, 2) for sh in (4, 2, 1, 0.5)] + [(4, 0.25), (1, 3), (1, 1)]
         shaft = []
-        for step in ((2, 1) if q else (4, 2, 1, 0.5)):
-            for cell in ((4, 1) if q else (4, 2, 1)):
+        for step in ((2, 1) if q else (8, 4, 2, 1, 0.5)):
+            for cell in ((4, 1) if q else (8, 4, 2, 1)):
                 shaft.append(dict(step=step, light_volume_cell=cell, transmittance="volume", spp=1))
         # marched shadow rays (light_volume_cell is then the shadow step): vdb_render's way
         shaft += [dict(step=s, light_volume_cell=s, transmittance="march", spp=1) for s in ((2,) if q else (2, 1))]
@@ -220,15 +221,15 @@ def _label(who, cfg):
     return f"step {cfg['step']:g} / cell {cfg['light_volume_cell']:g}"
 
 
-def speedups(rows):
-    """For every vdb_render point: the fastest shaft setting (same threads) whose rel_rmse is
-    at most vdb_render's, and the ratio of their median wall times."""
+def speedups(rows, key="wall_s"):
+    """For every vdb_render point: the fastest shaft setting (same threads, by `key`) whose
+    rel_rmse is at most vdb_render's, and the ratio of their median times."""
     out = []
     for v in (r for r in rows if r["renderer"] == "vdb_render"):
         cands = [s for s in rows if s["renderer"] == "shaft-render" and s["threads"] == v["threads"]
                  and s["rel_rmse"] <= v["rel_rmse"]]
-        best = min(cands, key=lambda s: s["wall_s"]) if cands else None
-        out.append((v, best, v["wall_s"] / best["wall_s"] if best else math.nan))
+        best = min(cands, key=lambda s: s[key]) if cands else None
+        out.append((v, best, v[key] / best[key] if best else math.nan))
     return out
 
 
@@ -272,7 +273,7 @@ def plot(rows, path, ref_floor):
     fig.savefig(path, dpi=120)
 
 
-def results_markdown(a, ref_info, agree, rows, sp, report):
+def results_markdown(a, ref_info, agree, rows, sp, sp_render, report):
     L = []
     w, h = a.res
     L.append(f"Run: `bench/peer_vdb_render.py --res {w}x{h} --runs {a.runs}` on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
@@ -281,9 +282,9 @@ def results_markdown(a, ref_info, agree, rows, sp, report):
     L.append("| converged image | rel_rmse | rel_bias | max_err |\n|---|---|---|---|")
     for k, name in (("vdb_half_vs_ref", f"vdb_render step {2 * a.ref_step:g}/{2 * a.ref_step:g} vs reference"),
                     ("vdb_fine_vs_ref", f"vdb_render step {a.ref_step:g}/{a.ref_step:g} vs reference"),
-                    ("shaft_vs_ref", f"shaft step {a.ref_step:g}, cell 1, spp 4 vs reference"),
-                    ("shaft_vs_vdb_fine", f"shaft step {a.ref_step:g}, cell 1, spp 4 vs vdb_render {a.ref_step:g}"),
-                    ("shaft_march_vs_ref", f"shaft step {a.ref_step:g}, march, spp 4 vs reference")):
+                    ("shaft_vs_ref", f"shaft step {a.ref_step:g}, cell 0.5 vs reference"),
+                    ("shaft_vs_vdb_fine", f"shaft step {a.ref_step:g}, cell 0.5 vs vdb_render {a.ref_step:g}/{a.ref_step:g}"),
+                    ("shaft_march_vs_ref", f"shaft step {a.ref_step:g}, march {a.ref_step:g} vs reference")):
         d = ref_info.get(k) or agree.get(k)
         L.append(f"| {name} | {d['rel_rmse']:.2e} | {d['rel_bias']:+.2e} | {d['max_err']:.2e} |")
     L.append(f"\nAgreement check (rel_rmse ≤ {AGREE_RMSE:g}, |rel_bias| ≤ {AGREE_BIAS:g}): "
@@ -293,16 +294,22 @@ def results_markdown(a, ref_info, agree, rows, sp, report):
     for x in rows:
         L.append(f"| {x['renderer']} | {x['threads']} | {x['setting']} | {x['wall_s']:.3f} | {x['render_s']:.3f} | "
                  f"{x['rel_rmse']:.2e} | {x['rel_bias']:+.2e} | {x['max_err']:.2e} |")
-    L.append("\nShaft's speed-up at equal or lower error (the fastest shaft setting whose rel_rmse is at "
-             "most vdb_render's, same thread count, median wall times):\n")
-    L.append("| threads | vdb_render setting | its rel_rmse | its time s | shaft setting | shaft rel_rmse | shaft time s | speed-up |")
-    L.append("|---|---|---|---|---|---|---|---|")
-    for v, s, ratio in sp:
+    L.append("\nShaft's speed-up at equal or lower error: for each vdb_render setting, the fastest shaft "
+             "setting (same thread count) whose rel_rmse is at most vdb_render's; medians of whole-process wall "
+             "times, and of the renderers' own render times (vdb_render -v \"ray-tracing completed\"; shaft's "
+             "`shaft:render_seconds`, light volume included; neither counts process start, reading the grid or "
+             "writing the image):\n")
+    L.append("| threads | vdb_render setting | its rel_rmse | its wall s | shaft setting | shaft rel_rmse | shaft wall s "
+             "| **speed-up, wall** | vdb render s | shaft setting (by render s) | shaft render s | **speed-up, render** |")
+    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for (v, s, ratio), (_, s2, ratio2) in zip(sp, sp_render):
         if s is None:
-            L.append(f"| {v['threads']} | {v['setting']} | {v['rel_rmse']:.2e} | {v['wall_s']:.2f} | none as accurate | | | |")
-        else:
-            L.append(f"| {v['threads']} | {v['setting']} | {v['rel_rmse']:.2e} | {v['wall_s']:.2f} | {s['setting']} | "
-                     f"{s['rel_rmse']:.2e} | {s['wall_s']:.3f} | **{ratio:.1f}×** |")
+            L.append(f"| {v['threads']} | {v['setting']} | {v['rel_rmse']:.2e} | {v['wall_s']:.2f} | none as accurate |"
+                     " | | | | | | |")
+            continue
+        L.append(f"| {v['threads']} | {v['setting']} | {v['rel_rmse']:.2e} | {v['wall_s']:.2f} | {s['setting']} | "
+                 f"{s['rel_rmse']:.2e} | {s['wall_s']:.3f} | **{ratio:.1f}×** | {v['render_s']:.2f} | {s2['setting']} | "
+                 f"{s2['render_s']:.3f} | **{ratio2:.1f}×** |")
     if report:
         L.append("\nshaft-render's report (stderr) for step 1 / cell 2, the last thread count:\n")
         L.append("```\n" + report.strip() + "\n```")
@@ -323,7 +330,7 @@ def splice(page, text):
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="folder with the shaft tools")
-    p.add_argument("--res", default="96x72", help="image size WxH (default 96x72)")
+    p.add_argument("--res", default="128x96", help="image size WxH (default 128x96)")
     p.add_argument("--runs", type=int, default=3, help="timed runs per setting; the median is reported")
     p.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
     p.add_argument("--ref-step", type=float, default=0.25, help="finest step of the reference, voxels")
@@ -352,16 +359,17 @@ def main():
         print(f"  {k}: rel_rmse {d['rel_rmse']:.3e} rel_bias {d['rel_bias']:+.3e} max_err {d['max_err']:.3e}")
     print(f"agreement (rel_rmse <= {AGREE_RMSE}, |rel_bias| <= {AGREE_BIAS}): {'ok' if agree['ok'] else 'FAILED'}")
     rows = b.sweep()
-    sp = speedups(rows)
-    for v, s, ratio in sp:
+    sp, sp_render = speedups(rows), speedups(rows, "render_s")
+    for (v, s, ratio), (_, s2, ratio2) in zip(sp, sp_render):
         print(f"  {v['threads']} thr  vdb {v['setting']:<26} err {v['rel_rmse']:.2e} {v['wall_s']:7.2f} s  ->  "
-              + (f"shaft {s['setting']:<18} err {s['rel_rmse']:.2e} {s['wall_s']:6.3f} s  {ratio:5.1f}x" if s else "none"))
+              + (f"shaft {s['setting']:<18} err {s['rel_rmse']:.2e} {s['wall_s']:6.3f} s  {ratio:5.1f}x wall, "
+                 f"{ratio2:5.1f}x render ({s2['setting']})" if s else "none"))
     if not a.quick:
         os.makedirs(os.path.join(ROOT, "docs", "peer"), exist_ok=True)
         write_csv(rows, os.path.join(ROOT, "docs", "peer", "peer.csv"))
         plot(rows, os.path.join(ROOT, "docs", "img", "peer_time_error.png"), agree["shaft_vs_ref"]["rel_rmse"])
         splice(os.path.join(ROOT, "docs", "peer.md"),
-               results_markdown(a, ref_info, agree, rows, sp, getattr(b, "typical_report", "")))
+               results_markdown(a, ref_info, agree, rows, sp, sp_render, getattr(b, "typical_report", "")))
         print("wrote docs/peer/peer.csv, docs/img/peer_time_error.png, docs/peer.md (results)")
     if not a.keep:
         shutil.rmtree(work, ignore_errors=True)
