@@ -39,8 +39,8 @@ import peer_facts  # noqa: E402
 
 # Agreement of the two converged images (rel_rmse and |rel_bias| over the lit region, see
 # docs/peer.md "Tolerance"): a failed check makes the script exit 1.
-AGREE_RMSE = 0.01
-AGREE_BIAS = 0.005
+AGREE_RMSE = 2e-3
+AGREE_BIAS = 1e-3
 CUTOFF = 1e-9  # vdb_render -cutoff: keeps every density > 1e-9; ends rays at T < 1.8e-5
 
 
@@ -233,6 +233,23 @@ def speedups(rows, key="wall_s"):
     return out
 
 
+def vdb_front_fit(rows, threads, key="render_s"):
+    """log(rel_rmse) = a + b log(time) over vdb_render's Pareto front (its error is first
+    order in the shadow step, so b is close to -1): lets the page say what vdb_render would
+    need for shaft's errors, beyond its measured settings (an extrapolation, labelled so)."""
+    pts = sorted((r[key], r["rel_rmse"]) for r in rows if r["renderer"] == "vdb_render" and r["threads"] == threads)
+    front, best = [], math.inf
+    for t, e in pts:
+        if e < best:
+            front.append((t, e))
+            best = e
+    if len(front) < 2:
+        return None
+    x, y = np.log([f[0] for f in front]), np.log([f[1] for f in front])
+    b, a = np.polyfit(x, y, 1)
+    return a, b
+
+
 def write_csv(rows, path):
     keys = list(rows[0])
     with open(path, "w") as f:
@@ -273,6 +290,30 @@ def plot(rows, path, ref_floor):
     fig.savefig(path, dpi=120)
 
 
+def plot_images(ref, shaft, vdb_default, path):
+    """The reference, shaft's converged image and their difference, and vdb_render at its
+    default steps: what the numbers are about."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    lum = lambda p: sum(w * exrio.read_exr(p)[0][c] for w, c in zip((0.2126, 0.7152, 0.0722), "RGB"))  # noqa: E731
+    r, s, v = lum(ref), lum(shaft), lum(vdb_default)
+    top = np.percentile(r, 99.9)
+    fig, ax = plt.subplots(1, 4, figsize=(12, 2.9))
+    for a_, img, title in ((ax[0], r, "reference (vdb_render, extrapolated)"), (ax[1], s, "shaft, converged"),
+                           (ax[3], v, "vdb_render at its defaults (1 / 3)")):
+        a_.imshow(np.clip(img / top, 0, 1) ** (1 / 2.2), cmap="gray", vmin=0, vmax=1)
+        a_.set_title(title, fontsize=8)
+    d = ax[2].imshow((s - r) / top, cmap="RdBu_r", vmin=-1e-3, vmax=1e-3)
+    ax[2].set_title("(shaft − reference) / peak, ±0.1 %", fontsize=8)
+    fig.colorbar(d, ax=ax[2], fraction=0.04)
+    for a_ in ax:
+        a_.set_xticks([])
+        a_.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def results_markdown(a, ref_info, agree, rows, sp, sp_render, report):
     L = []
     w, h = a.res
@@ -310,6 +351,20 @@ def results_markdown(a, ref_info, agree, rows, sp, sp_render, report):
         L.append(f"| {v['threads']} | {v['setting']} | {v['rel_rmse']:.2e} | {v['wall_s']:.2f} | {s['setting']} | "
                  f"{s['rel_rmse']:.2e} | {s['wall_s']:.3f} | **{ratio:.1f}×** | {v['render_s']:.2f} | {s2['setting']} | "
                  f"{s2['render_s']:.3f} | **{ratio2:.1f}×** |")
+    L.append("\nAt shaft's own errors (vdb_render's front fitted as rel_rmse ∝ time^b and extrapolated "
+             "past its finest setting, so an estimate):\n")
+    L.append("| threads | b | shaft setting | shaft rel_rmse | shaft render s | vdb_render render s for that error | ratio |")
+    L.append("|---|---|---|---|---|---|---|")
+    for th in sorted({r["threads"] for r in rows}):
+        fit = vdb_front_fit(rows, th)
+        if fit is None:
+            continue
+        a_, b_ = fit
+        shafts = [r for r in rows if r["renderer"] == "shaft-render" and r["threads"] == th]
+        for r in sorted(shafts, key=lambda r: r["render_s"])[:3]:
+            t_vdb = math.exp((math.log(r["rel_rmse"]) - a_) / b_)
+            L.append(f"| {th} | {b_:.2f} | {r['setting']} | {r['rel_rmse']:.2e} | {r['render_s']:.3f} | {t_vdb:.1f} | "
+                     f"{t_vdb / r['render_s']:.0f}× |")
     if report:
         L.append("\nshaft-render's report (stderr) for step 1 / cell 2, the last thread count:\n")
         L.append("```\n" + report.strip() + "\n```")
@@ -370,7 +425,10 @@ def main():
         plot(rows, os.path.join(ROOT, "docs", "img", "peer_time_error.png"), agree["shaft_vs_ref"]["rel_rmse"])
         splice(os.path.join(ROOT, "docs", "peer.md"),
                results_markdown(a, ref_info, agree, rows, sp, sp_render, getattr(b, "typical_report", "")))
-        print("wrote docs/peer/peer.csv, docs/img/peer_time_error.png, docs/peer.md (results)")
+        default = next(i for i, c in enumerate(b.configs()) if c == ("vdb_render", (1, 3)))
+        plot_images(b.ref, os.path.join(work, "shaft_converged.exr"), os.path.join(work, f"sweep_{default}_{a.threads[0]}.exr"),
+                    os.path.join(ROOT, "docs", "img", "peer_images.png"))
+        print("wrote docs/peer/peer.csv, docs/img/peer_time_error.png, docs/img/peer_images.png, docs/peer.md (results)")
     if not a.keep:
         shutil.rmtree(work, ignore_errors=True)
     return 0 if agree["ok"] else 1

@@ -1,7 +1,8 @@
 // shaft-render's physical model against OpenVDB's vdb_render (docs/peer.md): a small
-// homogeneous box under a directional light, rendered by both at a tiny resolution, must
+// (nearly) homogeneous box under a directional light, rendered by both at a tiny resolution, must
 // agree within the tolerance that bench/peer_vdb_render.py states for the fog scene.
 // Skipped when vdb_render is not on PATH (CI installs libopenvdb-tools, so it runs there).
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <sstream>
@@ -78,7 +79,15 @@ TEST(Peer, HomogeneousBoxAgreesWithVdbRender) {
   g.voxel_size = box.voxel;
   g.lo = {3, 3, 3};  // not on a leaf boundary: vdb_render drops half a voxel there (docs/peer.md)
   g.hi = {28, 28, 26};
-  g.density = 1.0f;
+  // Uniform inside, tapering to 0 over the 3 voxels next to each face: the two renderers
+  // treat a hard edge differently (vdb_render samples the whole trilinear ramp beyond the
+  // last active voxel, shaft only up to that voxel's half-width; docs/peer.md), and the
+  // test is about the integrals, not about that convention.
+  g.field = [&](const openvdb::Coord& c) {
+    const int d = std::min({c.x() - g.lo.x(), g.hi.x() - c.x(), c.y() - g.lo.y(), g.hi.y() - c.y(), c.z() - g.lo.z(),
+                            g.hi.z() - c.z()});
+    return float(std::min(1.0, (d + 0.5) / 3.5));
+  };
   g.with_direction = false;
   const std::string vdb = dir + "/box.vdb";
   shaft_test::write_grid(vdb, g);
@@ -90,15 +99,16 @@ TEST(Peer, HomogeneousBoxAgreesWithVdbRender) {
     for (size_t i = 0; i < ref.channels[c].size(); ++i)
       ref.channels[c][i] = 2 * fine.channels.at(c)[i] - coarse.channels.at(c)[i];
 
-  shaft_test::write_text(dir + "/scene.json", box.scene_json(vdb, 0.25, 1, 4));
+  shaft_test::write_text(dir + "/scene.json", box.scene_json(vdb, 0.25, 1, 1));
   const auto r = run(SHAFT_RENDER_EXE, "'" + dir + "/scene.json' -o '" + dir + "/shaft.exr' --quiet");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const shaft::ExrImage mine = shaft::read_exr(dir + "/shaft.exr");
 
   const shaft::CompareResult cmp = shaft::compare_images(mine, ref, {}, "shaft", "vdb_render");
   EXPECT_GT(cmp.lit_pixels, 100u);  // the box fills a good part of the frame
-  EXPECT_LT(cmp.rel_rmse, 0.01);
-  EXPECT_LT(std::fabs(cmp.rel_bias), 0.005);
+  // the fog's tolerance (bench/peer_vdb_render.py AGREE_RMSE, AGREE_BIAS)
+  EXPECT_LT(cmp.rel_rmse, 2e-3);
+  EXPECT_LT(std::fabs(cmp.rel_bias), 1e-3);
   // and the check can fail: the same box with the light reversed is far off
   BoxCase reversed = box;
   reversed.travel = -box.travel;
