@@ -236,7 +236,7 @@ def check_camera(peer, d, out):
     got_y = edge(tau[:, w // 2])
     out.append(("+Y up, vertical = horizontal x H/W: slab's lower edge row", got_y[-1], expect_row, 0.3))
     cos_top = 1 / math.hypot(1, tan_v * (1 - 1 / h))  # the top row's ray is slanted
-    out.append(("slab (offset +Y) fills the top row: tau = 0.2 * 4 / cos", tau[0, w // 2], 0.8 / cos_top, 1e-3))
+    out.append(("slab (offset +Y) fills the top of the image: tau = 0.2 * 4 / cos", tau[0, w // 2], 0.8 / cos_top, 1e-3))
 
 
 def check_leaf_boundary(peer, d, out):
