@@ -8,6 +8,7 @@
 #include <sstream>
 #include <string>
 
+#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
 
 #include "render_fixtures.h"
