@@ -80,14 +80,14 @@ TEST(Peer, HomogeneousBoxAgreesWithVdbRender) {
   g.voxel_size = box.voxel;
   g.lo = {3, 3, 3};  // not on a leaf boundary: vdb_render drops half a voxel there (docs/peer.md)
   g.hi = {28, 28, 26};
-  // Uniform inside, tapering to 0 over the 3 voxels next to each face: the two renderers
+  // Uniform inside, tapering to 0 over the 4 voxels next to each face: the two renderers
   // treat a hard edge differently (vdb_render samples the whole trilinear ramp beyond the
   // last active voxel, shaft only up to that voxel's half-width; docs/peer.md), and the
   // test is about the integrals, not about that convention.
   g.field = [&](const openvdb::Coord& c) {
     const int d = std::min({c.x() - g.lo.x(), g.hi.x() - c.x(), c.y() - g.lo.y(), g.hi.y() - c.y(), c.z() - g.lo.z(),
                             g.hi.z() - c.z()});
-    return float(std::min(1.0, (d + 0.5) / 3.5));
+    return float(std::min(1.0, d / 4.0));  // 0 on the outermost active voxels
   };
   g.with_direction = false;
   const std::string vdb = dir + "/box.vdb";
