@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <glm/geometric.hpp>
 
@@ -25,7 +26,7 @@ glm::ivec3 neighbour_cell(const glm::ivec3& voxel, int k, uint64_t seed) {
 }  // namespace
 
 double neighbour_reach(const ModelParams& model, double voxel_size) {
-  return (model.is_gain > 0 ? model.k_c : 0.0) * voxel_size * 1.01 + voxel_size;
+  return (needs_direction(model) ? model.k_c : 0.0) * voxel_size * 1.01 + voxel_size;
 }
 
 Integrator::Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
@@ -45,7 +46,8 @@ Integrator::~Integrator() = default;
 
 Integrator::State Integrator::make_state() const {
   State s;
-  s.sampler = medium_.make_sampler();
+  // The physical model reads densities as they are (a fog grid from elsewhere may exceed 1).
+  s.sampler = medium_.make_sampler(model_.kind == ModelKind::kPhysical ? std::numeric_limits<float>::max() : 1.f);
   return s;
 }
 
