@@ -225,3 +225,58 @@ TEST(PhysicalLightVolume, AgreesWithMarching) {
 }
 
 }  // namespace
+
+namespace {
+
+// The physical model at the extremes (MODEL.md "Stability at the extremes"): opaque and
+// vanishing media, huge and tiny lights, steps from 0.05 to 50 voxels, the light inside the
+// dust, strong forward and backward phases: every channel finite and non-negative, and
+// the single-scattered radiance below the bound σ_s·max p·E/σ_t that no depth can exceed.
+TEST(PhysicalExtremes, FiniteNonNegativeAndBounded) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.with_direction = false;
+  g.hi = openvdb::Coord(15, 15, 15);
+  write_grid(dir + "/box.vdb", g);
+  struct Case {
+    const char* name;
+    double scale, absorb, g, step, intensity;
+    Json light;
+  };
+  const Json sun = {{"type", "directional"}, {"direction", {0.3, 0.2, -1}}};
+  const Json inside = {{"type", "point"}, {"position", {0.8, 0.8, 0.8}}};
+  const std::vector<Case> cases{
+      {"opaque", 1e6, 0, 0, 1, 1, sun},         {"vanishing", 1e-9, 0, 0, 1, 1, sun},
+      {"pure absorber", 0, 5, 0, 1, 1, sun},    {"huge light", 5, 0, 0, 1, 1e6, sun},
+      {"tiny light", 5, 0, 0, 1, 1e-6, sun},    {"step 0.05", 5, 1, 0, 0.05, 1, sun},
+      {"step 50", 5, 1, 0, 50, 1, sun},         {"forward g", 5, 0, 0.99, 1, 1, sun},
+      {"backward g", 5, 0, -0.99, 1, 1, sun},   {"light inside", 5, 0, 0, 1, 1e3, inside}};
+  for (const Case& c : cases) {
+    for (const std::string mode : {"volume", "march"}) {
+      Json light = c.light;
+      light["intensity"] = c.intensity;
+      const Json doc = {{"version", 1},
+                        {"camera", {{"from", {0.8, -3, 1.2}}, {"to", {0.8, 0.8, 0.8}}, {"resolution", {16, 12}}}},
+                        {"lights", Json::array({light})},
+                        {"volume", {{"path", "box.vdb"}}},
+                        {"model", {{"name", "physical"}, {"density_scale", c.scale}, {"absorption", c.absorb}, {"g", c.g}}},
+                        {"render", {{"step", c.step}, {"transmittance", mode}, {"density_filter", "trilinear"}}}};
+      const shaft::Frame f = render_doc(doc, dir);
+      ASSERT_TRUE(all_finite(f)) << c.name << " " << mode;
+      // Radiance ≤ ∫ T σ_s p E dt ≤ (σ_s/σ_t)·max p·E for a directional light (E = intensity).
+      const double pmax = shaft::Integrator::hg_phase(c.g, c.g >= 0 ? 1.0 : -1.0);
+      double peak = 0;
+      for (float v : f.io) {
+        EXPECT_GE(v, 0.f) << c.name;
+        peak = std::max(peak, double(v));
+      }
+      if (c.light == sun) {
+        const double bound = (c.scale > 0 ? c.scale / (c.scale + c.absorb) : 0) * pmax * c.intensity;
+        EXPECT_LE(peak, bound * (1 + 1e-6)) << c.name << " " << mode;
+      }
+      if (c.scale == 0) EXPECT_EQ(peak, 0.0) << c.name;
+    }
+  }
+}
+
+}  // namespace
