@@ -274,7 +274,9 @@ TEST(PhysicalExtremes, FiniteNonNegativeAndBounded) {
         const double bound = (c.scale > 0 ? c.scale / (c.scale + c.absorb) : 0) * pmax * c.intensity;
         EXPECT_LE(peak, bound * (1 + 1e-6)) << c.name << " " << mode;
       }
-      if (c.scale == 0) EXPECT_EQ(peak, 0.0) << c.name;
+      if (c.scale == 0) {
+        EXPECT_EQ(peak, 0.0) << c.name;
+      }
     }
   }
 }
