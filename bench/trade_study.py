@@ -165,8 +165,11 @@ class Study:
                 yield (key, v, "preview", [f"{key}={fmt_value(v)}"])
 
     def reference_sets(self):
+        # Its own seed: with the renders' seed 0 an 8-spp render would trace exactly the
+        # reference's sub-pixel rays and its noise would cancel (docs/trade.md, "The reference's
+        # own noise"). The convergence series shares this seed, which isolates the step's error.
         # The preset's fine tables are ~5e-5 off in G0; exact quadrature costs ~1 ms per particle.
-        return ["render.sun05=exact"] if self.args.exact_sun05 else []
+        return ["render.seed=1"] + (["render.sun05=exact"] if self.args.exact_sun05 else [])
 
     def run_scene(self, sc):
         vdb = self.grid(sc)

@@ -116,7 +116,7 @@ TEST(IsSample, OneSampleMatchesThePaperEquationsWithClamps) {
                   {"camera", {{"from", {0.8, -3, 0.8}}, {"to", {0.8, 0.8, 0.8}}}},
                   {"lights", Json::array({{{"type", "point"}, {"position", {0.8, 0.8, 3.0}}, {"intensity", 5.0}}})},
                   {"volume", {{"path", "c.vdb"}}},
-                  {"model", {{"t_sp", form}, {"io_gain", 0.5}}}};
+                  {"model", {{"t_sp", form}, {"io_gain", 0.5}, {"neighbours", 1}}}};  // the voxel's own direction only
       const shaft::Scene scene = shaft::parse_scene(doc, dir + "/s.json", dir);
       const shaft::Medium medium(scene.volume, true);
       const shaft::Geometry geometry(scene.geometry);

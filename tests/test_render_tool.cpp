@@ -181,7 +181,7 @@ TEST_F(Tool, PresetRecordedAndSetOverridesIt) {
   const Json resolved = Json::parse(shaft::read_exr(dir_ + "/out.exr").attributes.at("shaft:scene"));
   EXPECT_EQ(resolved["render"]["preset"], "draft");
   EXPECT_EQ(resolved["render"]["step"], 1.5);
-  EXPECT_EQ(resolved["render"]["shadow_map_size"], 512);
+  EXPECT_EQ(resolved["render"]["shadow_map_size"], shaft::preset_values("draft")["shadow_map_size"]);
 }
 
 TEST_F(Tool, ListGridsAndHelpScene) {
