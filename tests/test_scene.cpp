@@ -7,6 +7,7 @@
 #include <glm/geometric.hpp>
 
 #include "shaft/error.h"
+#include "fuzz/scene_input.h"
 #include "tool_runner.h"
 #include "shaft/scene.h"
 
@@ -133,11 +134,7 @@ TEST(Scene, FuzzCorpusParsesOrFailsCleanly) {
     const std::string bytes = shaft_test::slurp(e.path().string());
     const size_t nul = bytes.find('\0');
     shaft::SceneOptions options;
-    for (size_t at = nul; at != std::string::npos && at < bytes.size();) {
-      const size_t next = bytes.find('\0', at + 1);
-      options.overrides.push_back(bytes.substr(at + 1, next == std::string::npos ? std::string::npos : next - at - 1));
-      at = next;
-    }
+    options.overrides = shaft_fuzz::scene_overrides(bytes);
     ++files;
     try {
       const shaft::Scene s = shaft::parse_scene(shaft::parse_json_text(bytes.substr(0, nul), "fuzz.json"),

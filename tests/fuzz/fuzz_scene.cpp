@@ -17,6 +17,7 @@
 #include "shaft/error.h"
 #include "shaft/params.h"
 #include "shaft/scene.h"
+#include "scene_input.h"
 
 namespace {
 
@@ -59,11 +60,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string bytes(reinterpret_cast<const char*>(data), size);
   const size_t nul = bytes.find('\0');
   shaft::SceneOptions options;
-  for (size_t at = nul; at != std::string::npos && at < bytes.size();) {
-    const size_t next = bytes.find('\0', at + 1);
-    options.overrides.push_back(bytes.substr(at + 1, next == std::string::npos ? std::string::npos : next - at - 1));
-    at = next;
-  }
+  options.overrides = shaft_fuzz::scene_overrides(bytes);
   shaft::Scene scene;
   try {
     shaft::Json doc = shaft::parse_json_text(bytes.substr(0, nul), "fuzz.json");

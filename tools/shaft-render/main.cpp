@@ -144,7 +144,8 @@ int main(int argc, char** argv) {
   return shaft::tool::run("shaft-render", [&]() -> int {
     Options o;
     CLI::App app{"shaft-render " + shaft::version() +
-                 ": renders dust in a shaft of light (Shin & Olano's model) from a scene file.\n"
+                 ": renders dust in a shaft of light from a scene file: Shin & Olano's model, or\n"
+                 "physical single scattering (model.name: physical; docs/physical.md).\n"
                  "Exit codes: 0 ok, 2 bad input, 3 runtime failure, 130 interrupted."};
     app.add_option("scene", o.scene, "scene file (JSON, version 1; see --help-scene)");
     app.add_option("-o,--output", o.output, "output EXR (beauty R,G,B,A + Io, Is, depth.Z, steps.Y)");
