@@ -17,6 +17,7 @@
 #include "shaft/light_volume.h"
 #include "shaft/lights.h"
 #include "shaft/output_file.h"
+#include "shaft/sampler.h"
 #include "shaft/visibility.h"
 
 namespace shaft {
@@ -161,17 +162,11 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
   const uint64_t pixel = uint64_t(y) * uint64_t(frame.width) + uint64_t(x);
   dvec3 surf(0), io(0), is(0);
   double depth = 0, coverage = 0, steps = 0;
+  const PixelSampler sampler(pixel, c.spp, c.seed);
   for (int s = 0; s < c.spp; ++s) {
-    const uint64_t key = hash_words(pixel, uint64_t(s));
-    // One sample: the pixel centre; more: hashed positions inside the pixel.
-    double sx = 0.5, sy = 0.5;
-    if (c.spp > 1) {
-      const uint64_t h = cell_hash(key, Channel::kPixelSample, c.seed);
-      sx = unit_double(h);
-      sy = unit_double(mix64(h));
-    }
-    const double jitter = unit_double(cell_hash(key, Channel::kPixelJitter, c.seed));
-    const dvec3 d = c.cam.ray(x + sx, y + sy);
+    const PixelSample ps = sampler(s);
+    const double jitter = ps.jitter;
+    const dvec3 d = c.cam.ray(x + ps.sx, y + ps.sy);
     ++td.rays;
     double t_end = std::numeric_limits<double>::infinity();
     SurfaceHit hit;
