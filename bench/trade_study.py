@@ -30,7 +30,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # Each knob alone, swept from `preview` (values in the knob's own unit, docs/render.md).
 SWEEPS_COMMON = [
     ("render.step", [4, 2, 1, 0.5, 0.25]),                # voxels
-    ("render.spp", [1, 2, 4, 8]),                         # samples per pixel
+    ("render.spp", [1, 2, 4, 8, 16]),                     # samples per pixel
     ("render.density_filter", ["nearest", "trilinear"]),
 ]
 SWEEPS_SHADOW = [                                         # only where something casts a shadow
@@ -127,6 +127,10 @@ class Study:
         for s in sc.get("sets", []) + sets:
             cmd += ["--set", s]
         frame, total, steps = [], [], 0
+        if self.args.reuse_reference and tag == ("preset", "reference") and os.path.exists(exr):
+            a = exr_string_attributes(exr)  # a reference kept from an earlier run of this study
+            seconds = float(a["shaft:render_seconds"])
+            return exr, [seconds - float(a.get("shaft:sun05_table_seconds", 0))], [seconds], 0
         for _ in range(runs):
             p = subprocess.run(cmd, capture_output=True, text=True)
             if p.returncode != 0:
@@ -151,6 +155,8 @@ class Study:
         yield ("preset", "reference", "reference", self.reference_sets())
         for p in PRESETS:
             yield ("preset", p, p, [])
+        if self.args.only_presets:
+            return
         sweeps = list(SWEEPS_COMMON)
         if scene_has_shadow_casters(os.path.join(ROOT, sc["scene"])):
             sweeps += SWEEPS_SHADOW
@@ -338,6 +344,9 @@ def main():
     ap.add_argument("--time-margin", type=float, default=0.10, help="noise allowance in time for the check")
     ap.add_argument("--err-margin", type=float, default=0.0, help="allowance in error for the check")
     ap.add_argument("--exact-sun05", action="store_true", help="reference with render.sun05=exact (hours)")
+    ap.add_argument("--only-presets", action="store_true", help="render the presets and the reference only")
+    ap.add_argument("--reuse-reference", action="store_true",
+                    help="keep a reference EXR already in --work (only while the reference preset is unchanged)")
     ap.add_argument("--csv", default=os.path.join(ROOT, "docs/trade/trade.csv"))
     ap.add_argument("--img-dir", default=os.path.join(ROOT, "docs/img"))
     ap.add_argument("--work", default=os.path.join(ROOT, "build/trade"), help="folder for the EXRs")

@@ -14,10 +14,13 @@ namespace shaft {
 namespace {
 
 // The 26 cells around a voxel: the k-th neighbour particle (k ≥ 1) takes its direction
-// from one of them, picked by hash (MODEL.md step 3).
-glm::ivec3 neighbour_cell(const glm::ivec3& voxel, int k, uint64_t seed) {
+// from one of them, picked by a hash of (voxel, k) alone (MODEL.md step 3: "a deterministic
+// neighbouring cell"). The choice is part of the model, like the grids, so render.seed,
+// which moves only the samples, leaves it alone: renders with different seeds are
+// independent estimates of one answer (docs/trade.md measures the reference that way).
+glm::ivec3 neighbour_cell(const glm::ivec3& voxel, int k) {
   if (k == 0) return {0, 0, 0};
-  const uint64_t h = cell_hash(hash_words(pack_coord(voxel.x, voxel.y, voxel.z), uint64_t(k)), Channel::kNeighbour, seed);
+  const uint64_t h = cell_hash(hash_words(pack_coord(voxel.x, voxel.y, voxel.z), uint64_t(k)), Channel::kNeighbour, 0);
   int idx = int(h % 26);
   if (idx >= 13) ++idx;  // skip the centre (index 13 of the 3×3×3 block)
   return {idx % 3 - 1, (idx / 3) % 3 - 1, idx / 9 - 1};
@@ -85,7 +88,7 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
   const glm::ivec3 voxel = st.sampler->voxel(R);
   const int n = model_.neighbours;
   for (int k = 0; k < n; ++k) {
-    const dvec3 dir = st.sampler->direction(R, neighbour_cell(voxel, k, render_.seed));
+    const dvec3 dir = st.sampler->direction(R, neighbour_cell(voxel, k));
     if (dir.x == 0 && dir.y == 0 && dir.z == 0) continue;  // "no direction": no particle
     ++st.stats.neighbours;
     const dvec3 C = R + D_i * dir;

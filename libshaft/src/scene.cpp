@@ -244,7 +244,7 @@ Json preset_values(const std::string& name) {
             {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-4}};
   if (name == "reference")
     return {{"step", 0.25}, {"shadow", "exact"}, {"shadow_map_size", 4096}, {"shadow_pcf", 2},
-            {"sun05", "fine"}, {"density_filter", "trilinear"}, {"spp", 8}, {"neighbours", 4},
+            {"sun05", "fine"}, {"density_filter", "trilinear"}, {"spp", 64}, {"neighbours", 4},
             {"transmittance", "volume"}, {"light_volume_cell", 0.25}, {"min_transmittance", 1e-6}};
   const std::string near = nearest_word(name, preset_names());
   throw InputError("preset \"" + name + "\": expected one of draft, preview, final, reference" +
