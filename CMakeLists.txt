@@ -82,7 +82,7 @@ if(SHAFT_BUILD_TESTS)
   include(GoogleTest)
   # One test executable; tests/ mirrors the library's modules, one file each.
   file(GLOB SHAFT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.cpp)
-  add_executable(shaft_tests ${SHAFT_TEST_SOURCES})
+  add_executable(shaft_tests ${SHAFT_TEST_SOURCES} tests/render_fixtures.cpp)
   target_link_libraries(shaft_tests PRIVATE shaft OpenVDB::openvdb OpenEXR::OpenEXR embree
                         GTest::gtest GTest::gtest_main shaft_warnings)
   target_compile_definitions(shaft_tests PRIVATE

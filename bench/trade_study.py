@@ -127,8 +127,9 @@ class Study:
         for s in sc.get("sets", []) + sets:
             cmd += ["--set", s]
         frame, total, steps = [], [], 0
-        if self.args.reuse_reference and tag == ("preset", "reference") and os.path.exists(exr):
-            a = exr_string_attributes(exr)  # a reference kept from an earlier run of this study
+        slow = tag == ("preset", "reference") or tag[0] == "convergence_step"
+        if self.args.reuse_reference and slow and os.path.exists(exr):
+            a = exr_string_attributes(exr)  # kept from an earlier run of this study
             seconds = float(a["shaft:render_seconds"])
             return exr, [seconds - float(a.get("shaft:sun05_table_seconds", 0))], [seconds], 0
         for _ in range(runs):
@@ -346,7 +347,8 @@ def main():
     ap.add_argument("--exact-sun05", action="store_true", help="reference with render.sun05=exact (hours)")
     ap.add_argument("--only-presets", action="store_true", help="render the presets and the reference only")
     ap.add_argument("--reuse-reference", action="store_true",
-                    help="keep a reference EXR already in --work (only while the reference preset is unchanged)")
+                    help="keep the reference and convergence_step EXRs already in --work "
+                         "(only while the reference preset is unchanged)")
     ap.add_argument("--csv", default=os.path.join(ROOT, "docs/trade/trade.csv"))
     ap.add_argument("--img-dir", default=os.path.join(ROOT, "docs/img"))
     ap.add_argument("--work", default=os.path.join(ROOT, "build/trade"), help="folder for the EXRs")

@@ -5,10 +5,12 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <string>
 
 #include <gtest/gtest.h>
-#include <openvdb/openvdb.h>
+
+#include <openvdb/Types.h>
 
 #include "shaft/hash.h"
 #include "shaft/geometry.h"
@@ -39,42 +41,17 @@ struct GridSpec {
   std::string density_name = "density", direction_name = "direction";
   /// d̄ per voxel; when set, overrides `density`.
   std::function<float(const openvdb::Coord&)> field;
+  /// The direction per voxel; when set, overrides the hashed unit vectors.
+  std::function<openvdb::Vec3s(const openvdb::Coord&)> direction_field;
 };
 
 /// A unit vector uniform on the sphere from the hash of the voxel (z = 2u − 1, φ = 2πv).
-inline openvdb::Vec3s hashed_direction(int x, int y, int z) {
-  const uint64_t h = shaft::cell_hash(shaft::pack_coord(x, y, z), shaft::Channel::kDirection, 0);
-  const double zc = 2 * shaft::unit_double(h) - 1, phi = 2 * M_PI * shaft::unit_double(shaft::mix64(h));
-  const double r = std::sqrt(std::max(0.0, 1 - zc * zc));
-  return openvdb::Vec3s(float(r * std::cos(phi)), float(r * std::sin(phi)), float(zc));
-}
+openvdb::Vec3s hashed_direction(int x, int y, int z);
 
 /// Writes a box of active voxels (and unit directions from the hash) to `path`.
-inline void write_grid(const std::string& path, const GridSpec& s) {
-  openvdb::initialize();
-  auto xf = openvdb::math::Transform::createLinearTransform(s.voxel_size);
-  auto density = openvdb::FloatGrid::create(0.f);
-  density->setName(s.density_name);
-  density->setGridClass(openvdb::GRID_FOG_VOLUME);
-  density->setTransform(xf);
-  auto dir = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
-  dir->setName(s.direction_name);
-  dir->setTransform(xf);
-  auto da = density->getAccessor();
-  auto va = dir->getAccessor();
-  for (int x = s.lo.x(); x <= s.hi.x(); ++x)
-    for (int y = s.lo.y(); y <= s.hi.y(); ++y)
-      for (int z = s.lo.z(); z <= s.hi.z(); ++z) {
-        const openvdb::Coord c(x, y, z);
-        da.setValue(c, s.field ? s.field(c) : s.density);
-        if (s.with_direction) {
-          va.setValue(c, hashed_direction(x, y, z));
-        }
-      }
-  openvdb::GridPtrVec grids{density};
-  if (s.with_direction) grids.push_back(dir);
-  openvdb::io::File(path).write(grids);
-}
+/// Defined in render_fixtures.cpp: OpenVDB's grid and file templates are instantiated once
+/// for the whole suite instead of in every test file (half of each one's compile time).
+void write_grid(const std::string& path, const GridSpec& s);
 
 /// Renders a scene document in-process (relative paths resolve against `dir`).
 inline shaft::Frame render_doc(const shaft::Json& doc, const std::string& dir, shaft::Scene* out_scene = nullptr) {

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include <glm/geometric.hpp>
+#include <openvdb/openvdb.h>
 
 #include "render_fixtures.h"
 #include "shaft/error.h"

@@ -59,26 +59,13 @@ void write_case_grid(const std::string& path, Grid grid) {
     shaft::write_baked(r, shaft::bake(r), path);
     return;
   }
-  openvdb::initialize();
-  auto xf = openvdb::math::Transform::createLinearTransform(0.1);
-  auto density = openvdb::FloatGrid::create(0.f);
-  density->setName("density");
-  density->setTransform(xf);
-  auto dir = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
-  dir->setName("direction");
-  dir->setTransform(xf);
+  GridSpec g;
+  g.hi = openvdb::Coord(15);
   const openvdb::Vec3s constant = grid == Grid::kDirUp ? openvdb::Vec3s(0, 0, 1)
                                   : grid == Grid::kDirDown ? openvdb::Vec3s(0, 0, -1)
                                                            : openvdb::Vec3s(1, 0, 0);
-  auto da = density->getAccessor();
-  auto va = dir->getAccessor();
-  for (int x = 0; x < 16; ++x)
-    for (int y = 0; y < 16; ++y)
-      for (int z = 0; z < 16; ++z) {
-        da.setValue({x, y, z}, 0.5f);
-        va.setValue({x, y, z}, grid == Grid::kUniform ? hashed_direction(x, y, z) : constant);
-      }
-  openvdb::io::File(path).write({density, dir});
+  if (grid != Grid::kUniform) g.direction_field = [constant](const openvdb::Coord&) { return constant; };
+  write_grid(path, g);
 }
 
 // θ_s is the angle between the particle's normal n = −dir and the direction to the light.

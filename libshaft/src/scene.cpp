@@ -229,7 +229,9 @@ Json preset_values(const std::string& name) {
   // Values follow the measured trade study (docs/trade.md): trilinear density everywhere
   // (nearest is a different answer, not a coarser one: −65 % bias on sparse dust), small
   // shadow maps at low spp (PCF's blur is closer to the converged edge than a sharp map),
-  // and light volumes at 4/2/1 voxels (finer cells cost time below the march's own error).
+  // light volumes at 4/2/1 voxels (finer cells cost time below the march's own error), and
+  // `final` spends its time on stratified samples and neighbours rather than on the step
+  // (8 spp at step 1 beat 4 spp at step 0.5 on every scene; 1024² is the map for 8 spp).
   if (name == "draft")
     return {{"step", 2.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 256}, {"shadow_pcf", 1},
             {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 1}, {"neighbours", 1},
@@ -239,8 +241,8 @@ Json preset_values(const std::string& name) {
             {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 1}, {"neighbours", 2},
             {"transmittance", "volume"}, {"light_volume_cell", 2.0}, {"min_transmittance", 1e-3}};
   if (name == "final")
-    return {{"step", 0.5}, {"shadow", "shadow_map"}, {"shadow_map_size", 2048}, {"shadow_pcf", 2},
-            {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 4}, {"neighbours", 2},
+    return {{"step", 1.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 1024}, {"shadow_pcf", 1},
+            {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 8}, {"neighbours", 4},
             {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-4}};
   if (name == "reference")
     return {{"step", 0.25}, {"shadow", "exact"}, {"shadow_map_size", 4096}, {"shadow_pcf", 2},
