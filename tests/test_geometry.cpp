@@ -117,6 +117,7 @@ TEST(Geometry, BoxAndQuadHitsAndOcclusion) {
   quad.casts_shadow = false;
   const shaft::Geometry g({box, quad});
   EXPECT_TRUE(g.has_casters());
+  EXPECT_EQ(g.triangle_count(), 12u + 2u);  // the box is seen and casts: counted once
   shaft::SurfaceHit hit;
   ASSERT_TRUE(g.intersect({-5, 0, 0}, {1, 0, 0}, 0, 1e30, hit));
   EXPECT_NEAR(hit.t, 5 - std::sqrt(2.0), 1e-5);

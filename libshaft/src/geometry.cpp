@@ -259,6 +259,7 @@ Geometry::Geometry(const std::vector<GeometryItem>& items) : impl_(std::make_uni
       throw InputError("geometry[" + std::to_string(i) + "]: " + e.what());
     }
     degenerate_ += m.degenerate;
+    if (item.visible || item.casts_shadow) triangles_ += m.triangles.size();
     if (item.visible) {
       const unsigned id = attach(impl_->device, impl_->visible, m);
       if (impl_->albedo.size() <= id) impl_->albedo.resize(id + 1);

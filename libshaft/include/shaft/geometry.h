@@ -53,7 +53,8 @@ class Geometry {
 
   bool has_casters() const { return caster_triangles_ > 0; }
   bool has_visible() const { return visible_triangles_ > 0; }
-  size_t triangle_count() const { return caster_triangles_ + visible_triangles_; }
+  /// Triangles in the scene, each counted once whether it is seen, casts a shadow or both.
+  size_t triangle_count() const { return triangles_; }
   /// Zero-area OBJ faces dropped while reading (for the tool's report).
   size_t degenerate_count() const { return degenerate_; }
   /// Bounds of the shadow casters (empty → min > max).
@@ -71,7 +72,7 @@ class Geometry {
 
  private:
   std::unique_ptr<Impl> impl_;
-  size_t caster_triangles_ = 0, visible_triangles_ = 0, degenerate_ = 0;
+  size_t triangles_ = 0, caster_triangles_ = 0, visible_triangles_ = 0, degenerate_ = 0;
   dvec3 caster_min_{1e300}, caster_max_{-1e300};
 };
 
