@@ -8,8 +8,10 @@ bash scripts/setup-debian.sh
 scripts/build.sh -DSHAFT_WERROR=ON
 ctest --test-dir build --output-on-failure -j "$(nproc)"
 if [ "${SHAFT_SKIP_ASAN:-0}" != "1" ]; then
-  cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DSHAFT_SANITIZE=ON \
-    -DSHAFT_BUILD_BENCH=OFF -DSHAFT_WERROR=ON >/dev/null
+  # -O1 -g1 (line tables only): stack traces still name file and line, and the build is
+  # faster than RelWithDebInfo's -O2 -g, which dominates this script's time on 2 cores.
+  cmake -S . -B build-asan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1" \
+    -DSHAFT_SANITIZE=ON -DSHAFT_BUILD_BENCH=OFF -DSHAFT_WERROR=ON >/dev/null
   cmake --build build-asan -j "$(nproc)"
   echo "test.sh: the suite under ASan + UBSan" >&2
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
