@@ -9,6 +9,7 @@
 
 #include "render_fixtures.h"
 #include "shaft/integrator.h"
+#include "shaft/light_volume.h"
 #include "shaft/lights.h"
 #include "shaft/visibility.h"
 
@@ -221,6 +222,41 @@ TEST(PhysicalLightVolume, AgreesWithMarching) {
     }
     ASSERT_GT(den, 0);
     EXPECT_LT(std::sqrt(num / den), 0.02) << light["type"] << ": " << vol.stats.shadow.at(0);
+  }
+}
+
+// The memory check's plan is the volume the constructor builds: every map (orthographic,
+// perspective, octahedral), at the asked cell and with the cell grown to fit a small cap.
+TEST(PhysicalLightVolume, PlannedBytesAreWhatTheVolumeHolds) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.with_direction = false;
+  g.hi = openvdb::Coord(23, 15, 11);
+  write_grid(dir + "/box.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/box.vdb";
+  const shaft::Medium medium(vd, false);
+  shaft::Light sun, spot, inside;
+  sun.type = shaft::LightType::kDirectional;
+  sun.direction = {0.3, 0.2, -1};
+  spot.type = shaft::LightType::kSpot;
+  spot.position = {1.2, 0.8, 5};
+  spot.direction = {0, 0, -1};
+  spot.cone_angle_deg = 30;
+  inside.type = shaft::LightType::kPoint;
+  inside.position = {1.2, 0.8, 0.6};
+  for (const shaft::Light& l : {sun, spot, inside}) {
+    for (const double cap : {512.0 * 1024 * 1024, 64.0 * 1024}) {
+      shaft::LightVolumeOptions vo;
+      vo.cell = 0.05;
+      vo.max_bytes = cap;
+      const shaft::LightModel model(l, 0.05);
+      const double planned = shaft::LightVolume::planned_bytes(model, medium.info(), vo);
+      const shaft::LightVolume volume(model, medium, vo, shaft::null_progress());
+      EXPECT_EQ(planned, 4.0 * double(volume.nodes())) << volume.describe();
+      EXPECT_LE(planned, cap) << volume.describe();
+      EXPECT_GT(volume.nodes(), 8u) << volume.describe();
+    }
   }
 }
 

@@ -46,10 +46,7 @@ dvec3 oct_decode(double a, double b) {
 
 }  // namespace
 
-LightVolume::LightVolume(const LightModel& light, const Medium& medium, const LightVolumeOptions& opt,
-                         Progress& progress) {
-  const auto t_start = std::chrono::steady_clock::now();
-  const MediumInfo& info = medium.info();
+void LightVolume::plan(const LightModel& light, const MediumInfo& info, const LightVolumeOptions& opt) {
   voxel_ = info.voxel_size;
   // The trilinear kernel reaches one voxel beyond the active voxels' bounds.
   const dvec3 lo = info.world_min - dvec3(voxel_), hi = info.world_max + dvec3(voxel_);
@@ -132,6 +129,19 @@ LightVolume::LightVolume(const LightModel& light, const Medium& medium, const Li
     cell *= std::max(1.01, std::cbrt(bytes / opt.max_bytes) * 1.01);
   }
   cell_ = cell;
+}
+
+double LightVolume::planned_bytes(const LightModel& light, const MediumInfo& info, const LightVolumeOptions& options) {
+  LightVolume v;
+  v.plan(light, info, options);
+  return 4.0 * double(v.nodes());
+}
+
+LightVolume::LightVolume(const LightModel& light, const Medium& medium, const LightVolumeOptions& opt,
+                         Progress& progress) {
+  const auto t_start = std::chrono::steady_clock::now();
+  const MediumInfo& info = medium.info();
+  plan(light, info, opt);
   tau_.assign(size_t(na_) * nb_ * ns_, 0.f);
 
   // Integrate every column from the light outward: τ_k = τ_{k−1} + ∫ σ_t over one cell,

@@ -216,11 +216,12 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
   const double eps = 2e-5 * extent;
 
-  // Physical model: a light volume per light, about the bounds' voxels per cell³ (capped).
+  // Physical model: a light volume per light, sized as LightVolume will size it.
   double volume_bytes = 0;
   if (scene.model.kind == ModelKind::kPhysical && scene.render.transmittance == LightTransmittance::kVolume) {
-    const dvec3 ext = (info.world_max - info.world_min) / (scene.render.light_volume_cell * info.voxel_size) + 3.0;
-    volume_bytes = std::min(4.0 * ext.x * ext.y * ext.z, LightVolumeOptions{}.max_bytes) * double(scene.lights.size());
+    LightVolumeOptions vo;
+    vo.cell = scene.render.light_volume_cell * info.voxel_size;
+    for (const Light& l : scene.lights) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
   }
   check_memory(estimate_frame_memory(scene) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");

@@ -29,6 +29,11 @@ class LightVolume {
   /// Cancelled through `progress`.
   LightVolume(const LightModel& light, const Medium& medium, const LightVolumeOptions& options, Progress& progress);
 
+  /// The bytes the volume for `light` over `info`'s bounds will hold: the constructor's own
+  /// sizing (map, extent, cell grown to fit max_bytes), without integrating anything. What
+  /// render()'s memory check adds up before any light volume is built.
+  static double planned_bytes(const LightModel& light, const MediumInfo& info, const LightVolumeOptions& options);
+
   /// Optical depth from p to the light through the medium (0 outside the medium's shadow).
   double optical_depth(const dvec3& p) const;
 
@@ -38,6 +43,9 @@ class LightVolume {
 
  private:
   enum class Map { kOrtho, kPersp, kOct };
+  LightVolume() = default;
+  // The light frame, the map and the node lattice for `light` over `info`'s bounds.
+  void plan(const LightModel& light, const MediumInfo& info, const LightVolumeOptions& options);
   // Light-space coordinates (a, b, s) of p; false when p is outside every column.
   bool coords(const dvec3& p, double& a, double& b, double& s) const;
   // World point of column (a, b) at parameter s.
