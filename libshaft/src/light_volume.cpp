@@ -131,6 +131,13 @@ void LightVolume::plan(const LightModel& light, const MediumInfo& info, const Li
   cell_ = cell;
 }
 
+LightVolumeOptions light_volume_options(const RenderParams& render, const MediumInfo& info) {
+  LightVolumeOptions vo;
+  vo.cell = render.light_volume_cell * info.voxel_size;
+  vo.trilinear = render.filter == DensityFilter::kTrilinear;
+  return vo;
+}
+
 double LightVolume::planned_bytes(const LightModel& light, const MediumInfo& info, const LightVolumeOptions& options) {
   LightVolume v;
   v.plan(light, info, options);

@@ -40,10 +40,8 @@ void build_physical(Integrator::Impl& impl, const ModelParams& model, const Rend
                                               : std::numeric_limits<double>::infinity();
   if (render.transmittance != LightTransmittance::kVolume || !(impl.sigma_t > 0)) return;
   Progress& p = progress ? *progress : null_progress();
-  LightVolumeOptions vo;
-  vo.cell = render.light_volume_cell * medium.info().voxel_size;
+  LightVolumeOptions vo = light_volume_options(render, medium.info());
   vo.sigma_t = impl.sigma_t;
-  vo.trilinear = render.filter == DensityFilter::kTrilinear;
   for (const auto& l : lights) impl.light_volumes.push_back(std::make_unique<LightVolume>(*l.model, medium, vo, p));
 }
 

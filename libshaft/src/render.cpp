@@ -165,7 +165,6 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
   const PixelSampler sampler(pixel, c.spp, c.seed);
   for (int s = 0; s < c.spp; ++s) {
     const PixelSample ps = sampler(s);
-    const double jitter = ps.jitter;
     const dvec3 d = c.cam.ray(x + ps.sx, y + ps.sy);
     ++td.rays;
     double t_end = std::numeric_limits<double>::infinity();
@@ -174,12 +173,12 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     if (c.geometry.intersect(c.cam.origin, d, 0.0, t_end, hit)) {
       t_end = hit.t;
       ++td.hits;
-      s_rad = surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, c.integrator, td.state, jitter);
+      s_rad = surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, c.integrator, td.state, ps.jitter);
       depth += hit.t;
       coverage += 1;
     }
     RayResult r;
-    c.integrator.march(td.state, c.cam.origin, d, t_end, jitter, r);
+    c.integrator.march(td.state, c.cam.origin, d, t_end, ps.jitter, r);
     surf += s_rad * r.transmittance;  // seen through the medium (1 in the paper's model)
     io += r.io;
     is += r.is;
@@ -219,8 +218,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   // Physical model: a light volume per light, sized as LightVolume will size it.
   double volume_bytes = 0;
   if (scene.model.kind == ModelKind::kPhysical && scene.render.transmittance == LightTransmittance::kVolume) {
-    LightVolumeOptions vo;
-    vo.cell = scene.render.light_volume_cell * info.voxel_size;
+    const LightVolumeOptions vo = light_volume_options(scene.render, info);
     for (const Light& l : scene.lights) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
   }
   check_memory(estimate_frame_memory(scene) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",

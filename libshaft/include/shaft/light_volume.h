@@ -23,6 +23,11 @@ struct LightVolumeOptions {
   double max_bytes = 512.0 * 1024 * 1024;  ///< the cell grows until the volume fits
 };
 
+/// The options a render's light volumes are built with: the cell from
+/// `render.light_volume_cell` (voxels) and the density filter; sigma_t is the model's to set.
+/// The integrator builds with them and render()'s memory check sizes with them.
+LightVolumeOptions light_volume_options(const RenderParams& render, const MediumInfo& info);
+
 class LightVolume {
  public:
   /// Integrates τ over the medium for `light` (in parallel, deterministic). Throws
