@@ -183,7 +183,7 @@ RenderParams read_render(ParamReader r) {
   p.shadow_map_size = int(r.integer("shadow_map_size", 1024, "texels", "shadow map edge (per cube face)", 16, 8192));
   p.shadow_pcf = int(r.integer("shadow_pcf", 1, "texels", "PCF filter radius (0: one bilinear tap)", 0, 8));
   p.spp = int(r.integer("spp", 1, "", "samples per pixel", 1, 4096));
-  p.seed = uint64_t(r.integer("seed", 0, "", "seed of the jitter hashes", 0, std::numeric_limits<int64_t>::max()));
+  p.seed = uint64_t(r.integer("seed", 0, "", "seed of the samples (sub-pixel positions, march jitter)", 0, std::numeric_limits<int64_t>::max()));
   const std::string sun = r.choice("sun05", "table", {"table", "fine", "exact"},
                                    "Sun05 G0: default tables, 4x finer tables, or quadrature (ms per call)");
   p.sun05 = sun == "exact" ? Sun05Mode::kExact : sun == "fine" ? Sun05Mode::kFine : Sun05Mode::kTable;

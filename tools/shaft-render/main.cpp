@@ -152,7 +152,7 @@ int main(int argc, char** argv) {
     app.add_option("--preset", o.preset, "draft | preview | final | reference (overrides the file's render knobs)");
     app.add_option("--set", o.sets, "override a scene key, e.g. --set render.step=0.5 (repeatable)");
     app.add_option("--threads", o.threads, "worker threads (0: all cores)");
-    app.add_option("--seed", o.seed, "seed of the jitter hashes (render.seed)");
+    app.add_option("--seed", o.seed, "seed of the samples: sub-pixel positions and march jitter (render.seed)");
     app.add_option("--preview", o.preview, "also write an exposed sRGB 8-bit PNG");
     app.add_option("--max-memory", o.max_memory,
                    "refuse renders whose frame, shadow maps and grids need more memory than this (e.g. 4G)");
