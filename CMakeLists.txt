@@ -51,8 +51,15 @@ if(SHAFT_FUZZ)
 endif()
 
 # ---- the library -------------------------------------------------------------
-# Each module is one header under include/shaft/ and one source under src/.
-file(GLOB SHAFT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src/*.cpp)
+# The library is grouped by pipeline stage (docs/architecture.md): each module is one header
+# under include/shaft/<stage>/ and one source under src/<stage>/. A stage includes its own
+# and lower stages only: core < sun05, io < bake, render.
+set(SHAFT_STAGES core sun05 io bake render)
+set(SHAFT_SOURCES)
+foreach(stage ${SHAFT_STAGES})
+  file(GLOB _stage_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src/${stage}/*.cpp)
+  list(APPEND SHAFT_SOURCES ${_stage_src})
+endforeach()
 add_library(shaft STATIC ${SHAFT_SOURCES})
 target_include_directories(shaft PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/include
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src)
@@ -80,9 +87,11 @@ if(SHAFT_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
-  # One test executable; tests/ mirrors the library's modules, one file each.
-  file(GLOB SHAFT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/test_*.cpp)
+  # One test executable; tests/<stage>/ mirrors the library's modules, one file each, and
+  # tests/tools/ drives the built tools end to end.
+  file(GLOB SHAFT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/*/test_*.cpp)
   add_executable(shaft_tests ${SHAFT_TEST_SOURCES} tests/render_fixtures.cpp)
+  target_include_directories(shaft_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/tests)
   target_link_libraries(shaft_tests PRIVATE shaft OpenVDB::openvdb OpenEXR::OpenEXR embree
                         GTest::gtest GTest::gtest_main shaft_warnings)
   target_compile_definitions(shaft_tests PRIVATE
@@ -97,6 +106,12 @@ if(SHAFT_BUILD_TESTS)
     endif()
   endforeach()
   gtest_discover_tests(shaft_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  # The stage rule of docs/architecture.md: no file includes a header of a higher stage.
+  find_package(Python3 REQUIRED COMPONENTS Interpreter)
+  add_test(NAME layering COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py
+           ${CMAKE_CURRENT_SOURCE_DIR})
+  add_test(NAME layering_self_test COMMAND Python3::Interpreter
+           ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
 endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------
@@ -104,9 +119,9 @@ if(SHAFT_FUZZ)
   # A target compiles only the modules it drives (instrumenting the whole library under
   # ASan takes long, and coverage outside them only dilutes the fuzzer's feedback); a
   # target without a list links the whole library.
-  set(SHAFT_FUZZ_MODULES_fuzz_scene scene params)
-  set(SHAFT_FUZZ_MODULES_fuzz_recipe recipe params)
-  set(SHAFT_FUZZ_MODULES_fuzz_vdb vdb_io output_file progress)
+  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene core/params)
+  set(SHAFT_FUZZ_MODULES_fuzz_recipe bake/recipe core/params)
+  set(SHAFT_FUZZ_MODULES_fuzz_vdb io/vdb_io core/output_file core/progress)
   file(GLOB SHAFT_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
   foreach(src ${SHAFT_FUZZ_SOURCES})
     get_filename_component(name ${src} NAME_WE)

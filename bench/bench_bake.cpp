@@ -9,8 +9,8 @@
 
 #include <tbb/global_control.h>
 
-#include "shaft/bake.h"
-#include "shaft/recipe.h"
+#include "shaft/bake/bake.h"
+#include "shaft/bake/recipe.h"
 
 namespace {
 

@@ -8,9 +8,9 @@
 #include <cstdlib>
 #include <vector>
 
-#include "shaft/directions.h"
-#include "shaft/gabor.h"
-#include "shaft/hash.h"
+#include "shaft/bake/directions.h"
+#include "shaft/bake/gabor.h"
+#include "shaft/core/hash.h"
 
 namespace {
 

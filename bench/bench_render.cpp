@@ -15,14 +15,14 @@
 #include <openvdb/openvdb.h>
 #include <tbb/global_control.h>
 
-#include "shaft/geometry.h"
-#include "shaft/hash.h"
-#include "shaft/lognormal.h"
-#include "shaft/medium.h"
-#include "shaft/progress.h"
-#include "shaft/render.h"
-#include "shaft/scene.h"
-#include "shaft/sun05.h"
+#include "shaft/bake/lognormal.h"
+#include "shaft/core/hash.h"
+#include "shaft/core/progress.h"
+#include "shaft/render/geometry.h"
+#include "shaft/render/medium.h"
+#include "shaft/render/render.h"
+#include "shaft/render/scene.h"
+#include "shaft/sun05/sun05.h"
 
 namespace fs = std::filesystem;
 

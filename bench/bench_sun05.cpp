@@ -13,8 +13,8 @@
 #include <string>
 #include <vector>
 
-#include "shaft/hash.h"
-#include "shaft/sun05.h"
+#include "shaft/core/hash.h"
+#include "shaft/sun05/sun05.h"
 
 namespace {
 

@@ -4,7 +4,7 @@
 For each scene: render the `reference` preset, every other preset, and each knob swept
 alone from the `preview` preset; time every configuration (median of --runs renders) and
 measure its error against the reference with `shaft-diff --json` (relative RMSE, bias and
-max error over the lit region, libshaft/include/shaft/compare.h). Writes
+max error over the lit region, libshaft/include/shaft/io/compare.h). Writes
 docs/trade/trade.csv and docs/img/trade_<scene>.png, prints the observed convergence order
 of the error in the march step, and reports every preset that another measured point beats
 in both time and error (with --check that is an exit code of 1).

@@ -12,12 +12,12 @@
 
 #include <openvdb/Types.h>
 
-#include "shaft/hash.h"
-#include "shaft/geometry.h"
-#include "shaft/medium.h"
-#include "shaft/progress.h"
-#include "shaft/render.h"
-#include "shaft/scene.h"
+#include "shaft/core/hash.h"
+#include "shaft/core/progress.h"
+#include "shaft/render/geometry.h"
+#include "shaft/render/medium.h"
+#include "shaft/render/render.h"
+#include "shaft/render/scene.h"
 #include "tool_runner.h"
 
 namespace shaft_test {

@@ -12,7 +12,7 @@
 #include <sstream>
 #include <string>
 
-#include "shaft/error.h"
+#include "shaft/core/error.h"
 
 namespace shaft_test {
 

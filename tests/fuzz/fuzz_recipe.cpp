@@ -4,9 +4,9 @@
 #include <cstdint>
 #include <string>
 
-#include "shaft/error.h"
-#include "shaft/params.h"
-#include "shaft/recipe.h"
+#include "shaft/bake/recipe.h"
+#include "shaft/core/error.h"
+#include "shaft/core/params.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string text(reinterpret_cast<const char*>(data), size);

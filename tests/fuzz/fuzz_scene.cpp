@@ -14,9 +14,9 @@
 
 #include <glm/geometric.hpp>
 
-#include "shaft/error.h"
-#include "shaft/params.h"
-#include "shaft/scene.h"
+#include "shaft/core/error.h"
+#include "shaft/core/params.h"
+#include "shaft/render/scene.h"
 #include "scene_input.h"
 
 namespace {

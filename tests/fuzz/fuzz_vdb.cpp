@@ -7,8 +7,8 @@
 #include <cstdio>
 #include <string>
 
-#include "shaft/error.h"
-#include "shaft/vdb_io.h"
+#include "shaft/core/error.h"
+#include "shaft/io/vdb_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   static const std::string path = "/dev/shm/shaft-fuzz-" + std::to_string(getpid()) + ".vdb";

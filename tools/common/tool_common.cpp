@@ -7,8 +7,8 @@
 
 #include <tbb/global_control.h>
 
-#include "shaft/error.h"
-#include "shaft/progress.h"
+#include "shaft/core/error.h"
+#include "shaft/core/progress.h"
 
 namespace shaft::tool {
 namespace {

@@ -5,12 +5,12 @@
 
 #include <CLI/CLI.hpp>
 
-#include "shaft/bake.h"
-#include "shaft/error.h"
-#include "shaft/output_file.h"
-#include "shaft/progress.h"
-#include "shaft/recipe.h"
-#include "shaft/version.h"
+#include "shaft/bake/bake.h"
+#include "shaft/bake/recipe.h"
+#include "shaft/core/error.h"
+#include "shaft/core/output_file.h"
+#include "shaft/core/progress.h"
+#include "shaft/core/version.h"
 #include "tool_common.h"
 
 namespace {

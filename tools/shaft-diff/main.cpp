@@ -1,5 +1,5 @@
 // shaft-diff: compares a test EXR with a reference EXR over the reference's lit region
-// (the metrics of libshaft/include/shaft/compare.h) and prints one line or one JSON object.
+// (the metrics of libshaft/include/shaft/io/compare.h) and prints one line or one JSON object.
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -8,10 +8,10 @@
 #include <CLI/CLI.hpp>
 #include <nlohmann/json.hpp>
 
-#include "shaft/compare.h"
-#include "shaft/error.h"
-#include "shaft/image_io.h"
-#include "shaft/version.h"
+#include "shaft/core/error.h"
+#include "shaft/core/version.h"
+#include "shaft/io/compare.h"
+#include "shaft/io/image_io.h"
 #include "tool_common.h"
 
 namespace {

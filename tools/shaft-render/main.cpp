@@ -9,16 +9,16 @@
 
 #include <CLI/CLI.hpp>
 
-#include "shaft/error.h"
-#include "shaft/geometry.h"
-#include "shaft/image_io.h"
-#include "shaft/medium.h"
-#include "shaft/output_file.h"
-#include "shaft/progress.h"
-#include "shaft/render.h"
-#include "shaft/scene.h"
-#include "shaft/sun05.h"
-#include "shaft/version.h"
+#include "shaft/core/error.h"
+#include "shaft/core/output_file.h"
+#include "shaft/core/progress.h"
+#include "shaft/core/version.h"
+#include "shaft/io/image_io.h"
+#include "shaft/render/geometry.h"
+#include "shaft/render/medium.h"
+#include "shaft/render/render.h"
+#include "shaft/render/scene.h"
+#include "shaft/sun05/sun05.h"
 #include "tool_common.h"
 
 namespace {

@@ -1,0 +1,50 @@
+// Recipe → grids: the particle-density field d̄ and the neighbour direction field, baked
+// in parallel over leaf nodes (MODEL.md, "Grids written by shaft-bake").
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <openvdb/openvdb.h>
+
+#include "shaft/bake/recipe.h"
+#include "shaft/core/progress.h"
+
+namespace shaft {
+
+struct BakeStats {
+  uint64_t active_voxels = 0;
+  uint64_t leaves = 0;
+  double density_min = 0, density_max = 0, density_mean = 0;
+  openvdb::CoordBBox index_bounds;   ///< active voxels, index space
+  double memory_bytes = 0;           ///< the grids' memory in use
+  double seconds = 0;                ///< wall time of the bake (not the write)
+};
+
+struct BakedGrids {
+  openvdb::FloatGrid::Ptr density;
+  openvdb::Vec3SGrid::Ptr direction;  ///< null when the direction model is "none"
+  BakeStats stats;
+};
+
+/// What a bake will allocate, computed before allocating anything.
+struct BakeEstimate {
+  uint64_t leaves = 0;        ///< leaf nodes (8³ voxels) that the domain touches
+  uint64_t voxel_bound = 0;   ///< upper bound on active voxels
+  double bytes = 0;           ///< memory the grids will take
+};
+
+/// Counts the leaves the domain touches. Throws InputError when the domain cannot be
+/// represented (beyond OpenVDB's index range at this voxel size, or astronomically large).
+BakeEstimate estimate_bake(const Recipe& recipe);
+
+/// Bakes the recipe. Refuses (InputError) before allocating when the estimate exceeds
+/// `max_memory_bytes` (≤ 0: the machine's available memory). Deterministic: identical
+/// grids for any thread count. Reports progress per leaf; throws Cancelled on request.
+BakedGrids bake(const Recipe& recipe, Progress& progress = null_progress(), double max_memory_bytes = 0);
+
+/// Writes the grids and the recipe's metadata (creator, shaft:* keys) to `path` through a
+/// temporary file and a rename.
+void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::string& path);
+
+}  // namespace shaft

@@ -1,0 +1,114 @@
+// The bake recipe: a versioned JSON file that says which particle-density and direction
+// fields to bake, over which domain, at which resolution (MODEL.md, "Grids written by
+// shaft-bake", "Particle density", "Direction field"). Every key is declared in recipe.cpp
+// with its default and unit; `shaft-bake --help-recipe` prints that reference.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "shaft/bake/gabor.h"
+#include "shaft/core/params.h"
+
+namespace shaft {
+
+using Vec3 = std::array<double, 3>;
+
+/// Where the grids are active. Shapes: an axis-aligned box, a sphere, or the cone a spot
+/// light reaches (dilated by a number of voxels, for the neighbour radius k_c).
+struct DomainSpec {
+  enum class Shape { kBox, kSphere, kCone };
+  Shape shape = Shape::kBox;
+  Vec3 min{-1, -1, -1}, max{1, 1, 1};  ///< box corners, world units
+  Vec3 center{0, 0, 0};                ///< sphere centre, world units
+  double radius = 1.0;                 ///< sphere radius, world units
+  Vec3 apex{0, 0, 2};                  ///< cone apex (the light), world units
+  Vec3 axis{0, 0, -1};                 ///< cone axis, normalised on parsing
+  double half_angle_deg = 20.0;        ///< cone half angle, degrees
+  double length = 4.0;                 ///< cone length along the axis, world units
+  double dilate_voxels = 7.0;          ///< extra margin around the cone, voxels
+  double voxel_size = 0.02;            ///< world units per voxel (the paper's unit space)
+};
+
+/// One driver of the log-normal model: a field u(p) ∈ [0, 1].
+struct DriverSpec {
+  enum class Type { kWhite, kGabor, kGradient, kRadial, kGrid };
+  enum class Falloff { kLinear, kSmooth, kGaussian };
+  Type type = Type::kWhite;
+  // gradient: u goes from value_from at `from` to value_to at `to`.
+  Vec3 from{0, 0, -1}, to{0, 0, 1};
+  // radial: u goes from value_from at `center` to value_to at distance `radius`.
+  Vec3 center{0, 0, 0};
+  double radius = 1.0;
+  double value_from = 1.0, value_to = 0.0;
+  Falloff falloff = Falloff::kLinear;
+  // gabor
+  GaborParams gabor;
+  double contrast = 1.0;
+  // grid: a scalar grid remapped from [grid_min, grid_max] to [0, 1].
+  std::string file;  ///< resolved path (relative paths are relative to the recipe)
+  std::string grid_name = "density";
+  double grid_min = 0.0, grid_max = 1.0;
+};
+
+struct DensitySpec {
+  enum class Model { kLogNormal, kGabor };
+  enum class Combine { kMultiply, kMin, kMax, kMean };
+  Model model = Model::kLogNormal;
+  double mu = 0.5;     ///< μ of Eq. 2 (natural log of the driver value)
+  double sigma = 0.5;  ///< σ of Eq. 2 (> 0; a tiny σ is the step-function limit)
+  double x_min = 0.0, x_max = 10.0;  ///< driver range: x = x_min + (x_max − x_min)·u
+  std::vector<DriverSpec> drivers;   ///< default: one `white` driver
+  Combine combine = Combine::kMultiply;
+  // Gabor model: d̄ = clamp(0.5 + contrast·N/(6σ_N) + offset, 0, 1).
+  GaborParams gabor;
+  double contrast = 1.0;
+  double offset = 0.0;
+};
+
+struct DirectionSpec {
+  enum class Model { kUniform, kFibonacci, kGabor, kNone };
+  Model model = Model::kUniform;
+  uint32_t count = 64;  ///< Fibonacci directions
+  GaborParams gabor;
+};
+
+struct OutputSpec {
+  std::string density_name = "density";
+  std::string direction_name = "direction";
+  bool half_float = false;
+  enum class Compression { kNone, kZip, kBlosc };
+  Compression compression = Compression::kNone;
+};
+
+struct Recipe {
+  int version = 1;
+  uint64_t seed = 0;
+  DomainSpec domain;
+  DensitySpec density;
+  DirectionSpec direction;
+  OutputSpec output;
+  std::string source = "(built-in default)";  ///< where it came from, for messages
+  Json resolved;  ///< every parameter with defaults filled in (goes into the .vdb metadata)
+  /// Input files the bake reads (grid drivers), for the output-over-input check.
+  std::vector<std::string> inputs() const;
+};
+
+/// The newest recipe format version this build reads.
+constexpr int kRecipeVersion = 1;
+
+/// Parses a recipe document. `file` names it in messages and anchors relative paths.
+/// Throws InputError naming the key, the value found and what is allowed.
+Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs = nullptr);
+
+/// Reads RECIPE.json (or the built-in default when `path` is empty), applies `--set`
+/// overrides and an optional seed override, and parses it.
+Recipe load_recipe(const std::string& path, const std::vector<std::string>& overrides,
+                   const uint64_t* seed_override = nullptr);
+
+/// The key reference (`--help-recipe`), generated from the declarations in recipe.cpp.
+std::string recipe_reference();
+
+}  // namespace shaft

@@ -1,0 +1,102 @@
+// The paper's model along one camera ray (MODEL.md "Rendering: the paper's model";
+// paper §4 steps 3.1–3.6, Eq. 1, 3–5, 9). docs/render.md derives and documents the clamps.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "shaft/core/progress.h"
+#include "shaft/render/lights.h"
+#include "shaft/render/medium.h"
+#include "shaft/render/scene.h"
+#include "shaft/render/visibility.h"
+
+namespace shaft {
+
+/// Counters of one thread's work (summed after the render; never part of the image).
+struct MarchStats {
+  uint64_t steps = 0;           ///< march samples inside active voxels
+  uint64_t shadow_queries = 0;  ///< Embree rays cast for visibility
+  uint64_t neighbours = 0;      ///< neighbour particles evaluated (I_s)
+  void add(const MarchStats& o) {
+    steps += o.steps;
+    shadow_queries += o.shadow_queries;
+    neighbours += o.neighbours;
+  }
+};
+
+/// What one ray gathers: Eq. 1 summed over the march, split into its two terms; in the
+/// physical model `io` is the single-scattered radiance and `is` stays 0.
+struct RayResult {
+  dvec3 io{0};       ///< Σ I_o·Δ (physical: Σ T·σ_s·p·E·T_light·(1 − e^{−σ_t Δ})/σ_t)
+  dvec3 is{0};       ///< Σ (1 − (1 − d̄)^0.4)·I_s·Δ
+  double transmittance = 1;  ///< physical: of the medium up to t_end (what a surface behind is seen through)
+  uint32_t steps = 0;
+};
+
+/// The radius around a sample within which its I_o and I_s can gather light, world units:
+/// the neighbour distance k_c·voxel (with 1% margin) when I_s is on, plus one voxel for the
+/// trilinear kernel. Samples farther than this from a light's reach see none of it.
+double neighbour_reach(const ModelParams& model, double voxel_size);
+
+/// One light with its shadowing.
+struct LitLight {
+  const LightModel* model;
+  const Visibility* visibility;
+};
+
+class Integrator {
+ public:
+  /// The physical model's light volumes are built here (reporting through `progress`).
+  Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
+             std::vector<LitLight> lights, Progress* progress = nullptr);
+  ~Integrator();
+
+  /// Per-thread state: the medium's accessors and scratch buffers.
+  struct State {
+    std::unique_ptr<Medium::Sampler> sampler;
+    std::vector<Span> spans, shadow_spans;
+    MarchStats stats;
+  };
+  State make_state() const;
+
+  /// Marches o + t·d (|d| = 1) over t ∈ [0, t_end): samples t_k = (k + jitter)·Δ, k ≥ 0,
+  /// restricted to active leaf nodes ∩ the lights' reach dilated by the neighbour radius.
+  void march(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter, RayResult& out) const;
+  /// The physical model's march (march() dispatches to it): midpoint segments of length Δ
+  /// at t_k = (k + jitter)·Δ over every active span, each integrated exactly for its
+  /// constant density; stops once the transmittance is below render.min_transmittance.
+  void march_physical(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter,
+                      RayResult& out) const;
+
+  /// Light scattered by one sample at R with density d̄ (exposed for tests):
+  /// I_o (with visibility, times io_gain) and I_s (Eq. 9 averaged over the neighbours).
+  void sample(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is) const;
+
+  /// Step Δ in world units.
+  double step() const { return step_; }
+
+  /// Physical model: the medium's transmittance from p toward light `index` (1 in the
+  /// paper's model, which has no medium shadow). Surfaces use it for their lighting.
+  double light_transmittance(State& state, size_t index, const dvec3& p, double jitter) const;
+
+  /// Henyey–Greenstein phase function (1/sr) for the cosine between the light's direction of
+  /// travel and the direction toward the viewer; g = 0 gives 1/4π.
+  static double hg_phase(double g, double cos_theta);
+
+  /// One line per light on how the medium shadows it (empty in the paper's model).
+  std::vector<std::string> describe_transmittance() const;
+
+  struct Impl;
+
+ private:
+  ModelParams model_;
+  RenderParams render_;
+  const Medium& medium_;
+  std::vector<LitLight> lights_;
+  double voxel_size_, step_, reach_;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace shaft

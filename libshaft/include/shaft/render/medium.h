@@ -1,0 +1,82 @@
+// The dust field: the density (d̄) and direction grids of a .vdb, their world bounds,
+// lookups and the ray spans over active leaf nodes (OpenVDB's VolumeRayIntersector).
+// This module samples the field only; what the medium does with light is integrator.h.
+#pragma once
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "shaft/render/scene.h"
+
+namespace shaft {
+
+/// What was loaded, for the tool's report and for checks.
+struct MediumInfo {
+  std::string path, density_grid, direction_grid;
+  bool has_direction = false;
+  uint64_t active_voxels = 0;
+  dvec3 world_min{0}, world_max{0};  ///< bounds of the active voxels (cell edges), world units
+  double value_min = 0, value_max = 0;  ///< of the active density values (before clamping)
+  uint64_t out_of_range = 0;         ///< active density voxels outside [0, 1] (clamped when sampled)
+  double voxel_size = 1;             ///< world units (after the scene's volume.scale)
+};
+
+/// A ray interval [t0, t1] in world units along a unit-direction ray.
+struct Span {
+  double t0, t1;
+};
+
+class Medium {
+ public:
+  /// Loads and checks the grids. `need_direction`: a missing direction grid is an error.
+  /// Throws InputError naming the file and grid: missing, wrong type, non-linear transform,
+  /// non-uniform voxels, density and direction transforms that differ, NaN/Inf values
+  /// (active or background), no active voxels. Mirrored and rotated transforms are fine;
+  /// d̄ outside [0, 1] is counted in info().out_of_range and clamped when sampled.
+  Medium(const VolumeDesc& desc, bool need_direction);
+  ~Medium();
+  Medium(const Medium&) = delete;
+  Medium& operator=(const Medium&) = delete;
+
+  const MediumInfo& info() const { return info_; }
+
+  /// Per-thread lookups (ValueAccessors are not thread-safe: one Sampler per thread).
+  class Sampler {
+   public:
+    virtual ~Sampler() = default;
+    /// d̄ at p, clamped to [0, max_value] (NaN → 0; max_value 1 unless the sampler was made
+    /// with another). `active`: the voxel containing p is active.
+    virtual float density(const dvec3& p, bool trilinear, bool& active) = 0;
+    /// The stored unit direction of the voxel containing p, offset by `cell_offset`
+    /// voxels (0 for the voxel itself); (0,0,0) where there is none.
+    virtual dvec3 direction(const dvec3& p, const glm::ivec3& cell_offset) = 0;
+    /// Index coordinate of the voxel containing p.
+    virtual glm::ivec3 voxel(const dvec3& p) const = 0;
+    /// Spans of the ray o + t·d (|d| = 1), t ∈ [tmin, tmax], over active leaf nodes
+    /// (dilated by one voxel), merged and sorted. Cleared first.
+    virtual void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) = 0;
+  };
+  /// `max_value`: the clamp of density(): 1 for d̄ (a fraction; the paper's model), FLT_MAX
+  /// for the physical model, which reads any fog grid's density as it is.
+  std::unique_ptr<Sampler> make_sampler(float max_value = 1.f) const;
+
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+  MediumInfo info_;
+};
+
+/// Memory the grids of `desc` will take once loaded, from the file's grid descriptors
+/// alone (no voxel is read): OpenVDB's "file_mem_bytes", else 2 × active voxels × value
+/// size, else 4 × the file size. Throws InputError when the file cannot be read.
+double estimate_grid_memory(const VolumeDesc& desc, bool need_direction);
+
+/// One line per grid of a .vdb file: name, type, class, active voxels, index and world
+/// bounds. Throws InputError when the file cannot be read.
+std::string grid_report(const std::string& path);
+
+}  // namespace shaft

@@ -1,0 +1,147 @@
+// The scene description of shaft-render: camera, lights, geometry, volume, model and
+// render knobs, read strictly from versioned JSON (docs/render.md has the reference).
+// Every key is declared with its default and unit; `--help-scene` prints the same table.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "shaft/core/params.h"
+
+namespace shaft {
+
+using dvec3 = glm::dvec3;
+
+/// A pinhole camera. `fov_deg` is the VERTICAL field of view.
+struct Camera {
+  dvec3 from{0, -5, 1}, to{0, 0, 1}, up{0, 0, 1};
+  double fov_deg = 40.0;
+  int width = 640, height = 360;
+};
+
+enum class LightType { kPoint, kSpot, kDirectional };
+
+struct Light {
+  LightType type = LightType::kPoint;
+  dvec3 position{0, 0, 0};   ///< point, spot: world units
+  dvec3 direction{0, 0, -1}; ///< spot axis / direction the directional light travels (unit)
+  dvec3 color{1, 1, 1};
+  double intensity = 1.0;    ///< point/spot: radiant intensity (per sr); directional: irradiance
+  double cone_angle_deg = 30.0;  ///< spot: half-angle of the cone's outer edge
+  double soft_edge_deg = 5.0;    ///< spot: width of the smooth fall-off inside the edge
+  double distance = 100.0;       ///< directional: D_sp used by the Sun05 term, world units
+};
+
+enum class GeometryKind { kObj, kQuad, kBox };
+
+struct GeometryItem {
+  GeometryKind kind = GeometryKind::kBox;
+  std::string path;               ///< obj: absolute path (resolved against the scene file)
+  dvec3 corner{0, 0, 0}, edge_u{1, 0, 0}, edge_v{0, 1, 0};  ///< quad
+  dvec3 box_min{0, 0, 0}, box_max{1, 1, 1};                 ///< box
+  dvec3 translate{0, 0, 0}, scale{1, 1, 1}, rotate_deg{0, 0, 0};  ///< obj, box
+  dvec3 albedo{0.5, 0.5, 0.5};
+  bool casts_shadow = true;
+  bool visible = true;
+};
+
+struct VolumeDesc {
+  std::string path;               ///< absolute path of the .vdb
+  std::string density_grid = "density";
+  std::string direction_grid = "direction";
+  dvec3 translate{0, 0, 0};
+  double scale = 1.0;
+};
+
+enum class TspForm { kPaper, kSun05 };
+
+/// `kShaft`: the paper's model (default). `kPhysical`: single scattering in the same grids,
+/// the reference the paper's model and other renderers are measured against (docs/physical.md).
+enum class ModelKind { kShaft, kPhysical };
+
+/// The model constants: the paper's (§4, Eq. 1, 3–5, 9; MODEL.md) and the physical model's.
+struct ModelParams {
+  ModelKind kind = ModelKind::kShaft;
+  double k_c = 7.0;          ///< neighbour distance scale, voxels (Eq. 3)
+  double c1 = 0.05, c2 = 0.03;  ///< β = ((1 − d̄) + c1)·c2 (Eq. 5), per voxel
+  double k_d = 1.0;          ///< diffuse coefficient of L_p (Eq. 9)
+  double exponent = 0.4;     ///< Eq. 1: weight 1 − (1 − d̄)^exponent
+  double io_gain = 1.0;      ///< constant multiplying I_o (paper §7)
+  double is_gain = 1.0;      ///< 0 turns the I_s term off
+  TspForm t_sp = TspForm::kPaper;
+  double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (MODEL.md: the paper form diverges)
+  int neighbours = 1;
+  // The physical model: σ_s = density_scale·d̄, σ_a = absorption·d̄ (1/world unit).
+  double density_scale = 10.0;
+  double absorption = 0.0;
+  double g = 0.0;            ///< Henyey–Greenstein anisotropy, (−1, 1)
+};
+
+/// True when the model reads the direction grid (the paper's I_s term).
+inline bool needs_direction(const ModelParams& m) { return m.kind == ModelKind::kShaft && m.is_gain > 0; }
+
+enum class ShadowMode { kAuto, kShadowMap, kExact, kNone };
+enum class DensityFilter { kNearest, kTrilinear };
+/// Sun05 evaluation: default tables, 4× finer tables (G0 error ~5e-5), or quadrature (ms per call).
+enum class Sun05Mode { kTable, kFine, kExact };
+/// The physical model's transmittance toward a light through the medium: a precomputed
+/// light-space volume (Dobashi's light map in 3D) or a march along every shadow ray.
+enum class LightTransmittance { kVolume, kMarch };
+
+struct RenderParams {
+  std::string preset = "preview";
+  double step_voxels = 1.0;
+  ShadowMode shadow = ShadowMode::kShadowMap;
+  int shadow_map_size = 1024;
+  int shadow_pcf = 1;        ///< PCF radius, texels
+  int spp = 1;
+  uint64_t seed = 0;
+  Sun05Mode sun05 = Sun05Mode::kTable;
+  DensityFilter filter = DensityFilter::kNearest;
+  int tile_size = 16;
+  double exposure = 0.0;     ///< preview PNG exposure, stops
+  bool skip_dark = true;     ///< skip samples shadowed within the neighbour reach (same image)
+  // The physical model.
+  LightTransmittance transmittance = LightTransmittance::kVolume;
+  double light_volume_cell = 1.0;  ///< voxels: light-volume cell, or the shadow-ray step when marching
+  double min_transmittance = 1e-4; ///< a ray stops once its transmittance falls below this
+};
+
+struct Scene {
+  std::string file;          ///< the scene file as given
+  Camera camera;
+  std::vector<Light> lights;
+  std::vector<GeometryItem> geometry;
+  VolumeDesc volume;
+  ModelParams model;
+  RenderParams render;
+  /// The scene with every default filled in (for the EXR header and replay).
+  Json resolved;
+};
+
+/// The names of the presets, coarse to fine.
+const std::vector<std::string>& preset_names();
+/// The render keys a preset sets, as a JSON object (throws InputError for unknown names).
+Json preset_values(const std::string& name);
+
+struct SceneOptions {
+  std::vector<std::string> overrides;  ///< "--set key=value", applied last
+  std::string preset;                  ///< --preset: overrides the scene file's render keys
+  ParamDocs* docs = nullptr;
+};
+
+/// Reads, validates and resolves a scene file. Throws InputError naming file and key.
+Scene load_scene(const std::string& path, const SceneOptions& options = {});
+/// Same, from an already parsed document; `base_dir` resolves relative paths.
+Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir,
+                  const SceneOptions& options = {});
+
+/// The key reference printed by `shaft-render --help-scene`.
+std::string scene_reference();
+
+/// Resolved value of the scene as JSON (every default filled in).
+Json scene_to_json(const Scene& scene);
+
+}  // namespace shaft

@@ -1,0 +1,49 @@
+// Shadowing of one light by the scene's occluders (MODEL.md "Shadowing"): a light-space
+// shadow map (Dobashi et al. 2000 / the NVIDIA volume-light sample) filtered with PCF, an
+// exact Embree occlusion query per lookup, or nothing when no geometry casts shadows.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+
+#include "shaft/core/progress.h"
+#include "shaft/render/geometry.h"
+#include "shaft/render/lights.h"
+#include "shaft/render/scene.h"
+
+namespace shaft {
+
+class Visibility {
+ public:
+  virtual ~Visibility() = default;
+  /// Fraction in [0, 1] of the light that reaches p. `queries` counts Embree rays cast.
+  virtual double visible(const dvec3& p, uint64_t& queries) const = 0;
+  /// Conservative: true only when no point within `radius` of p receives any light (so
+  /// neither I_o at R_i nor I_s at any neighbour C_i can be non-zero). Shadow maps answer
+  /// from a max-filtered depth image; other modes say false.
+  virtual bool dark_within(const dvec3& /*p*/, double /*radius*/) const { return false; }
+  /// True when this visibility does no work (always 1).
+  virtual bool trivial() const { return false; }
+  /// A short description for the log ("shadow map 1024² perspective", "exact", "none").
+  virtual std::string describe() const = 0;
+};
+
+struct VisibilityOptions {
+  ShadowMode mode = ShadowMode::kShadowMap;
+  int map_size = 1024;
+  int pcf = 1;
+  /// Region the lookups fall in (the volume bounds dilated by the neighbour radius):
+  /// a directional light's orthographic map covers it.
+  dvec3 region_min{-1}, region_max{1};
+  /// Largest radius dark_within() is asked about (world units): the neighbour reach.
+  double reach = 0;
+  /// Ray offset (world units) that avoids self-intersection.
+  double epsilon = 1e-5;
+};
+
+/// The visibility of `light`. No casters or mode none: a trivial one. Shadow maps are
+/// rendered here (in parallel, deterministic), reporting through `progress`.
+std::unique_ptr<Visibility> make_visibility(const Geometry& geometry, const LightModel& light,
+                                            const VisibilityOptions& options, Progress& progress);
+
+}  // namespace shaft

@@ -1,0 +1,640 @@
+#include "shaft/bake/bake.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <memory>
+
+#include <openvdb/tools/Interpolation.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "shaft/bake/directions.h"
+#include "shaft/bake/lognormal.h"
+#include "shaft/core/error.h"
+#include "shaft/core/hash.h"
+#include "shaft/core/output_file.h"
+#include "shaft/core/version.h"
+#include "shaft/io/vdb_io.h"
+
+namespace shaft {
+namespace {
+
+using openvdb::Coord;
+using FloatLeaf = openvdb::FloatTree::LeafNodeType;
+using VecLeaf = openvdb::Vec3STree::LeafNodeType;
+constexpr int kLeafDim = int(FloatLeaf::DIM);            // 8
+constexpr int kLeafVoxels = int(FloatLeaf::NUM_VALUES);  // 512
+constexpr int64_t kMaxIndex = int64_t(1) << 30;          // keep clear of int32 overflow
+
+// ---- the domain -------------------------------------------------------------------
+// A voxel is covered when its centre (index · voxel_size, OpenVDB's cell-centred
+// convention) lies in the domain.
+class Coverage {
+ public:
+  explicit Coverage(const DomainSpec& d) : d_(d) {
+    tan_ = std::tan(d.half_angle_deg * M_PI / 180.0);
+    cos_ = std::cos(d.half_angle_deg * M_PI / 180.0);
+    sin_ = std::sin(d.half_angle_deg * M_PI / 180.0);
+    margin_ = d.dilate_voxels * d.voxel_size;
+  }
+
+  // Signed distance-like measure: ≤ 0 inside (exact for box and sphere; for the cone, the
+  // distance to the lateral surface, capped by the two end planes).
+  double outside(double x, double y, double z) const {
+    switch (d_.shape) {
+      case DomainSpec::Shape::kBox: {
+        const double dx = std::max(d_.min[0] - x, x - d_.max[0]);
+        const double dy = std::max(d_.min[1] - y, y - d_.max[1]);
+        const double dz = std::max(d_.min[2] - z, z - d_.max[2]);
+        return std::max({dx, dy, dz});
+      }
+      case DomainSpec::Shape::kSphere: {
+        const double dx = x - d_.center[0], dy = y - d_.center[1], dz = z - d_.center[2];
+        return std::sqrt(dx * dx + dy * dy + dz * dz) - d_.radius;
+      }
+      case DomainSpec::Shape::kCone: {
+        const double vx = x - d_.apex[0], vy = y - d_.apex[1], vz = z - d_.apex[2];
+        const double t = vx * d_.axis[0] + vy * d_.axis[1] + vz * d_.axis[2];
+        const double rho2 = std::max(0.0, vx * vx + vy * vy + vz * vz - t * t);
+        const double lateral = std::sqrt(rho2) * cos_ - t * sin_;
+        const double caps = std::max(-t, t - d_.length);
+        return std::max(lateral, caps) - margin_;
+      }
+    }
+    return 1.0;
+  }
+
+  bool contains(double x, double y, double z) const { return outside(x, y, z) <= 0.0; }
+
+  // World-space bounding box of the domain.
+  void world_bounds(Vec3& lo, Vec3& hi) const {
+    switch (d_.shape) {
+      case DomainSpec::Shape::kBox:
+        lo = d_.min;
+        hi = d_.max;
+        return;
+      case DomainSpec::Shape::kSphere:
+        for (int i = 0; i < 3; ++i) {
+          lo[i] = d_.center[i] - d_.radius;
+          hi[i] = d_.center[i] + d_.radius;
+        }
+        return;
+      case DomainSpec::Shape::kCone: {
+        const double r = d_.length * tan_;
+        for (int i = 0; i < 3; ++i) {
+          const double base = d_.apex[i] + d_.axis[i] * d_.length;
+          const double ext = r * std::sqrt(std::max(0.0, 1.0 - d_.axis[i] * d_.axis[i]));
+          lo[i] = std::min(d_.apex[i], base - ext) - margin_;
+          hi[i] = std::max(d_.apex[i], base + ext) + margin_;
+        }
+        return;
+      }
+    }
+  }
+
+  // Volume of the domain (for the memory estimate), world units³.
+  double volume() const {
+    switch (d_.shape) {
+      case DomainSpec::Shape::kBox:
+        return (d_.max[0] - d_.min[0]) * (d_.max[1] - d_.min[1]) * (d_.max[2] - d_.min[2]);
+      case DomainSpec::Shape::kSphere:
+        return 4.0 / 3.0 * M_PI * d_.radius * d_.radius * d_.radius;
+      case DomainSpec::Shape::kCone: {
+        const double r = d_.length * tan_ + margin_;
+        return M_PI * r * r * (d_.length + 2 * margin_) / 3.0;
+      }
+    }
+    return 0.0;
+  }
+
+ private:
+  DomainSpec d_;
+  double tan_, cos_, sin_, margin_;
+};
+
+struct IndexBounds {
+  Coord lo, hi;  // inclusive
+  uint64_t voxels() const {
+    return uint64_t(hi.x() - lo.x() + 1) * uint64_t(hi.y() - lo.y() + 1) * uint64_t(hi.z() - lo.z() + 1);
+  }
+};
+
+IndexBounds index_bounds(const Recipe& r, const Coverage& cov) {
+  Vec3 lo, hi;
+  cov.world_bounds(lo, hi);
+  const double vs = r.domain.voxel_size;
+  IndexBounds b;
+  int64_t l[3], h[3];
+  for (int i = 0; i < 3; ++i) {
+    const double a = std::ceil(lo[i] / vs), c = std::floor(hi[i] / vs);
+    if (!(std::fabs(a) < double(kMaxIndex)) || !(std::fabs(c) < double(kMaxIndex)))
+      throw InputError(r.source + ": domain: at voxel_size " + std::to_string(vs) +
+                       " the domain spans beyond OpenVDB's index range (|index| < 2^30); raise domain.voxel_size");
+    l[i] = int64_t(a);
+    h[i] = int64_t(c);
+  }
+  if (h[0] < l[0] || h[1] < l[1] || h[2] < l[2])
+    throw InputError(r.source + ": domain: covers no voxel centre at voxel_size " + std::to_string(vs) +
+                     "; lower domain.voxel_size or enlarge the domain");
+  b.lo = Coord(int(l[0]), int(l[1]), int(l[2]));
+  b.hi = Coord(int(h[0]), int(h[1]), int(h[2]));
+  return b;
+}
+
+double bytes_per_leaf(const Recipe& r) {
+  // Buffer plus masks, origin and node-table overhead (measured with memUsage: ~2.1 KiB
+  // for a float leaf, ~6.2 KiB for a Vec3s leaf).
+  double b = sizeof(float) * kLeafVoxels + 160;
+  if (r.direction.model != DirectionSpec::Model::kNone) b += 3 * sizeof(float) * kLeafVoxels + 160;
+  return b;
+}
+
+int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+
+// Leaf origins whose voxels may be covered, in a fixed (x, y, z) order.
+std::vector<Coord> touched_leaves(const IndexBounds& b, const Coverage& cov, double vs) {
+  std::vector<Coord> out;
+  const int l0 = floor_div(b.lo.x(), kLeafDim), l1 = floor_div(b.lo.y(), kLeafDim), l2 = floor_div(b.lo.z(), kLeafDim);
+  const int h0 = floor_div(b.hi.x(), kLeafDim), h1 = floor_div(b.hi.y(), kLeafDim), h2 = floor_div(b.hi.z(), kLeafDim);
+  // Half the diagonal of a leaf, world units: a leaf whose centre is farther than this
+  // outside the domain cannot hold a covered voxel centre.
+  const double half_diag = 0.5 * std::sqrt(3.0) * (kLeafDim - 1) * vs;
+  for (int i = l0; i <= h0; ++i)
+    for (int j = l1; j <= h1; ++j)
+      for (int k = l2; k <= h2; ++k) {
+        const double cx = (i * kLeafDim + 3.5) * vs, cy = (j * kLeafDim + 3.5) * vs, cz = (k * kLeafDim + 3.5) * vs;
+        if (cov.outside(cx, cy, cz) <= half_diag * 1.0001)
+          out.emplace_back(i * kLeafDim, j * kLeafDim, k * kLeafDim);
+      }
+  return out;
+}
+
+// ---- drivers of the log-normal model -------------------------------------------------
+// Each fills u ∈ [0, 1] for the covered voxels of one leaf.
+class Driver {
+ public:
+  virtual ~Driver() = default;
+  virtual void fill(const Coord& origin, double vs, const bool* covered, double* u) const = 0;
+};
+
+inline void local_coord(int n, int& x, int& y, int& z) {
+  x = n >> 6;
+  y = (n >> 3) & 7;
+  z = n & 7;
+}
+
+double shape_falloff(DriverSpec::Falloff f, double t) {
+  t = std::clamp(t, 0.0, 1.0);
+  switch (f) {
+    case DriverSpec::Falloff::kLinear:
+      return t;
+    case DriverSpec::Falloff::kSmooth:
+      return t * t * (3.0 - 2.0 * t);
+    case DriverSpec::Falloff::kGaussian:
+      // 1 − exp(−4.5 t²), rescaled to reach exactly 1 at t = 1 (3σ at the end).
+      return -std::expm1(-4.5 * t * t) / -std::expm1(-4.5);
+  }
+  return t;
+}
+
+class WhiteDriver : public Driver {
+ public:
+  explicit WhiteDriver(uint64_t seed) : key_(hash_words(uint64_t(Channel::kDensityWhite), seed)) {}
+  void fill(const Coord& o, double, const bool*, double* u) const override {
+    // hash_coord(x, y, z, key) with its z-half computed once per leaf column.
+    uint64_t zkey[kLeafDim];
+    for (int z = 0; z < kLeafDim; ++z) zkey[z] = mix64(uint64_t(uint32_t(o.z() + z)) ^ key_);
+    for (int x = 0; x < kLeafDim; ++x)
+      for (int y = 0; y < kLeafDim; ++y) {
+        const uint64_t xy = uint64_t(uint32_t(o.x() + x)) | (uint64_t(uint32_t(o.y() + y)) << 32);
+        double* row = u + (x << 6) + (y << 3);
+        for (int z = 0; z < kLeafDim; ++z) row[z] = unit_double(mix64(xy ^ zkey[z]));
+      }
+  }
+
+ private:
+  uint64_t key_;
+};
+
+class GaborDriver : public Driver {
+ public:
+  GaborDriver(const GaborParams& p, double contrast, uint64_t salt) : noise_(p, salt), contrast_(contrast) {}
+  void fill(const Coord& o, double vs, const bool* covered, double* u) const override {
+    const double scale = contrast_ / (6.0 * noise_.sigma());
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      int x, y, z;
+      local_coord(n, x, y, z);
+      const double v = noise_.evaluate((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs);
+      u[n] = std::clamp(0.5 + scale * v, 0.0, 1.0);
+    }
+  }
+
+ private:
+  GaborNoise noise_;
+  double contrast_;
+};
+
+class GradientDriver : public Driver {
+ public:
+  explicit GradientDriver(const DriverSpec& s) : s_(s) {
+    for (int i = 0; i < 3; ++i) d_[i] = s.to[i] - s.from[i];
+    inv_len2_ = 1.0 / (d_[0] * d_[0] + d_[1] * d_[1] + d_[2] * d_[2]);
+  }
+  void fill(const Coord& o, double vs, const bool*, double* u) const override {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      int x, y, z;
+      local_coord(n, x, y, z);
+      const double px = (o.x() + x) * vs - s_.from[0], py = (o.y() + y) * vs - s_.from[1],
+                   pz = (o.z() + z) * vs - s_.from[2];
+      const double t = (px * d_[0] + py * d_[1] + pz * d_[2]) * inv_len2_;
+      u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+    }
+  }
+
+ private:
+  DriverSpec s_;
+  double d_[3];
+  double inv_len2_;
+};
+
+class RadialDriver : public Driver {
+ public:
+  explicit RadialDriver(const DriverSpec& s) : s_(s) {}
+  void fill(const Coord& o, double vs, const bool*, double* u) const override {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      int x, y, z;
+      local_coord(n, x, y, z);
+      const double px = (o.x() + x) * vs - s_.center[0], py = (o.y() + y) * vs - s_.center[1],
+                   pz = (o.z() + z) * vs - s_.center[2];
+      const double t = std::sqrt(px * px + py * py + pz * pz) / s_.radius;
+      u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+    }
+  }
+
+ private:
+  DriverSpec s_;
+};
+
+class GridDriver : public Driver {
+ public:
+  explicit GridDriver(const DriverSpec& s) : s_(s), grid_(read_float_grid(s.file, s.grid_name)) {}
+  void fill(const Coord& o, double vs, const bool* covered, double* u) const override {
+    openvdb::FloatGrid::ConstAccessor acc = grid_->getConstAccessor();
+    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
+        acc, grid_->transform());
+    const double inv = 1.0 / (s_.grid_max - s_.grid_min);
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      int x, y, z;
+      local_coord(n, x, y, z);
+      const double v = sampler.wsSample(openvdb::Vec3d((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs));
+      u[n] = std::clamp((v - s_.grid_min) * inv, 0.0, 1.0);
+    }
+  }
+
+ private:
+  DriverSpec s_;
+  openvdb::FloatGrid::Ptr grid_;
+};
+
+std::unique_ptr<Driver> make_driver(const DriverSpec& s, uint64_t seed, uint64_t index) {
+  switch (s.type) {
+    case DriverSpec::Type::kWhite:
+      return std::make_unique<WhiteDriver>(hash_words(seed, index));
+    case DriverSpec::Type::kGabor:
+      return std::make_unique<GaborDriver>(s.gabor, s.contrast, 0x6A09E667ull + index);
+    case DriverSpec::Type::kGradient:
+      return std::make_unique<GradientDriver>(s);
+    case DriverSpec::Type::kRadial:
+      return std::make_unique<RadialDriver>(s);
+    case DriverSpec::Type::kGrid:
+      return std::make_unique<GridDriver>(s);
+  }
+  throw RuntimeFailure("unknown driver type");
+}
+
+// ---- the density and direction fields ------------------------------------------------
+class DensityField {
+ public:
+  explicit DensityField(const Recipe& r) : spec_(r.density) {
+    if (spec_.model == DensitySpec::Model::kGabor) {
+      gabor_ = std::make_unique<GaborNoise>(spec_.gabor, 0x243F6A88ull);
+    } else {
+      for (size_t i = 0; i < spec_.drivers.size(); ++i) drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i));
+    }
+  }
+
+  // d̄ for the covered voxels of the leaf at `o`.
+  void fill(const Coord& o, double vs, const bool* covered, float* out) const {
+    if (gabor_) {
+      const double scale = spec_.contrast / (6.0 * gabor_->sigma());
+      for (int n = 0; n < kLeafVoxels; ++n) {
+        if (!covered[n]) continue;
+        int x, y, z;
+        local_coord(n, x, y, z);
+        const double v = gabor_->evaluate((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs);
+        out[n] = float(std::clamp(0.5 + scale * v + spec_.offset, 0.0, 1.0));
+      }
+      return;
+    }
+    double u[kLeafVoxels], tmp[kLeafVoxels];
+    drivers_[0]->fill(o, vs, covered, u);
+    for (size_t d = 1; d < drivers_.size(); ++d) {
+      drivers_[d]->fill(o, vs, covered, tmp);
+      combine(u, tmp);
+    }
+    if (spec_.combine == DensitySpec::Combine::kMean && drivers_.size() > 1)
+      for (double& v : u) v /= double(drivers_.size());
+    const double range = spec_.x_max - spec_.x_min;
+    const double inv_sigma = 1.0 / spec_.sigma;
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      // Eq. 2 on the authored driver value x = x_min + (x_max − x_min)·u.
+      const double x = spec_.x_min + range * std::clamp(u[n], 0.0, 1.0);
+      out[n] = lognormal_cdf_float(x, spec_.mu, inv_sigma);
+    }
+  }
+
+ private:
+  void combine(double* u, const double* v) const {
+    switch (spec_.combine) {
+      case DensitySpec::Combine::kMultiply:
+        for (int n = 0; n < kLeafVoxels; ++n) u[n] *= v[n];
+        break;
+      case DensitySpec::Combine::kMin:
+        for (int n = 0; n < kLeafVoxels; ++n) u[n] = std::min(u[n], v[n]);
+        break;
+      case DensitySpec::Combine::kMax:
+        for (int n = 0; n < kLeafVoxels; ++n) u[n] = std::max(u[n], v[n]);
+        break;
+      case DensitySpec::Combine::kMean:
+        for (int n = 0; n < kLeafVoxels; ++n) u[n] += v[n];
+        break;
+    }
+  }
+
+  DensitySpec spec_;
+  std::vector<std::unique_ptr<Driver>> drivers_;
+  std::unique_ptr<GaborNoise> gabor_;
+};
+
+class DirectionField {
+ public:
+  explicit DirectionField(const Recipe& r) : spec_(r.direction), seed_(r.seed) {
+    if (spec_.model == DirectionSpec::Model::kGabor) gabor_ = std::make_unique<GaborDirections>(spec_.gabor);
+  }
+  void fill(const Coord& o, double vs, const bool* covered, openvdb::Vec3s* out) const {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      int x, y, z;
+      local_coord(n, x, y, z);
+      const int i = o.x() + x, j = o.y() + y, k = o.z() + z;
+      Vec3d d{0.0, 0.0, 0.0};
+      switch (spec_.model) {
+        case DirectionSpec::Model::kUniform:
+          d = direction_uniform(i, j, k, seed_);
+          break;
+        case DirectionSpec::Model::kFibonacci:
+          d = direction_fibonacci(i, j, k, spec_.count, seed_);
+          break;
+        case DirectionSpec::Model::kGabor:
+          d = gabor_->at(i * vs, j * vs, k * vs, i, j, k);
+          break;
+        case DirectionSpec::Model::kNone:
+          d = {0, 0, 0};
+          break;
+      }
+      out[n] = openvdb::Vec3s(float(d[0]), float(d[1]), float(d[2]));
+    }
+  }
+
+ private:
+  DirectionSpec spec_;
+  uint64_t seed_;
+  std::unique_ptr<GaborDirections> gabor_;
+};
+
+struct LeafStats {
+  uint64_t active = 0;
+  double sum = 0;
+  float lo = 1, hi = 0;
+};
+
+// Marks the covered voxels of one leaf; returns their count. The domains are convex, so a
+// leaf whose eight corner voxels are covered is covered whole (the common case, no
+// per-voxel test).
+int cover_leaf(const Coverage& cov, const Coord& o, double vs, bool* covered) {
+  bool corners = true;
+  for (int c = 0; c < 8 && corners; ++c) {
+    const int x = (c & 4) ? 7 : 0, y = (c & 2) ? 7 : 0, z = (c & 1) ? 7 : 0;
+    corners = cov.contains((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs);
+  }
+  if (corners) {
+    std::fill(covered, covered + kLeafVoxels, true);
+    return kLeafVoxels;
+  }
+  int count = 0;
+  for (int n = 0; n < kLeafVoxels; ++n) {
+    int x, y, z;
+    local_coord(n, x, y, z);
+    covered[n] = cov.contains((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs);
+    count += covered[n];
+  }
+  return count;
+}
+
+LeafStats leaf_stats(const float* v, const bool* covered, int count) {
+  LeafStats s;
+  s.active = uint64_t(count);
+  for (int n = 0; n < kLeafVoxels; ++n) {
+    if (!covered[n]) continue;
+    s.sum += v[n];
+    s.lo = std::min(s.lo, v[n]);
+    s.hi = std::max(s.hi, v[n]);
+  }
+  return s;
+}
+
+template <typename LeafT>
+void activate(LeafT& leaf, const bool* covered, int count) {
+  if (count == kLeafVoxels) {
+    leaf.setValuesOn();
+    return;
+  }
+  for (int n = 0; n < kLeafVoxels; ++n)
+    if (covered[n]) leaf.setActiveState(n, true);
+}
+
+}  // namespace
+
+namespace {
+
+// The estimate, and (unless the domain is refused as too large before enumerating) the
+// leaf origins it was counted from, so that bake() enumerates them only once.
+BakeEstimate plan_bake(const Recipe& recipe, std::vector<Coord>* origins) {
+  const Coverage cov(recipe.domain);
+  const IndexBounds b = index_bounds(recipe, cov);
+  const double vs = recipe.domain.voxel_size;
+  BakeEstimate e;
+  // Before enumerating leaves, bound the work by the domain's volume: a domain whose
+  // voxels alone would not fit in 2^40 bytes is refused without looking further.
+  const double voxels_by_volume = cov.volume() / (vs * vs * vs);
+  e.voxel_bound = uint64_t(std::min(double(b.voxels()), 1.8e19));
+  e.bytes = std::min(voxels_by_volume, double(b.voxels())) * bytes_per_leaf(recipe) / kLeafVoxels;
+  if (e.bytes > double(uint64_t(1) << 40)) {
+    e.leaves = uint64_t(std::min(voxels_by_volume, double(b.voxels())) / kLeafVoxels);
+    return e;
+  }
+  *origins = touched_leaves(b, cov, vs);
+  e.leaves = origins->size();
+  e.bytes = double(e.leaves) * bytes_per_leaf(recipe);
+  e.voxel_bound = std::min<uint64_t>(e.voxel_bound, e.leaves * kLeafVoxels);
+  return e;
+}
+
+}  // namespace
+
+BakeEstimate estimate_bake(const Recipe& recipe) {
+  std::vector<Coord> origins;
+  return plan_bake(recipe, &origins);
+}
+
+BakedGrids bake(const Recipe& recipe, Progress& progress, double max_memory_bytes) {
+  init_openvdb();
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<Coord> origins;
+  const BakeEstimate est = plan_bake(recipe, &origins);
+  check_memory(est.bytes * 1.1, max_memory_bytes, recipe.source + ": this bake (" + std::to_string(est.leaves) + " leaf nodes)");
+
+  const Coverage cov(recipe.domain);
+  const double vs = recipe.domain.voxel_size;
+  // Past 2^40 bytes the plan skipped enumeration; an explicit --max-memory above that lets it run.
+  if (origins.empty()) origins = touched_leaves(index_bounds(recipe, cov), cov, vs);
+  const DensityField density(recipe);
+  const bool with_direction = recipe.direction.model != DirectionSpec::Model::kNone;
+  const DirectionField direction(recipe);
+
+  std::vector<std::unique_ptr<FloatLeaf>> dleaves(origins.size());
+  std::vector<std::unique_ptr<VecLeaf>> vleaves(with_direction ? origins.size() : 0);
+  std::vector<LeafStats> stats(origins.size());
+  std::atomic<bool> stop{false};
+
+  progress.begin("baking", origins.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, origins.size(), 8), [&](const tbb::blocked_range<size_t>& range) {
+    for (size_t li = range.begin(); li != range.end(); ++li) {
+      if (stop.load(std::memory_order_relaxed) || cancel_requested()) {
+        stop = true;
+        return;
+      }
+      const Coord& o = origins[li];
+      bool covered[kLeafVoxels];
+      const int count = cover_leaf(cov, o, vs, covered);
+      if (count > 0) {
+        auto leaf = std::make_unique<FloatLeaf>(o, 0.0f, false);
+        float* values = leaf->buffer().data();  // a fresh leaf: its buffer is in memory
+        density.fill(o, vs, covered, values);
+        stats[li] = leaf_stats(values, covered, count);
+        activate(*leaf, covered, count);
+        dleaves[li] = std::move(leaf);
+        if (with_direction) {
+          auto vleaf = std::make_unique<VecLeaf>(o, openvdb::Vec3s(0.0f), false);
+          direction.fill(o, vs, covered, vleaf->buffer().data());
+          activate(*vleaf, covered, count);
+          vleaves[li] = std::move(vleaf);
+        }
+      }
+      progress.advance(1);
+    }
+  });
+  progress.end();
+  if (stop || cancel_requested()) throw Cancelled();
+
+  // Serial insertion in a fixed order: the tree is the same for any thread count.
+  BakedGrids out;
+  out.density = openvdb::FloatGrid::create(0.0f);
+  out.density->setTransform(openvdb::math::Transform::createLinearTransform(vs));
+  out.density->setName(recipe.output.density_name);
+  out.density->setGridClass(openvdb::GRID_FOG_VOLUME);
+  if (with_direction) {
+    out.direction = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
+    out.direction->setTransform(out.density->transform().copy());
+    out.direction->setName(recipe.output.direction_name);
+    out.direction->setGridClass(openvdb::GRID_UNKNOWN);
+    out.direction->setVectorType(openvdb::VEC_CONTRAVARIANT_RELATIVE);
+  }
+  BakeStats& st = out.stats;
+  double sum = 0;
+  for (size_t li = 0; li < origins.size(); ++li) {
+    if (!dleaves[li]) continue;
+    out.density->tree().addLeaf(dleaves[li].release());
+    if (with_direction) out.direction->tree().addLeaf(vleaves[li].release());
+    const LeafStats& s = stats[li];
+    if (st.active_voxels == 0) {
+      st.density_min = s.lo;
+      st.density_max = s.hi;
+    }
+    st.active_voxels += s.active;
+    st.leaves++;
+    sum += s.sum;
+    st.density_min = std::min<double>(st.density_min, s.lo);
+    st.density_max = std::max<double>(st.density_max, s.hi);
+  }
+  if (st.active_voxels == 0)
+    throw InputError(recipe.source + ": domain: covers no voxel centre at voxel_size " + std::to_string(vs));
+  st.density_mean = sum / double(st.active_voxels);
+  st.index_bounds = out.density->evalActiveVoxelBoundingBox();
+  st.memory_bytes = double(out.density->memUsage()) + (out.direction ? double(out.direction->memUsage()) : 0.0);
+  st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+namespace {
+
+// Flattens the resolved recipe into "shaft:a.b.c" metadata entries.
+void add_flat_metadata(openvdb::MetaMap& meta, const Json& j, const std::string& prefix) {
+  if (j.is_object()) {
+    for (const auto& item : j.items()) add_flat_metadata(meta, item.value(), prefix + "." + item.key());
+    return;
+  }
+  const std::string key = "shaft:" + prefix.substr(1);
+  if (j.is_boolean()) meta.insertMeta(key, openvdb::BoolMetadata(j.get<bool>()));
+  else if (j.is_number_integer()) meta.insertMeta(key, openvdb::Int64Metadata(j.get<int64_t>()));
+  else if (j.is_number()) meta.insertMeta(key, openvdb::DoubleMetadata(j.get<double>()));
+  else if (j.is_string()) meta.insertMeta(key, openvdb::StringMetadata(j.get<std::string>()));
+  else meta.insertMeta(key, openvdb::StringMetadata(j.dump()));
+}
+
+}  // namespace
+
+void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::string& path) {
+  openvdb::MetaMap meta;
+  const std::string creator = "shaft-bake " + version();
+  meta.insertMeta("creator", openvdb::StringMetadata(creator));
+  meta.insertMeta("shaft:tool_version", openvdb::StringMetadata(version()));
+  meta.insertMeta("shaft:libraries", openvdb::StringMetadata(library_versions()));
+  meta.insertMeta("shaft:recipe", openvdb::StringMetadata(recipe.resolved.dump()));
+  meta.insertMeta("shaft:source", openvdb::StringMetadata(recipe.source));
+  add_flat_metadata(meta, recipe.resolved, "");
+
+  openvdb::GridPtrVec list;
+  auto tag = [&](openvdb::GridBase& g) {
+    g.insertMeta("creator", openvdb::StringMetadata(creator));
+    g.insertMeta("shaft:seed", openvdb::Int64Metadata(int64_t(recipe.seed)));
+    g.setSaveFloatAsHalf(recipe.output.half_float);
+  };
+  tag(*grids.density);
+  list.push_back(grids.density);
+  if (grids.direction) {
+    tag(*grids.direction);
+    list.push_back(grids.direction);
+  }
+  const VdbCompression c = recipe.output.compression == OutputSpec::Compression::kNone   ? VdbCompression::kNone
+                           : recipe.output.compression == OutputSpec::Compression::kBlosc ? VdbCompression::kBlosc
+                                                                                          : VdbCompression::kZip;
+  write_vdb(path, list, meta, c);
+}
+
+}  // namespace shaft

@@ -1,0 +1,393 @@
+#include "shaft/core/params.h"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <sstream>
+
+#include "shaft/core/error.h"
+
+namespace shaft {
+namespace {
+
+std::string short_value(const Json& v) {
+  // Replace, not throw, on invalid UTF-8: a message must never fail to print.
+  std::string s = v.dump(-1, ' ', false, Json::error_handler_t::replace);
+  if (s.size() > 60) s = s.substr(0, 57) + "...";
+  return s;
+}
+
+std::string format_number(double v) {
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  std::ostringstream os;
+  os.precision(10);
+  os << v;
+  return os.str();
+}
+
+// Line and column (1-based) of a byte offset in `text`.
+std::pair<size_t, size_t> line_column(const std::string& text, size_t offset) {
+  size_t line = 1, col = 1;
+  for (size_t i = 0; i < offset && i < text.size(); ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      col = 1;
+    } else {
+      ++col;
+    }
+  }
+  return {line, col};
+}
+
+size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<size_t> prev(b.size() + 1), cur(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) prev[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    cur[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t sub = prev[j - 1] + (std::tolower(a[i - 1]) == std::tolower(b[j - 1]) ? 0 : 1);
+      cur[j] = std::min({prev[j] + 1, cur[j - 1] + 1, sub});
+    }
+    std::swap(prev, cur);
+  }
+  return prev[b.size()];
+}
+
+}  // namespace
+
+Json parse_json_text(const std::string& text, const std::string& name) {
+  try {
+    return Json::parse(text, nullptr, true, /*ignore_comments=*/true);
+  } catch (const Json::parse_error& e) {
+    // e.byte is the 1-based offset of the character that broke the parse.
+    const size_t offset = e.byte > 0 ? e.byte - 1 : 0;
+    const auto [line, col] = line_column(text, offset);
+    std::string what = e.what();
+    // nlohmann's message: "[json.exception.parse_error.101] parse error at line L, column C: ..."
+    const auto colon = what.find(": ", what.find("parse error"));
+    const std::string reason = colon == std::string::npos ? what : what.substr(colon + 2);
+    throw InputError(name + ":" + std::to_string(line) + ":" + std::to_string(col) +
+                     ": JSON syntax error: " + reason);
+  } catch (const Json::exception& e) {
+    // Not a syntax error but a value JSON cannot hold (e.g. "number overflow parsing
+    // '1e999'"): locate the quoted token in the text for the line and column.
+    std::string what = e.what();
+    const auto open = what.find('\'');
+    const auto close = open == std::string::npos ? open : what.find('\'', open + 1);
+    size_t offset = 0;
+    if (close != std::string::npos) {
+      const auto at = text.find(what.substr(open + 1, close - open - 1));
+      if (at != std::string::npos) offset = at;
+    }
+    const auto [line, col] = line_column(text, offset);
+    const auto bracket = what.find("] ");
+    throw InputError(name + ":" + std::to_string(line) + ":" + std::to_string(col) + ": JSON error: " +
+                     (bracket == std::string::npos ? what : what.substr(bracket + 2)));
+  }
+}
+
+Json read_json_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open file for reading");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) throw InputError(path + ": read error");
+  const std::string text = ss.str();
+  if (text.size() > (64u << 20)) throw InputError(path + ": file is larger than 64 MiB; not a parameter file");
+  return parse_json_text(text, path);
+}
+
+void apply_override(Json& doc, const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw InputError("--set " + assignment + ": expected key=value (e.g. density.mu=2)");
+  const std::string key = assignment.substr(0, eq);
+  const std::string text = assignment.substr(eq + 1);
+  Json value;
+  try {
+    value = Json::parse(text);
+  } catch (const Json::exception&) {  // parse_error, or out_of_range for 1e999
+    value = text;                       // a bare word: a string
+  }
+  // Strings from the command line skip the JSON parser's UTF-8 check; the resolved scene
+  // must dump (it goes into the output's header).
+  try {
+    (void)value.dump();
+  } catch (const Json::exception&) {
+    throw InputError("--set " + Json(key).dump(-1, ' ', false, Json::error_handler_t::replace) +
+                     ": the value is not valid UTF-8");
+  }
+  if (!doc.is_object()) doc = Json::object();
+  Json* node = &doc;
+  std::string walked;
+  std::istringstream parts(key);
+  std::string part;
+  std::vector<std::string> names;
+  while (std::getline(parts, part, '.')) names.push_back(part);
+  for (size_t i = 0; i < names.size(); ++i) {
+    const std::string& name = names[i];
+    if (name.empty()) throw InputError("--set " + assignment + ": empty key component");
+    walked += (walked.empty() ? "" : ".") + name;
+    const bool last = i + 1 == names.size();
+    if (node->is_array()) {
+      char* end = nullptr;
+      const long index = std::strtol(name.c_str(), &end, 10);
+      if (*end != '\0' || index < 0 || size_t(index) >= node->size())
+        throw InputError("--set " + assignment + ": " + walked + ": expected an index below " +
+                         std::to_string(node->size()));
+      node = &(*node)[size_t(index)];
+    } else {
+      if (node->is_null()) *node = Json::object();
+      if (!node->is_object())
+        throw InputError("--set " + assignment + ": " + walked + " is not an object");
+      node = &(*node)[name];
+    }
+    if (last) *node = value;
+  }
+}
+
+std::string nearest_word(const std::string& word, const std::vector<std::string>& candidates) {
+  std::string best;
+  size_t best_d = std::string::npos;
+  for (const auto& c : candidates) {
+    const size_t d = edit_distance(word, c);
+    if (d < best_d) {
+      best_d = d;
+      best = c;
+    }
+  }
+  // Close enough to be a likely typo: at most a third of the word's letters (at least 2).
+  const size_t limit = std::max<size_t>(2, word.size() / 3);
+  return best_d <= limit ? best : std::string();
+}
+
+bool Range::contains(double v) const {
+  if (std::isnan(v)) return false;
+  if (lo_open ? !(v > lo) : !(v >= lo)) return false;
+  if (hi_open ? !(v < hi) : !(v <= hi)) return false;
+  return true;
+}
+
+std::string Range::describe() const {
+  if (std::isinf(lo) && std::isinf(hi)) return "a finite number";
+  return std::string("a number in ") + (lo_open || std::isinf(lo) ? "(" : "[") + format_number(lo) + ", " +
+         format_number(hi) + (hi_open || std::isinf(hi) ? ")" : "]");
+}
+
+std::string format_param_docs(const ParamDocs& docs) {
+  size_t w_path = 4, w_def = 7;
+  for (const auto& d : docs) {
+    w_path = std::max(w_path, d.path.size());
+    w_def = std::max(w_def, std::min<size_t>(d.fallback.size(), 24));
+  }
+  std::ostringstream os;
+  for (const auto& d : docs) {
+    std::string path = d.path;
+    path.resize(w_path, ' ');
+    std::string def = d.fallback.empty() ? "(required)" : d.fallback;
+    if (def.size() < w_def) def.resize(w_def, ' ');
+    os << "  " << path << "  " << def << "  " << d.doc;
+    if (!d.unit.empty()) os << " [" << d.unit << "]";
+    os << "\n";
+  }
+  return os.str();
+}
+
+ParamReader::ParamReader(const Json& object, std::string file, std::string path, ParamDocs* docs,
+                         Json* resolved)
+    : object_(object), file_(std::move(file)), path_(std::move(path)), docs_(docs), resolved_(resolved) {
+  if (resolved_ && !resolved_->is_object()) *resolved_ = Json::object();
+  if (!object_.is_null() && !object_.is_object()) {
+    const std::string where = file_ + ": " + (path_.empty() ? std::string("top level") : path_);
+    throw InputError(where + ": expected an object, found " + short_value(object_));
+  }
+}
+
+std::string ParamReader::where(const std::string& key) const {
+  return file_ + ": " + (path_.empty() ? key : path_ + "." + key);
+}
+
+void ParamReader::fail(const std::string& key, const std::string& expected) const {
+  const auto it = object_.is_object() ? object_.find(key) : object_.end();
+  const std::string found = (object_.is_object() && it != object_.end()) ? short_value(*it) : "nothing";
+  throw InputError(where(key) + ": expected " + expected + ", found " + found);
+}
+
+const Json* ParamReader::find(const std::string& key) {
+  if (std::find(known_.begin(), known_.end(), key) == known_.end()) known_.push_back(key);
+  if (!object_.is_object()) return nullptr;
+  const auto it = object_.find(key);
+  return it == object_.end() ? nullptr : &*it;
+}
+
+void ParamReader::document(const std::string& key, const char* type, const std::string& fallback,
+                           const char* unit, const char* doc) {
+  if (!docs_) return;
+  // Array elements share one entry: "drivers[2].type" is documented as "drivers[].type".
+  std::string full;
+  const std::string raw = path_.empty() ? key : path_ + "." + key;
+  for (size_t i = 0; i < raw.size(); ++i) {
+    full += raw[i];
+    if (raw[i] == '[') {
+      while (i + 1 < raw.size() && raw[i + 1] != ']') ++i;
+    }
+  }
+  for (const auto& d : *docs_)
+    if (d.path == full) return;
+  docs_->push_back({full, type, fallback, unit ? unit : "", doc ? doc : ""});
+}
+
+bool ParamReader::has(const std::string& key) const { return object_.is_object() && object_.contains(key); }
+
+void ParamReader::declare(const std::string& key) {
+  if (std::find(known_.begin(), known_.end(), key) == known_.end()) known_.push_back(key);
+}
+
+double ParamReader::number(const std::string& key, double fallback, const char* unit, const char* doc,
+                           Range range) {
+  document(key, "number", format_number(fallback), unit, doc);
+  const Json* v = find(key);
+  if (!v) return record(key, fallback);
+  if (!v->is_number()) fail(key, range.describe() + (unit && *unit ? std::string(" (") + unit + ")" : ""));
+  const double x = v->get<double>();
+  if (!std::isfinite(x) || !range.contains(x))
+    fail(key, range.describe() + (unit && *unit ? std::string(" (") + unit + ")" : ""));
+  return record(key, x);
+}
+
+double ParamReader::required_number(const std::string& key, const char* unit, const char* doc, Range range) {
+  document(key, "number", "", unit, doc);
+  if (!has(key)) {
+    find(key);
+    fail(key, range.describe() + " (required)");
+  }
+  return number(key, 0.0, unit, doc, range);
+}
+
+int64_t ParamReader::integer(const std::string& key, int64_t fallback, const char* unit, const char* doc,
+                             int64_t lo, int64_t hi) {
+  document(key, "integer", std::to_string(fallback), unit, doc);
+  const Json* v = find(key);
+  if (!v) return record(key, fallback);
+  const std::string expected =
+      "an integer in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+  int64_t x = 0;
+  if (v->is_number_integer()) {
+    if (v->is_number_unsigned() && v->get<uint64_t>() > uint64_t(std::numeric_limits<int64_t>::max()))
+      fail(key, expected);
+    x = v->get<int64_t>();
+  } else if (v->is_number_float()) {
+    const double d = v->get<double>();
+    if (!std::isfinite(d) || d != std::floor(d) || std::fabs(d) > 9e15) fail(key, expected);
+    x = int64_t(d);
+  } else {
+    fail(key, expected);
+  }
+  if (x < lo || x > hi) fail(key, expected);
+  return record(key, x);
+}
+
+bool ParamReader::boolean(const std::string& key, bool fallback, const char* doc) {
+  document(key, "bool", fallback ? "true" : "false", "", doc);
+  const Json* v = find(key);
+  if (!v) return record(key, fallback);
+  if (!v->is_boolean()) fail(key, "true or false");
+  return record(key, v->get<bool>());
+}
+
+std::string ParamReader::string(const std::string& key, const std::string& fallback, const char* doc) {
+  document(key, "string", Json(fallback).dump(), "", doc);
+  const Json* v = find(key);
+  if (!v) return record(key, fallback);
+  if (!v->is_string()) fail(key, "a string");
+  return record(key, v->get<std::string>());
+}
+
+std::string ParamReader::required_string(const std::string& key, const char* doc) {
+  document(key, "string", "", "", doc);
+  const Json* v = find(key);
+  if (!v || !v->is_string() || v->get<std::string>().empty()) fail(key, "a non-empty string (required)");
+  return record(key, v->get<std::string>());
+}
+
+std::string ParamReader::choice(const std::string& key, const std::string& fallback,
+                                const std::vector<std::string>& allowed, const char* doc) {
+  std::string list;
+  for (const auto& a : allowed) list += (list.empty() ? "" : ", ") + ("\"" + a + "\"");
+  document(key, "choice", Json(fallback).dump(), "", (std::string(doc) + ": " + list).c_str());
+  const Json* v = find(key);
+  if (!v) return record(key, fallback);
+  if (!v->is_string()) fail(key, "one of " + list);
+  const std::string s = v->get<std::string>();
+  if (std::find(allowed.begin(), allowed.end(), s) != allowed.end()) return record(key, s);
+  const std::string near = nearest_word(s, allowed);
+  fail(key, "one of " + list + (near.empty() ? "" : " (did you mean \"" + near + "\"?)"));
+}
+
+std::array<double, 3> ParamReader::vec3(const std::string& key, const std::array<double, 3>& fallback,
+                                        const char* unit, const char* doc, Range range) {
+  document(key, "vec3",
+           "[" + format_number(fallback[0]) + ", " + format_number(fallback[1]) + ", " +
+               format_number(fallback[2]) + "]",
+           unit, doc);
+  const Json* v = find(key);
+  if (!v) return record(key, fallback);
+  const std::string expected = "an array of 3 numbers, each " + range.describe();
+  if (!v->is_array() || v->size() != 3) fail(key, expected);
+  std::array<double, 3> out{};
+  for (size_t i = 0; i < 3; ++i) {
+    const Json& e = (*v)[i];
+    if (!e.is_number()) fail(key, expected);
+    out[i] = e.get<double>();
+    if (!std::isfinite(out[i]) || !range.contains(out[i])) fail(key, expected);
+  }
+  return record(key, out);
+}
+
+ParamReader ParamReader::object(const std::string& key, const char* doc) {
+  document(key, "object", "", "", doc);
+  const Json* v = find(key);
+  const std::string child = path_.empty() ? key : path_ + "." + key;
+  if (v && !v->is_object()) fail(key, "an object");
+  Json* sub = nullptr;
+  if (resolved_) {
+    sub = &(*resolved_)[key];
+    *sub = Json::object();
+  }
+  return ParamReader(v ? *v : Json::object(), file_, child, docs_, sub);
+}
+
+std::vector<ParamReader> ParamReader::object_array(const std::string& key, const char* doc) {
+  document(key, "array", "", "", doc);
+  const Json* v = find(key);
+  std::vector<ParamReader> out;
+  if (!v) return out;
+  if (!v->is_array()) fail(key, "an array of objects");
+  const std::string child = path_.empty() ? key : path_ + "." + key;
+  Json* arr = nullptr;
+  if (resolved_) {
+    arr = &(*resolved_)[key];
+    *arr = Json::array();
+    for (size_t i = 0; i < v->size(); ++i) arr->push_back(Json::object());
+  }
+  for (size_t i = 0; i < v->size(); ++i) {
+    if (!(*v)[i].is_object()) fail(key, "an array of objects (element " + std::to_string(i) + " is not)");
+    out.emplace_back((*v)[i], file_, child + "[" + std::to_string(i) + "]", docs_, arr ? &(*arr)[i] : nullptr);
+  }
+  return out;
+}
+
+void ParamReader::finish() const {
+  if (!object_.is_object()) return;
+  for (const auto& item : object_.items()) {
+    if (std::find(known_.begin(), known_.end(), item.key()) != known_.end()) continue;
+    const std::string near = nearest_word(item.key(), known_);
+    std::string allowed;
+    for (const auto& k : known_) allowed += (allowed.empty() ? "" : ", ") + k;
+    throw InputError(where(item.key()) + ": unknown key" +
+                     (near.empty() ? "" : " (did you mean \"" + near + "\"?)") + "; valid keys here: " +
+                     allowed);
+  }
+}
+
+}  // namespace shaft

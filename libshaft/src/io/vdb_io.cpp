@@ -1,0 +1,228 @@
+#include "shaft/io/vdb_io.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+
+#include <openvdb/io/File.h>
+
+#include "shaft/core/error.h"
+#include "shaft/core/output_file.h"
+
+namespace shaft {
+
+void init_openvdb() {
+  static std::once_flag once;
+  std::call_once(once, [] { openvdb::initialize(); });
+}
+
+void write_vdb(const std::string& path, const openvdb::GridPtrVec& grids, const openvdb::MetaMap& metadata,
+               VdbCompression compression) {
+  init_openvdb();
+  AtomicOutput out(path);
+  try {
+    openvdb::io::File file(out.temp_path());
+    uint32_t flags = openvdb::io::COMPRESS_ACTIVE_MASK;
+    if (compression == VdbCompression::kZip) flags |= openvdb::io::COMPRESS_ZIP;
+    if (compression == VdbCompression::kBlosc) {
+      if (!openvdb::io::Archive::hasBloscCompression())
+        throw InputError(path + ": Blosc compression is not available in this OpenVDB build; use \"zip\"");
+      flags |= openvdb::io::COMPRESS_BLOSC;
+    }
+    file.setCompression(flags);
+    file.write(grids, metadata);
+    file.close();
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw RuntimeFailure(path + ": cannot write: " + e.what());
+  }
+  out.commit();
+}
+
+namespace {
+
+// OpenVDB trusts the lengths and offsets in a file's header: a corrupted length makes it
+// allocate gigabytes or read past the end (found by fuzzing). Walk the header, the file
+// metadata and the grid descriptors first, checking every length and offset against the
+// file size, so that such files get a clear message instead.
+class HeaderReader {
+ public:
+  HeaderReader(const std::string& path, std::ifstream& in, uint64_t size)
+      : path_(path), in_(in), size_(size), limit_(size) {}
+  uint64_t pos() { return uint64_t(in_.tellg()); }
+  /// Reads beyond `limit` count as running past the end (a grid's header must end before
+  /// its data block begins).
+  void set_limit(uint64_t limit) { limit_ = std::min(limit, size_); }
+  void need(uint64_t n, const char* what) {
+    if (n > limit_ || pos() > limit_ - n)
+      throw InputError(path_ + ": truncated or corrupted .vdb file (" + what + " runs past the end of the file)");
+  }
+  template <typename T>
+  T read(const char* what) {
+    need(sizeof(T), what);
+    T v{};
+    in_.read(reinterpret_cast<char*>(&v), sizeof(T));
+    return v;
+  }
+  std::string string(const char* what) {
+    const uint32_t n = read<uint32_t>(what);
+    need(n, what);
+    std::string s(n, '\0');
+    in_.read(s.data(), n);
+    return s;
+  }
+  void skip(uint64_t n, const char* what) {
+    need(n, what);
+    in_.seekg(int64_t(n), std::ios::cur);
+  }
+  void seek(uint64_t at, const char* what) {
+    if (at > size_) throw InputError(path_ + ": truncated or corrupted .vdb file (" + what + " points past the end)");
+    in_.seekg(int64_t(at));
+  }
+
+ private:
+  const std::string& path_;
+  std::ifstream& in_;
+  uint64_t size_;
+  uint64_t limit_;
+};
+
+void check_metadata(HeaderReader& r, const std::string& path, uint64_t size) {
+  const int32_t count = r.read<int32_t>("the metadata count");
+  if (count < 0 || uint64_t(count) > size / 12)
+    throw InputError(path + ": corrupted .vdb file (metadata count " + std::to_string(count) + ")");
+  for (int32_t i = 0; i < count; ++i) {
+    r.string("a metadata name");
+    r.string("a metadata type");
+    r.skip(r.read<uint32_t>("a metadata size"), "a metadata value");
+  }
+}
+
+void check_vdb_structure(const std::string& path) {
+  std::error_code ec;
+  const uint64_t size = std::filesystem::file_size(path, ec);
+  if (ec) throw InputError(path + ": cannot read file size: " + ec.message());
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot open file for reading");
+  HeaderReader r(path, in, size);
+  if (size < 8 || r.read<int64_t>("the magic number") != openvdb::OPENVDB_MAGIC)
+    throw InputError(path + ": not an OpenVDB file (bad magic number)");
+  const uint32_t version = r.read<uint32_t>("the file version");
+  if (version > openvdb::OPENVDB_FILE_VERSION)
+    throw InputError(path + ": written in .vdb format " + std::to_string(version) + " by a newer OpenVDB; this build (" +
+                     "OpenVDB " + openvdb::getLibraryVersionString() + ") reads formats up to " +
+                     std::to_string(openvdb::OPENVDB_FILE_VERSION));
+  if (version < openvdb::OPENVDB_FILE_VERSION_NODE_MASK_COMPRESSION) return;  // older layout: OpenVDB's own checks
+  r.read<uint32_t>("the library major version");
+  r.read<uint32_t>("the library minor version");
+  const char has_offsets = r.read<char>("the grid-offsets flag");
+  r.skip(36, "the file UUID");
+  check_metadata(r, path, size);
+  if (!has_offsets) return;  // a streamed file: no descriptors with offsets to check
+  const int32_t grid_count = r.read<int32_t>("the grid count");
+  if (grid_count < 0 || uint64_t(grid_count) > size / 36)
+    throw InputError(path + ": corrupted .vdb file (grid count " + std::to_string(grid_count) + ")");
+  std::vector<std::pair<uint64_t, uint64_t>> grids;
+  for (int32_t i = 0; i < grid_count; ++i) {
+    const std::string name = r.string("a grid name");
+    r.string("a grid type");
+    r.string("a grid's instance parent");
+    const int64_t grid_pos = r.read<int64_t>("a grid offset");
+    const int64_t block_pos = r.read<int64_t>("a grid offset");
+    const int64_t end_pos = r.read<int64_t>("a grid offset");
+    if (!(grid_pos > 0 && grid_pos <= block_pos && block_pos <= end_pos && uint64_t(end_pos) <= size))
+      throw InputError(path + ": truncated or corrupted .vdb file (grid \"" + name + "\" lies outside the file)");
+    grids.push_back({uint64_t(grid_pos), uint64_t(block_pos)});
+    r.seek(uint64_t(end_pos), "a grid's end offset");
+  }
+  // Each grid starts with its compression flags, its own metadata and its transform, whose
+  // map type name is a length-prefixed string too (third fuzz finding: a corrupted length
+  // there made OpenVDB read for more than 10 s), all before its data.
+  for (const auto& [grid_pos, block_pos] : grids) {
+    r.seek(grid_pos, "a grid offset");
+    r.set_limit(block_pos);
+    r.read<uint32_t>("a grid's compression flags");
+    check_metadata(r, path, size);
+    const std::string map_type = r.string("a grid's transform type");
+    if (map_type.size() > 64 || map_type.find('\0') != std::string::npos)
+      throw InputError(path + ": corrupted .vdb file (a grid's transform type is not a name)");
+  }
+}
+
+}  // namespace
+
+openvdb::io::File open_vdb(const std::string& path) {
+  init_openvdb();
+  std::error_code ec;
+  if (!std::filesystem::exists(path, ec)) throw InputError(path + ": no such file");
+  if (std::filesystem::is_directory(path, ec)) throw InputError(path + ": is a directory, expected a .vdb file");
+  check_vdb_structure(path);
+  openvdb::io::File file(path);
+  try {
+    file.setCopyMaxBytes(0);  // read directly, no temporary copy
+    file.open(/*delayLoad=*/false);
+  } catch (const std::exception& e) {
+    throw InputError(path + ": not a readable OpenVDB file (" + std::string(e.what()) + ")");
+  }
+  return file;
+}
+
+openvdb::FloatGrid::Ptr read_float_grid(const std::string& path, const std::string& name) {
+  openvdb::io::File file = open_vdb(path);
+  openvdb::GridBase::Ptr base;
+  try {
+    if (!file.hasGrid(name)) {
+      std::string names;
+      for (auto it = file.beginName(); it != file.endName(); ++it) names += (names.empty() ? "" : ", ") + *it;
+      throw InputError(path + ": no grid named \"" + name + "\" (grids in the file: " +
+                       (names.empty() ? "none" : names) + ")");
+    }
+    base = file.readGrid(name);
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw InputError(path + ": grid \"" + name + "\": cannot read (" + e.what() + "); truncated or corrupted file?");
+  }
+  file.close();
+  auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(base);
+  if (!grid)
+    throw InputError(path + ": grid \"" + name + "\": expected a float scalar grid, found type " + base->valueType());
+  for (auto it = grid->cbeginValueOn(); it; ++it) {
+    if (!std::isfinite(*it)) {
+      const auto c = it.getCoord();
+      throw InputError(path + ": grid \"" + name + "\": non-finite value at voxel (" + std::to_string(c.x()) + ", " +
+                       std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")");
+    }
+  }
+  return grid;
+}
+
+std::vector<GridInfo> read_grid_infos(const std::string& path) {
+  openvdb::io::File file = open_vdb(path);
+  std::vector<GridInfo> out;
+  openvdb::GridPtrVecPtr grids;
+  try {
+    grids = file.readAllGridMetadata();
+  } catch (const std::exception& e) {
+    throw InputError(path + ": cannot read grid descriptors (" + std::string(e.what()) + ")");
+  }
+  for (const auto& g : *grids) {
+    GridInfo info;
+    info.name = g->getName();
+    info.type = g->valueType();
+    info.grid_class = openvdb::GridBase::gridClassToString(g->getGridClass());
+    if (auto m = g->getMetadata<openvdb::Int64Metadata>("file_voxel_count")) info.active_voxels = uint64_t(m->value());
+    auto lo = g->getMetadata<openvdb::Vec3IMetadata>("file_bbox_min");
+    auto hi = g->getMetadata<openvdb::Vec3IMetadata>("file_bbox_max");
+    if (lo && hi) info.index_bounds = openvdb::CoordBBox(openvdb::Coord(lo->value()), openvdb::Coord(hi->value()));
+    info.voxel_size = g->transform().voxelSize()[0];
+    if (auto m = g->getMetadata<openvdb::Int64Metadata>("file_mem_bytes")) info.mem_bytes = uint64_t(std::max<int64_t>(0, m->value()));
+    out.push_back(info);
+  }
+  return out;
+}
+
+}  // namespace shaft

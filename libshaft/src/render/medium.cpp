@@ -1,0 +1,307 @@
+// Loading and sampling the dust grids (MODEL.md "Grids written by shaft-bake").
+// The only place of shaft-render that includes OpenVDB (it compiles slowly).
+#include "shaft/render/medium.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <sstream>
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/RayIntersector.h>
+
+#include "shaft/core/error.h"
+#include "shaft/io/vdb_io.h"
+
+namespace shaft {
+namespace {
+
+using Intersector = openvdb::tools::VolumeRayIntersector<openvdb::FloatGrid, 0>;
+using VdbRay = openvdb::math::Ray<double>;
+
+std::string type_list(const openvdb::io::File& f) {
+  std::string names;
+  auto grids = const_cast<openvdb::io::File&>(f).readAllGridMetadata();
+  for (const auto& g : *grids) names += (names.empty() ? "" : ", ") + ("\"" + g->getName() + "\" (" + g->valueType() + ")");
+  return names.empty() ? "none" : names;
+}
+
+openvdb::GridBase::Ptr read_grid(openvdb::io::File& file, const std::string& path, const std::string& name) {
+  if (!file.hasGrid(name))
+    throw InputError(path + ": no grid named \"" + name + "\"; the file holds " + type_list(file));
+  return file.readGrid(name);
+}
+
+std::string vec_text(const openvdb::Vec3d& v) {
+  std::ostringstream os;
+  os.precision(6);
+  os << "(" << v[0] << ", " << v[1] << ", " << v[2] << ")";
+  return os.str();
+}
+
+// A uniform linear transform with the scene's volume scale and translation applied. A
+// mirrored (negative-scale) or rotated transform is fine: lookups and the ray intersector
+// go through the full affine map, and voxel lengths are the columns' norms.
+openvdb::math::Transform::Ptr place(const openvdb::math::Transform& xf, const VolumeDesc& d,
+                                    const std::string& grid) {
+  if (!xf.isLinear())
+    throw InputError(d.path + ": grid \"" + grid + "\": expected a linear (affine) transform, found " +
+                     xf.mapType());
+  if (!xf.hasUniformScale())
+    throw InputError(d.path + ": grid \"" + grid + "\": expected uniform (cubic) voxels, found voxel size " +
+                     vec_text(xf.voxelSize()) + "; resample the grid (e.g. vdb_tool or Houdini's VDB Resample)");
+  auto out = xf.copy();
+  if (d.scale != 1.0) out->postScale(d.scale);
+  out->postTranslate(openvdb::Vec3d(d.translate.x, d.translate.y, d.translate.z));
+  return out;
+}
+
+// The direction of a voxel belongs to the density voxel at the same index (MODEL.md): the
+// two grids must share one transform.
+void check_same_transform(const openvdb::GridBase& density, const openvdb::GridBase& direction, const VolumeDesc& d) {
+  if (density.transform() == direction.transform()) return;
+  throw InputError(d.path + ": grid \"" + d.direction_grid + "\" has a different transform from grid \"" +
+                   d.density_grid + "\" (voxel size " + vec_text(direction.voxelSize()) + " vs " +
+                   vec_text(density.voxelSize()) + ", index origin at world " +
+                   vec_text(direction.indexToWorld(openvdb::Vec3d(0))) + " vs " +
+                   vec_text(density.indexToWorld(openvdb::Vec3d(0))) + "); they must match voxel for voxel");
+}
+
+std::string coord_text(const openvdb::Coord& c) {
+  return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")";
+}
+
+// One pass over the active density values: range, voxels outside [0, 1], no NaN or Inf.
+void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& info) {
+  const std::string where = d.path + ": grid \"" + d.density_grid + "\": ";
+  if (!std::isfinite(g.background()))
+    throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  for (auto it = g.cbeginValueOn(); it; ++it) {
+    const float v = *it;
+    if (!std::isfinite(v))
+      throw InputError(where + "non-finite value (" + std::to_string(v) + ") at voxel " + coord_text(it.getCoord()) +
+                       "; expected d̄ in [0, 1]");
+    lo = std::min(lo, double(v));
+    hi = std::max(hi, double(v));
+    if (v < 0.f || v > 1.f) info.out_of_range += it.getVoxelCount();
+  }
+  info.value_min = lo;
+  info.value_max = hi;
+}
+
+void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
+  const std::string where = d.path + ": grid \"" + d.direction_grid + "\": ";
+  const auto finite = [](const openvdb::Vec3s& v) {
+    return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+  };
+  if (!finite(g.background())) throw InputError(where + "non-finite background value; expected a unit vector or 0");
+  for (auto it = g.cbeginValueOn(); it; ++it)
+    if (!finite(*it))
+      throw InputError(where + "non-finite vector at voxel " + coord_text(it.getCoord()) +
+                       "; expected a unit vector or 0");
+}
+
+}  // namespace
+
+struct Medium::Impl {
+  openvdb::FloatGrid::Ptr density;
+  openvdb::Vec3SGrid::Ptr direction;
+  std::unique_ptr<Intersector> intersector;  // the master; samplers hold shallow copies
+  double voxel_size = 1;
+};
+
+Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_unique<Impl>()) {
+  // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
+  // missing, truncated or corrupted file is an InputError, never a crash or a hang).
+  openvdb::io::File file = open_vdb(desc.path);
+  try {
+    auto dbase = read_grid(file, desc.path, desc.density_grid);
+    impl_->density = openvdb::gridPtrCast<openvdb::FloatGrid>(dbase);
+    if (!impl_->density)
+      throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": expected a FloatGrid, found " +
+                       dbase->valueType() + " grid");
+    if (file.hasGrid(desc.direction_grid)) {
+      auto vbase = file.readGrid(desc.direction_grid);
+      impl_->direction = openvdb::gridPtrCast<openvdb::Vec3SGrid>(vbase);
+      if (!impl_->direction)
+        throw InputError(desc.path + ": grid \"" + desc.direction_grid + "\": expected a Vec3SGrid, found " +
+                         vbase->valueType() + " grid");
+    } else if (need_direction) {
+      throw InputError(desc.path + ": no grid named \"" + desc.direction_grid +
+                       "\" (needed by the I_s term; set model.is_gain=0 to render without it); the file holds " +
+                       type_list(file));
+    }
+  } catch (const openvdb::Exception& e) {
+    throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
+  }
+  file.close();
+
+  auto& dg = *impl_->density;
+  if (impl_->direction) check_same_transform(dg, *impl_->direction, desc);
+  dg.setTransform(place(dg.transform(), desc, desc.density_grid));
+  if (impl_->direction)
+    impl_->direction->setTransform(place(impl_->direction->transform(), desc, desc.direction_grid));
+  impl_->voxel_size = dg.voxelSize()[0];
+  if (!(impl_->voxel_size > 0) || !std::isfinite(impl_->voxel_size))
+    throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": voxel size is not positive");
+
+  info_.path = desc.path;
+  info_.density_grid = desc.density_grid;
+  info_.direction_grid = desc.direction_grid;
+  info_.has_direction = bool(impl_->direction);
+  info_.voxel_size = impl_->voxel_size;
+  info_.active_voxels = dg.activeVoxelCount();
+  if (info_.active_voxels == 0)
+    throw InputError(desc.path + ": grid \"" + desc.density_grid + "\" has no active voxels; nothing to render");
+  scan_density(dg, desc, info_);
+  if (impl_->direction) scan_direction(*impl_->direction, desc);
+  const openvdb::CoordBBox box = dg.evalActiveVoxelBoundingBox();
+  const openvdb::Vec3d lo = dg.indexToWorld(box.min().asVec3d() - openvdb::Vec3d(0.5));
+  const openvdb::Vec3d hi = dg.indexToWorld(box.max().asVec3d() + openvdb::Vec3d(0.5));
+  for (int i = 0; i < 3; ++i) {
+    info_.world_min[i] = std::min(lo[i], hi[i]);
+    info_.world_max[i] = std::max(lo[i], hi[i]);
+  }
+  // One voxel of dilation covers the intersector's cell-corner convention ([i, i+1]) vs
+  // OpenVDB's cell-centred voxels ([i − ½, i + ½]) and the trilinear kernel's reach.
+  impl_->intersector = std::make_unique<Intersector>(dg, 1);
+}
+
+Medium::~Medium() = default;
+
+namespace {
+
+class VdbSampler final : public Medium::Sampler {
+ public:
+  VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
+             double voxel_size, float max_value)
+      : max_value_(max_value),
+        density_(density),
+        dacc_(density.getConstAccessor()),
+        direction_(direction),
+        inter_(master),
+        voxel_size_(voxel_size) {
+    if (direction_) vacc_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(direction_->getConstAccessor());
+    inv_ = density.transform().baseMap()->getAffineMap()->getMat4().inverse();
+    if (direction_) dinv_ = direction_->transform().baseMap()->getAffineMap()->getMat4().inverse();
+  }
+
+  openvdb::Vec3d to_index(const dvec3& p) const { return inv_.transform(openvdb::Vec3d(p.x, p.y, p.z)); }
+
+  static openvdb::Coord nearest(const openvdb::Vec3d& x) {
+    return openvdb::Coord(int(std::floor(x[0] + 0.5)), int(std::floor(x[1] + 0.5)), int(std::floor(x[2] + 0.5)));
+  }
+
+  float density(const dvec3& p, bool trilinear, bool& active) override {
+    const openvdb::Vec3d x = to_index(p);
+    float v = 0.f;
+    active = dacc_.probeValue(nearest(x), v);
+    if (!active) return 0.f;
+    if (trilinear) v = openvdb::tools::BoxSampler::sample(dacc_, x);
+    // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (MODEL.md).
+    if (!(v > 0.f)) return 0.f;
+    return v < max_value_ ? v : max_value_;
+  }
+
+  dvec3 direction(const dvec3& p, const glm::ivec3& off) override {
+    if (!vacc_) return dvec3(0);
+    const openvdb::Vec3d xi = dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z));
+    const openvdb::Coord c = nearest(xi).offsetBy(off.x, off.y, off.z);
+    const openvdb::Vec3s v = vacc_->getValue(c);
+    const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
+    if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
+    return dvec3(v[0], v[1], v[2]) / len;
+  }
+
+  glm::ivec3 voxel(const dvec3& p) const override {
+    const openvdb::Coord c = nearest(to_index(p));
+    return {c.x(), c.y(), c.z()};
+  }
+
+  void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) override {
+    out.clear();
+    if (!(tmax > tmin)) return;
+    const VdbRay ray(openvdb::Vec3d(o.x, o.y, o.z), openvdb::Vec3d(d.x, d.y, d.z), tmin, tmax);
+    if (!inter_.setWorldRay(ray)) return;
+    hits_.clear();
+    inter_.hits(hits_);
+    for (const auto& h : hits_) {
+      // Index-ray times → world times: the index ray's unit is one voxel.
+      const double a = std::max(tmin, h.t0 * voxel_size_), b = std::min(tmax, h.t1 * voxel_size_);
+      if (!(b > a)) continue;
+      if (!out.empty() && a <= out.back().t1 + 1e-9 * voxel_size_) {
+        out.back().t1 = std::max(out.back().t1, b);
+      } else {
+        out.push_back({a, b});
+      }
+    }
+  }
+
+ private:
+  float max_value_;
+  const openvdb::FloatGrid& density_;
+  openvdb::FloatGrid::ConstAccessor dacc_;
+  const openvdb::Vec3SGrid* direction_;
+  std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
+  Intersector inter_;
+  double voxel_size_;
+  openvdb::Mat4d inv_, dinv_;
+  std::vector<VdbRay::TimeSpan> hits_;
+};
+
+}  // namespace
+
+std::unique_ptr<Medium::Sampler> Medium::make_sampler(float max_value) const {
+  return std::make_unique<VdbSampler>(*impl_->density, impl_->direction.get(), *impl_->intersector,
+                                      impl_->voxel_size, max_value);
+}
+
+double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
+  double bytes = 0;
+  bool unknown = false;
+  for (const GridInfo& g : read_grid_infos(desc.path)) {
+    if (g.name != desc.density_grid && !(need_direction && g.name == desc.direction_grid)) continue;
+    const double value_bytes = g.name == desc.density_grid ? 4.0 : 12.0;
+    if (g.mem_bytes > 0)
+      bytes += double(g.mem_bytes);
+    else if (g.active_voxels > 0)
+      bytes += 2.0 * double(g.active_voxels) * value_bytes;  // leaf nodes at least half full
+    else
+      unknown = true;
+  }
+  std::error_code ec;
+  if (unknown) bytes = std::max(bytes, 4.0 * double(std::filesystem::file_size(desc.path, ec)));
+  return bytes;
+}
+
+std::string grid_report(const std::string& path) {
+  openvdb::io::File file = open_vdb(path);  // the structural checks, as in Medium
+  openvdb::GridPtrVecPtr grids;
+  try {
+    grids = file.getGrids();
+    file.close();
+  } catch (const std::exception& e) {
+    throw InputError(path + ": cannot read the .vdb file (" + e.what() + ")");
+  }
+  std::ostringstream os;
+  os << path << ": " << grids->size() << " grid(s)\n";
+  for (const auto& g : *grids) {
+    const openvdb::CoordBBox box = g->evalActiveVoxelBoundingBox();
+    os << "  " << g->getName() << "  type=" << g->valueType() << "  class=" << openvdb::GridBase::gridClassToString(g->getGridClass())
+       << "  active=" << g->activeVoxelCount() << "  voxel=" << g->voxelSize()[0];
+    if (!box.empty()) {
+      const auto lo = g->indexToWorld(box.min().asVec3d() - openvdb::Vec3d(0.5));
+      const auto hi = g->indexToWorld(box.max().asVec3d() + openvdb::Vec3d(0.5));
+      os << "  index=[" << box.min() << " .. " << box.max() << "]  world=[" << lo << " .. " << hi << "]";
+    } else {
+      os << "  (empty)";
+    }
+    os << "\n";
+  }
+  return os.str();
+}
+
+}  // namespace shaft

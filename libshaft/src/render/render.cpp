@@ -1,0 +1,279 @@
+#include "shaft/render/render.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <sstream>
+
+#include <glm/geometric.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/parallel_for.h>
+
+#include "shaft/core/error.h"
+#include "shaft/core/hash.h"
+#include "shaft/core/output_file.h"
+#include "shaft/render/integrator.h"
+#include "shaft/render/light_volume.h"
+#include "shaft/render/lights.h"
+#include "shaft/render/sampler.h"
+#include "shaft/render/visibility.h"
+
+namespace shaft {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+struct CameraFrame {
+  dvec3 origin, fwd, right, up;
+  double tan_half, aspect;
+  int width, height;
+
+  explicit CameraFrame(const Camera& c)
+      : origin(c.from), width(c.width), height(c.height) {
+    fwd = glm::normalize(c.to - c.from);
+    right = glm::normalize(glm::cross(fwd, c.up));
+    up = glm::cross(right, fwd);
+    tan_half = std::tan(c.fov_deg * kPi / 360.0);
+    aspect = double(c.width) / double(c.height);
+  }
+  // Direction through image position (x, y) in pixels from the top-left corner.
+  dvec3 ray(double x, double y) const {
+    const double u = (2.0 * x / width - 1.0) * tan_half * aspect;
+    const double v = (1.0 - 2.0 * y / height) * tan_half;
+    return glm::normalize(fwd + u * right + v * up);
+  }
+};
+
+bool ray_box(const dvec3& o, const dvec3& d, const dvec3& lo, const dvec3& hi) {
+  double t0 = 0, t1 = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i) {
+    if (std::fabs(d[i]) < 1e-300) {
+      if (o[i] < lo[i] || o[i] > hi[i]) return false;
+      continue;
+    }
+    double a = (lo[i] - o[i]) / d[i], b = (hi[i] - o[i]) / d[i];
+    if (a > b) std::swap(a, b);
+    t0 = std::max(t0, a);
+    t1 = std::min(t1, b);
+  }
+  return t1 >= t0;
+}
+
+std::string vec_text(const dvec3& v) {
+  std::ostringstream os;
+  os.precision(6);
+  os << "(" << v.x << ", " << v.y << ", " << v.z << ")";
+  return os.str();
+}
+
+// Lambertian surface lit by every light through its occluders and (physical model) the medium.
+dvec3 surface_radiance(const SurfaceHit& hit, const dvec3& P, const std::vector<LitLight>& lights, double eps,
+                       const Integrator& integrator, Integrator::State& state, double jitter) {
+  const dvec3 Pn = P + hit.normal * eps;  // off the surface: no self-shadowing
+  dvec3 e(0);
+  for (size_t i = 0; i < lights.size(); ++i) {
+    const LitLight& l = lights[i];
+    double dist = 0;
+    const dvec3 to = l.model->to_light(P, dist);
+    const double c = glm::dot(hit.normal, to);
+    if (!(c > 0)) continue;
+    const dvec3 a = l.model->arriving(P);
+    if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;
+    const double v = l.visibility->visible(Pn, state.stats.shadow_queries);
+    if (!(v > 0)) continue;
+    e += a * (c * v * integrator.light_transmittance(state, i, Pn, jitter));
+  }
+  return hit.albedo / kPi * e;
+}
+
+float finite_or_zero(double v, uint64_t& bad) {
+  if (std::isfinite(v) && std::fabs(v) < 3e38) return float(v);
+  ++bad;
+  return 0.f;
+}
+
+}  // namespace
+
+void check_camera_sees_volume(const Scene& scene, const MediumInfo& info) {
+  const CameraFrame cam(scene.camera);
+  const dvec3 lo = info.world_min, hi = info.world_max;
+  const bool inside = glm::all(glm::greaterThanEqual(cam.origin, lo)) && glm::all(glm::lessThanEqual(cam.origin, hi));
+  if (inside) return;
+  // A grid of rays, dense enough (128 × 128) to catch a volume covering a few pixels.
+  const int n = 128;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i)
+      if (ray_box(cam.origin, cam.ray(double(i) / n * cam.width, double(j) / n * cam.height), lo, hi)) return;
+  throw InputError(scene.file + ": the camera (from " + vec_text(scene.camera.from) + " toward " +
+                   vec_text(scene.camera.to) + ") sees none of the volume " + info.path + " (world bounds " +
+                   vec_text(lo) + " .. " + vec_text(hi) + "); refusing to render a black frame");
+}
+
+namespace {
+
+// The lights with their shadowing, built once per render (shadow maps are rendered here).
+struct LightRig {
+  std::vector<std::unique_ptr<LightModel>> models;
+  std::vector<std::unique_ptr<Visibility>> visibility;
+  std::vector<LitLight> lit;
+};
+
+LightRig build_lights(const Scene& scene, const MediumInfo& info, const Geometry& geometry, double eps,
+                      Progress& progress, std::vector<std::string>& descriptions) {
+  const double vs = info.voxel_size;
+  VisibilityOptions vo;
+  vo.mode = scene.render.shadow == ShadowMode::kAuto ? ShadowMode::kShadowMap : scene.render.shadow;
+  vo.map_size = scene.render.shadow_map_size;
+  vo.pcf = scene.render.shadow_pcf;
+  vo.reach = neighbour_reach(scene.model, vs);
+  vo.region_min = info.world_min - dvec3(vo.reach + vs);
+  vo.region_max = info.world_max + dvec3(vo.reach + vs);
+  vo.epsilon = eps;
+  LightRig rig;
+  for (const Light& l : scene.lights) {
+    rig.models.push_back(std::make_unique<LightModel>(l, 0.5 * vs));  // r_min: half a voxel
+    rig.visibility.push_back(make_visibility(geometry, *rig.models.back(), vo, progress));
+    rig.lit.push_back({rig.models.back().get(), rig.visibility.back().get()});
+    descriptions.push_back(rig.visibility.back()->describe());
+  }
+  return rig;
+}
+
+struct ThreadData {
+  Integrator::State state;
+  uint64_t hits = 0, rays = 0, bad = 0;
+};
+
+// What every pixel needs, shared read-only by the threads.
+struct PixelContext {
+  const CameraFrame& cam;
+  const Geometry& geometry;
+  const Integrator& integrator;
+  const std::vector<LitLight>& lights;
+  double eps;
+  int spp;
+  uint64_t seed;
+};
+
+// One pixel, all its samples: a pure function of (pixel, scene, seed).
+void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& frame) {
+  const uint64_t pixel = uint64_t(y) * uint64_t(frame.width) + uint64_t(x);
+  dvec3 surf(0), io(0), is(0);
+  double depth = 0, coverage = 0, steps = 0;
+  const PixelSampler sampler(pixel, c.spp, c.seed);
+  for (int s = 0; s < c.spp; ++s) {
+    const PixelSample ps = sampler(s);
+    const dvec3 d = c.cam.ray(x + ps.sx, y + ps.sy);
+    ++td.rays;
+    double t_end = std::numeric_limits<double>::infinity();
+    SurfaceHit hit;
+    dvec3 s_rad(0);
+    if (c.geometry.intersect(c.cam.origin, d, 0.0, t_end, hit)) {
+      t_end = hit.t;
+      ++td.hits;
+      s_rad = surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, c.integrator, td.state, ps.jitter);
+      depth += hit.t;
+      coverage += 1;
+    }
+    RayResult r;
+    c.integrator.march(td.state, c.cam.origin, d, t_end, ps.jitter, r);
+    surf += s_rad * r.transmittance;  // seen through the medium (1 in the paper's model)
+    io += r.io;
+    is += r.is;
+    steps += r.steps;
+  }
+  const double inv = 1.0 / c.spp;
+  for (int k = 0; k < 3; ++k) {
+    const float fi = finite_or_zero(io[k] * inv, td.bad), fs = finite_or_zero(is[k] * inv, td.bad);
+    const float fb = finite_or_zero(surf[k] * inv, td.bad);
+    frame.io[pixel * 3 + k] = fi;
+    frame.is[pixel * 3 + k] = fs;
+    frame.rgba[pixel * 4 + k] = fb + fi + fs;
+  }
+  frame.rgba[pixel * 4 + 3] = float(coverage * inv);
+  frame.depth[pixel] = coverage > 0 ? finite_or_zero(depth / coverage, td.bad) : 0.f;
+  frame.steps[pixel] = float(steps * inv);
+}
+
+}  // namespace
+
+double estimate_frame_memory(const Scene& scene) {
+  // The frame's 12 float layers, and per light a cube of 6 float maps, two layers each.
+  const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
+  return 48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size());
+}
+
+Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress) {
+  const auto t_start = std::chrono::steady_clock::now();
+  check_camera_sees_volume(scene, medium.info());
+  const MediumInfo& info = medium.info();
+
+  // A length that sets ray offsets: Embree works in float, so offsets scale with the scene.
+  double extent = glm::length(info.world_max - info.world_min);
+  extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
+  const double eps = 2e-5 * extent;
+
+  // Physical model: a light volume per light, sized as LightVolume will size it.
+  double volume_bytes = 0;
+  if (scene.model.kind == ModelKind::kPhysical && scene.render.transmittance == LightTransmittance::kVolume) {
+    const LightVolumeOptions vo = light_volume_options(scene.render, info);
+    for (const Light& l : scene.lights) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
+  }
+  check_memory(estimate_frame_memory(scene) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
+               "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
+  Frame frame;
+  const LightRig rig = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
+  const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress);
+  const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
+  for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
+    frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
+  const CameraFrame cam(scene.camera);
+  const int W = cam.width, H = cam.height, T = scene.render.tile_size;
+  frame.width = W;
+  frame.height = H;
+  const size_t np = size_t(W) * H;
+  frame.rgba.assign(np * 4, 0.f);
+  frame.io.assign(np * 3, 0.f);
+  frame.is.assign(np * 3, 0.f);
+  frame.depth.assign(np, 0.f);
+  frame.steps.assign(np, 0.f);
+  const int tiles_x = (W + T - 1) / T, tiles_y = (H + T - 1) / T;
+  const int tiles = tiles_x * tiles_y;
+  frame.stats.setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+
+  const PixelContext ctx{cam, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed};
+  tbb::enumerable_thread_specific<ThreadData> tls([&] { return ThreadData{integrator.make_state()}; });
+  progress.begin("rendering", uint64_t(tiles));
+  // Tiles in any order on any thread: each pixel is written once, from its own samples.
+  tbb::parallel_for(tbb::blocked_range<int>(0, tiles, 1), [&](const tbb::blocked_range<int>& range) {
+    ThreadData& td = tls.local();
+    for (int tile = range.begin(); tile < range.end(); ++tile) {
+      progress.check_cancel();
+      const int x0 = (tile % tiles_x) * T, y0 = (tile / tiles_x) * T;
+      for (int y = y0; y < std::min(H, y0 + T); ++y) {
+        progress.check_cancel();  // per row too: a tile of slow pixels (sun05 exact) takes seconds
+        for (int x = x0; x < std::min(W, x0 + T); ++x) render_pixel(ctx, td, x, y, frame);
+      }
+      progress.advance(1);
+    }
+  });
+  progress.end();
+
+  RenderStats& st = frame.stats;
+  st.pixels = np;
+  for (const auto& td : tls) {
+    st.camera_rays += td.rays;
+    st.surface_hits += td.hits;
+    st.nonfinite += td.bad;
+    st.steps += td.state.stats.steps;
+    st.shadow_queries += td.state.stats.shadow_queries;
+    st.neighbours += td.state.stats.neighbours;
+  }
+  st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  st.peak_memory = peak_memory_bytes();
+  return frame;
+}
+
+}  // namespace shaft

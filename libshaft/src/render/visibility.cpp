@@ -1,0 +1,356 @@
+#include "shaft/render/visibility.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace shaft {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+class NoShadow final : public Visibility {
+ public:
+  double visible(const dvec3&, uint64_t&) const override { return 1.0; }
+  bool trivial() const override { return true; }
+  std::string describe() const override { return "none (no shadow casters)"; }
+};
+
+class ExactShadow final : public Visibility {
+ public:
+  ExactShadow(const Geometry& g, const LightModel& l, double eps) : geometry_(g), light_(l), eps_(eps) {}
+  double visible(const dvec3& p, uint64_t& queries) const override {
+    double dist = 0;
+    const dvec3 d = light_.to_light(p, dist);
+    ++queries;
+    const double tmax = std::isfinite(dist) ? dist * (1 - 1e-6) - eps_ : kInf;
+    if (!(tmax > eps_)) return 1.0;
+    return geometry_.occluded(p, d, eps_, tmax) ? 0.0 : 1.0;
+  }
+  std::string describe() const override { return "exact (one Embree occlusion query per lookup)"; }
+
+ private:
+  const Geometry& geometry_;
+  const LightModel& light_;
+  double eps_;
+};
+
+// Unit vector a with a·ref ≈ 0, a stable choice for building a basis.
+dvec3 perpendicular(const dvec3& f) {
+  const dvec3 a = std::fabs(f.z) < 0.9 ? dvec3(0, 0, 1) : dvec3(1, 0, 0);
+  return glm::normalize(glm::cross(a, f));
+}
+
+// One square depth image: texel (i, j) holds the distance to the first caster along the
+// texel's central ray; depth_of/project map a point to texel coordinates and its depth.
+struct DepthImage {
+  int n = 0;
+  std::vector<float> depth;
+
+  // Comparison at integer texel (clamped to the image): 1 = lit.
+  double lit(int i, int j, double d, double bias) const {
+    i = std::clamp(i, 0, n - 1);
+    j = std::clamp(j, 0, n - 1);
+    return d - bias <= double(depth[size_t(j) * n + i]) ? 1.0 : 0.0;
+  }
+  // PCF: a (2r+1)-texel box filter convolved with the bilinear tent, i.e. separable
+  // weights over 2r+2 texels per axis ((1 − w), 1, …, 1, w), normalised by (2r+1)².
+  double pcf(double s, double t, double d, double bias, int r) const {
+    const double fs = s - 0.5, ft = t - 0.5;  // texel centres at integer + ½
+    const int i0 = int(std::floor(fs)) - r, j0 = int(std::floor(ft)) - r;
+    const double wx = fs - std::floor(fs), wy = ft - std::floor(ft);
+    const int m = 2 * r + 2;
+    double sum = 0;
+    for (int b = 0; b < m; ++b) {
+      const double wyb = b == 0 ? 1 - wy : b == m - 1 ? wy : 1.0;
+      double row = 0;
+      for (int a = 0; a < m; ++a) {
+        const double wxa = a == 0 ? 1 - wx : a == m - 1 ? wx : 1.0;
+        row += wxa * lit(i0 + a, j0 + b, d, bias);
+      }
+      sum += wyb * row;
+    }
+    return sum / double((2 * r + 1) * (2 * r + 1));
+  }
+
+  // Max filter of the depth over (2R+1)² texels (van Herk / Gil–Werman, separable, O(n²)).
+  std::vector<float> max_filtered(int R) const {
+    std::vector<float> a = depth, out(depth.size());
+    auto pass = [&](std::vector<float>& src, std::vector<float>& dst, bool rows) {
+      std::vector<float> line(n), g(n), h(n);
+      const int w = 2 * R + 1;
+      for (int k = 0; k < n; ++k) {
+        for (int i = 0; i < n; ++i) line[i] = rows ? src[size_t(k) * n + i] : src[size_t(i) * n + k];
+        for (int i = 0; i < n; ++i) g[i] = (i % w == 0) ? line[i] : std::max(g[i - 1], line[i]);
+        for (int i = n - 1; i >= 0; --i) h[i] = (i % w == w - 1 || i == n - 1) ? line[i] : std::max(h[i + 1], line[i]);
+        for (int i = 0; i < n; ++i) {
+          const int lo = std::max(0, i - R), hi = std::min(n - 1, i + R);
+          // [lo, hi] spans at most two blocks: the suffix max of the first, the prefix max of the second.
+          const float v = (lo / w == hi / w) ? *std::max_element(line.begin() + lo, line.begin() + hi + 1)
+                                             : std::max(h[lo], g[hi]);
+          (rows ? dst[size_t(k) * n + i] : dst[size_t(i) * n + k]) = v;
+        }
+      }
+    };
+    pass(a, out, true);
+    pass(out, a, false);
+    return a;
+  }
+
+  // Max pyramid of the depth (level k: max over 2^k × 2^k texels), for dark_within().
+  // Perspective maps use it: their footprint in texels varies with the distance.
+  std::vector<std::vector<float>> levels;
+  std::vector<int> sizes;
+  void build_pyramid() {
+    levels = {depth};
+    sizes = {n};
+    while (sizes.back() > 1) {
+      const int m = sizes.back(), h = (m + 1) / 2;
+      const auto& src = levels.back();
+      std::vector<float> dst(size_t(h) * h);
+      for (int j = 0; j < h; ++j)
+        for (int i = 0; i < h; ++i) {
+          float v = 0;
+          for (int b = 0; b < 2; ++b)
+            for (int a = 0; a < 2; ++a) {
+              const int x = std::min(2 * i + a, m - 1), y = std::min(2 * j + b, m - 1);
+              v = std::max(v, src[size_t(y) * m + x]);
+            }
+          dst[size_t(j) * h + i] = v;
+        }
+      levels.push_back(std::move(dst));
+      sizes.push_back(h);
+    }
+  }
+  // Max depth over texels [i0, i1] × [j0, j1]; +inf when the rectangle leaves the image.
+  double max_over(int i0, int i1, int j0, int j1) const {
+    if (levels.empty() || i0 < 0 || j0 < 0 || i1 >= n || j1 >= n) return std::numeric_limits<double>::infinity();
+    int k = 0;
+    // The finest level at which the rectangle spans at most 4 × 4 texels: the covered area
+    // is then at most twice the rectangle's extent per axis.
+    while ((i1 >> k) - (i0 >> k) > 3 || (j1 >> k) - (j0 >> k) > 3) ++k;
+    const int m = sizes[size_t(k)];
+    double v = 0;
+    for (int j = j0 >> k; j <= (j1 >> k); ++j)
+      for (int i = i0 >> k; i <= (i1 >> k); ++i) v = std::max(v, double(levels[size_t(k)][size_t(j) * m + i]));
+    return v;
+  }
+};
+
+// Perspective faces around a point or spot light (one face for a spot, six for a cube).
+class PerspectiveShadowMap final : public Visibility {
+ public:
+  struct Face {
+    dvec3 f, r, u;
+    DepthImage image;
+  };
+
+  PerspectiveShadowMap(const Geometry& g, const LightModel& l, const VisibilityOptions& o, Progress& progress)
+      : exact_(g, l, o.epsilon), light_(l), pcf_(o.pcf), eps_(o.epsilon) {
+    const dvec3 origin = l.light().position;
+    if (l.light().type == LightType::kSpot && l.light().cone_angle_deg <= 60.0) {
+      tan_half_ = std::tan(std::min(89.0, l.light().cone_angle_deg * 1.05) * kDeg);
+      const dvec3 f = l.light().direction;
+      const dvec3 r = perpendicular(f);
+      faces_.push_back({f, r, glm::cross(f, r), {}});
+    } else {
+      tan_half_ = 1.0;  // 90° faces of a cube map
+      const dvec3 axes[6] = {{1, 0, 0}, {-1, 0, 0}, {0, 1, 0}, {0, -1, 0}, {0, 0, 1}, {0, 0, -1}};
+      for (const auto& f : axes) {
+        const dvec3 r = perpendicular(f);
+        faces_.push_back({f, r, glm::cross(f, r), {}});
+      }
+    }
+    const int n = o.map_size;
+    progress.begin("shadow map", uint64_t(faces_.size()) * n);
+    for (auto& face : faces_) {
+      face.image.n = n;
+      face.image.depth.assign(size_t(n) * n, 0.f);
+      tbb::parallel_for(tbb::blocked_range<int>(0, n), [&](const tbb::blocked_range<int>& rows) {
+        for (int j = rows.begin(); j < rows.end(); ++j) {
+          progress.check_cancel();
+          for (int i = 0; i < n; ++i) {
+            const double x = ((i + 0.5) / n * 2 - 1) * tan_half_, y = ((j + 0.5) / n * 2 - 1) * tan_half_;
+            const dvec3 d = glm::normalize(face.f + x * face.r + y * face.u);
+            const double t = g.first_caster(origin, d, eps_, kInf);
+            face.image.depth[size_t(j) * n + i] = std::isfinite(t) ? float(t) : std::numeric_limits<float>::max();
+          }
+          progress.advance(1);
+        }
+      });
+    }
+    progress.end();
+    texel_angle_ = 2 * tan_half_ / n;
+    reach_ = o.reach;
+    if (reach_ > 0)
+      for (auto& face : faces_) face.image.build_pyramid();
+  }
+
+  double visible(const dvec3& p, uint64_t& queries) const override {
+    const dvec3 v = p - light_.light().position;
+    const double dist = glm::length(v);
+    if (!(dist > eps_)) return 1.0;
+    // The face whose forward axis is closest to v (for a single spot face: that face).
+    const Face* face = &faces_[0];
+    double best = glm::dot(v, face->f);
+    for (size_t k = 1; k < faces_.size(); ++k) {
+      const double z = glm::dot(v, faces_[k].f);
+      if (z > best) {
+        best = z;
+        face = &faces_[k];
+      }
+    }
+    if (!(best > 0)) return exact_.visible(p, queries);
+    const double x = glm::dot(v, face->r) / best / tan_half_, y = glm::dot(v, face->u) / best / tan_half_;
+    if (std::fabs(x) > 1 || std::fabs(y) > 1) return exact_.visible(p, queries);
+    const int n = face->image.n;
+    // Bias: about two texel footprints at this distance (stretched off-axis), so that a
+    // caster never shadows itself and the depth discretisation does not speckle.
+    const double stretch = 1 + x * x + y * y;
+    const double bias = 2.0 * dist * texel_angle_ * stretch + eps_;
+    return face->image.pcf((x + 1) * 0.5 * n, (y + 1) * 0.5 * n, dist, bias, pcf_);
+  }
+
+  bool dark_within(const dvec3& p, double radius) const override {
+    if (!(radius <= reach_) || !(reach_ > 0)) return false;
+    const dvec3 v = p - light_.light().position;
+    const double dist = glm::length(v);
+    const Face* face = &faces_[0];
+    double z = glm::dot(v, face->f);
+    for (size_t k = 1; k < faces_.size(); ++k) {
+      const double zk = glm::dot(v, faces_[k].f);
+      if (zk > z) {
+        z = zk;
+        face = &faces_[k];
+      }
+    }
+    if (!(z - radius > 0)) return false;
+    const int n = face->image.n;
+    const double x = glm::dot(v, face->r) / z / tan_half_, y = glm::dot(v, face->u) / z / tan_half_;
+    // Footprint of the ball on the face: |ΔX| ≤ 2ρ/(z − ρ) in tangent units, i.e. rq texels;
+    // plus the PCF taps and one texel of rounding.
+    const double rq = radius * n / ((z - radius) * tan_half_) + pcf_ + 2;
+    const double s = (x + 1) * 0.5 * n, t = (y + 1) * 0.5 * n;
+    if (rq > n) return false;
+    // A ball that reaches past the face (x or y beyond ±1) may be seen on another face:
+    // max_over() then returns +inf, never "dark".
+    const double m = face->image.max_over(int(std::floor(s - rq)), int(std::floor(s + rq)), int(std::floor(t - rq)),
+                                          int(std::floor(t + rq)));
+    const double bias_max = 2.0 * (dist + radius) * texel_angle_ * 3.0 + eps_;
+    return dist - radius - bias_max > m;
+  }
+
+  std::string describe() const override {
+    return "shadow map " + std::to_string(faces_[0].image.n) + "² × " + std::to_string(faces_.size()) +
+           (faces_.size() == 1 ? " perspective face" : " cube faces") + ", PCF radius " + std::to_string(pcf_);
+  }
+
+ private:
+  ExactShadow exact_;
+  const LightModel& light_;
+  std::vector<Face> faces_;
+  double tan_half_ = 1, texel_angle_ = 0, reach_ = 0;
+  int pcf_;
+  double eps_;
+};
+
+// An orthographic map over the region for a directional light.
+class OrthoShadowMap final : public Visibility {
+ public:
+  OrthoShadowMap(const Geometry& g, const LightModel& l, const VisibilityOptions& o, Progress& progress)
+      : exact_(g, l, o.epsilon), pcf_(o.pcf), eps_(o.epsilon) {
+    f_ = l.light().direction;
+    r_ = perpendicular(f_);
+    u_ = glm::cross(f_, r_);
+    double x0 = kInf, x1 = -kInf, y0 = kInf, y1 = -kInf, z0 = kInf;
+    auto corners = [](const dvec3& a, const dvec3& b, auto fn) {
+      for (int i = 0; i < 8; ++i) fn(dvec3((i & 1) ? b.x : a.x, (i & 2) ? b.y : a.y, (i & 4) ? b.z : a.z));
+    };
+    corners(o.region_min, o.region_max, [&](const dvec3& c) {
+      x0 = std::min(x0, glm::dot(c, r_));
+      x1 = std::max(x1, glm::dot(c, r_));
+      y0 = std::min(y0, glm::dot(c, u_));
+      y1 = std::max(y1, glm::dot(c, u_));
+      z0 = std::min(z0, glm::dot(c, f_));
+    });
+    corners(g.caster_min(), g.caster_max(), [&](const dvec3& c) { z0 = std::min(z0, glm::dot(c, f_)); });
+    const double pad = 1e-3 * std::max(x1 - x0, y1 - y0);
+    x0_ = x0 - pad;
+    y0_ = y0 - pad;
+    z0_ = z0 - pad - eps_;
+    extent_ = std::max(x1 - x0, y1 - y0) + 2 * pad;
+    const int n = o.map_size;
+    image_.n = n;
+    image_.depth.assign(size_t(n) * n, 0.f);
+    progress.begin("shadow map", uint64_t(n));
+    tbb::parallel_for(tbb::blocked_range<int>(0, n), [&](const tbb::blocked_range<int>& rows) {
+      for (int j = rows.begin(); j < rows.end(); ++j) {
+        progress.check_cancel();
+        for (int i = 0; i < n; ++i) {
+          const dvec3 org = (x0_ + (i + 0.5) / n * extent_) * r_ + (y0_ + (j + 0.5) / n * extent_) * u_ + z0_ * f_;
+          const double t = g.first_caster(org, f_, 0.0, kInf);
+          image_.depth[size_t(j) * n + i] = std::isfinite(t) ? float(t) : std::numeric_limits<float>::max();
+        }
+        progress.advance(1);
+      }
+    });
+    progress.end();
+    texel_ = extent_ / n;
+    reach_ = o.reach;
+    // A fixed footprint in texels: the exact max filter of that radius is the tightest test.
+    dark_radius_ = int(std::ceil(reach_ / texel_)) + pcf_ + 2;
+    if (reach_ > 0 && dark_radius_ < n / 4) max_depth_ = image_.max_filtered(dark_radius_);
+  }
+
+  double visible(const dvec3& p, uint64_t& queries) const override {
+    const double s = (glm::dot(p, r_) - x0_) / texel_, t = (glm::dot(p, u_) - y0_) / texel_;
+    const double d = glm::dot(p, f_) - z0_;
+    const int n = image_.n;
+    if (s < 0 || t < 0 || s > n || t > n || d < 0) return exact_.visible(p, queries);
+    return image_.pcf(s, t, d, 2.0 * texel_ + eps_, pcf_);
+  }
+
+  bool dark_within(const dvec3& p, double radius) const override {
+    if (!(radius <= reach_) || !(reach_ > 0)) return false;
+    const double s = (glm::dot(p, r_) - x0_) / texel_, t = (glm::dot(p, u_) - y0_) / texel_;
+    const double d = glm::dot(p, f_) - z0_;
+    const int n = image_.n;
+    const double m = radius / texel_ + pcf_ + 2;
+    if (max_depth_.empty() || s < m || t < m || s > n - m || t > n - m || d - radius < 0) return false;
+    const double bias = 2.0 * texel_ + eps_;
+    return d - radius - bias > double(max_depth_[size_t(t) * n + size_t(s)]);
+  }
+
+  std::string describe() const override {
+    return "shadow map " + std::to_string(image_.n) + "² orthographic, PCF radius " + std::to_string(pcf_);
+  }
+
+ private:
+  ExactShadow exact_;
+  dvec3 f_, r_, u_;
+  double x0_ = 0, y0_ = 0, z0_ = 0, extent_ = 1, texel_ = 1;
+  DepthImage image_;
+  std::vector<float> max_depth_;  // max filter of the depth, radius dark_radius_ texels
+  double reach_ = 0;
+  int dark_radius_ = 0;
+  int pcf_;
+  double eps_;
+};
+
+}  // namespace
+
+std::unique_ptr<Visibility> make_visibility(const Geometry& geometry, const LightModel& light,
+                                            const VisibilityOptions& o, Progress& progress) {
+  if (!geometry.has_casters() || o.mode == ShadowMode::kNone) return std::make_unique<NoShadow>();
+  if (o.mode == ShadowMode::kExact) return std::make_unique<ExactShadow>(geometry, light, o.epsilon);
+  if (light.at_infinity()) return std::make_unique<OrthoShadowMap>(geometry, light, o, progress);
+  return std::make_unique<PerspectiveShadowMap>(geometry, light, o, progress);
+}
+
+}  // namespace shaft

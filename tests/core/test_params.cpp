@@ -1,0 +1,95 @@
+// Strict parameter reading: syntax errors with line:column, unknown keys with suggestions,
+// typed values with ranges, and --set overrides.
+#include <gtest/gtest.h>
+
+#include "shaft/core/error.h"
+#include "shaft/core/params.h"
+
+namespace {
+
+using shaft::InputError;
+using shaft::Json;
+using shaft::ParamReader;
+using shaft::Range;
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Params, SyntaxErrorNamesLineAndColumn) {
+  const std::string msg = error_of([] { shaft::parse_json_text("{\n  \"a\": 1,\n  \"b\": ]\n}", "r.json"); });
+  EXPECT_NE(msg.find("r.json:3:8"), std::string::npos) << msg;
+}
+
+TEST(Params, NumberOverflowIsAnInputErrorWithPosition) {
+  // Found by fuzzing: nlohmann throws out_of_range (not parse_error) for 1e999.
+  const std::string msg = error_of([] { shaft::parse_json_text("{\"a\":\n 1e999}", "r.json"); });
+  EXPECT_NE(msg.find("r.json:2:2"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("number overflow"), std::string::npos) << msg;
+}
+
+TEST(Params, UnknownKeySuggestsNearest) {
+  const Json j = Json::parse(R"({"sigma": 1, "mue": 2})");
+  ParamReader r(j, "r.json", "density");
+  r.number("sigma", 0.5, "", "σ");
+  r.number("mu", 0.5, "", "μ");
+  const std::string msg = error_of([&] { r.finish(); });
+  EXPECT_NE(msg.find("r.json: density.mue: unknown key"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("did you mean \"mu\""), std::string::npos) << msg;
+}
+
+TEST(Params, WrongTypeAndRangeNameValueAndExpectation) {
+  const Json j = Json::parse(R"({"sigma": -1, "name": 3, "mode": "gabr"})");
+  ParamReader r(j, "r.json");
+  std::string msg = error_of([&] { r.number("sigma", 0.5, "", "σ", Range::positive()); });
+  EXPECT_NE(msg.find("r.json: sigma: expected a number in (0, inf), found -1"), std::string::npos) << msg;
+  msg = error_of([&] { r.string("name", "x", "a name"); });
+  EXPECT_NE(msg.find("expected a string, found 3"), std::string::npos) << msg;
+  msg = error_of([&] { r.choice("mode", "white", {"white", "gabor"}, "driver"); });
+  EXPECT_NE(msg.find("did you mean \"gabor\""), std::string::npos) << msg;
+}
+
+TEST(Params, DefaultsApplyAndDocsAreGathered) {
+  shaft::ParamDocs docs;
+  ParamReader r(Json::object(), "r.json", "", &docs);
+  EXPECT_EQ(r.number("voxel_size", 0.05, "world units", "voxel edge"), 0.05);
+  EXPECT_EQ(r.integer("seed", 7, "", "seed"), 7);
+  auto child = r.object("density", "density model");
+  EXPECT_EQ(child.number("mu", 0.5, "", "μ"), 0.5);
+  ASSERT_EQ(docs.size(), 4u);
+  EXPECT_EQ(docs[3].path, "density.mu");
+  EXPECT_NE(shaft::format_param_docs(docs).find("world units"), std::string::npos);
+}
+
+TEST(Params, IntegersRejectFractionsAndOverflow) {
+  const Json j = Json::parse(R"({"a": 2.5, "b": 1e30, "c": 4.0})");
+  ParamReader r(j, "r.json");
+  EXPECT_FALSE(error_of([&] { r.integer("a", 0, "", ""); }).empty());
+  EXPECT_FALSE(error_of([&] { r.integer("b", 0, "", ""); }).empty());
+  EXPECT_EQ(r.integer("c", 0, "", ""), 4);
+}
+
+TEST(Params, OverridesSetNestedValues) {
+  Json doc = Json::parse(R"({"density": {"mu": 0.5}, "lights": [{"i": 1}]})");
+  shaft::apply_override(doc, "density.mu=2");
+  shaft::apply_override(doc, "density.model=gabor");
+  shaft::apply_override(doc, "lights.0.i=5");
+  shaft::apply_override(doc, "domain.size=[1,2,3]");
+  EXPECT_EQ(doc["density"]["mu"], 2);
+  EXPECT_EQ(doc["density"]["model"], "gabor");
+  EXPECT_EQ(doc["lights"][0]["i"], 5);
+  EXPECT_EQ(doc["domain"]["size"][2], 3);
+  EXPECT_FALSE(error_of([&] { shaft::apply_override(doc, "nokey"); }).empty());
+  EXPECT_FALSE(error_of([&] { shaft::apply_override(doc, "lights.3.i=1"); }).empty());
+}
+
+TEST(Params, NonObjectRootIsAnError) {
+  EXPECT_FALSE(error_of([] { ParamReader r(Json::parse("[1,2]"), "r.json"); }).empty());
+}
+
+}  // namespace

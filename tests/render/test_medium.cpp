@@ -1,0 +1,291 @@
+// The dust field: grid checks, lookups (nearest, trilinear, clamping), bounds and the ray
+// spans over active leaf nodes.
+#include <gtest/gtest.h>
+
+#include <functional>
+#include <limits>
+
+#include <glm/geometric.hpp>
+#include <openvdb/openvdb.h>
+
+#include "render_fixtures.h"
+#include "shaft/core/error.h"
+
+namespace {
+
+using namespace shaft_test;
+
+using shaft_test::input_error_of;
+
+TEST(Medium, InfoLookupsAndClamping) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.voxel_size = 0.5;
+  g.lo = openvdb::Coord(0);
+  g.hi = openvdb::Coord(3);
+  // x-ramp with out-of-range values at both ends (a foreign grid might hold them).
+  g.field = [](const openvdb::Coord& c) { return float(c.x()) * 0.6f - 0.4f; };
+  write_grid(dir + "/g.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/g.vdb";
+  vd.translate = {10, 0, 0};
+  vd.scale = 2.0;  // voxel 1.0, world = 2·index·0.5 + (10, 0, 0)
+  const shaft::Medium m(vd, true);
+  const auto& info = m.info();
+  EXPECT_EQ(info.active_voxels, 64u);
+  EXPECT_DOUBLE_EQ(info.voxel_size, 1.0);
+  EXPECT_NEAR(info.world_min.x, 9.5, 1e-9);
+  EXPECT_NEAR(info.world_max.x, 13.5, 1e-9);
+  EXPECT_NEAR(info.value_min, -0.4, 1e-6);
+  EXPECT_NEAR(info.value_max, 1.4, 1e-6);
+  auto s = m.make_sampler();
+  bool active = false;
+  EXPECT_EQ(s->density({10, 1, 1}, false, active), 0.f);  // −0.4 clamped to 0
+  EXPECT_TRUE(active);
+  EXPECT_NEAR(s->density({11, 1, 1}, false, active), 0.2f, 1e-6);
+  EXPECT_EQ(s->density({13, 1, 1}, false, active), 1.f);  // 1.4 clamped to 1
+  EXPECT_NEAR(s->density({11.5, 1, 1}, true, active), 0.5f, 1e-6);  // trilinear midway
+  EXPECT_EQ(s->density({20, 1, 1}, false, active), 0.f);
+  EXPECT_FALSE(active);
+  const glm::dvec3 dir0 = s->direction({11, 1, 1}, {0, 0, 0});
+  EXPECT_NEAR(glm::length(dir0), 1.0, 1e-6);
+  EXPECT_EQ(s->direction({30, 1, 1}, {0, 0, 0}), glm::dvec3(0));  // background: no direction
+}
+
+TEST(Medium, SpansCoverActiveLeavesOnly) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.voxel_size = 1.0;
+  g.lo = openvdb::Coord(0, 0, 0);
+  g.hi = openvdb::Coord(7, 7, 7);  // one leaf node
+  write_grid(dir + "/a.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/a.vdb";
+  const shaft::Medium m(vd, true);
+  auto s = m.make_sampler();
+  std::vector<shaft::Span> spans;
+  // Along x through the middle: the active voxels span world x ∈ [−0.5, 7.5].
+  s->spans({-50, 3, 3}, {1, 0, 0}, 0, 1000, spans);
+  ASSERT_EQ(spans.size(), 1u);
+  EXPECT_LE(spans[0].t0, 49.5);  // covers the voxels (one voxel of dilation)
+  EXPECT_GE(spans[0].t1, 57.5);
+  EXPECT_GE(spans[0].t0, 49.5 - 9);  // but not much more than a leaf beyond them
+  EXPECT_LE(spans[0].t1, 57.5 + 9);
+  s->spans({-50, 40, 3}, {1, 0, 0}, 0, 1000, spans);
+  EXPECT_TRUE(spans.empty());
+  s->spans({-50, 3, 3}, {1, 0, 0}, 0, 20, spans);  // stops before the volume
+  EXPECT_TRUE(spans.empty());
+}
+
+TEST(Medium, GridErrorsNameFileAndGrid) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.hi = openvdb::Coord(3);
+  g.with_direction = false;
+  write_grid(dir + "/nodir.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/nodir.vdb";
+  EXPECT_NE(input_error_of([&] { shaft::Medium m(vd, true); }).find("nodir.vdb: no grid named \"direction\""),
+            std::string::npos);
+  EXPECT_EQ(input_error_of([&] { shaft::Medium m(vd, false); }), "");  // fine when I_s is off
+  vd.density_grid = "smoke";
+  EXPECT_NE(input_error_of([&] { shaft::Medium m(vd, false); }).find("no grid named \"smoke\"; the file holds \"density\""),
+            std::string::npos);
+  // An empty density grid is refused, not rendered black.
+  openvdb::initialize();
+  auto empty = openvdb::FloatGrid::create(0.f);
+  empty->setName("density");
+  openvdb::io::File(dir + "/empty.vdb").write({empty});
+  vd.path = dir + "/empty.vdb";
+  vd.density_grid = "density";
+  EXPECT_NE(input_error_of([&] { shaft::Medium m(vd, false); }).find("has no active voxels"), std::string::npos);
+  write_text(dir + "/junk.vdb", "not a vdb");
+  vd.path = dir + "/junk.vdb";
+  EXPECT_NE(input_error_of([&] { shaft::Medium m(vd, false); }).find("not an OpenVDB file"), std::string::npos);
+}
+
+// Foreign grids written with OpenVDB directly: a density and a direction grid over the
+// index box [lo, hi]³ with transforms of the test's choosing.
+struct ForeignGrids {
+  openvdb::math::Transform::Ptr density_xf = openvdb::math::Transform::createLinearTransform(0.1);
+  openvdb::math::Transform::Ptr direction_xf = density_xf;
+  int lo = 0, hi = 7;
+  int x_lo = 0, x_hi = -1;  ///< the x range when x_lo <= x_hi (else [lo, hi])
+  std::function<float(const openvdb::Coord&)> density = [](const openvdb::Coord&) { return 0.5f; };
+  std::function<openvdb::Vec3s(const openvdb::Coord&)> direction = [](const openvdb::Coord&) {
+    return openvdb::Vec3s(0, 0, 1);
+  };
+  float background = 0.f;
+  void write(const std::string& path) const {
+    openvdb::initialize();
+    auto d = openvdb::FloatGrid::create(background);
+    d->setName("density");
+    d->setTransform(density_xf);
+    auto v = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
+    v->setName("direction");
+    v->setTransform(direction_xf);
+    auto da = d->getAccessor();
+    auto va = v->getAccessor();
+    for (int x = x_lo <= x_hi ? x_lo : lo; x <= (x_lo <= x_hi ? x_hi : hi); ++x)
+      for (int y = lo; y <= hi; ++y)
+        for (int z = lo; z <= hi; ++z) {
+          da.setValue({x, y, z}, density({x, y, z}));
+          va.setValue({x, y, z}, direction({x, y, z}));
+        }
+    openvdb::io::File(path).write({d, v});
+  }
+};
+
+openvdb::math::Transform::Ptr scaled(double sx, double sy, double sz) {
+  openvdb::Mat4d m = openvdb::Mat4d::identity();
+  m.setToScale(openvdb::Vec3d(sx, sy, sz));
+  return openvdb::math::Transform::createLinearTransform(m);
+}
+
+std::string medium_error(const std::string& path, bool need_direction = true) {
+  shaft::VolumeDesc vd;
+  vd.path = path;
+  return input_error_of([&] { shaft::Medium m(vd, need_direction); });
+}
+
+TEST(Medium, BadTransformsAreRefusedByName) {
+  const std::string dir = test_dir();
+  ForeignGrids f;
+  // Direction voxels of another size than the density's: they cannot pair voxel for voxel.
+  f.direction_xf = openvdb::math::Transform::createLinearTransform(0.2);
+  f.write(dir + "/size.vdb");
+  EXPECT_NE(medium_error(dir + "/size.vdb")
+                .find("size.vdb: grid \"direction\" has a different transform from grid \"density\" (voxel size "
+                      "(0.2, 0.2, 0.2) vs (0.1, 0.1, 0.1)"),
+            std::string::npos)
+      << medium_error(dir + "/size.vdb");
+  // Same voxel size, shifted by half a voxel.
+  f.direction_xf = openvdb::math::Transform::createLinearTransform(0.1);
+  f.direction_xf->postTranslate(openvdb::Vec3d(0.05, 0, 0));
+  f.write(dir + "/shift.vdb");
+  EXPECT_NE(medium_error(dir + "/shift.vdb").find("index origin at world (0.05, 0, 0) vs (0, 0, 0)"), std::string::npos)
+      << medium_error(dir + "/shift.vdb");
+  // Non-uniform voxels (both grids alike): refused, naming the voxel size.
+  f.density_xf = f.direction_xf = scaled(0.1, 0.1, 0.3);
+  f.write(dir + "/aniso.vdb");
+  EXPECT_NE(medium_error(dir + "/aniso.vdb")
+                .find("aniso.vdb: grid \"density\": expected uniform (cubic) voxels, found voxel size (0.1, 0.1, 0.3)"),
+            std::string::npos)
+      << medium_error(dir + "/aniso.vdb");
+  // A frustum (non-linear) transform.
+  f.density_xf = f.direction_xf = openvdb::math::Transform::createFrustumTransform(
+      openvdb::BBoxd(openvdb::Vec3d(0), openvdb::Vec3d(7)), 0.5, 1.0, 0.1);
+  f.write(dir + "/frustum.vdb");
+  EXPECT_NE(medium_error(dir + "/frustum.vdb").find("expected a linear (affine) transform, found"), std::string::npos)
+      << medium_error(dir + "/frustum.vdb");
+}
+
+// A mirrored (negative-scale) transform is a valid grid: voxel (−i, j, k) under x ↦ −0.1 x
+// sits where voxel (i, j, k) sits under 0.1 x, so lookups, bounds, spans and the rendered
+// image match the unmirrored grid's.
+TEST(Medium, MirroredTransformSamplesTheSameWorld) {
+  const std::string dir = test_dir();
+  ForeignGrids plain;
+  plain.lo = 0;
+  plain.hi = 15;
+  plain.density = [](const openvdb::Coord& c) { return 0.05f + 0.05f * float(c.x()); };
+  plain.direction = [](const openvdb::Coord& c) { return hashed_direction(c.x(), c.y(), c.z()); };
+  plain.write(dir + "/plain.vdb");
+  // The mirrored file stores voxel (−i, j, k): x indices [−15, 0].
+  ForeignGrids mirror = plain;
+  mirror.density_xf = mirror.direction_xf = scaled(-0.1, 0.1, 0.1);
+  mirror.x_lo = -15;
+  mirror.x_hi = 0;
+  mirror.density = [](const openvdb::Coord& c) { return 0.05f + 0.05f * float(-c.x()); };
+  mirror.direction = [](const openvdb::Coord& c) { return hashed_direction(-c.x(), c.y(), c.z()); };
+  mirror.write(dir + "/mirror.vdb");
+  shaft::VolumeDesc a, b;
+  a.path = dir + "/plain.vdb";
+  b.path = dir + "/mirror.vdb";
+  const shaft::Medium ma(a, true), mb(b, true);
+  EXPECT_EQ(ma.info().active_voxels, mb.info().active_voxels);
+  EXPECT_DOUBLE_EQ(mb.info().voxel_size, 0.1);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(ma.info().world_min[i], mb.info().world_min[i], 1e-9) << i;
+    EXPECT_NEAR(ma.info().world_max[i], mb.info().world_max[i], 1e-9) << i;
+  }
+  auto sa = ma.make_sampler(), sb = mb.make_sampler();
+  for (const glm::dvec3 p : {glm::dvec3(0.33, 0.71, 0.52), glm::dvec3(1.2, 0.1, 1.4), glm::dvec3(0.04, 1.5, 0.9)}) {
+    bool act_a = false, act_b = false;
+    EXPECT_FLOAT_EQ(sa->density(p, false, act_a), sb->density(p, false, act_b));
+    EXPECT_EQ(act_a, act_b);
+    EXPECT_NEAR(sa->density(p, true, act_a), sb->density(p, true, act_b), 1e-6);
+    const glm::dvec3 da = sa->direction(p, {0, 0, 0}), db = sb->direction(p, {0, 0, 0});
+    EXPECT_NEAR(glm::length(da - db), 0.0, 1e-6);
+  }
+  std::vector<shaft::Span> spa, spb;
+  sa->spans({-5, 0.8, 0.8}, {1, 0, 0}, 0, 100, spa);
+  sb->spans({-5, 0.8, 0.8}, {1, 0, 0}, 0, 100, spb);
+  ASSERT_FALSE(spa.empty());
+  ASSERT_FALSE(spb.empty());
+  EXPECT_LE(spb.front().t0, 5.0 - 0.05 + 1e-9);  // both cover world x ∈ [−0.05, 1.55]
+  EXPECT_GE(spb.back().t1, 6.55 - 1e-9);
+}
+
+TEST(Medium, NonFiniteValuesAreRefusedAndOutOfRangeCounted) {
+  const std::string dir = test_dir();
+  ForeignGrids f;
+  f.density = [](const openvdb::Coord& c) {
+    return c == openvdb::Coord(3, 4, 5) ? std::numeric_limits<float>::quiet_NaN() : 0.5f;
+  };
+  f.write(dir + "/nan.vdb");
+  EXPECT_NE(medium_error(dir + "/nan.vdb").find("nan.vdb: grid \"density\": non-finite value (nan) at voxel (3, 4, 5)"),
+            std::string::npos)
+      << medium_error(dir + "/nan.vdb");
+  f.density = [](const openvdb::Coord& c) {
+    return c == openvdb::Coord(7, 0, 1) ? -std::numeric_limits<float>::infinity() : 0.5f;
+  };
+  f.write(dir + "/inf.vdb");
+  EXPECT_NE(medium_error(dir + "/inf.vdb").find("non-finite value (-inf) at voxel (7, 0, 1)"), std::string::npos)
+      << medium_error(dir + "/inf.vdb");
+  f.density = [](const openvdb::Coord&) { return 0.5f; };
+  f.background = std::numeric_limits<float>::quiet_NaN();  // trilinear lookups read the background
+  f.write(dir + "/bg.vdb");
+  EXPECT_NE(medium_error(dir + "/bg.vdb").find("non-finite background value"), std::string::npos);
+  f.background = 0.f;
+  f.direction = [](const openvdb::Coord& c) {
+    return c.x() == 2 ? openvdb::Vec3s(0, std::numeric_limits<float>::infinity(), 0) : openvdb::Vec3s(1, 0, 0);
+  };
+  f.write(dir + "/dirinf.vdb");
+  EXPECT_NE(medium_error(dir + "/dirinf.vdb").find("dirinf.vdb: grid \"direction\": non-finite vector at voxel (2, "),
+            std::string::npos)
+      << medium_error(dir + "/dirinf.vdb");
+  // d̄ outside [0, 1]: loaded, counted, clamped on lookup.
+  f.direction = [](const openvdb::Coord&) { return openvdb::Vec3s(1, 0, 0); };
+  f.density = [](const openvdb::Coord& c) { return c.x() == 0 ? -3.f : c.x() == 7 ? 2.f : 0.25f; };
+  f.write(dir + "/wide.vdb");
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/wide.vdb";
+  const shaft::Medium m(vd, true);
+  EXPECT_EQ(m.info().out_of_range, 2u * 64u);
+  EXPECT_FLOAT_EQ(float(m.info().value_min), -3.f);
+  EXPECT_FLOAT_EQ(float(m.info().value_max), 2.f);
+  bool active = false;
+  auto s = m.make_sampler();
+  EXPECT_EQ(s->density({0.0, 0.3, 0.3}, false, active), 0.f);
+  EXPECT_EQ(s->density({0.7, 0.3, 0.3}, false, active), 1.f);
+  EXPECT_EQ(s->density({0.7, 0.3, 0.3}, true, active), 1.f);  // trilinear of 2 and 0.25 still clamped
+}
+
+// The memory estimate reads the grid descriptors only and tracks what the grids take.
+TEST(Medium, GridMemoryEstimateFromDescriptors) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.hi = openvdb::Coord(63);  // 512 leaf nodes
+  write_grid(dir + "/g.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/g.vdb";
+  const double d_only = shaft::estimate_grid_memory(vd, false), both = shaft::estimate_grid_memory(vd, true);
+  EXPECT_GT(d_only, 512.0 * 512 * 4);          // at least the leaf values
+  EXPECT_LT(d_only, 2 * 512.0 * 512 * 4);
+  EXPECT_GT(both, d_only + 512.0 * 512 * 12);  // plus the Vec3s leaves
+  vd.path = dir + "/none.vdb";
+  EXPECT_NE(input_error_of([&] { shaft::estimate_grid_memory(vd, true); }).find("none.vdb"), std::string::npos);
+}
+
+}  // namespace
