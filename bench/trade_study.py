@@ -57,7 +57,7 @@ SCENES = [
      "vdb": "grids/fig5_mu2.vdb", "recipe": "grids/fig5_mu2.recipe.json"},
     {"name": "fog_paper", "scene": "bench/trade/fog_paper_scene.json", "model": "shaft",
      "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json"},
-    # The same fog with MODEL.md's physical single scattering (σ_s = density_scale · d̄).
+    # The same fog with docs/model.md's physical single scattering (σ_s = density_scale · d̄).
     {"name": "fog_physical", "scene": "bench/trade/fog_paper_scene.json", "model": "physical",
      "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json", "sets": ["model.name=physical"]},
 ]

@@ -292,7 +292,7 @@ TEST(Bake, HalfFloatAndBloscRoundTrip) {
 
 namespace {
 
-// MODEL.md "Stability at the extremes", bake side: every extreme bakes, every value is
+// docs/model.md "Stability at the extremes", bake side: every extreme bakes, every value is
 // finite and in [0, 1], directions stay unit, and the limits come out as the model says.
 struct Extreme {
   const char* name;

@@ -1,4 +1,4 @@
-// The physical reference model (MODEL.md "Rendering: the physical reference";
+// The physical reference model (docs/model.md "Rendering: the physical reference";
 // docs/physical.md): single scattering against closed forms on homogeneous boxes, exact
 // transmittance, the Henyey–Greenstein phase, and the light volume against marching.
 #include <gtest/gtest.h>
@@ -264,7 +264,7 @@ TEST(PhysicalLightVolume, PlannedBytesAreWhatTheVolumeHolds) {
 
 namespace {
 
-// The physical model at the extremes (MODEL.md "Stability at the extremes"): opaque and
+// The physical model at the extremes (docs/model.md "Stability at the extremes"): opaque and
 // vanishing media, huge and tiny lights, steps from 0.05 to 50 voxels, the light inside the
 // dust, strong forward and backward phases: every channel finite and non-negative, and
 // the single-scattered radiance below the bound σ_s·max p·E/σ_t that no depth can exceed.

@@ -1,6 +1,6 @@
 // The render against closed forms: the I_o integral of a point light in uniform dust,
 // convergence in the step, determinism across thread counts, and the extremes of
-// MODEL.md "Stability at the extremes" (no NaN/Inf ever reaches the image).
+// docs/model.md "Stability at the extremes" (no NaN/Inf ever reaches the image).
 #include <gtest/gtest.h>
 
 #include <cmath>

@@ -1,4 +1,4 @@
-// The renderer at the extremes of MODEL.md "Stability at the extremes", as a matrix: light
+// The renderer at the extremes of docs/model.md "Stability at the extremes", as a matrix: light
 // intensities 1e-6 and 1e6, march steps 0.05 to 50 voxels, grids baked at σ = 1e-6 and 1e3,
 // T_sp clamped to ≈ 0 and ≈ ∞ (both T_sp forms), θ_s = 0, π/2 and π, rays along the grid
 // axes and on voxel faces. Every case: no NaN or Inf in any channel, no negative value,
@@ -209,7 +209,7 @@ TEST(RenderMonotone, RadianceIsLinearInIntensity) {
   }
 }
 
-// d̄ (MODEL.md: Φ((ln x − μ)/σ), high where dust is dense) against the light: I_o, the
+// d̄ (docs/model.md: Φ((ln x − μ)/σ), high where dust is dense) against the light: I_o, the
 // light reaching the sample, carries no d̄ (paper Eq. 1), so it is bit-identical; the
 // neighbour-particle term I_s and the lit region change monotonically with d̄.
 void density_sweep(const std::string& t_sp, std::vector<double>& is_sums, std::vector<int>& lit) {

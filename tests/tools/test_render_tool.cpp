@@ -309,9 +309,30 @@ TEST_F(Tool, OutOfRangeDensityWarnsAndClamps) {
   const ToolRun r = run(dir_, dir_ + "/wild.json -o " + dir_ + "/wild.exr --quiet");
   EXPECT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.err.find("warning: " + dir_ + "/wild.vdb: grid \"density\": 2048 active voxels hold d̄ outside [0, 1] "
-                       "(range [-0.25, 1.5]); they are clamped"),
+                       "(range [-0.25, 1.5]); the paper's model clamps them to [0, 1]"),
             std::string::npos)
       << r.err;
+  // The physical model does not clamp above 1 and says so: the 1.5 voxels scatter more
+  // than a box of 1.0 would (the warning's claim is checked against the image).
+  j["model"] = {{"name", "physical"}, {"density_scale", 0.5}};
+  write_text(dir_ + "/wild_phys.json", j.dump());
+  const ToolRun p = run(dir_, dir_ + "/wild_phys.json -o " + dir_ + "/wild_phys.exr --quiet");
+  EXPECT_EQ(p.code, 0) << p.err;
+  EXPECT_NE(p.err.find("the physical model reads values below 0 as 0 and uses values above 1 as they are"),
+            std::string::npos)
+      << p.err;
+  GridSpec one = g;
+  one.field = [](const openvdb::Coord& c) { return c.x() < 4 ? 1.0f : c.x() < 8 ? 0.0f : 0.5f; };
+  write_grid(dir_ + "/one.vdb", one);
+  j["volume"]["path"] = "one.vdb";
+  write_text(dir_ + "/one_phys.json", j.dump());
+  ASSERT_EQ(run(dir_, dir_ + "/one_phys.json -o " + dir_ + "/one_phys.exr --quiet").code, 0);
+  const auto wild = shaft::read_exr(dir_ + "/wild_phys.exr").channels.at("R");
+  const auto unit = shaft::read_exr(dir_ + "/one_phys.exr").channels.at("R");
+  double sw = 0, su = 0;
+  for (float v : wild) sw += v;
+  for (float v : unit) su += v;
+  EXPECT_NE(sw, su) << "a d̄ of 1.5 rendered as if clamped to 1";
 }
 
 }  // namespace

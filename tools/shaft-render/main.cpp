@@ -87,9 +87,13 @@ int render_main(const Options& o) {
   if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
     std::fprintf(stderr,
                  "shaft-render: warning: %s: grid \"%s\": %llu active voxels hold d̄ outside [0, 1] (range [%g, %g]); "
-                 "they are clamped to [0, 1]\n",
+                 "%s\n",
                  mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,
-                 mi.value_max);
+                 mi.value_max,
+                 scene.model.kind == shaft::ModelKind::kPhysical
+                     ? "the physical model reads values below 0 as 0 and uses values above 1 as they are "
+                       "(sigma_s = density_scale * d̄; docs/model.md)"
+                     : "the paper's model clamps them to [0, 1] (docs/model.md)");
   const shaft::Geometry geometry(scene.geometry);
   if (!o.quiet)
     std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",

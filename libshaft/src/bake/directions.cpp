@@ -1,4 +1,4 @@
-// Direction fields (paper Eq. 4, §6, Future Work; MODEL.md "Direction field").
+// Direction fields (paper Eq. 4, §6, Future Work; docs/model.md "Direction field").
 #include "shaft/bake/directions.h"
 
 #include <algorithm>

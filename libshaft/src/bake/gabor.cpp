@@ -1,4 +1,4 @@
-// 3D sparse-convolution Gabor noise (Lagae et al. 2009, §3): see gabor.h and MODEL.md.
+// 3D sparse-convolution Gabor noise (Lagae et al. 2009, §3): see gabor.h and docs/model.md.
 //
 // Everything random is a stateless hash (hash.h):
 //   count of cell c     = Poisson⁻¹(unit(cell_hash(c, kGaborCount, key)))

@@ -14,7 +14,7 @@ namespace shaft {
 namespace {
 
 // The 26 cells around a voxel: the k-th neighbour particle (k ≥ 1) takes its direction
-// from one of them, picked by a hash of (voxel, k) alone (MODEL.md step 3: "a deterministic
+// from one of them, picked by a hash of (voxel, k) alone (docs/model.md step 3: "a deterministic
 // neighbouring cell"). The choice is part of the model, like the grids, so render.seed,
 // which moves only the samples, leaves it alone: renders with different seeds are
 // independent estimates of one answer (docs/trade.md measures the reference that way).

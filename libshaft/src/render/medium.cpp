@@ -1,4 +1,4 @@
-// Loading and sampling the dust grids (MODEL.md "Grids written by shaft-bake").
+// Loading and sampling the dust grids (docs/model.md "Grids written by shaft-bake").
 // The only place of shaft-render that includes OpenVDB (it compiles slowly).
 #include "shaft/render/medium.h"
 
@@ -58,7 +58,7 @@ openvdb::math::Transform::Ptr place(const openvdb::math::Transform& xf, const Vo
   return out;
 }
 
-// The direction of a voxel belongs to the density voxel at the same index (MODEL.md): the
+// The direction of a voxel belongs to the density voxel at the same index (docs/model.md): the
 // two grids must share one transform.
 void check_same_transform(const openvdb::GridBase& density, const openvdb::GridBase& direction, const VolumeDesc& d) {
   if (density.transform() == direction.transform()) return;
@@ -201,7 +201,7 @@ class VdbSampler final : public Medium::Sampler {
     active = dacc_.probeValue(nearest(x), v);
     if (!active) return 0.f;
     if (trilinear) v = openvdb::tools::BoxSampler::sample(dacc_, x);
-    // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (MODEL.md).
+    // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (docs/model.md).
     if (!(v > 0.f)) return 0.f;
     return v < max_value_ ? v : max_value_;
   }

@@ -1,4 +1,4 @@
-// The physical reference (MODEL.md "Rendering: the physical reference"; docs/physical.md):
+// The physical reference (docs/model.md "Rendering: the physical reference"; docs/physical.md):
 // single scattering in the dust grids with σ_s = density_scale·d̄, σ_a = absorption·d̄,
 // a Henyey–Greenstein phase, and transmittance along the view ray and toward each light
 // through the occluders (visibility.h) and the medium itself (a light volume or a march).

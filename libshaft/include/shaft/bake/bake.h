@@ -1,5 +1,5 @@
 // Recipe → grids: the particle-density field d̄ and the neighbour direction field, baked
-// in parallel over leaf nodes (MODEL.md, "Grids written by shaft-bake").
+// in parallel over leaf nodes (docs/model.md, "Grids written by shaft-bake").
 #pragma once
 
 #include <cstdint>

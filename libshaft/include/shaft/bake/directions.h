@@ -1,4 +1,4 @@
-// Direction fields for the neighbour particle (paper Eq. 4, §6 and Future Work; MODEL.md).
+// Direction fields for the neighbour particle (paper Eq. 4, §6 and Future Work; docs/model.md).
 // Each generator is a pure function of (voxel, seed): unit vectors, deterministic for any
 // thread count.
 #pragma once

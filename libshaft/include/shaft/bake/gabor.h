@@ -1,5 +1,5 @@
 // 3D sparse-convolution Gabor noise (Lagae, Lefebvre, Drettakis & Dutré 2009), the paper's
-// alternative density model and its future-work direction field (MODEL.md, "Gabor model").
+// alternative density model and its future-work direction field (docs/model.md, "Gabor model").
 //
 // N(p) = Σ_i w_i · g(p − x_i), g(x) = K·exp(−π a² |x|²)·cos(2π F0 ω_i·x + φ_i),
 // with impulses x_i a Poisson process of rate λ per unit volume, laid out per cell of side
@@ -42,7 +42,7 @@ class GaborNoise {
   /// finite p works (cells are floor(p / r), 64-bit); a non-finite p gives NaN.
   double evaluate(double x, double y, double z) const;
   /// Campbell's theoretical variance σ_N² of N (random phase, K = 1), untruncated kernel:
-  /// the normalisation MODEL.md prescribes.
+  /// the normalisation docs/model.md prescribes.
   double variance() const { return variance_; }
   /// The variance of the truncated kernel actually evaluated: variance() times
   /// P(χ²₃ ≤ −4 ln t) = erf(√(−2 ln t)) − √(−8 ln t / π)·t², 0.99256 at t = 0.05 (0.74 % lost).

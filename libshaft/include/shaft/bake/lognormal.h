@@ -6,7 +6,7 @@ namespace shaft {
 /// Standard normal CDF Φ(z), evaluated as ½·erfc(−z/√2) (accurate in both tails).
 double normal_cdf(double z);
 
-/// d̄ = Φ((ln x − μ) / σ) for x > 0 and 0 for x ≤ 0 (paper Eq. 2, MODEL.md).
+/// d̄ = Φ((ln x − μ) / σ) for x > 0 and 0 for x ≤ 0 (paper Eq. 2, docs/model.md).
 /// σ = 0 is the limit: a step at x = e^μ (value ½ exactly at the step). σ < 0 or NaN
 /// inputs are the caller's error and return NaN (validated by the recipe parser).
 double lognormal_cdf(double x, double mu, double sigma);

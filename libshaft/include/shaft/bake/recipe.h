@@ -1,5 +1,5 @@
 // The bake recipe: a versioned JSON file that says which particle-density and direction
-// fields to bake, over which domain, at which resolution (MODEL.md, "Grids written by
+// fields to bake, over which domain, at which resolution (docs/model.md, "Grids written by
 // shaft-bake", "Particle density", "Direction field"). Every key is declared in recipe.cpp
 // with its default and unit; `shaft-bake --help-recipe` prints that reference.
 #pragma once

@@ -1,4 +1,4 @@
-// Stateless integer hashing: the only source of randomness in shaft (MODEL.md).
+// Stateless integer hashing: the only source of randomness in shaft (docs/model.md).
 // Every random number is a pure function of (cell or impulse, channel, seed), so results do
 // not depend on thread count, tile order or compiler.
 #pragma once

@@ -1,5 +1,5 @@
 // Image comparison: a test render against a reference render of the same scene, the
-// metric of the speed/accuracy trade (MODEL.md "The speed/accuracy trade", docs/trade.md).
+// metric of the speed/accuracy trade (docs/model.md "The speed/accuracy trade", docs/trade.md).
 //
 // Both images have the same size. The compared channels (default the beauty R, G, B) give
 // per pixel the values a_c (test) and r_c (reference), and the reference's luminance

@@ -1,4 +1,4 @@
-// Reading and writing .vdb files, and validating what is read (MODEL.md grid conventions).
+// Reading and writing .vdb files, and validating what is read (docs/model.md grid conventions).
 #pragma once
 
 #include <string>

@@ -1,4 +1,4 @@
-// The paper's model along one camera ray (MODEL.md "Rendering: the paper's model";
+// The paper's model along one camera ray (docs/model.md "Rendering: the paper's model";
 // paper §4 steps 3.1–3.6, Eq. 1, 3–5, 9). docs/render.md derives and documents the clamps.
 #pragma once
 

@@ -1,4 +1,4 @@
-// Light arriving at a point: cone profile, distance falloff, colour (MODEL.md step 2),
+// Light arriving at a point: cone profile, distance falloff, colour (docs/model.md step 2),
 // and the region a light can reach, for "model only what the scene requires".
 #pragma once
 

@@ -1,5 +1,5 @@
 // Where a pixel's samples go: sub-pixel position and the march's step jitter, a pure
-// function of (pixel, sample, spp, seed) like every random number in shaft (MODEL.md).
+// function of (pixel, sample, spp, seed) like every random number in shaft (docs/model.md).
 #pragma once
 
 #include <cmath>

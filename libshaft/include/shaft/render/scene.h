@@ -61,7 +61,7 @@ enum class TspForm { kPaper, kSun05 };
 /// the reference the paper's model and other renderers are measured against (docs/physical.md).
 enum class ModelKind { kShaft, kPhysical };
 
-/// The model constants: the paper's (§4, Eq. 1, 3–5, 9; MODEL.md) and the physical model's.
+/// The model constants: the paper's (§4, Eq. 1, 3–5, 9; docs/model.md) and the physical model's.
 struct ModelParams {
   ModelKind kind = ModelKind::kShaft;
   double k_c = 7.0;          ///< neighbour distance scale, voxels (Eq. 3)
@@ -71,7 +71,7 @@ struct ModelParams {
   double io_gain = 1.0;      ///< constant multiplying I_o (paper §7)
   double is_gain = 1.0;      ///< 0 turns the I_s term off
   TspForm t_sp = TspForm::kPaper;
-  double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (MODEL.md: the paper form diverges)
+  double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (docs/model.md: the paper form diverges)
   int neighbours = 1;
   // The physical model: σ_s = density_scale·d̄, σ_a = absorption·d̄ (1/world unit).
   double density_scale = 10.0;

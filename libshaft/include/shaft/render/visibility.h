@@ -1,4 +1,4 @@
-// Shadowing of one light by the scene's occluders (MODEL.md "Shadowing"): a light-space
+// Shadowing of one light by the scene's occluders (docs/model.md "Shadowing"): a light-space
 // shadow map (Dobashi et al. 2000 / the NVIDIA volume-light sample) filtered with PCF, an
 // exact Embree occlusion query per lookup, or nothing when no geometry casts shadows.
 #pragma once

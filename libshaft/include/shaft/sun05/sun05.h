@@ -1,6 +1,6 @@
 // Sun, Ramamoorthi, Narasimhan & Nayar 2005, "A Practical Analytic Single Scattering Model
 // for Real Time Rendering" (SIGGRAPH 2005): the special functions F, G0, Gn and the airlight
-// and surface radiance built on them (MODEL.md, "Sun et al. 2005 special functions").
+// and surface radiance built on them (docs/model.md, "Sun et al. 2005 special functions").
 //
 // Medium: homogeneous, extinction β (1/world unit), isotropic phase 1/(4π), single
 // scattering, isotropic point light of intensity I0. Optical lengths are dimensionless:
@@ -67,7 +67,7 @@ struct TableResolution {
 
 /// The two pieces of Sun's surface radiance (Eq. 9), in the units of I0 / world unit².
 /// `direct` diverges as 1/D_sp² and `scattered` as β²/T_sp: callers that clamp apply their
-/// clamp to each piece (MODEL.md, "Stability at the extremes").
+/// clamp to each piece (docs/model.md, "Stability at the extremes").
 struct SurfaceRadiance {
   double direct = 0;     ///< I0·k·e^{−T_sp}·max(cos θ, 0)ⁿ / D_sp²
   double scattered = 0;  ///< I0·k·β²·G(T_sp, θ) / (2π·T_sp); 0 when β = 0
