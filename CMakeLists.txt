@@ -28,6 +28,8 @@ find_package(glm REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PNG REQUIRED)
+find_package(JPEG REQUIRED)
+find_package(OpenSSL REQUIRED)
 find_package(Threads REQUIRED)
 
 # ---- warnings and sanitizers: one interface target -------------------------
@@ -65,7 +67,7 @@ target_include_directories(shaft PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/inc
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src)
 target_link_libraries(shaft
   PUBLIC TBB::tbb glm::glm nlohmann_json::nlohmann_json OpenVDB::openvdb
-  PRIVATE shaft_warnings OpenEXR::OpenEXR embree PNG::PNG Threads::Threads)
+  PRIVATE shaft_warnings OpenEXR::OpenEXR embree PNG::PNG JPEG::JPEG OpenSSL::Crypto Threads::Threads)
 target_compile_definitions(shaft PRIVATE SHAFT_VERSION="${PROJECT_VERSION}")
 set_target_properties(shaft PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
@@ -112,6 +114,13 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME layering_self_test COMMAND Python3::Interpreter
            ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
+  # Every doc picture's command is still shown in its doc and still runs (small, coarse):
+  # docs/make_pictures.py; its own CTest test, so the ASan pass does not repeat it.
+  if(TARGET shaft-bake AND TARGET shaft-render)
+    add_test(NAME doc_pictures COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/docs/make_pictures.py
+             --check ${CMAKE_CURRENT_BINARY_DIR}/doc-pictures --bin $<TARGET_FILE_DIR:shaft-render>)
+    set_tests_properties(doc_pictures PROPERTIES TIMEOUT 900)
+  endif()
 endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------

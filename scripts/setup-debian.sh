@@ -5,7 +5,7 @@ export DEBIAN_FRONTEND=noninteractive
 PKGS=(
   build-essential cmake ninja-build pkg-config
   libopenvdb-dev libboost-iostreams-dev libopenexr-dev libembree-dev libglm-dev libtbb-dev
-  nlohmann-json3-dev libcli11-dev libpng-dev
+  nlohmann-json3-dev libcli11-dev libpng-dev libjpeg-dev libssl-dev
   libgtest-dev libbenchmark-dev
   libopenvdb-tools python3-openvdb openexr
   clang libclang-rt-14-dev

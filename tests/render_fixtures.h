@@ -62,10 +62,16 @@ inline shaft::Frame render_doc(const shaft::Json& doc, const std::string& dir, s
   return shaft::render(scene, medium, geometry, shaft::null_progress());
 }
 
+// Every value finite; depth.Z is finite and ≥ 0 where a surface was hit (A > 0) and +inf
+// exactly where none was (A = 0), the compositing convention.
 inline bool all_finite(const shaft::Frame& f) {
-  for (const auto* v : {&f.rgba, &f.io, &f.is, &f.depth, &f.steps})
+  for (const auto* v : {&f.rgba, &f.io, &f.is, &f.steps})
     for (float x : *v)
       if (!std::isfinite(x)) return false;
+  for (size_t i = 0; i < f.depth.size(); ++i) {
+    const bool hit = f.rgba[i * 4 + 3] > 0;
+    if (hit ? !(std::isfinite(f.depth[i]) && f.depth[i] >= 0) : !(std::isinf(f.depth[i]) && f.depth[i] > 0)) return false;
+  }
   return f.stats.nonfinite == 0;
 }
 

@@ -92,4 +92,86 @@ TEST(Params, NonObjectRootIsAnError) {
   EXPECT_FALSE(error_of([] { ParamReader r(Json::parse("[1,2]"), "r.json"); }).empty());
 }
 
+// One convention: a key path as messages print it ("lights[0].x") is accepted by --set,
+// as is the dotted form ("lights.0.x"); both reach the same element.
+TEST(Params, OverrideAcceptsBracketAndDottedIndices) {
+  Json a = Json::parse(R"({"lights": [{"x": 1}, {"x": 2}]})"), b = a;
+  shaft::apply_override(a, "lights[1].x=5");
+  shaft::apply_override(b, "lights.1.x=5");
+  EXPECT_EQ(a["lights"][1]["x"], 5);
+  EXPECT_EQ(a, b);
+  EXPECT_EQ(shaft::override_key_path("lights.1.x=5"), "lights[1].x");
+  EXPECT_EQ(shaft::override_key_path("lights[1].x=5"), "lights[1].x");
+  const std::string msg = error_of([&] { shaft::apply_override(a, "lights[7].x=1"); });
+  EXPECT_NE(msg.find("lights[7]: expected an index below 2"), std::string::npos) << msg;
+}
+
+// Text that is meant as a number or array but is not JSON is refused with how to write it;
+// a bare word stays a string.
+TEST(Params, MalformedJsonValuesAreRefusedWithAHint) {
+  Json doc = Json::object();
+  for (const char* bad : {"a.b=.02", "a.b=1,5", "a.b=[1, 2", "a.b={x}", "a.b=-.5"}) {
+    const std::string msg = error_of([&] { shaft::apply_override(doc, bad); });
+    EXPECT_NE(msg.find("is not valid JSON"), std::string::npos) << bad << ": " << msg;
+    EXPECT_NE(msg.find("0.02 (not .02"), std::string::npos) << msg;
+  }
+  shaft::apply_override(doc, "a.b=table");
+  EXPECT_EQ(doc["a"]["b"], "table");
+  shaft::apply_override(doc, "a.c=0.02");
+  EXPECT_EQ(doc["a"]["c"], 0.02);
+}
+
+// A message about a key that a --set gave names the option, not the file; a bare word where
+// a number is expected says it was read as a string.
+TEST(Params, ErrorsFromOverridesNameTheOption) {
+  Json doc = Json::parse(R"({"density": {"mu": 1}})");
+  const std::vector<std::string> sets{"density.sigma=-1", "density.x_max=wide"};
+  for (const auto& o : sets) shaft::apply_override(doc, o);
+  std::string msg = error_of([&] {
+    ParamReader r(doc, "r.json");
+    r.attribute_overrides({sets[0]});
+    ParamReader d = r.object("density", "");
+    d.number("mu", 0.5, "", "");
+    d.number("sigma", 0.5, "", "", Range::positive());
+  });
+  EXPECT_EQ(msg.rfind("--set density.sigma=-1: density.sigma: expected a number in (0, inf)", 0), 0u) << msg;
+  msg = error_of([&] {
+    ParamReader r(doc, "r.json");
+    r.attribute_overrides(sets);
+    ParamReader d = r.object("density", "");
+    d.number("x_max", 10, "", "");
+  });
+  EXPECT_EQ(msg.rfind("--set density.x_max=wide: density.x_max: expected", 0), 0u) << msg;
+  EXPECT_NE(msg.find("not valid JSON, so it was read as a string"), std::string::npos) << msg;
+  // Keys the file gave still name the file.
+  msg = error_of([&] {
+    ParamReader r(Json::parse(R"({"density": {"mu": "x"}})"), "r.json");
+    r.attribute_overrides(sets);
+    r.object("density", "").number("mu", 0.5, "", "");
+  });
+  EXPECT_EQ(msg.rfind("r.json: density.mu: expected", 0), 0u) << msg;
+  // An unknown key from a --set names the option as well.
+  msg = error_of([&] {
+    Json d2 = Json::object();
+    shaft::apply_override(d2, "densty.mu=1");
+    ParamReader r(d2, "r.json");
+    r.attribute_overrides({"densty.mu=1"});
+    r.object("density", "");
+    r.finish();
+  });
+  EXPECT_EQ(msg.rfind("--set densty.mu=1: densty: unknown key (did you mean \"density\"?)", 0), 0u) << msg;
+}
+
+// Choices suggest by meaning where spelling would mislead: a "cube" is a box, not a "cone".
+TEST(Params, ChoiceSuggestsByMeaning) {
+  const Json j = Json::parse(R"({"shape": "cube", "type": "sun", "other": "bxo"})");
+  ParamReader r(j, "r.json");
+  std::string msg = error_of([&] { r.choice("shape", "box", {"box", "sphere", "cone"}, ""); });
+  EXPECT_NE(msg.find("did you mean \"box\""), std::string::npos) << msg;
+  msg = error_of([&] { r.choice("type", "spot", {"spot", "point", "directional", "ambient"}, ""); });
+  EXPECT_NE(msg.find("did you mean \"directional\""), std::string::npos) << msg;
+  msg = error_of([&] { r.choice("other", "box", {"box", "sphere", "cone"}, ""); });
+  EXPECT_NE(msg.find("did you mean \"box\""), std::string::npos) << msg;
+}
+
 }  // namespace

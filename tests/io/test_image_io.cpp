@@ -5,8 +5,14 @@
 #include <cstdio>
 
 #include <png.h>
+// jpeglib.h needs FILE and size_t declared first (cstdio above).
+#include <jpeglib.h>
+
+#include <algorithm>
+#include <random>
 
 #include "render_fixtures.h"
+#include "shaft/core/error.h"
 #include "shaft/io/image_io.h"
 
 namespace {
@@ -73,6 +79,100 @@ TEST(ImageIo, PreviewIsExposedSrgb) {
   EXPECT_EQ(px[3], 10);  // 12.92 · 0.0031308 · 255 = 10.3
   EXPECT_EQ(px[6], 188);  // 0.5 → 1.055 · 0.5^(1/2.4) − 0.055 = 0.7354 → 187.5
   EXPECT_EQ(px[9], 255);  // clamped
+}
+
+// The tone curve: the identity below the knee, then a shoulder that is continuous with
+// slope 1 at the knee (checked by finite differences), monotone, and stays below 1.
+TEST(ImageIo, ToneCurveHasASoftShoulder) {
+  EXPECT_EQ(shaft::tone_curve(0.0), 0.0);
+  EXPECT_EQ(shaft::tone_curve(0.5), 0.5);
+  EXPECT_EQ(shaft::tone_curve(shaft::kToneKnee), shaft::kToneKnee);
+  const double h = 1e-6, k = shaft::kToneKnee;
+  EXPECT_NEAR((shaft::tone_curve(k + h) - shaft::tone_curve(k)) / h, 1.0, 1e-5);
+  double prev = 0;
+  for (double v = 0.01; v < 8; v *= 1.1) {  // beyond ~11 the shoulder rounds to 1 in double
+    const double y = shaft::tone_curve(v);
+    EXPECT_GT(y, prev) << v;
+    EXPECT_LT(y, 1.0) << v;
+    prev = y;
+  }
+  // 1.0 exposed is no longer white: 0.7 + 0.3·(1 − e^{−1}).
+  EXPECT_NEAR(shaft::tone_curve(1.0), 0.7 + 0.3 * (1 - std::exp(-1.0)), 1e-12);
+}
+
+// Percentiles against a brute-force nearest rank, and the auto-exposure rule.
+TEST(ImageIo, LuminancePercentilesAndAutoExposure) {
+  shaft::Frame f = ramp(37, 23);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> u(0.f, 3.f);
+  for (size_t i = 0; i < f.rgba.size(); ++i) f.rgba[i] = i % 11 == 0 ? 0.f : u(rng);
+  const size_t n = 37 * 23;
+  std::vector<double> l(n);
+  for (size_t i = 0; i < n; ++i) l[i] = 0.2126 * f.rgba[i * 4] + 0.7152 * f.rgba[i * 4 + 1] + 0.0722 * f.rgba[i * 4 + 2];
+  std::sort(l.begin(), l.end());
+  const auto rank = [&](double p) {
+    // The smallest value with at least p·n values at or below it.
+    for (size_t i = 0; i < n; ++i)
+      if (double(i + 1) >= p * double(n)) return l[i];
+    return l.back();
+  };
+  const shaft::LuminanceStats s = shaft::luminance_stats(f);
+  EXPECT_EQ(s.p50, rank(0.5));
+  EXPECT_EQ(s.p99, rank(0.99));
+  EXPECT_EQ(s.p999, rank(0.999));
+  EXPECT_EQ(s.max, l.back());
+  EXPECT_NEAR(shaft::auto_exposure(f), std::log2(0.7 / rank(0.99)), 1e-12);
+  // An all-black frame keeps exposure 0; a frame lit in under 1 % of its pixels uses the max.
+  std::fill(f.rgba.begin(), f.rgba.end(), 0.f);
+  EXPECT_EQ(shaft::auto_exposure(f), 0.0);
+  EXPECT_EQ(shaft::luminance_stats(f).zero_fraction, 1.0);
+  for (int c = 0; c < 3; ++c) f.rgba[c] = 4.f;
+  EXPECT_NEAR(shaft::auto_exposure(f), std::log2(0.7 / 4.0), 1e-12);
+  EXPECT_NEAR(shaft::preview_saturated_fraction(f, 10.0), 1.0 / double(n), 1e-12);
+}
+
+// The preview's format follows the extension: a JPEG that libjpeg decodes to the frame's
+// size and values; unknown extensions are refused and write nothing.
+TEST(ImageIo, PreviewFormatFollowsTheExtension) {
+  const std::string dir = test_dir();
+  shaft::Frame f = ramp(16, 8);
+  for (size_t i = 0; i < 16 * 8; ++i)
+    for (int c = 0; c < 3; ++c) f.rgba[i * 4 + c] = 0.25f;
+  EXPECT_EQ(shaft::preview_format("a/b.JPG"), shaft::PreviewFormat::kJpeg);
+  EXPECT_EQ(shaft::preview_format("a.b/c"), shaft::PreviewFormat::kUnknown);
+  shaft::write_preview(dir + "/p.jpeg", f, 0.0);
+  std::FILE* fp = std::fopen((dir + "/p.jpeg").c_str(), "rb");
+  ASSERT_NE(fp, nullptr);
+  jpeg_decompress_struct cinfo{};
+  jpeg_error_mgr jerr{};
+  cinfo.err = jpeg_std_error(&jerr);
+  jpeg_create_decompress(&cinfo);
+  jpeg_stdio_src(&cinfo, fp);
+  ASSERT_EQ(jpeg_read_header(&cinfo, TRUE), JPEG_HEADER_OK);
+  jpeg_start_decompress(&cinfo);
+  EXPECT_EQ(cinfo.output_width, 16u);
+  EXPECT_EQ(cinfo.output_height, 8u);
+  std::vector<uint8_t> row(16 * 3);
+  JSAMPROW r = row.data();
+  jpeg_read_scanlines(&cinfo, &r, 1);
+  // 0.25 linear → sRGB 0.537 → 137; JPEG is lossy on flat colour by a level or two.
+  EXPECT_NEAR(row[0], 137, 2);
+  jpeg_abort_decompress(&cinfo);
+  jpeg_destroy_decompress(&cinfo);
+  std::fclose(fp);
+  EXPECT_THROW(shaft::write_preview(dir + "/p.tiff", f, 0.0), shaft::InputError);
+  EXPECT_FALSE(fs::exists(dir + "/p.tiff"));
+}
+
+// Matrix attributes round-trip as OpenEXR M44f (the standard camera attributes).
+TEST(ImageIo, MatrixAttributesRoundTrip) {
+  const std::string dir = test_dir();
+  std::array<double, 16> m{};
+  for (int i = 0; i < 16; ++i) m[size_t(i)] = 0.5 * i - 3;
+  shaft::write_exr(dir + "/m.exr", ramp(3, 2), {}, {{"worldToCamera", m}});
+  const shaft::ExrImage img = shaft::read_exr(dir + "/m.exr");
+  ASSERT_EQ(img.matrices.count("worldToCamera"), 1u);
+  EXPECT_EQ(img.matrices.at("worldToCamera"), m);
 }
 
 }  // namespace

@@ -119,7 +119,10 @@ TEST_F(Tool, BadScenesFailWithOneClearLine) {
   j["render"] = {{"preset", "fnal"}};
   expect_failure("preset", j.dump(), "did you mean \"final\"");
   expect_failure("no_dir", good_scene().dump(), "does not exist", "--preview /nonexistent/dir/p.png");
-  expect_failure("bad_set", good_scene().dump(), "render.step: expected a number in [0.001, 1000]", "--set render.step=0");
+  expect_failure("bad_set", good_scene().dump(), "--set render.step=0: render.step: expected a number in [0.001, 1000]",
+                 "--set render.step=0");
+  expect_failure("bad_set_json", good_scene().dump(), "--set render.step=.5: the value is not valid JSON",
+                 "--set render.step=.5");
 }
 
 TEST_F(Tool, OutputOverAnInputIsRefused) {
@@ -333,6 +336,143 @@ TEST_F(Tool, OutOfRangeDensityWarnsAndClamps) {
   for (float v : wild) sw += v;
   for (float v : unit) su += v;
   EXPECT_NE(sw, su) << "a d̄ of 1.5 rendered as if clamped to 1";
+}
+
+// Output names: -o is an EXR, --preview a PNG or JPEG by its extension; anything else is
+// refused before the render and writes nothing.
+TEST_F(Tool, OutputNamesFollowTheirExtension) {
+  const std::string scene = dir_ + "/s.json";
+  write_text(scene, good_scene().dump());
+  ToolRun r = run(dir_, scene + " -o " + dir_ + "/x.png --quiet");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("-o " + dir_ + "/x.png: the output is a multi-layer float EXR"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir_ + "/x.png"));
+  r = run(dir_, scene + " -o " + dir_ + "/x.exr --preview " + dir_ + "/x.tiff --quiet");
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("expected a name ending in .png, .jpg or .jpeg"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir_ + "/x.exr"));
+  r = run(dir_, scene + " -o " + dir_ + "/x.EXR --preview " + dir_ + "/x.jpg --quiet");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const std::string jpg = slurp(dir_ + "/x.jpg");
+  ASSERT_GT(jpg.size(), 3u);
+  EXPECT_EQ(uint8_t(jpg[0]), 0xFF);
+  EXPECT_EQ(uint8_t(jpg[1]), 0xD8);  // JPEG start-of-image, not a PNG
+}
+
+// The header carries what compositing and provenance need: the standard camera matrices,
+// the scene file, the command line and a SHA-256 of each input (checked against
+// sha256sum); depth.Z is +inf exactly where no surface was hit.
+TEST_F(Tool, HeaderProvenanceCameraAndInfiniteDepth) {
+  const std::string scene = dir_ + "/s.json";
+  write_text(scene, good_scene().dump());
+  const ToolRun r = run(dir_, scene + " -o " + dir_ + "/h.exr --quiet --threads 1 --set 'render.spp=1'");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const shaft::ExrImage img = shaft::read_exr(dir_ + "/h.exr");
+  EXPECT_EQ(img.matrices.count("worldToCamera"), 1u);
+  EXPECT_EQ(img.matrices.count("worldToNDC"), 1u);
+  EXPECT_EQ(img.attributes.at("shaft:scene_file"), fs::absolute(scene).lexically_normal().string());
+  const std::string cmd = img.attributes.at("shaft:command_line");
+  EXPECT_NE(cmd.find("--threads 1"), std::string::npos) << cmd;
+  EXPECT_NE(cmd.find("render.spp=1"), std::string::npos) << cmd;
+  const Json hashes = Json::parse(img.attributes.at("shaft:input_hashes"));
+  for (const std::string& in : {scene, dir_ + "/dust.vdb"}) {
+    const std::string key = fs::absolute(in).lexically_normal().string();
+    ASSERT_TRUE(hashes.contains(key)) << hashes.dump();
+    std::system(("sha256sum '" + in + "' > '" + dir_ + "/sum.txt'").c_str());
+    EXPECT_EQ(hashes[key].get<std::string>(), "sha256:" + slurp(dir_ + "/sum.txt").substr(0, 64));
+  }
+  const auto& depth = img.channels.at("depth.Z");
+  const auto& alpha = img.channels.at("A");
+  size_t inf = 0;
+  for (size_t i = 0; i < depth.size(); ++i) {
+    if (alpha[i] > 0) {
+      EXPECT_TRUE(std::isfinite(depth[i]) && depth[i] > 0) << i;
+    } else {
+      EXPECT_TRUE(std::isinf(depth[i]) && depth[i] > 0) << i;
+      ++inf;
+    }
+  }
+  EXPECT_GT(inf, 0u);  // the camera sees sky above the floor
+  EXPECT_LT(inf, depth.size());
+}
+
+// Pictures that would come out black say why before (and after) the render, with the key
+// to change; a good scene gets none of these warnings, and the report has the luminance
+// percentiles, the preview exposure and the Sun05 table phase.
+TEST_F(Tool, WarningsForBlackAndOpaqueRenders) {
+  const auto render = [&](const Json& j, const std::string& name, const std::string& extra = "") {
+    write_text(dir_ + "/" + name + ".json", j.dump());
+    const ToolRun r = run(dir_, dir_ + "/" + name + ".json -o " + dir_ + "/" + name + ".exr " + extra);
+    EXPECT_EQ(r.code, 0) << r.err;
+    return r.err;
+  };
+  Json j = good_scene();
+  j["model"]["is_gain"] = 1.0;
+  std::string err = render(j, "good", "--preview " + dir_ + "/good.png");
+  EXPECT_EQ(err.find("warning"), std::string::npos) << err;
+  EXPECT_NE(err.find("Sun05 tables: built in"), std::string::npos) << err;
+  EXPECT_NE(err.find("luminance: median"), std::string::npos) << err;
+  EXPECT_NE(err.find("preview exposure"), std::string::npos) << err;
+  EXPECT_NE(err.find("(auto:"), std::string::npos) << err;
+
+  j = good_scene();
+  j["lights"][0]["intensity"] = 0;
+  err = render(j, "zero", "--quiet");
+  EXPECT_NE(err.find("lights[0].intensity is 0"), std::string::npos) << err;
+  EXPECT_NE(err.find("warning: the whole image is 0"), std::string::npos) << err;
+
+  j = good_scene();
+  j["lights"][0]["direction"] = {0, 0, 1};  // the spot points at the ceiling, away from the dust
+  err = render(j, "away", "--quiet");
+  EXPECT_NE(err.find("lights[0] reaches no active voxel of the dust"), std::string::npos) << err;
+  EXPECT_NE(err.find("aim lights[0].direction at the volume"), std::string::npos) << err;
+
+  j = good_scene();
+  j["model"] = {{"name", "physical"}, {"density_scale", 200}};
+  err = render(j, "thick", "--quiet");
+  // Light crosses the 1.6-unit box of d̄ = 0.5 (σ_t·d̄·ℓ up to 160) from above: thick.
+  EXPECT_NE(err.find("the medium is optically thick toward lights[0]: optical depth"), std::string::npos) << err;
+  EXPECT_NE(err.find("lower model.density_scale (now 200)"), std::string::npos) << err;
+  j["model"]["density_scale"] = 0.5;
+  err = render(j, "thin", "--quiet");
+  EXPECT_EQ(err.find("optically thick"), std::string::npos) << err;
+}
+
+// An ambient light: a uniform, unshadowed sky of radiance L. A floor pixel outside the spot
+// gets exactly albedo·L; in the physical model a ray through the box of dust gains
+// L·(σ_s/σ_t)·(1 − e^{−σ_t d̄ ℓ}).
+TEST_F(Tool, AmbientLightLightsSurfacesAndThePhysicalMedium) {
+  Json j = good_scene();
+  write_text(dir_ + "/key.json", j.dump());
+  ASSERT_EQ(run(dir_, dir_ + "/key.json -o " + dir_ + "/key.exr --quiet").code, 0);
+  j["lights"].push_back({{"type", "ambient"}, {"intensity", 0.2}, {"color", {1.0, 0.5, 0.25}}});
+  write_text(dir_ + "/amb.json", j.dump());
+  ASSERT_EQ(run(dir_, dir_ + "/amb.json -o " + dir_ + "/amb.exr --quiet").code, 0);
+  const shaft::ExrImage key = shaft::read_exr(dir_ + "/key.exr"), amb = shaft::read_exr(dir_ + "/amb.exr");
+  const size_t corner = size_t(23) * 32;  // bottom-left pixel: floor, outside the spot's cone
+  ASSERT_EQ(key.channels.at("R")[corner], 0.f);
+  ASSERT_GT(key.channels.at("A")[corner], 0.f);
+  EXPECT_NEAR(amb.channels.at("R")[corner], 0.5 * 0.2 * 1.0, 1e-6);
+  EXPECT_NEAR(amb.channels.at("G")[corner], 0.5 * 0.2 * 0.5, 1e-6);
+  EXPECT_NEAR(amb.channels.at("B")[corner], 0.5 * 0.2 * 0.25, 1e-6);
+
+  // Physical, ambient only, the centre pixel of a 33×25 image looks along +y through the
+  // box (voxels 0..15 of 0.1: edges −0.05 .. 1.55, ℓ = 1.6) at sky.
+  Json p = good_scene();
+  p["camera"]["resolution"] = {33, 25};
+  p["lights"] = Json::array({{{"type", "ambient"}, {"intensity", 0.3}}});
+  p["geometry"] = Json::array();
+  p["model"] = {{"name", "physical"}, {"density_scale", 1.0}, {"absorption", 1.0}};
+  p["render"] = {{"density_filter", "nearest"}, {"step", 0.05}, {"min_transmittance", 0}};
+  write_text(dir_ + "/pamb.json", p.dump());
+  const ToolRun r = run(dir_, dir_ + "/pamb.json -o " + dir_ + "/pamb.exr --quiet");
+  ASSERT_EQ(r.code, 0) << r.err;
+  const shaft::ExrImage img = shaft::read_exr(dir_ + "/pamb.exr");
+  const size_t centre = size_t(12) * 33 + 16;
+  const double expected = 0.3 * 0.5 * (1.0 - std::exp(-2.0 * 0.5 * 1.6));
+  // Segments straddling the box's faces: at most ±½ step of 0.05 voxels of optical depth.
+  EXPECT_NEAR(img.channels.at("Io.R")[centre], expected, 2e-3 * expected + 1e-4) << expected;
+  EXPECT_EQ(img.channels.at("Is.R")[centre], 0.f);
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 
+#include <nlohmann/json.hpp>
 #include <openvdb/io/File.h>
 
 #include "shaft/io/vdb_io.h"
@@ -79,6 +80,10 @@ TEST(ShaftBake, BakesWithOverridesAndReportsASummary) {
   const auto r = run(kBake, "-o '" + dir + "/d.vdb' --set domain.voxel_size=0.1 --set density.mu=2 --threads 1 --seed 3");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.err.find("active voxels  9261"), std::string::npos) << r.err;  // 21³
+  // Voxels −10..10 at 0.1: their outer edges, as shaft-render reports bounds.
+  EXPECT_NE(r.err.find("world bounds   (-1.05, -1.05, -1.05) .. (1.05, 1.05, 1.05) (active voxels' outer edges)"),
+            std::string::npos)
+      << r.err;
   shaft::init_openvdb();
   openvdb::io::File f(dir + "/d.vdb");
   f.open();
@@ -88,11 +93,54 @@ TEST(ShaftBake, BakesWithOverridesAndReportsASummary) {
   EXPECT_EQ(f.getMetadata()->metaValue<int64_t>("shaft:seed"), 3);
 }
 
+// The resolved recipe names the default driver that is used (one white driver), and a
+// recipe that writes it out bakes the same grid.
+TEST(ShaftBake, PrintRecipeShowsTheDefaultDriver) {
+  const auto r = run(kBake, "--print-recipe");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(r.out);
+  ASSERT_EQ(j["density"]["drivers"].size(), 1u) << r.out;
+  EXPECT_EQ(j["density"]["drivers"][0]["type"], "white");
+  const std::string dir = shaft_test::scratch_dir("bake-driver");
+  write_text(dir + "/explicit.json", R"({"density": {"drivers": [{"type": "white"}]}, "domain": {"voxel_size": 0.2}})");
+  ASSERT_EQ(run(kBake, "'" + dir + "/explicit.json' -o '" + dir + "/a.vdb' --quiet").exit_code, 0);
+  ASSERT_EQ(run(kBake, "-o '" + dir + "/b.vdb' --set domain.voxel_size=0.2 --quiet").exit_code, 0);
+  shaft::init_openvdb();
+  const auto grid = [](const std::string& path) {
+    openvdb::io::File f(path);
+    f.open();
+    auto g = openvdb::gridPtrCast<openvdb::FloatGrid>(f.readGrid("density"));
+    std::vector<float> v;
+    for (auto it = g->cbeginValueOn(); it; ++it) v.push_back(*it);
+    return v;
+  };
+  EXPECT_EQ(grid(dir + "/a.vdb"), grid(dir + "/b.vdb"));
+}
+
+// A --set value that is wrong names the option, not the recipe file.
+TEST(ShaftBake, SetErrorsNameTheOption) {
+  const auto r = run(kBake, "-o /tmp/never.vdb --set density.sigma=0");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("--set density.sigma=0: density.sigma: expected"), std::string::npos) << r.err;
+  const auto shape = run(kBake, "-o /tmp/never.vdb --set domain.shape=cube");
+  EXPECT_NE(shape.err.find("did you mean \"box\""), std::string::npos) << shape.err;
+}
+
 TEST(ShaftBake, HelpRecipeListsKeysWithUnits) {
   const auto r = run(kBake, "--help-recipe");
   ASSERT_EQ(r.exit_code, 0);
   EXPECT_NE(r.out.find("domain.voxel_size"), std::string::npos);
   EXPECT_NE(r.out.find("[world units]"), std::string::npos);
+  // No key is marked required that a recipe may leave out: the bake of the empty recipe
+  // works, and the one required key is a grid driver's file.
+  size_t at = 0, count = 0;
+  while ((at = r.out.find("(required)", at)) != std::string::npos) {
+    const auto start = r.out.rfind("\n  ", at) + 3;
+    EXPECT_EQ(r.out.substr(start, r.out.find(' ', start) - start), "density.drivers[].file");
+    ++at;
+    ++count;
+  }
+  EXPECT_EQ(count, 1u) << r.out;
 }
 
 // Every bundled recipe bakes (coarsened for speed) and opens in OpenVDB's own vdb_print

@@ -1,5 +1,7 @@
 #include "tool_common.h"
 
+#include <cctype>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -67,16 +69,21 @@ ThreadLimit::~ThreadLimit() = default;
 double parse_memory_size(const std::string& text, const std::string& option) {
   char* end = nullptr;
   const double v = std::strtod(text.c_str(), &end);
-  std::string suffix(end ? end : "");
-  double scale = 1;
-  if (suffix == "" || suffix == "B") scale = 1;
-  else if (suffix == "K" || suffix == "KiB" || suffix == "k") scale = 1024.0;
-  else if (suffix == "M" || suffix == "MiB") scale = 1024.0 * 1024;
-  else if (suffix == "G" || suffix == "GiB") scale = 1024.0 * 1024 * 1024;
-  else if (suffix == "T" || suffix == "TiB") scale = 1024.0 * 1024 * 1024 * 1024;
-  else scale = -1;
+  std::string suffix;
+  for (const char* c = end ? end : ""; *c; ++c)
+    if (*c != ' ') suffix += char(std::toupper(static_cast<unsigned char>(*c)));
+  // K, M, G, T and KiB, MiB, ... are powers of 1024; KB, MB, GB, TB powers of 1000 (SI);
+  // case does not matter.
+  double scale = -1;
+  const char* letters = "KMGT";
+  if (suffix.empty() || suffix == "B") scale = 1;
+  for (int i = 0; i < 4; ++i) {
+    const std::string l(1, letters[i]);
+    if (suffix == l || suffix == l + "IB") scale = std::pow(1024.0, i + 1);
+    if (suffix == l + "B") scale = std::pow(1000.0, i + 1);
+  }
   if (end == text.c_str() || scale < 0 || !(v > 0) || v > 1e18)
-    throw InputError(option + " " + text + ": expected a positive size such as 512M or 4G");
+    throw InputError(option + " " + text + ": expected a positive size such as 512M, 4G, 2GB or 1.5GiB");
   return v * scale;
 }
 

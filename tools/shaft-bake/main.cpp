@@ -37,8 +37,10 @@ void print_summary(const shaft::Recipe& r, const shaft::BakedGrids& g, const std
   std::fprintf(stderr, "  voxel size     %g world units\n", vs);
   std::fprintf(stderr, "  active voxels  %llu in %llu leaf nodes\n", (unsigned long long)s.active_voxels,
                (unsigned long long)s.leaves);
-  std::fprintf(stderr, "  world bounds   [%g, %g, %g] .. [%g, %g, %g]\n", b.min().x() * vs, b.min().y() * vs,
-               b.min().z() * vs, b.max().x() * vs, b.max().y() * vs, b.max().z() * vs);
+  // The outer edges of the active voxels (voxel i spans (i ± ½)·vs), as shaft-render reports them.
+  std::fprintf(stderr, "  world bounds   (%g, %g, %g) .. (%g, %g, %g) (active voxels' outer edges)\n",
+               (b.min().x() - 0.5) * vs, (b.min().y() - 0.5) * vs, (b.min().z() - 0.5) * vs, (b.max().x() + 0.5) * vs,
+               (b.max().y() + 0.5) * vs, (b.max().z() + 0.5) * vs);
   std::fprintf(stderr, "  density        min %.6g  max %.6g  mean %.6g\n", s.density_min, s.density_max,
                s.density_mean);
   std::fprintf(stderr, "  memory         %s\n", shaft::format_bytes(s.memory_bytes).c_str());

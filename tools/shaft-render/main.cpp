@@ -1,7 +1,11 @@
 // shaft-render: renders dust in a shaft of light (the paper's model) from a scene file.
 // A thin front end: options → load → report → render → write; errors map to exit codes
 // in shaft::tool::run.
+#include <array>
+#include <cctype>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <ctime>
 #include <string>
@@ -10,10 +14,12 @@
 #include <CLI/CLI.hpp>
 
 #include "shaft/core/error.h"
+#include "shaft/core/file_hash.h"
 #include "shaft/core/output_file.h"
 #include "shaft/core/progress.h"
 #include "shaft/core/version.h"
 #include "shaft/io/image_io.h"
+#include "shaft/render/diagnostics.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/medium.h"
 #include "shaft/render/render.h"
@@ -23,8 +29,13 @@
 
 namespace {
 
+// Above this median optical depth across the dust toward a light, the physical model's
+// medium lets less than e^-8 = 0.03 % of the light through to the far side: the warning
+// suggests a density_scale for an optical depth of 2 (13 % through).
+constexpr double kThickOpticalDepth = 8.0;
+
 struct Options {
-  std::string scene, output, preset, preview, list_grids, max_memory;
+  std::string scene, output, preset, preview, list_grids, max_memory, exposure, command_line;
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
@@ -38,9 +49,72 @@ std::string iso_time() {
   return buf;
 }
 
+bool ends_with_exr(const std::string& path) {
+  if (path.size() < 4) return false;
+  std::string ext = path.substr(path.size() - 4);
+  for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".exr";
+}
+
+// The command line as a shell would take it back: arguments with special characters quoted.
+std::string quote_command_line(int argc, char** argv) {
+  std::string out;
+  for (int i = 0; i < argc; ++i) {
+    const std::string a = argv[i];
+    const bool plain = !a.empty() && a.find_first_not_of("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                                                         "0123456789-_./=:,+@%") == std::string::npos;
+    std::string q = "'";
+    for (char c : a) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    q += "'";
+    out += (i ? " " : "") + (plain ? a : q);
+  }
+  return out;
+}
+
+// Warnings that say, before the render, why its picture would be black or unreadable.
+void warn_before_render(const shaft::Scene& scene, const shaft::Medium& medium) {
+  const bool physical = scene.model.kind == shaft::ModelKind::kPhysical;
+  for (size_t i = 0; i < scene.lights.size(); ++i) {
+    const shaft::Light& l = scene.lights[i];
+    const std::string key = "lights[" + std::to_string(i) + "]";
+    if (!(l.intensity > 0) || !(l.color.x > 0 || l.color.y > 0 || l.color.z > 0)) {
+      std::fprintf(stderr, "shaft-render: warning: %s: %s is 0: this light adds nothing; raise %s.%s\n",
+                   scene.file.c_str(), (key + (l.intensity > 0 ? ".color" : ".intensity")).c_str(), key.c_str(),
+                   l.intensity > 0 ? "color" : "intensity");
+      continue;
+    }
+    if (l.type == shaft::LightType::kAmbient) continue;  // reaches everything, unshadowed
+    const shaft::LightReach reach = shaft::light_reach(l, medium, scene.model);
+    if (reach.rays_in_dust == 0) {
+      std::fprintf(stderr,
+                   "shaft-render: warning: %s: %s reaches no active voxel of the dust (%d rays from it, none met "
+                   "the volume at (%g, %g, %g) .. (%g, %g, %g)); aim %s.%s at the volume%s\n",
+                   scene.file.c_str(), key.c_str(), reach.rays, medium.info().world_min.x, medium.info().world_min.y,
+                   medium.info().world_min.z, medium.info().world_max.x, medium.info().world_max.y,
+                   medium.info().world_max.z, key.c_str(),
+                   l.type == shaft::LightType::kPoint ? "position" : "direction",
+                   l.type == shaft::LightType::kSpot ? " or widen its cone_angle" : "");
+    } else if (physical && reach.median_optical_depth > kThickOpticalDepth) {
+      const double target = scene.model.density_scale * 2.0 / reach.median_optical_depth;
+      std::fprintf(stderr,
+                   "shaft-render: warning: %s: the medium is optically thick toward %s: optical depth %.3g across "
+                   "the dust along its rays (median; transmittance e^-%.3g = %.2g), so little light gets in; lower "
+                   "model.density_scale (now %g) to about %.3g for an optical depth of 2\n",
+                   scene.file.c_str(), key.c_str(), reach.median_optical_depth, reach.median_optical_depth,
+                   std::exp(-reach.median_optical_depth), scene.model.density_scale, target);
+    }
+  }
+}
+
 int render_main(const Options& o) {
   if (o.scene.empty()) throw shaft::InputError("missing SCENE.json (see --help)");
   if (o.output.empty()) throw shaft::InputError("missing -o OUT.exr");
+  // Write what the extension says, or refuse: -o is always a multi-layer EXR.
+  if (!ends_with_exr(o.output))
+    throw shaft::InputError("-o " + o.output + ": the output is a multi-layer float EXR; name it *.exr (for a "
+                            "picture add --preview NAME.png or NAME.jpg)");
+  if (!o.preview.empty() && shaft::preview_format(o.preview) == shaft::PreviewFormat::kUnknown)
+    throw shaft::InputError("--preview " + o.preview + ": expected a name ending in .png, .jpg or .jpeg");
   shaft::tool::ThreadLimit limit(o.threads);
   // Fail before the render, not after it, when an output cannot be written.
   for (const auto& [opt, path] : {std::pair<const char*, std::string>{"-o", o.output}, {"--preview", o.preview}}) {
@@ -52,6 +126,13 @@ int render_main(const Options& o) {
   shaft::SceneOptions so;
   so.overrides = o.sets;
   if (o.seed >= 0) so.overrides.push_back("render.seed=" + std::to_string(o.seed));
+  if (!o.exposure.empty()) {
+    char* end = nullptr;
+    const double e = std::strtod(o.exposure.c_str(), &end);
+    if (o.exposure != "auto" && (end == o.exposure.c_str() || *end != '\0' || !(e >= -64 && e <= 64)))
+      throw shaft::InputError("--exposure " + o.exposure + ": expected a number of stops in [-64, 64] or auto");
+    so.overrides.push_back("render.exposure=" + (o.exposure == "auto" ? std::string("\"auto\"") : o.exposure));
+  }
   so.preset = o.preset;
   const shaft::Scene scene = shaft::load_scene(o.scene, so);
 
@@ -79,7 +160,7 @@ int render_main(const Options& o) {
   if (!o.quiet) {
     std::fprintf(stderr,
                  "shaft-render: loaded %s: grid \"%s\": %llu active voxels, voxel %g, world bounds "
-                 "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s\n",
+                 "(%g, %g, %g) .. (%g, %g, %g) (active voxels' outer edges), values [%g, %g]; direction grid: %s\n",
                  mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.active_voxels, mi.voxel_size,
                  mi.world_min.x, mi.world_min.y, mi.world_min.z, mi.world_max.x, mi.world_max.y, mi.world_max.z,
                  mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none");
@@ -103,9 +184,17 @@ int render_main(const Options& o) {
     std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
                  geometry.degenerate_count());
 
+  warn_before_render(scene, medium);
   if (!o.quiet && scene.render.sun05 == shaft::Sun05Mode::kExact && shaft::needs_direction(scene.model))
     std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
                          "each); --set render.sun05=table is ~10^4 times faster at ~1e-4 relative error\n");
+  // The Sun05 tables are built once per process on first use: a phase of its own, so that
+  // the wait before the first progress line is explained.
+  if (shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable) {
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: building (once per process) ...\n");
+    const double seconds = shaft::sun05::default_table_build_seconds();
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: built in %s\n", shaft::format_duration(seconds).c_str());
+  }
   shaft::StreamProgress progress(stderr, o.quiet);
   const shaft::Frame frame = shaft::render(scene, medium, geometry, progress);
   const auto& st = frame.stats;
@@ -123,8 +212,25 @@ int render_main(const Options& o) {
     attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
   attrs["shaft:date"] = iso_time();
   attrs["shaft:volume"] = mi.path;
-  shaft::write_exr(o.output, frame, attrs);
-  if (!o.preview.empty()) shaft::write_png_preview(o.preview, frame, scene.render.exposure);
+  attrs["shaft:scene_file"] = std::filesystem::absolute(o.scene).lexically_normal().string();
+  attrs["shaft:command_line"] = o.command_line;
+  {
+    shaft::Json hashes = shaft::Json::object();
+    for (const auto& in : inputs) hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
+    attrs["shaft:input_hashes"] = hashes.dump();
+  }
+  const std::map<std::string, std::array<double, 16>> matrices{
+      {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
+  shaft::write_exr(o.output, frame, attrs, matrices);
+  const double exposure = scene.render.exposure_auto ? shaft::auto_exposure(frame) : scene.render.exposure;
+  if (!o.preview.empty()) shaft::write_preview(o.preview, frame, exposure);
+
+  const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
+  if (!(lum.max > 0))
+    std::fprintf(stderr,
+                 "shaft-render: warning: the whole image is 0: no light reaches the dust or a surface the camera "
+                 "sees; check the warnings above, the lights' intensity and aim, and what casts shadows "
+                 "(geometry[].casts_shadow)\n");
 
   if (!o.quiet) {
     for (size_t i = 0; i < st.shadow.size(); ++i)
@@ -136,6 +242,16 @@ int render_main(const Options& o) {
                  st.seconds > 0 ? st.steps / st.seconds * 1e-6 : 0.0, (unsigned long long)st.neighbours,
                  (unsigned long long)st.shadow_queries, shaft::format_duration(st.seconds).c_str(),
                  shaft::format_duration(st.setup_seconds).c_str(), shaft::format_bytes(st.peak_memory).c_str());
+    std::fprintf(stderr,
+                 "shaft-render: luminance: median %.4g, 90%% %.4g, 99%% %.4g, 99.9%% %.4g, max %.4g; %.1f%% of pixels "
+                 "are 0\n",
+                 lum.p50, lum.p90, lum.p99, lum.p999, lum.max, 100.0 * lum.zero_fraction);
+    if (!o.preview.empty())
+      std::fprintf(stderr, "shaft-render: preview exposure %+.2f stops%s; %.1f%% of pixels at full white\n", exposure,
+                   scene.render.exposure_auto ? " (auto: the 99th percentile at the tone curve's knee; pin it with "
+                                                "--exposure for a sequence)"
+                                              : "",
+                   100.0 * shaft::preview_saturated_fraction(frame, exposure));
     std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", o.output.c_str(), o.preview.empty() ? "" : " and ",
                  o.preview.c_str());
   }
@@ -147,6 +263,7 @@ int render_main(const Options& o) {
 int main(int argc, char** argv) {
   return shaft::tool::run("shaft-render", [&]() -> int {
     Options o;
+    o.command_line = quote_command_line(argc, argv);
     CLI::App app{"shaft-render " + shaft::version() +
                  ": renders dust in a shaft of light from a scene file: Shin & Olano's model, or\n"
                  "physical single scattering (model.name: physical; docs/physical.md).\n"
@@ -157,7 +274,8 @@ int main(int argc, char** argv) {
     app.add_option("--set", o.sets, "override a scene key, e.g. --set render.step=0.5 (repeatable)");
     app.add_option("--threads", o.threads, "worker threads (0: all cores)");
     app.add_option("--seed", o.seed, "seed of the samples: sub-pixel positions and march jitter (render.seed)");
-    app.add_option("--preview", o.preview, "also write an exposed sRGB 8-bit PNG");
+    app.add_option("--preview", o.preview, "also write an exposed, tone-mapped sRGB 8-bit picture: NAME.png or NAME.jpg");
+    app.add_option("--exposure", o.exposure, "preview exposure in stops, or auto (render.exposure; default auto)");
     app.add_option("--max-memory", o.max_memory,
                    "refuse renders whose frame, shadow maps and grids need more memory than this (e.g. 4G)");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");

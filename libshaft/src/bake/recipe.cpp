@@ -129,7 +129,7 @@ void read_density(ParamReader r, DensitySpec& d, uint64_t seed, const std::strin
                 : combine == "mean" ? DensitySpec::Combine::kMean
                                     : DensitySpec::Combine::kMultiply;
     if (r.has("drivers")) {
-      auto list = r.object_array("drivers", "fields u(p) in [0,1], combined");
+      auto list = r.object_array("drivers", "fields u(p) in [0,1], combined (default: one white driver)");
       if (list.empty()) r.fail("drivers", "at least one driver");
       uint64_t k = 0;
       for (auto& dr : list) d.drivers.push_back(read_driver(dr, seed + 0x9E37 * k++, file));
@@ -192,11 +192,22 @@ std::vector<std::string> Recipe::inputs() const {
   return out;
 }
 
-Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs) {
+Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs,
+                    const std::vector<std::string>& overrides) {
   Recipe rec;
   rec.source = file;
   rec.resolved = Json::object();
-  ParamReader r(doc, file, "", docs, &rec.resolved);
+  // The default driver is written out, so that --print-recipe and the file's stored
+  // recipe show what was used (one white driver, as if the recipe had said so).
+  Json full = doc;
+  if (full.is_object() && (!full.contains("density") || full["density"].is_object())) {
+    Json& dens = full["density"];
+    if (dens.is_null()) dens = Json::object();
+    const bool lognormal = !dens.contains("model") || dens["model"] == "lognormal";
+    if (lognormal && !dens.contains("drivers")) dens["drivers"] = Json::array({{{"type", "white"}}});
+  }
+  ParamReader r(full, file, "", docs, &rec.resolved);
+  r.attribute_overrides(overrides);
   rec.version = int(r.integer("version", kRecipeVersion, "", "recipe format version", 1, 1 << 20));
   if (rec.version > kRecipeVersion)
     throw InputError(r.where("version") + ": recipe version " + std::to_string(rec.version) +
@@ -219,7 +230,7 @@ Recipe load_recipe(const std::string& path, const std::vector<std::string>& over
     if (!doc.is_object()) doc = Json::object();
     doc["seed"] = *seed_override;
   }
-  return parse_recipe(doc, path.empty() ? "(built-in default)" : path, nullptr);
+  return parse_recipe(doc, path.empty() ? "(built-in default)" : path, nullptr, overrides);
 }
 
 std::string recipe_reference() {

@@ -1,6 +1,7 @@
 #include "shaft/core/params.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -15,6 +16,18 @@ std::string short_value(const Json& v) {
   std::string s = v.dump(-1, ' ', false, Json::error_handler_t::replace);
   if (s.size() > 60) s = s.substr(0, 57) + "...";
   return s;
+}
+
+// `s` itself when it is valid UTF-8, else with the invalid bytes replaced (a message must
+// never fail to print).
+std::string printable(const std::string& s) {
+  try {
+    (void)Json(s).dump();
+    return s;
+  } catch (const Json::exception&) {
+    const std::string q = Json(s).dump(-1, ' ', false, Json::error_handler_t::replace);
+    return q.substr(1, q.size() - 2);
+  }
 }
 
 std::string format_number(double v) {
@@ -97,6 +110,81 @@ Json read_json_file(const std::string& path) {
   return parse_json_text(text, path);
 }
 
+namespace {
+
+// Splits an override key into components: '.' separates them and "[N]" is one more
+// component, so "lights[0].x" and "lights.0.x" both give {"lights", "0", "x"}.
+std::vector<std::string> split_key(const std::string& key, const std::string& assignment) {
+  std::vector<std::string> names;
+  std::string cur;
+  for (size_t i = 0; i < key.size(); ++i) {
+    const char c = key[i];
+    if (c == '.') {
+      names.push_back(cur);
+      cur.clear();
+    } else if (c == '[') {
+      const auto close = key.find(']', i);
+      if (close == std::string::npos) throw InputError("--set " + assignment + ": unmatched '[' in the key");
+      if (!cur.empty() || names.empty() || i == 0) names.push_back(cur);
+      cur.clear();
+      names.push_back(key.substr(i + 1, close - i - 1));
+      i = close;
+      if (i + 1 < key.size() && key[i + 1] == '.') ++i;  // "a[0].b": the '.' after ']' is no extra empty part
+      else if (i + 1 < key.size() && key[i + 1] != '[')
+        throw InputError("--set " + assignment + ": expected '.' or '[' after ']' in the key");
+      if (i + 1 == key.size()) return names;
+    } else {
+      cur += c;
+    }
+  }
+  names.push_back(cur);
+  return names;
+}
+
+bool all_digits(const std::string& s) {
+  return !s.empty() && std::all_of(s.begin(), s.end(), [](unsigned char c) { return std::isdigit(c); });
+}
+
+// Text that the user most likely meant as a number, an array or an object, but that is
+// not valid JSON: refusing it beats reading it as a string and failing later.
+bool looks_like_malformed_json(const std::string& t) {
+  if (t.empty()) return false;
+  const char c0 = t[0];
+  if (c0 == '[' || c0 == '{' || c0 == '"') return true;
+  // Numbers: ".02", "-.5", "+1", "1.", "01", "1,5", "1e", "0x10".
+  const bool numeric_start = std::isdigit(static_cast<unsigned char>(c0)) || c0 == '.' || c0 == '+' || c0 == '-';
+  return numeric_start && t.find_first_not_of("0123456789.+-eExX,abcdefABCDEF_") == std::string::npos;
+}
+
+}  // namespace
+
+std::string override_key_path(const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  const std::string key = assignment.substr(0, eq);
+  std::vector<std::string> names;
+  try {
+    names = split_key(key, assignment);
+  } catch (const InputError&) {
+    return key;
+  }
+  std::string out;
+  for (const auto& n : names) {
+    if (all_digits(n) && !out.empty()) out += "[" + n + "]";
+    else out += (out.empty() ? "" : ".") + n;
+  }
+  return out;
+}
+
+bool override_value_is_bare(const std::string& assignment) {
+  const auto eq = assignment.find('=');
+  if (eq == std::string::npos) return false;
+  try {
+    return Json::parse(assignment.substr(eq + 1)).is_discarded();
+  } catch (const Json::exception&) {
+    return true;
+  }
+}
+
 void apply_override(Json& doc, const std::string& assignment) {
   const auto eq = assignment.find('=');
   if (eq == std::string::npos || eq == 0)
@@ -106,8 +194,13 @@ void apply_override(Json& doc, const std::string& assignment) {
   Json value;
   try {
     value = Json::parse(text);
-  } catch (const Json::exception&) {  // parse_error, or out_of_range for 1e999
-    value = text;                       // a bare word: a string
+  } catch (const Json::out_of_range&) {  // 1e999: valid syntax, beyond a double
+    throw InputError("--set " + printable(assignment) + ": the number is too large (beyond ±1.8e308)");
+  } catch (const Json::exception&) {  // parse_error
+    if (looks_like_malformed_json(text))
+      throw InputError("--set " + printable(assignment) + ": the value is not valid JSON; write numbers as 0.02 (not .02 or 1,5), strings in "
+                       "quotes or as a bare word (\"table\" or table), arrays as [1, 2, 3]");
+    value = text;  // a bare word: a string
   }
   // Strings from the command line skip the JSON parser's UTF-8 check; the resolved scene
   // must dump (it goes into the output's header).
@@ -120,23 +213,21 @@ void apply_override(Json& doc, const std::string& assignment) {
   if (!doc.is_object()) doc = Json::object();
   Json* node = &doc;
   std::string walked;
-  std::istringstream parts(key);
-  std::string part;
-  std::vector<std::string> names;
-  while (std::getline(parts, part, '.')) names.push_back(part);
+  const std::vector<std::string> names = split_key(key, assignment);
   for (size_t i = 0; i < names.size(); ++i) {
     const std::string& name = names[i];
     if (name.empty()) throw InputError("--set " + assignment + ": empty key component");
-    walked += (walked.empty() ? "" : ".") + name;
     const bool last = i + 1 == names.size();
     if (node->is_array()) {
+      walked += "[" + name + "]";
       char* end = nullptr;
       const long index = std::strtol(name.c_str(), &end, 10);
-      if (*end != '\0' || index < 0 || size_t(index) >= node->size())
+      if (!all_digits(name) || *end != '\0' || index < 0 || size_t(index) >= node->size())
         throw InputError("--set " + assignment + ": " + walked + ": expected an index below " +
                          std::to_string(node->size()));
       node = &(*node)[size_t(index)];
     } else {
+      walked += (walked.empty() ? "" : ".") + name;
       if (node->is_null()) *node = Json::object();
       if (!node->is_object())
         throw InputError("--set " + assignment + ": " + walked + " is not an object");
@@ -203,14 +294,50 @@ ParamReader::ParamReader(const Json& object, std::string file, std::string path,
   }
 }
 
+namespace {
+
+// True when `a` is `b` or a key path inside it ("lights[0].x" is inside "lights[0]").
+bool path_within(const std::string& a, const std::string& b) {
+  return a.size() >= b.size() && a.compare(0, b.size(), b) == 0 &&
+         (a.size() == b.size() || a[b.size()] == '.' || a[b.size()] == '[');
+}
+
+}  // namespace
+
+void ParamReader::attribute_overrides(const std::vector<std::string>& assignments) {
+  overrides_ = std::make_shared<const std::vector<std::string>>(assignments);
+}
+
+// The last --set that set `full` (or an object around it, or a key inside it), or null.
+static const std::string* override_for(const std::shared_ptr<const std::vector<std::string>>& overrides,
+                                       const std::string& full) {
+  if (!overrides) return nullptr;
+  for (auto it = overrides->rbegin(); it != overrides->rend(); ++it) {
+    const std::string p = override_key_path(*it);
+    if (path_within(full, p) || path_within(p, full)) return &*it;
+  }
+  return nullptr;
+}
+
 std::string ParamReader::where(const std::string& key) const {
-  return file_ + ": " + (path_.empty() ? key : path_ + "." + key);
+  const std::string full = path_.empty() ? key : path_ + "." + key;
+  if (const std::string* o = override_for(overrides_, full)) return "--set " + printable(*o) + ": " + full;
+  return file_ + ": " + full;
 }
 
 void ParamReader::fail(const std::string& key, const std::string& expected) const {
   const auto it = object_.is_object() ? object_.find(key) : object_.end();
   const std::string found = (object_.is_object() && it != object_.end()) ? short_value(*it) : "nothing";
-  throw InputError(where(key) + ": expected " + expected + ", found " + found);
+  std::string hint;
+  const std::string full = path_.empty() ? key : path_ + "." + key;
+  if (const std::string* o = override_for(overrides_, full)) {
+    const bool wants_string = expected.rfind("one of", 0) == 0 || expected.rfind("a string", 0) == 0 ||
+                              expected.rfind("a non-empty string", 0) == 0;
+    if (override_value_is_bare(*o) && !wants_string)
+      hint = " (the value is not valid JSON, so it was read as a string; write numbers as 0.02, "
+             "arrays as [1, 2, 3], true/false unquoted)";
+  }
+  throw InputError(where(key) + ": expected " + expected + ", found " + found + hint);
 }
 
 const Json* ParamReader::find(const std::string& key) {
@@ -320,7 +447,24 @@ std::string ParamReader::choice(const std::string& key, const std::string& fallb
   if (!v->is_string()) fail(key, "one of " + list);
   const std::string s = v->get<std::string>();
   if (std::find(allowed.begin(), allowed.end(), s) != allowed.end()) return record(key, s);
-  const std::string near = nearest_word(s, allowed);
+  // By meaning first (a "cube" is a box, not a "cone"), then by spelling.
+  static const std::vector<std::pair<const char*, const char*>> kSynonyms{
+      {"cube", "box"},          {"cuboid", "box"},         {"aabb", "box"},        {"ball", "sphere"},
+      {"globe", "sphere"},      {"sun", "directional"},    {"distant", "directional"}, {"parallel", "directional"},
+      {"omni", "point"},        {"bulb", "point"},         {"spotlight", "spot"},  {"cone", "spot"},
+      {"sky", "ambient"},       {"environment", "ambient"}, {"dome", "ambient"},   {"plane", "quad"},
+      {"rectangle", "quad"},    {"mesh", "obj"},           {"linear", "trilinear"}, {"point", "nearest"},
+      {"random", "uniform"},    {"sphere", "uniform"},     {"noise", "gabor"},     {"perlin", "gabor"},
+      {"paper", "shaft"},       {"pbr", "physical"},       {"reference", "physical"}};
+  std::string lower = s;
+  for (char& c : lower) c = char(std::tolower(static_cast<unsigned char>(c)));
+  std::string near;
+  for (const auto& [word, meaning] : kSynonyms)
+    if (lower == word && std::find(allowed.begin(), allowed.end(), meaning) != allowed.end()) {
+      near = meaning;
+      break;
+    }
+  if (near.empty()) near = nearest_word(s, allowed);
   fail(key, "one of " + list + (near.empty() ? "" : " (did you mean \"" + near + "\"?)"));
 }
 
@@ -345,7 +489,7 @@ std::array<double, 3> ParamReader::vec3(const std::string& key, const std::array
 }
 
 ParamReader ParamReader::object(const std::string& key, const char* doc) {
-  document(key, "object", "", "", doc);
+  document(key, "object", "{}", "", doc);  // missing: an empty object, whose members have defaults
   const Json* v = find(key);
   const std::string child = path_.empty() ? key : path_ + "." + key;
   if (v && !v->is_object()) fail(key, "an object");
@@ -354,11 +498,13 @@ ParamReader ParamReader::object(const std::string& key, const char* doc) {
     sub = &(*resolved_)[key];
     *sub = Json::object();
   }
-  return ParamReader(v ? *v : Json::object(), file_, child, docs_, sub);
+  ParamReader out(v ? *v : Json::object(), file_, child, docs_, sub);
+  out.overrides_ = overrides_;
+  return out;
 }
 
 std::vector<ParamReader> ParamReader::object_array(const std::string& key, const char* doc) {
-  document(key, "array", "", "", doc);
+  document(key, "array", "[]", "", doc);
   const Json* v = find(key);
   std::vector<ParamReader> out;
   if (!v) return out;
@@ -373,6 +519,7 @@ std::vector<ParamReader> ParamReader::object_array(const std::string& key, const
   for (size_t i = 0; i < v->size(); ++i) {
     if (!(*v)[i].is_object()) fail(key, "an array of objects (element " + std::to_string(i) + " is not)");
     out.emplace_back((*v)[i], file_, child + "[" + std::to_string(i) + "]", docs_, arr ? &(*arr)[i] : nullptr);
+    out.back().overrides_ = overrides_;
   }
   return out;
 }

@@ -1,8 +1,10 @@
 #include "shaft/io/image_io.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstddef>
+#include <csetjmp>
 #include <cstdio>
 #include <memory>
 
@@ -11,8 +13,11 @@
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfInputFile.h>
 #include <OpenEXR/ImfOutputFile.h>
+#include <OpenEXR/ImfMatrixAttribute.h>
 #include <OpenEXR/ImfStringAttribute.h>
 #include <png.h>
+// jpeglib.h needs FILE and size_t declared before it (cstdio, cstddef above).
+#include <jpeglib.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
@@ -27,14 +32,134 @@ struct Plane {
 };
 
 uint8_t srgb8(double v) {
-  v = std::clamp(v, 0.0, 1.0);
+  v = std::clamp(tone_curve(v), 0.0, 1.0);
   const double s = v <= 0.0031308 ? 12.92 * v : 1.055 * std::pow(v, 1.0 / 2.4) - 0.055;
   return uint8_t(std::lround(s * 255.0));
 }
 
+std::vector<uint8_t> preview_rows(const Frame& f, double exposure_stops) {
+  const double gain = std::exp2(exposure_stops);
+  std::vector<uint8_t> rows(size_t(f.width) * f.height * 3);
+  for (size_t i = 0; i < size_t(f.width) * f.height; ++i)
+    for (int c = 0; c < 3; ++c) rows[i * 3 + c] = srgb8(double(f.rgba[i * 4 + c]) * gain);
+  return rows;
+}
+
+struct JpegError {
+  jpeg_error_mgr mgr;
+  std::jmp_buf jump;
+};
+
+void jpeg_fail(j_common_ptr c) { std::longjmp(reinterpret_cast<JpegError*>(c->err)->jump, 1); }
+
+void write_jpeg_preview(const std::string& path, const Frame& f, double exposure_stops) {
+  AtomicOutput out(path);
+  std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
+  std::FILE* fp = std::fopen(out.temp_path().c_str(), "wb");
+  if (!fp) throw RuntimeFailure(path + ": cannot open for writing");
+  jpeg_compress_struct cinfo{};
+  JpegError err{};
+  cinfo.err = jpeg_std_error(&err.mgr);
+  err.mgr.error_exit = jpeg_fail;
+  if (setjmp(err.jump)) {
+    jpeg_destroy_compress(&cinfo);
+    std::fclose(fp);
+    throw RuntimeFailure(path + ": libjpeg failed to write the preview");
+  }
+  jpeg_create_compress(&cinfo);
+  jpeg_stdio_dest(&cinfo, fp);
+  cinfo.image_width = JDIMENSION(f.width);
+  cinfo.image_height = JDIMENSION(f.height);
+  cinfo.input_components = 3;
+  cinfo.in_color_space = JCS_RGB;
+  jpeg_set_defaults(&cinfo);
+  jpeg_set_quality(&cinfo, 92, TRUE);
+  jpeg_start_compress(&cinfo, TRUE);
+  while (cinfo.next_scanline < cinfo.image_height) {
+    JSAMPROW row = rows.data() + size_t(cinfo.next_scanline) * size_t(f.width) * 3;
+    jpeg_write_scanlines(&cinfo, &row, 1);
+  }
+  jpeg_finish_compress(&cinfo);
+  jpeg_destroy_compress(&cinfo);
+  if (std::fclose(fp) != 0) throw RuntimeFailure(path + ": write error");
+  out.commit();
+}
+
+double luminance(const Frame& f, size_t i) {
+  return 0.2126 * f.rgba[i * 4] + 0.7152 * f.rgba[i * 4 + 1] + 0.0722 * f.rgba[i * 4 + 2];
+}
+
 }  // namespace
 
-void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes) {
+double tone_curve(double v) {
+  if (!(v > kToneKnee)) return v;
+  const double span = 1.0 - kToneKnee;
+  return kToneKnee - span * std::expm1(-(v - kToneKnee) / span);
+}
+
+LuminanceStats luminance_stats(const Frame& f) {
+  LuminanceStats s;
+  const size_t n = size_t(f.width) * f.height;
+  if (n == 0) return s;
+  std::vector<double> l(n);
+  size_t zeros = 0;
+  for (size_t i = 0; i < n; ++i) {
+    l[i] = luminance(f, i);
+    zeros += l[i] == 0.0;
+  }
+  std::sort(l.begin(), l.end());
+  // Nearest rank: the smallest value with at least p·n values at or below it.
+  const auto q = [&](double p) {
+    const size_t rank = size_t(std::ceil(p * double(n)));
+    return l[std::min(n, std::max<size_t>(rank, 1)) - 1];
+  };
+  s.p50 = q(0.5);
+  s.p90 = q(0.9);
+  s.p99 = q(0.99);
+  s.p999 = q(0.999);
+  s.max = l.back();
+  s.zero_fraction = double(zeros) / double(n);
+  return s;
+}
+
+double auto_exposure(const Frame& f) {
+  const LuminanceStats s = luminance_stats(f);
+  const double ref = s.p99 > 0 ? s.p99 : s.max;
+  if (!(ref > 0) || !std::isfinite(ref)) return 0.0;
+  return std::clamp(std::log2(kToneKnee / ref), -64.0, 64.0);
+}
+
+double preview_saturated_fraction(const Frame& f, double exposure_stops) {
+  const size_t n = size_t(f.width) * f.height;
+  if (n == 0) return 0;
+  const std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
+  size_t sat = 0;
+  for (size_t i = 0; i < n; ++i) sat += rows[i * 3] == 255 || rows[i * 3 + 1] == 255 || rows[i * 3 + 2] == 255;
+  return double(sat) / double(n);
+}
+
+PreviewFormat preview_format(const std::string& path) {
+  const auto dot = path.find_last_of('.');
+  const auto slash = path.find_last_of('/');
+  if (dot == std::string::npos || (slash != std::string::npos && dot < slash)) return PreviewFormat::kUnknown;
+  std::string ext = path.substr(dot + 1);
+  for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+  if (ext == "png") return PreviewFormat::kPng;
+  if (ext == "jpg" || ext == "jpeg") return PreviewFormat::kJpeg;
+  return PreviewFormat::kUnknown;
+}
+
+void write_preview(const std::string& path, const Frame& f, double exposure_stops) {
+  switch (preview_format(path)) {
+    case PreviewFormat::kPng: return write_png_preview(path, f, exposure_stops);
+    case PreviewFormat::kJpeg: return write_jpeg_preview(path, f, exposure_stops);
+    case PreviewFormat::kUnknown: break;
+  }
+  throw InputError(path + ": unknown preview format; expected a name ending in .png, .jpg or .jpeg");
+}
+
+void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes,
+               const std::map<std::string, std::array<double, 16>>& matrices) {
   AtomicOutput out(path);
   const Plane planes[] = {
       {"R", f.rgba.data() + 0, 4},  {"G", f.rgba.data() + 1, 4},  {"B", f.rgba.data() + 2, 4},
@@ -46,6 +171,12 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
     Imf::Header header(f.width, f.height);
     header.compression() = Imf::ZIP_COMPRESSION;
     for (const auto& [k, v] : attributes) header.insert(k, Imf::StringAttribute(v));
+    for (const auto& [k, m] : matrices) {
+      Imath::M44f x;
+      for (int i = 0; i < 4; ++i)
+        for (int j = 0; j < 4; ++j) x[i][j] = float(m[size_t(i * 4 + j)]);
+      header.insert(k, Imf::M44fAttribute(x));
+    }
     Imf::FrameBuffer fb;
     for (const Plane& p : planes) {
       header.channels().insert(p.name, Imf::Channel(Imf::FLOAT));
@@ -63,10 +194,7 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
 
 void write_png_preview(const std::string& path, const Frame& f, double exposure_stops) {
   AtomicOutput out(path);
-  const double gain = std::exp2(exposure_stops);
-  std::vector<uint8_t> rows(size_t(f.width) * f.height * 3);
-  for (size_t i = 0; i < size_t(f.width) * f.height; ++i)
-    for (int c = 0; c < 3; ++c) rows[i * 3 + c] = srgb8(double(f.rgba[i * 4 + c]) * gain);
+  std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
   std::FILE* fp = std::fopen(out.temp_path().c_str(), "wb");
   if (!fp) throw RuntimeFailure(path + ": cannot open for writing");
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
@@ -110,8 +238,14 @@ ExrImage read_exr(const std::string& path) {
     }
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
-    for (auto it = file.header().begin(); it != file.header().end(); ++it)
+    for (auto it = file.header().begin(); it != file.header().end(); ++it) {
       if (const auto* s = dynamic_cast<const Imf::StringAttribute*>(&it.attribute())) img.attributes[it.name()] = s->value();
+      if (const auto* m = dynamic_cast<const Imf::M44fAttribute*>(&it.attribute())) {
+        auto& out = img.matrices[it.name()];
+        for (int i = 0; i < 4; ++i)
+          for (int j = 0; j < 4; ++j) out[size_t(i * 4 + j)] = m->value()[i][j];
+      }
+    }
   } catch (const InputError&) {
     throw;
   } catch (const std::exception& e) {

@@ -133,6 +133,7 @@ LightRig build_lights(const Scene& scene, const MediumInfo& info, const Geometry
   vo.epsilon = eps;
   LightRig rig;
   for (const Light& l : scene.lights) {
+    if (l.type == LightType::kAmbient) continue;  // no position, no shadow: added in render_pixel
     rig.models.push_back(std::make_unique<LightModel>(l, 0.5 * vs));  // r_min: half a voxel
     rig.visibility.push_back(make_visibility(geometry, *rig.models.back(), vo, progress));
     rig.lit.push_back({rig.models.back().get(), rig.visibility.back().get()});
@@ -155,6 +156,8 @@ struct PixelContext {
   double eps;
   int spp;
   uint64_t seed;
+  dvec3 sky;             ///< Σ ambient colour · intensity: the uniform sky's radiance
+  double sky_medium;     ///< physical: σ_s/σ_t, the medium's ambient in-scatter per unit (1 − T); else 0
 };
 
 // One pixel, all its samples: a pure function of (pixel, scene, seed).
@@ -174,6 +177,8 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
       t_end = hit.t;
       ++td.hits;
       s_rad = surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, c.integrator, td.state, ps.jitter);
+      // A uniform, unshadowed sky of radiance L: irradiance π·L, so albedo·L leaves the surface.
+      s_rad += hit.albedo * c.sky;
       depth += hit.t;
       coverage += 1;
     }
@@ -181,6 +186,10 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     c.integrator.march(td.state, c.cam.origin, d, t_end, ps.jitter, r);
     surf += s_rad * r.transmittance;  // seen through the medium (1 in the paper's model)
     io += r.io;
+    // Physical model, ambient light in the medium: σ_s/σ_t is the same at every point (both
+    // scale with d̄) and the unshadowed sky's in-scatter integrates the phase to 1, so
+    // ∫ T σ_s L dt = L·(σ_s/σ_t)·(1 − T(t_end)) exactly.
+    if (c.sky_medium > 0) io += c.sky * (c.sky_medium * (1.0 - r.transmittance));
     is += r.is;
     steps += r.steps;
   }
@@ -193,7 +202,9 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     frame.rgba[pixel * 4 + k] = fb + fi + fs;
   }
   frame.rgba[pixel * 4 + 3] = float(coverage * inv);
-  frame.depth[pixel] = coverage > 0 ? finite_or_zero(depth / coverage, td.bad) : 0.f;
+  // depth.Z as compositing tools read it: +inf where no sample hit a surface (0 would read
+  // as "at the camera").
+  frame.depth[pixel] = coverage > 0 ? finite_or_zero(depth / coverage, td.bad) : std::numeric_limits<float>::infinity();
   frame.steps[pixel] = float(steps * inv);
 }
 
@@ -202,7 +213,9 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
 double estimate_frame_memory(const Scene& scene) {
   // The frame's 12 float layers, and per light a cube of 6 float maps, two layers each.
   const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
-  return 48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size());
+  const auto shadowed = std::count_if(scene.lights.begin(), scene.lights.end(),
+                                      [](const Light& l) { return l.type != LightType::kAmbient; });
+  return 48.0 * scene.camera.width * scene.camera.height + map_bytes * double(shadowed);
 }
 
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress) {
@@ -219,7 +232,8 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   double volume_bytes = 0;
   if (scene.model.kind == ModelKind::kPhysical && scene.render.transmittance == LightTransmittance::kVolume) {
     const LightVolumeOptions vo = light_volume_options(scene.render, info);
-    for (const Light& l : scene.lights) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
+    for (const Light& l : scene.lights)
+      if (l.type != LightType::kAmbient) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
   }
   check_memory(estimate_frame_memory(scene) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
@@ -243,7 +257,13 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   const int tiles = tiles_x * tiles_y;
   frame.stats.setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
-  const PixelContext ctx{cam, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed};
+  dvec3 sky(0);
+  for (const Light& l : scene.lights)
+    if (l.type == LightType::kAmbient) sky += l.color * l.intensity;
+  const double sigma_t = scene.model.density_scale + scene.model.absorption;
+  const double sky_medium =
+      scene.model.kind == ModelKind::kPhysical && sigma_t > 0 ? scene.model.density_scale / sigma_t : 0.0;
+  const PixelContext ctx{cam, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed, sky, sky_medium};
   tbb::enumerable_thread_specific<ThreadData> tls([&] { return ThreadData{integrator.make_state()}; });
   progress.begin("rendering", uint64_t(tiles));
   // Tiles in any order on any thread: each pixel is written once, from its own samples.

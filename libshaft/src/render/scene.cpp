@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include <glm/geometric.hpp>
@@ -71,11 +72,30 @@ Camera read_camera(ParamReader r, const Json& raw, ParamDocs* docs) {
 
 Light read_light(ParamReader r) {
   Light l;
-  const std::string type = r.choice("type", "spot", {"spot", "point", "directional"}, "light type");
-  l.type = type == "spot" ? LightType::kSpot : type == "point" ? LightType::kPoint : LightType::kDirectional;
-  l.intensity = r.number("intensity", 1.0, "W/sr (point, spot) or W/m² (directional)",
-                         "radiant intensity; for directional lights the irradiance", Range::non_negative());
-  l.color = v3(r.vec3("color", {1, 1, 1}, "", "linear RGB colour", Range::non_negative()));
+  const std::string type = r.choice("type", "spot", {"spot", "point", "directional", "ambient"}, "light type");
+  l.type = type == "spot"          ? LightType::kSpot
+           : type == "point"       ? LightType::kPoint
+           : type == "directional" ? LightType::kDirectional
+                                   : LightType::kAmbient;
+  l.intensity = r.number("intensity", 1.0, "W/sr (point, spot), W/m² (directional), W/m²/sr (ambient)",
+                         "radiant intensity; directional: the irradiance; ambient: the sky's radiance",
+                         Range::non_negative());
+  // One rule for colours (light colour, albedo): linear RGB fractions in [0, 1]; a light's
+  // brightness is its intensity.
+  l.color = v3(r.vec3("color", {1, 1, 1}, "", "linear RGB colour, each in [0, 1] (brightness: intensity)",
+                      Range::non_negative()));
+  if (l.color.x > 1 || l.color.y > 1 || l.color.z > 1) {
+    const double m = std::max({l.color.x, l.color.y, l.color.z});
+    char hint[160];
+    std::snprintf(hint, sizeof hint, "[%.3g, %.3g, %.3g] with intensity × %.4g", l.color.x / m, l.color.y / m,
+                  l.color.z / m, m);
+    r.fail("color", std::string("an array of 3 numbers, each in [0, 1] (a colour; the brightness goes in intensity: ") +
+                        "write " + hint + ")");
+  }
+  if (l.type == LightType::kAmbient) {
+    r.finish();
+    return l;
+  }
   if (l.type != LightType::kDirectional)
     l.position = v3(r.vec3("position", {0, 0, 3}, "world units", "light position", world_range()));
   if (l.type != LightType::kPoint)
@@ -170,7 +190,7 @@ ModelParams read_model(ParamReader r) {
   return m;
 }
 
-RenderParams read_render(ParamReader r) {
+RenderParams read_render(ParamReader r, const Json& raw, ParamDocs* docs) {
   RenderParams p;
   p.preset = r.choice("preset", "preview", preset_names(), "the preset whose knobs are the defaults");
   p.step_voxels = r.number("step", 1.0, "voxels", "march step Δ", Range::closed(1e-3, 1e3));
@@ -191,7 +211,22 @@ RenderParams read_render(ParamReader r) {
                  ? DensityFilter::kTrilinear
                  : DensityFilter::kNearest;
   p.tile_size = int(r.integer("tile_size", 16, "pixels", "edge of a parallel work tile", 1, 1024));
-  p.exposure = r.number("exposure", 0.0, "stops", "exposure of the --preview PNG", Range::closed(-64, 64));
+  // A number of stops, or "auto" (default): the 99th percentile of the luminance goes to
+  // the tone curve's knee (docs/render.md "Preview").
+  if (raw.is_object() && raw.contains("exposure") && raw["exposure"].is_string()) {
+    r.declare("exposure");
+    if (raw["exposure"] != "auto") r.fail("exposure", "a number of stops in [-64, 64] or \"auto\"");
+    p.exposure_auto = true;
+  } else if (raw.is_object() && raw.contains("exposure")) {
+    p.exposure = r.number("exposure", 0.0, "stops", "", Range::closed(-64, 64));
+    p.exposure_auto = false;
+  } else {
+    r.declare("exposure");
+  }
+  if (docs)
+    docs->push_back({r.path() + ".exposure", "number", "\"auto\"", "stops",
+                     "exposure of the --preview picture, or \"auto\": the 99th percentile of luminance at the tone "
+                     "curve's knee (0.7)"});
   p.skip_dark = r.boolean("skip_dark", true,
                           "skip march samples that a shadow map proves dark within the neighbour reach (same image, faster)");
   p.transmittance = r.choice("transmittance", "volume", {"volume", "march"},
@@ -267,11 +302,34 @@ Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir
       if (!render["preset"].is_string()) throw InputError(file + ": render.preset: expected a string");
       preset = render["preset"].get<std::string>();
     }
-    const bool cli = !options.preset.empty();
-    if (cli) preset = options.preset;
+    std::string source = file + ": render.preset";
+    // --set render.preset=X picks the preset as --preset X does (its knobs override the file's).
+    std::string set_preset;
+    for (const auto& o : options.overrides)
+      if (o.rfind("render.preset=", 0) == 0) set_preset = o;
+    const bool cli = !options.preset.empty() || !set_preset.empty();
+    if (!set_preset.empty()) {
+      Json v;
+      try {
+        v = Json::parse(set_preset.substr(14));
+      } catch (const Json::exception&) {
+        v = set_preset.substr(14);
+      }
+      if (!v.is_string()) throw InputError("--set " + set_preset + ": render.preset: expected a preset name");
+      preset = v.get<std::string>();
+      source = "--set " + set_preset + ": render.preset";
+    } else if (!options.preset.empty()) {
+      preset = options.preset;
+      source = "--preset " + options.preset;
+    }
     Json neighbours_holder = Json::object();
     if (doc.contains("model") && doc["model"].is_object() && doc["model"].contains("neighbours"))
       neighbours_holder["neighbours"] = doc["model"]["neighbours"];
+    try {
+      (void)preset_values(preset);
+    } catch (const InputError& e) {
+      throw InputError(source + ": " + e.what());
+    }
     merge_preset(render, preset, cli);
     if (!cli && neighbours_holder.contains("neighbours")) render["neighbours"] = neighbours_holder["neighbours"];
     if (doc.contains("model") && !doc["model"].is_object())
@@ -279,11 +337,30 @@ Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir
     doc["model"]["neighbours"] = render["neighbours"];
     render.erase("neighbours");
   }
-  for (const auto& o : options.overrides) apply_override(doc, o);
+  // Shorthands work on the command line as in a file: --set model=physical sets model.name.
+  std::vector<std::string> overrides;
+  for (const auto& o : options.overrides) {
+    const auto eq = o.find('=');
+    const std::string key = eq == std::string::npos ? o : o.substr(0, eq);
+    const std::string value = eq == std::string::npos ? "" : o.substr(eq + 1);
+    const bool object_value = !value.empty() && value.front() == '{';
+    overrides.push_back(key == "model" && eq != std::string::npos && !object_value ? "model.name=" + value : o);
+  }
+  for (const auto& o : overrides) apply_override(doc, o);
+  if (doc.contains("model") && doc["model"].is_string()) doc["model"] = Json{{"name", doc["model"]}};
+  // A --set that replaced the whole model object keeps the preset's neighbour count.
+  if (doc.contains("model") && doc["model"].is_object() && !doc["model"].contains("neighbours") &&
+      doc.contains("render") && doc["render"].is_object() && doc["render"].contains("preset") &&
+      doc["render"]["preset"].is_string()) {
+    const std::string p = doc["render"]["preset"].get<std::string>();
+    if (std::find(preset_names().begin(), preset_names().end(), p) != preset_names().end())
+      doc["model"]["neighbours"] = preset_values(p)["neighbours"];
+  }
 
   Scene s;
   s.file = file;
   ParamReader root(doc, file, "", options.docs);
+  root.attribute_overrides(overrides);
   const int64_t version = root.integer("version", 1, "", "scene format version (this is version 1)", 1, 1000);
   if (version != 1) root.fail("version", "1 (the only version this shaft-render reads)");
   const Json& cam = doc.contains("camera") ? doc["camera"] : Json::object();
@@ -294,7 +371,7 @@ Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir
     s.geometry.push_back(read_geometry(gr, base_dir));
   s.volume = read_volume(root.object("volume", "the dust grids"), base_dir);
   s.model = read_model(root.object("model", "the rendering model and its constants"));
-  s.render = read_render(root.object("render", "render knobs (presets set most of them)"));
+  s.render = read_render(root.object("render", "render knobs (presets set most of them)"), doc["render"], options.docs);
   root.finish();
   s.resolved = scene_to_json(s);
   return s;
@@ -315,9 +392,16 @@ Json scene_to_json(const Scene& s) {
   j["lights"] = Json::array();
   for (const Light& l : s.lights) {
     Json lj;
-    lj["type"] = l.type == LightType::kSpot ? "spot" : l.type == LightType::kPoint ? "point" : "directional";
+    lj["type"] = l.type == LightType::kSpot          ? "spot"
+                 : l.type == LightType::kPoint       ? "point"
+                 : l.type == LightType::kDirectional ? "directional"
+                                                     : "ambient";
     lj["intensity"] = l.intensity;
     lj["color"] = j3(l.color);
+    if (l.type == LightType::kAmbient) {
+      j["lights"].push_back(lj);
+      continue;
+    }
     if (l.type != LightType::kDirectional) lj["position"] = j3(l.position);
     if (l.type != LightType::kPoint) lj["direction"] = j3(l.direction);
     if (l.type == LightType::kSpot) {
@@ -370,17 +454,50 @@ Json scene_to_json(const Scene& s) {
                  {"shadow_map_size", r.shadow_map_size}, {"shadow_pcf", r.shadow_pcf}, {"spp", r.spp},
                  {"seed", r.seed}, {"sun05", r.sun05 == Sun05Mode::kExact ? "exact" : r.sun05 == Sun05Mode::kFine ? "fine" : "table"},
                  {"density_filter", r.filter == DensityFilter::kTrilinear ? "trilinear" : "nearest"},
-                 {"tile_size", r.tile_size}, {"exposure", r.exposure},
+                 {"tile_size", r.tile_size}, {"exposure", r.exposure_auto ? Json("auto") : Json(r.exposure)},
                  {"skip_dark", r.skip_dark},
                  {"transmittance", r.transmittance == LightTransmittance::kMarch ? "march" : "volume"},
                  {"light_volume_cell", r.light_volume_cell}, {"min_transmittance", r.min_transmittance}};
   return j;
 }
 
+std::array<double, 16> world_to_camera(const Camera& c) {
+  const dvec3 fwd = glm::normalize(c.to - c.from);
+  const dvec3 right = glm::normalize(glm::cross(fwd, c.up));
+  const dvec3 up = glm::cross(right, fwd);
+  const dvec3 axes[3] = {right, up, fwd};
+  std::array<double, 16> m{};
+  for (int j = 0; j < 3; ++j) {
+    for (int i = 0; i < 3; ++i) m[size_t(i * 4 + j)] = axes[j][i];
+    m[size_t(12 + j)] = -glm::dot(c.from, axes[j]);
+  }
+  m[15] = 1;
+  return m;
+}
+
+std::array<double, 16> world_to_ndc(const Camera& c) {
+  // The camera's pinhole as render() traces it: pixel x at u = (2x/w − 1)·tan(fov/2)·aspect.
+  const double t = std::tan(c.fov_deg * 3.14159265358979323846 / 360.0);
+  const double aspect = double(c.width) / double(c.height);
+  double p[16] = {};
+  p[0 * 4 + 0] = 0.5 / (t * aspect);  // X = x/(2 t a) + z/2 → X/z = ½ + u/2
+  p[2 * 4 + 0] = 0.5;
+  p[1 * 4 + 1] = -0.5 / t;            // Y = −y/(2t) + z/2: y down, as in the image
+  p[2 * 4 + 1] = 0.5;
+  p[3 * 4 + 2] = 1.0;                 // Z = 1 → 1/z after the division
+  p[2 * 4 + 3] = 1.0;                 // W = z
+  const std::array<double, 16> w = world_to_camera(c);
+  std::array<double, 16> m{};
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j)
+      for (int k = 0; k < 4; ++k) m[size_t(i * 4 + j)] += w[size_t(i * 4 + k)] * p[k * 4 + j];
+  return m;
+}
+
 std::string scene_reference() {
   // A template with one element of each kind, so that every type's keys are documented.
   Json doc = {{"version", 1},
-              {"lights", Json::array({{{"type", "spot"}}, {{"type", "point"}}, {{"type", "directional"}}})},
+              {"lights", Json::array({{{"type", "spot"}}, {{"type", "point"}}, {{"type", "directional"}}, {{"type", "ambient"}}})},
               {"geometry", Json::array({{{"type", "obj"}, {"path", "mesh.obj"}}, {{"type", "quad"}}, {{"type", "box"}}})},
               {"volume", {{"path", "dust.vdb"}}}};
   ParamDocs docs;
@@ -399,18 +516,34 @@ std::string scene_reference() {
   // Collapse the array elements' duplicates, keeping the first occurrence; objects and
   // arrays are optional (their members have the defaults), except the lights and volume.
   ParamDocs unique;
+  const Json preview = preset_values("preview");
   for (auto& d : docs) {
-    if (d.fallback.empty() && d.type == "object" && d.path != "volume") d.fallback = "{}";
-    if (d.fallback.empty() && d.type == "array" && d.path != "lights") d.fallback = "[]";
+    // Required: the volume (its path) and at least one light; everything else has a default.
+    if (d.path == "volume" || d.path == "lights") d.fallback = "";
+    // A preset is always applied (render.preset, default "preview"): its value is what a
+    // render gets, so that is the default shown, with every preset's value beside it.
+    const std::string key = d.path.rfind("render.", 0) == 0 ? d.path.substr(7)
+                            : d.path == "model.neighbours"  ? std::string("neighbours")
+                                                            : std::string();
+    if (!key.empty() && preview.contains(key)) {
+      d.fallback = preview[key].dump();
+      std::string list;
+      for (const auto& p : preset_names()) list += (list.empty() ? "" : ", ") + p + " " + preset_values(p)[key].dump();
+      d.doc += " (set by the preset: " + list + ")";
+    }
     bool seen = false;
     for (const auto& u : unique) seen = seen || (u.path == d.path);
     if (!seen) unique.push_back(d);
   }
   return "Scene keys (shaft-render scene format, version 1). Paths are relative to the scene file.\n"
          "Lights: spot keys = type, intensity, color, position, direction, cone_angle, soft_edge;\n"
-         "point = type, intensity, color, position; directional = type, intensity, color, direction, distance.\n"
+         "point = type, intensity, color, position; directional = type, intensity, color, direction, distance;\n"
+         "ambient = type, intensity (the uniform sky's radiance), color: unshadowed, lights surfaces (and the medium\n"
+         "in the physical model).\n"
          "Geometry: obj = path + rotate/translate/scale; quad = corner, u, v; box = min, max + rotate/translate/scale.\n"
-         "Presets (render.preset or --preset): draft, preview, final, reference.\n\n" +
+         "Presets (render.preset or --preset): draft, preview, final, reference. A preset is always applied\n"
+         "(default preview): the defaults below are preview's, and each preset's value is listed beside it.\n"
+         "(required): the scene must give it.\n\n" +
          format_param_docs(unique);
 }
 

@@ -101,7 +101,10 @@ constexpr int kRecipeVersion = 1;
 
 /// Parses a recipe document. `file` names it in messages and anchors relative paths.
 /// Throws InputError naming the key, the value found and what is allowed.
-Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs = nullptr);
+/// `overrides`: the `--set` assignments already applied to `doc`; messages about the keys
+/// they set name the option instead of the file.
+Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs = nullptr,
+                    const std::vector<std::string>& overrides = {});
 
 /// Reads RECIPE.json (or the built-in default when `path` is empty), applies `--set`
 /// overrides and an optional seed override, and parses it.

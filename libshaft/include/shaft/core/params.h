@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <limits>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,8 +27,18 @@ Json parse_json_text(const std::string& text, const std::string& name);
 
 /// Applies one `--set` override "a.b.c=value" to `doc`. The value is read as JSON when it
 /// parses as JSON (numbers, true/false, arrays, quoted strings) and as a bare string
-/// otherwise. Array elements are addressed by index: "lights.0.intensity=5".
+/// otherwise; text that looks like a malformed number, array or object (".02", "1,5",
+/// "[1, 2") is refused with a hint on how to write it. Array elements are addressed by
+/// index in either of the two forms messages and files use: "lights.0.intensity=5" or
+/// "lights[0].intensity=5".
 void apply_override(Json& doc, const std::string& assignment);
+
+/// The key path of an override in the form messages print ("lights[0].intensity"): the
+/// part before '=', with numeric components written as indices.
+std::string override_key_path(const std::string& assignment);
+
+/// True when the value of an override is not valid JSON (it is then read as a string).
+bool override_value_is_bare(const std::string& assignment);
 
 /// The nearest of `candidates` to `word` by edit distance, or "" when none is close.
 std::string nearest_word(const std::string& word, const std::vector<std::string>& candidates);
@@ -98,6 +109,10 @@ class ParamReader {
   /// Throws InputError for the first key that was present but never declared.
   void finish() const;
 
+  /// Messages about keys that one of these `--set` assignments set name the option
+  /// ("--set render.step=0: render.step: ...") instead of the file. Inherited by children.
+  void attribute_overrides(const std::vector<std::string>& assignments);
+
   const std::string& file() const { return file_; }
   const std::string& path() const { return path_; }
   /// "file: path.key" — the prefix of every message about `key`.
@@ -121,6 +136,7 @@ class ParamReader {
   ParamDocs* docs_;
   Json* resolved_;
   std::vector<std::string> known_;
+  std::shared_ptr<const std::vector<std::string>> overrides_;
 };
 
 }  // namespace shaft

@@ -1,8 +1,9 @@
 // Image output: a multi-layer float EXR (beauty R,G,B,A; AOVs Io.*, Is.*, depth.Z,
-// steps.Y; header attributes) and an exposed sRGB 8-bit PNG preview. Both are written
+// steps.Y; header attributes) and an exposed, tone-mapped sRGB 8-bit PNG or JPEG preview. Both are written
 // through AtomicOutput: a temporary file renamed onto the target on success.
 #pragma once
 
+#include <array>
 #include <map>
 #include <string>
 #include <vector>
@@ -13,9 +14,41 @@ namespace shaft {
 
 /// Writes `frame` to `path`; `attributes` become string attributes of the header
 /// (e.g. "shaft:scene" → the resolved scene JSON). Throws RuntimeFailure on I/O errors.
-void write_exr(const std::string& path, const Frame& frame, const std::map<std::string, std::string>& attributes);
+/// `matrices` become M44f attributes (row-major, row-vector convention as Imath), e.g.
+/// OpenEXR's standard "worldToCamera" and "worldToNDC".
+void write_exr(const std::string& path, const Frame& frame, const std::map<std::string, std::string>& attributes,
+               const std::map<std::string, std::array<double, 16>>& matrices = {});
 
-/// Writes the beauty as 8-bit sRGB: value · 2^exposure, clamped, sRGB-encoded.
+/// The preview's tone curve, per channel of the exposed linear value v: the identity up to
+/// the knee 0.7, then a soft shoulder 0.7 + 0.3·(1 − e^{−(v − 0.7)/0.3}) that is continuous
+/// with slope 1 at the knee and approaches 1 without reaching it (no hard clip).
+constexpr double kToneKnee = 0.7;
+double tone_curve(double v);
+
+/// Rec. 709 luminance of the beauty over all pixels (nearest-rank percentiles).
+struct LuminanceStats {
+  double p50 = 0, p90 = 0, p99 = 0, p999 = 0, max = 0;
+  double zero_fraction = 0;  ///< pixels whose luminance is exactly 0
+};
+LuminanceStats luminance_stats(const Frame& frame);
+
+/// `render.exposure: "auto"`: the stops that put the 99th percentile of the luminance at
+/// the tone curve's knee (0.7): log2(0.7 / p99), using the maximum when p99 is 0, and 0 for
+/// an all-black image; clamped to [−64, 64].
+double auto_exposure(const Frame& frame);
+
+/// Fraction of pixels of which a channel, after exposure and the tone curve, encodes to
+/// 255 (what the preview loses at the top).
+double preview_saturated_fraction(const Frame& frame, double exposure_stops);
+
+/// The preview formats, chosen by the file name's extension (case-insensitive).
+enum class PreviewFormat { kPng, kJpeg, kUnknown };
+PreviewFormat preview_format(const std::string& path);
+
+/// Writes the beauty as 8-bit sRGB: value · 2^exposure through tone_curve(), sRGB-encoded,
+/// as PNG or JPEG (quality 92) by the extension; any other extension is an InputError.
+void write_preview(const std::string& path, const Frame& frame, double exposure_stops);
+/// The same, always PNG.
 void write_png_preview(const std::string& path, const Frame& frame, double exposure_stops);
 
 /// An EXR read back (tests, tools): channels by full name, string attributes.
@@ -23,6 +56,7 @@ struct ExrImage {
   int width = 0, height = 0;
   std::map<std::string, std::vector<float>> channels;
   std::map<std::string, std::string> attributes;
+  std::map<std::string, std::array<double, 16>> matrices;  ///< M44f attributes, row-major
 };
 ExrImage read_exr(const std::string& path);
 

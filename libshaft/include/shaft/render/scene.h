@@ -3,6 +3,7 @@
 // Every key is declared with its default and unit; `--help-scene` prints the same table.
 #pragma once
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -21,14 +22,16 @@ struct Camera {
   int width = 640, height = 360;
 };
 
-enum class LightType { kPoint, kSpot, kDirectional };
+/// kAmbient: a uniform sky of radiance colour·intensity from every direction, unshadowed
+/// (docs/render.md "Ambient light"); it lights surfaces and, in the physical model, the medium.
+enum class LightType { kPoint, kSpot, kDirectional, kAmbient };
 
 struct Light {
   LightType type = LightType::kPoint;
   dvec3 position{0, 0, 0};   ///< point, spot: world units
   dvec3 direction{0, 0, -1}; ///< spot axis / direction the directional light travels (unit)
   dvec3 color{1, 1, 1};
-  double intensity = 1.0;    ///< point/spot: radiant intensity (per sr); directional: irradiance
+  double intensity = 1.0;    ///< point/spot: radiant intensity (per sr); directional: irradiance; ambient: radiance
   double cone_angle_deg = 30.0;  ///< spot: half-angle of the cone's outer edge
   double soft_edge_deg = 5.0;    ///< spot: width of the smooth fall-off inside the edge
   double distance = 100.0;       ///< directional: D_sp used by the Sun05 term, world units
@@ -101,7 +104,8 @@ struct RenderParams {
   Sun05Mode sun05 = Sun05Mode::kTable;
   DensityFilter filter = DensityFilter::kNearest;
   int tile_size = 16;
-  double exposure = 0.0;     ///< preview PNG exposure, stops
+  double exposure = 0.0;     ///< preview exposure, stops (when not exposure_auto)
+  bool exposure_auto = true; ///< render.exposure "auto" (default): chosen from the image (io auto_exposure)
   bool skip_dark = true;     ///< skip samples shadowed within the neighbour reach (same image)
   // The physical model.
   LightTransmittance transmittance = LightTransmittance::kVolume;
@@ -137,6 +141,14 @@ Scene load_scene(const std::string& path, const SceneOptions& options = {});
 /// Same, from an already parsed document; `base_dir` resolves relative paths.
 Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir,
                   const SceneOptions& options = {});
+
+/// OpenEXR's standard camera attributes, row-vector convention (p' = p · M, as Imath):
+/// `worldToCamera` maps world points to the left-handed camera space (x right, y up, z the
+/// viewing direction, origin at camera.from); `worldToNDC` maps them, after the division by
+/// the 4th component, to the image plane with (0, 0) the top-left and (1, 1) the
+/// bottom-right corner of the frame, the third component being 1/z. Row-major, 16 values.
+std::array<double, 16> world_to_camera(const Camera& camera);
+std::array<double, 16> world_to_ndc(const Camera& camera);
 
 /// The key reference printed by `shaft-render --help-scene`.
 std::string scene_reference();

@@ -1,0 +1,24 @@
+// Checks that catch a black or unreadable picture before it is rendered: does a light reach
+// any dust, and how much of the light does the physical medium let through. The tool turns
+// the answers into warnings that say what to change (docs/render.md "Warnings").
+#pragma once
+
+#include "shaft/render/medium.h"
+#include "shaft/render/scene.h"
+
+namespace shaft {
+
+/// What a light's rays meet in the dust, from a fixed, deterministic bundle of rays:
+/// directions in the spot's cone (or toward the volume's bounding sphere for a point light,
+/// whichever is narrower), parallel rays over the volume for a directional light.
+/// Occluders are not considered (their shadow shows in the image).
+struct LightReach {
+  int rays = 0;           ///< rays traced
+  int rays_in_dust = 0;   ///< rays that met an active voxel of positive density
+  /// Median over those rays of the optical depth ∫ σ_t ds across the whole dust along the
+  /// ray, σ_t = (density_scale + absorption)·d̄ (the physical model's medium; d̄ unclamped).
+  double median_optical_depth = 0;
+};
+LightReach light_reach(const Light& light, const Medium& medium, const ModelParams& model);
+
+}  // namespace shaft

@@ -1,0 +1,109 @@
+#include "shaft/render/diagnostics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include <glm/geometric.hpp>
+
+#include "shaft/render/lights.h"
+
+namespace shaft {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr int kRays = 2048;
+
+// An orthonormal pair perpendicular to the unit vector a.
+void basis(const dvec3& a, dvec3& u, dvec3& v) {
+  const dvec3 h = std::fabs(a.x) < 0.9 ? dvec3(1, 0, 0) : dvec3(0, 1, 0);
+  u = glm::normalize(glm::cross(a, h));
+  v = glm::cross(a, u);
+}
+
+// The i-th of n directions spread evenly (spherical Fibonacci) over the cap of half-angle
+// `half` around the unit axis a.
+dvec3 cap_direction(const dvec3& a, double half, int i, int n) {
+  const double cos_max = std::cos(half);
+  const double z = 1.0 - (1.0 - cos_max) * (i + 0.5) / n;
+  const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
+  const double phi = 2.0 * kPi * std::fmod(i * 0.6180339887498949, 1.0);
+  dvec3 u, v;
+  basis(a, u, v);
+  return z * a + r * (std::cos(phi) * u + std::sin(phi) * v);
+}
+
+}  // namespace
+
+LightReach light_reach(const Light& light, const Medium& medium, const ModelParams& model) {
+  const MediumInfo& mi = medium.info();
+  const dvec3 centre = 0.5 * (mi.world_min + mi.world_max);
+  const double radius = 0.5 * glm::length(mi.world_max - mi.world_min) + mi.voxel_size;
+  const LightModel lm(light, 0.5 * mi.voxel_size);
+  auto sampler = medium.make_sampler(std::numeric_limits<float>::max());
+  const double step = 0.5 * mi.voxel_size;
+  const double sigma_t = model.density_scale + model.absorption;
+
+  LightReach out;
+  std::vector<double> depths;
+  std::vector<Span> spans;
+  const auto trace = [&](const dvec3& o, const dvec3& d, double t_max) {
+    ++out.rays;
+    sampler->spans(o, d, 0.0, t_max, spans);
+    double sum = 0;
+    bool hit = false;
+    for (const Span& s : spans) {
+      for (double t = s.t0 + 0.5 * step; t < s.t1; t += step) {
+        bool active = false;
+        const float v = sampler->density(o + t * d, false, active);
+        if (active && v > 0.f) {
+          hit = true;
+          sum += double(v) * step;
+        }
+      }
+    }
+    if (hit) {
+      ++out.rays_in_dust;
+      depths.push_back(sigma_t * sum);
+    }
+  };
+
+  if (light.type == LightType::kDirectional) {
+    // Parallel rays over the disc that covers the volume, starting outside it.
+    const dvec3 d = light.direction;
+    dvec3 u, v;
+    basis(d, u, v);
+    const int side = int(std::sqrt(double(kRays)));
+    for (int j = 0; j < side; ++j)
+      for (int i = 0; i < side; ++i) {
+        const double a = (2.0 * (i + 0.5) / side - 1.0) * radius, b = (2.0 * (j + 0.5) / side - 1.0) * radius;
+        trace(centre - radius * d + a * u + b * v, d, 2.0 * radius);
+      }
+  } else {
+    const dvec3 to_centre = centre - light.position;
+    const double dist = glm::length(to_centre);
+    const bool outside = dist > radius;
+    // The cap of directions toward the volume's bounding sphere (the whole sphere from inside).
+    const dvec3 cap_axis = outside ? to_centre / dist : dvec3(0, 0, 1);
+    const double cap_half = outside ? std::asin(std::min(1.0, radius / dist)) : kPi;
+    const double t_max = dist + radius;
+    const bool spot = light.type == LightType::kSpot;
+    const double cone = light.cone_angle_deg * kPi / 180.0;
+    if (spot && cone < cap_half) {
+      for (int i = 0; i < kRays; ++i) trace(light.position, cap_direction(light.direction, cone, i, kRays), t_max);
+    } else {
+      for (int i = 0; i < kRays; ++i) {
+        const dvec3 d = cap_direction(cap_axis, cap_half, i, kRays);
+        if (spot && !(lm.profile(light.position + d) > 0)) continue;
+        trace(light.position, d, t_max);
+      }
+    }
+  }
+  if (!depths.empty()) {
+    std::nth_element(depths.begin(), depths.begin() + long(depths.size() / 2), depths.end());
+    out.median_optical_depth = depths[depths.size() / 2];
+  }
+  return out;
+}
+
+}  // namespace shaft
