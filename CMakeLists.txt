@@ -117,7 +117,8 @@ if(SHAFT_BUILD_TESTS)
   # Every doc picture's command is still shown in its doc and still runs (small, coarse):
   # docs/make_pictures.py; its own CTest test, so the ASan pass does not repeat it.
   if(TARGET shaft-bake AND TARGET shaft-render)
-    add_test(NAME doc_pictures COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/docs/make_pictures.py
+    # /usr/bin/python3: the figures need Debian's python3-openvdb and matplotlib.
+    add_test(NAME doc_pictures COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs/make_pictures.py
              --check ${CMAKE_CURRENT_BINARY_DIR}/doc-pictures --bin $<TARGET_FILE_DIR:shaft-render>)
     set_tests_properties(doc_pictures PROPERTIES TIMEOUT 900)
   endif()

@@ -104,8 +104,8 @@ def outputs_of(argv):
     for i, a in enumerate(argv):
         if a in ("-o", "--preview") and i + 1 < len(argv):
             outs.append(argv[i + 1])
-    if argv and argv[0].endswith("make_bake_figure.py"):
-        outs.append(argv[1])
+    if len(argv) > 2 and argv[1].endswith("make_bake_figure.py"):
+        outs.append(argv[2])
     return outs
 
 
@@ -115,12 +115,11 @@ def main():
     ap.add_argument("--bin", default=str(ROOT / "build"), help="folder of the built tools (--check)")
     a = ap.parse_args()
     if a.check:
+        a.check, a.bin = os.path.abspath(a.check), os.path.abspath(a.bin)
         problems = check_commands_in_docs()
         os.makedirs(a.check, exist_ok=True)
         for doc, cmd in COMMANDS:
             argv = small_variant(cmd, a.bin, a.check)
-            if argv[0].endswith("make_bake_figure.py"):
-                argv = [sys.executable] + argv[1:]
             for o in outputs_of(argv):
                 if os.path.exists(o):
                     os.remove(o)

@@ -167,7 +167,7 @@ ModelParams read_model(ParamReader r) {
   m.neighbours = int(r.integer("neighbours", 1, "", "neighbour particles per step (paper §5: first and second closest)", 1, 8));
   // Both models' keys are read whatever the name, so that one scene renders with either
   // (`--set model.name=physical`); each model uses its own.
-  m.density_scale = r.number("density_scale", 10.0, "1/world unit",
+  m.density_scale = r.number("density_scale", 1.0, "1/world unit",
                              "physical: scattering coefficient σ_s = density_scale · d̄", Range::non_negative());
   m.absorption = r.number("absorption", 0.0, "1/world unit",
                           "physical: absorption coefficient σ_a = absorption · d̄", Range::non_negative());
