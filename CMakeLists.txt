@@ -74,7 +74,7 @@ add_library(shaft_tool_common STATIC tools/common/tool_common.cpp)
 target_include_directories(shaft_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools/common)
 target_link_libraries(shaft_tool_common PUBLIC shaft CLI11::CLI11 PRIVATE shaft_warnings)
 
-foreach(tool shaft-bake shaft-render shaft-diff)
+foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
   file(GLOB _tool_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/${tool}/*.cpp)
   if(_tool_src)
     add_executable(${tool} ${_tool_src})
@@ -97,7 +97,7 @@ if(SHAFT_BUILD_TESTS)
   target_compile_definitions(shaft_tests PRIVATE
     SHAFT_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
     SHAFT_BUILD_DIR="${CMAKE_CURRENT_BINARY_DIR}")
-  foreach(tool shaft-bake shaft-render shaft-diff)
+  foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
     if(TARGET ${tool})
       string(TOUPPER ${tool} _up)
       string(REPLACE "-" "_" _up ${_up})
@@ -112,6 +112,13 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME layering_self_test COMMAND Python3::Interpreter
            ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
+  # The farm path (docs/farm.md): the submit tool without a cluster, then a throwaway Slurm
+  # cluster in a network + PID namespace (needs root and the Slurm packages of setup-debian.sh).
+  add_test(NAME farm_tool COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/farm/farm_tool_test.sh
+           ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/farm-tool-test)
+  add_test(NAME farm_cluster COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/farm/cluster_test.sh
+           ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/farm-cluster-test)
+  set_tests_properties(farm_tool farm_cluster PROPERTIES TIMEOUT 240)
 endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------

@@ -14,8 +14,10 @@
 #include "shaft/core/progress.h"
 #include "shaft/core/version.h"
 #include "shaft/io/image_io.h"
+#include "shaft/render/fingerprint.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/medium.h"
+#include "shaft/render/region.h"
 #include "shaft/render/render.h"
 #include "shaft/render/scene.h"
 #include "shaft/sun05/sun05.h"
@@ -25,6 +27,8 @@ namespace {
 
 struct Options {
   std::string scene, output, preset, preview, list_grids, max_memory;
+  std::string region, tile;  // farm: a part of the frame (render/region.h)
+  bool resume = false;
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
@@ -36,6 +40,28 @@ std::string iso_time() {
   const std::time_t t = std::time(nullptr);
   std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
   return buf;
+}
+
+// --region / --tile: the pixels to render (nothing: the whole frame).
+std::optional<shaft::PixelRegion> region_option(const Options& o, const shaft::Scene& scene) {
+  if (!o.region.empty() && !o.tile.empty()) throw shaft::InputError("--region and --tile: give one of them");
+  const int w = scene.camera.width, h = scene.camera.height;
+  if (!o.region.empty()) return shaft::parse_region(o.region, w, h);
+  if (!o.tile.empty()) return shaft::parse_tile(o.tile, w, h);
+  return std::nullopt;
+}
+
+// --resume: true when OUT already holds this render (same fingerprint and data window).
+bool already_done(const std::string& path, const std::string& fingerprint, const shaft::PixelRegion& r) {
+  if (!std::filesystem::exists(path)) return false;
+  try {
+    const shaft::ExrImage old = shaft::read_exr(path);
+    const auto it = old.attributes.find("shaft:fingerprint");
+    return it != old.attributes.end() && it->second == fingerprint && old.x0 == r.x0 && old.y0 == r.y0 &&
+           old.width == r.width() && old.height == r.height();
+  } catch (const shaft::Error&) {
+    return false;  // unreadable (e.g. a truncated file): render again
+  }
 }
 
 int render_main(const Options& o) {
@@ -64,11 +90,20 @@ int render_main(const Options& o) {
     if (o.preview == o.output) throw shaft::InputError("--preview: must differ from -o");
   }
 
+  const std::optional<shaft::PixelRegion> region = region_option(o, scene);
+  const shaft::PixelRegion out_region =
+      region ? *region : shaft::full_region(scene.camera.width, scene.camera.height);
+  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
+  if (o.resume && already_done(o.output, fp.id, out_region)) {
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
+                               o.output.c_str(), fp.id.c_str());
+    return shaft::kExitOk;
+  }
   const bool need_direction = shaft::needs_direction(scene.model);
   // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
   // descriptors) against --max-memory or the machine's available memory.
   const double max_memory = o.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(o.max_memory, "--max-memory");
-  const double frame_bytes = shaft::estimate_frame_memory(scene);
+  const double frame_bytes = shaft::estimate_frame_memory(scene, region);
   const double grid_bytes = shaft::estimate_grid_memory(scene.volume, need_direction);
   shaft::check_memory(frame_bytes + grid_bytes, max_memory,
                       o.scene + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
@@ -103,7 +138,7 @@ int render_main(const Options& o) {
     std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
                          "each); --set render.sun05=table is ~10^4 times faster at ~1e-4 relative error\n");
   shaft::StreamProgress progress(stderr, o.quiet);
-  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress);
+  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region);
   const auto& st = frame.stats;
 
   std::map<std::string, std::string> attrs;
@@ -119,6 +154,9 @@ int render_main(const Options& o) {
     attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
   attrs["shaft:date"] = iso_time();
   attrs["shaft:volume"] = mi.path;
+  attrs["shaft:fingerprint"] = fp.id;
+  attrs["shaft:inputs"] = fp.inputs;
+  if (region) attrs["shaft:region"] = out_region.text();
   shaft::write_exr(o.output, frame, attrs);
   if (!o.preview.empty()) shaft::write_png_preview(o.preview, frame, scene.render.exposure);
 
@@ -156,6 +194,9 @@ int main(int argc, char** argv) {
     app.add_option("--preview", o.preview, "also write an exposed sRGB 8-bit PNG");
     app.add_option("--max-memory", o.max_memory,
                    "refuse renders whose frame, shadow maps and grids need more memory than this (e.g. 4G)");
+    app.add_option("--region", o.region, "render only pixels [X0, X1) × [Y0, Y1) (X0,Y0,X1,Y1; y = 0 the top row)");
+    app.add_option("--tile", o.tile, "render only tile I of N (I/N, 0-based; docs/farm.md); merge with shaft-merge");
+    app.add_flag("--resume", o.resume, "skip the render when -o already holds it (same fingerprint and region)");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");

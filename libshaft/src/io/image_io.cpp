@@ -43,13 +43,19 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       {"Is.B", f.is.data() + 2, 3}, {"depth.Z", f.depth.data(), 1}, {"steps.Y", f.steps.data(), 1},
   };
   try {
-    Imf::Header header(f.width, f.height);
+    // Display window: the full frame; data window: the rendered region (a tile of a farm render).
+    const Imath::Box2i display(Imath::V2i(0, 0), Imath::V2i(f.display_width() - 1, f.display_height() - 1));
+    const Imath::Box2i data(Imath::V2i(f.x0, f.y0), Imath::V2i(f.x0 + f.width - 1, f.y0 + f.height - 1));
+    Imf::Header header(display, data);
     header.compression() = Imf::ZIP_COMPRESSION;
+    // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
+    const ptrdiff_t origin = ptrdiff_t(f.x0) + ptrdiff_t(f.y0) * f.width;
     for (const auto& [k, v] : attributes) header.insert(k, Imf::StringAttribute(v));
     Imf::FrameBuffer fb;
     for (const Plane& p : planes) {
       header.channels().insert(p.name, Imf::Channel(Imf::FLOAT));
-      fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)p.base, sizeof(float) * p.stride,
+      const float* base = p.base - origin * ptrdiff_t(p.stride);
+      fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
     Imf::OutputFile file(out.temp_path().c_str(), header);
@@ -95,6 +101,13 @@ ExrImage read_exr(const std::string& path) {
     const Imath::Box2i dw = file.header().dataWindow();
     img.width = dw.max.x - dw.min.x + 1;
     img.height = dw.max.y - dw.min.y + 1;
+    img.x0 = dw.min.x;
+    img.y0 = dw.min.y;
+    const Imath::Box2i disp = file.header().displayWindow();
+    img.display_x0 = disp.min.x;
+    img.display_y0 = disp.min.y;
+    img.display_width = disp.max.x - disp.min.x + 1;
+    img.display_height = disp.max.y - disp.min.y + 1;
     Imf::FrameBuffer fb;
     // Every channel is read into a FLOAT slice: OpenEXR converts HALF (what vdb_render
     // writes) and UINT on the way in. Sub-sampled channels would need another layout.

@@ -159,10 +159,12 @@ struct PixelContext {
 
 // One pixel, all its samples: a pure function of (pixel, scene, seed).
 void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& frame) {
-  const uint64_t pixel = uint64_t(y) * uint64_t(frame.width) + uint64_t(x);
+  // The sampler's key is the pixel's index in the full frame; the buffers hold the region.
+  const uint64_t key = uint64_t(y) * uint64_t(c.cam.width) + uint64_t(x);
+  const size_t pixel = size_t(y - frame.y0) * size_t(frame.width) + size_t(x - frame.x0);
   dvec3 surf(0), io(0), is(0);
   double depth = 0, coverage = 0, steps = 0;
-  const PixelSampler sampler(pixel, c.spp, c.seed);
+  const PixelSampler sampler(key, c.spp, c.seed);
   for (int s = 0; s < c.spp; ++s) {
     const PixelSample ps = sampler(s);
     const dvec3 d = c.cam.ray(x + ps.sx, y + ps.sy);
@@ -199,17 +201,25 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
 
 }  // namespace
 
-double estimate_frame_memory(const Scene& scene) {
+double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region) {
   // The frame's 12 float layers, and per light a cube of 6 float maps, two layers each.
   const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
-  return 48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size());
+  const double pixels = region ? double(region->pixels()) : double(scene.camera.width) * scene.camera.height;
+  return 48.0 * pixels + map_bytes * double(scene.lights.size());
 }
 
-Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress) {
+Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+             const std::optional<PixelRegion>& region) {
+  const PixelRegion R = region ? *region : full_region(scene.camera.width, scene.camera.height);
+  if (!(0 <= R.x0 && R.x0 < R.x1 && R.x1 <= scene.camera.width && 0 <= R.y0 && R.y0 < R.y1 &&
+        R.y1 <= scene.camera.height))
+    throw InputError(scene.file + ": region " + R.text() + " is not a non-empty part of the " +
+                     std::to_string(scene.camera.width) + "×" + std::to_string(scene.camera.height) + " frame");
   const auto t_start = std::chrono::steady_clock::now();
   check_camera_sees_volume(scene, medium.info());
   const MediumInfo& info = medium.info();
 
+  // The whole frame is checked, not the region: a tile of empty sky is a valid tile.
   // A length that sets ray offsets: Embree works in float, so offsets scale with the scene.
   double extent = glm::length(info.world_max - info.world_min);
   extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
@@ -221,7 +231,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     const LightVolumeOptions vo = light_volume_options(scene.render, info);
     for (const Light& l : scene.lights) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
   }
-  check_memory(estimate_frame_memory(scene) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
+  check_memory(estimate_frame_memory(scene, R) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
   Frame frame;
   const LightRig rig = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
@@ -230,16 +240,21 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
     frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
   const CameraFrame cam(scene.camera);
-  const int W = cam.width, H = cam.height, T = scene.render.tile_size;
-  frame.width = W;
-  frame.height = H;
-  const size_t np = size_t(W) * H;
+  const int T = scene.render.tile_size;
+  frame.width = R.width();
+  frame.height = R.height();
+  frame.x0 = R.x0;
+  frame.y0 = R.y0;
+  frame.full_width = cam.width;
+  frame.full_height = cam.height;
+  const size_t np = R.pixels();
   frame.rgba.assign(np * 4, 0.f);
   frame.io.assign(np * 3, 0.f);
   frame.is.assign(np * 3, 0.f);
   frame.depth.assign(np, 0.f);
   frame.steps.assign(np, 0.f);
-  const int tiles_x = (W + T - 1) / T, tiles_y = (H + T - 1) / T;
+  // Render tiles cover the region from its corner; which tile a pixel falls in changes no bit.
+  const int tiles_x = (R.width() + T - 1) / T, tiles_y = (R.height() + T - 1) / T;
   const int tiles = tiles_x * tiles_y;
   frame.stats.setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
@@ -251,10 +266,10 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     ThreadData& td = tls.local();
     for (int tile = range.begin(); tile < range.end(); ++tile) {
       progress.check_cancel();
-      const int x0 = (tile % tiles_x) * T, y0 = (tile / tiles_x) * T;
-      for (int y = y0; y < std::min(H, y0 + T); ++y) {
+      const int x0 = R.x0 + (tile % tiles_x) * T, y0 = R.y0 + (tile / tiles_x) * T;
+      for (int y = y0; y < std::min(R.y1, y0 + T); ++y) {
         progress.check_cancel();  // per row too: a tile of slow pixels (sun05 exact) takes seconds
-        for (int x = x0; x < std::min(W, x0 + T); ++x) render_pixel(ctx, td, x, y, frame);
+        for (int x = x0; x < std::min(R.x1, x0 + T); ++x) render_pixel(ctx, td, x, y, frame);
       }
       progress.advance(1);
     }

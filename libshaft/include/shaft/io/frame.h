@@ -17,9 +17,14 @@ struct RenderStats {
   std::vector<std::string> shadow;  ///< per light: how it was shadowed
 };
 
-/// The frame and its AOVs, row-major from the top-left pixel.
+/// The frame and its AOVs, row-major from the top-left pixel. A region render holds only
+/// its region: the buffers are width × height pixels from pixel (x0, y0) of the full frame.
 struct Frame {
-  int width = 0, height = 0;
+  int width = 0, height = 0;  ///< of the buffers (the EXR data window)
+  int x0 = 0, y0 = 0;         ///< the buffers' top-left pixel in the full frame
+  int full_width = 0, full_height = 0;  ///< the full frame (EXR display window); 0: width × height
+  int display_width() const { return full_width > 0 ? full_width : width; }
+  int display_height() const { return full_height > 0 ? full_height : height; }
   std::vector<float> rgba;   ///< beauty: surfaces + Σ I_o Δ + Σ w I_s Δ, A = surface coverage
   std::vector<float> io;     ///< Io.R/G/B
   std::vector<float> is;     ///< Is.R/G/B

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "shaft/io/frame.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/medium.h"
+#include "shaft/render/region.h"
 #include "shaft/render/scene.h"
 
 namespace shaft {
@@ -20,10 +22,14 @@ namespace shaft {
 /// follow), naming the bounds and the camera.
 void check_camera_sees_volume(const Scene& scene, const MediumInfo& info);
 
-/// Memory the frame buffers (12 float layers) and the shadow maps will take, in bytes.
-double estimate_frame_memory(const Scene& scene);
+/// Memory the frame buffers (12 float layers, of `region` or the whole frame) and the
+/// shadow maps will take, in bytes.
+double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region = std::nullopt);
 
-/// Renders the scene. Throws Cancelled when progress.check_cancel() fires.
-Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress);
+/// Renders the scene, or only the pixels of `region`: those are bit-identical to the same
+/// pixels of the full render (a pixel depends on its position in the full frame and the
+/// seed only). Throws Cancelled when progress.check_cancel() fires.
+Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+             const std::optional<PixelRegion>& region = std::nullopt);
 
 }  // namespace shaft

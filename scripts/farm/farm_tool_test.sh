@@ -1,0 +1,97 @@
+#!/usr/bin/env bash
+# scripts/farm/shaft-farm without a cluster: the sbatch commands it would submit (array
+# size, per-task dependencies), its tasks run by hand (fault injection → 75 once, bad input
+# → 2, runtime failures → 75 then 3 after the retries, reruns skip finished tiles), its merge
+# (bit-identical to a single-process render, refused when a tile is missing) and, when
+# OpenImageIO's oiiotool is installed, an independent reassembly of the tiles.
+# Usage: farm_tool_test.sh BUILD_DIR [WORK_DIR]
+set -euo pipefail
+here=$(cd "$(dirname "$0")" && pwd)
+build=$(cd "${1:?usage: farm_tool_test.sh BUILD_DIR [WORK_DIR]}" && pwd)
+work=${2:-$build/farm-tool-test}
+farm=$here/shaft-farm
+rm -rf "$work" && mkdir -p "$work"
+fail() { echo "farm_tool_test: FAIL: $*" >&2; exit 1; }
+expect_rc() {  # expect_rc CODE CMD...: runs CMD, fails unless it exits with CODE
+  local want=$1 rc=0; shift
+  "$@" >"$work/last.out" 2>"$work/last.err" || rc=$?
+  [ "$rc" = "$want" ] || fail "$* exited $rc, expected $want: $(tail -3 "$work/last.err")"
+}
+
+shot=$work/shot
+bash "$here/make_test_shot.sh" "$build" "$shot" 48 27
+mkdir -p "$shot/out"
+
+# ---- submit --dry-run: one array, one merge per frame on exactly its tasks -------------
+expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-3 --tiles 4 \
+  --frames-per-task 1 --bin "$build" --dry-run
+grep -q -- '--array=0-11 ' "$work/last.out" || fail "array: $(cat "$work/last.out")"
+grep -q -- '--dependency=afterok:DRYRUN_4:DRYRUN_5:DRYRUN_6:DRYRUN_7 .*merge .* 2'"'"'$' "$work/last.out" ||
+  fail "frame 2's merge dependency: $(cat "$work/last.out")"
+[ "$(grep -c -- '--dependency' "$work/last.out")" = 3 ] || fail "expected 3 merge jobs"
+# Two frames per task: frames 1-3 → 2 chunks × 4 tiles; frame 3 depends on tasks 4..7.
+expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-3 --tiles 4 \
+  --frames-per-task 2 --bin "$build" --dry-run
+grep -q -- '--array=0-7 ' "$work/last.out" || fail "chunked array: $(cat "$work/last.out")"
+grep -q -- '--dependency=afterok:DRYRUN_4:DRYRUN_5:DRYRUN_6:DRYRUN_7 .* 3'"'"'$' "$work/last.out" ||
+  fail "chunked frame 3's dependency: $(cat "$work/last.out")"
+# Bad submissions: exit 2 with a message naming what is wrong.
+expect_rc 2 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.exr" --frames 1-3 --bin "$build" --dry-run
+grep -q "need a '####' frame number in the output" "$work/last.err" || fail "$(cat "$work/last.err")"
+expect_rc 2 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-4 --bin "$build" --dry-run
+grep -q "shot.0004.json: scene of frame 4 does not exist" "$work/last.err" || fail "$(cat "$work/last.err")"
+expect_rc 2 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 3-1 --bin "$build" --dry-run
+
+# ---- the tasks by hand (the plan of the last good dry run: 3 frames × 4 tiles, 1 per task)
+expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-3 --tiles 4 \
+  --bin "$build" --dry-run
+plan=$shot/out/farm/plan.json
+export SHAFT_FARM_FAIL_ONCE=2:1
+expect_rc 75 "$farm" task "$plan" --index 5
+grep -q 'frame 2 tile 1/4: injected transient failure' "$work/last.err" || fail "$(cat "$work/last.err")"
+for i in $(seq 0 11); do expect_rc 0 "$farm" task "$plan" --index "$i"; done
+grep -q 'frame 3 tile 3/4: done' "$work/last.err" || fail "task 11's log: $(cat "$work/last.err")"
+unset SHAFT_FARM_FAIL_ONCE
+expect_rc 0 "$farm" task "$plan" --index 5
+grep -q 'is already this render' "$work/last.err" || fail "a rerun rendered again: $(cat "$work/last.err")"
+expect_rc 2 "$farm" task "$plan" --index 12
+
+for f in 1 2 3; do
+  expect_rc 0 "$farm" merge "$plan" $f
+  "$build/shaft-render" "$shot/shot.000$f.json" -o "$shot/single.000$f.exr" --quiet
+  expect_rc 0 "$build/shaft-diff" --exact "$shot/out/shot.000$f.exr" "$shot/single.000$f.exr"
+done
+
+# OpenImageIO reassembles the tiles independently: sum of four images that are zero
+# outside their data windows.
+if command -v oiiotool >/dev/null; then
+  t=$shot/out/farm/tiles
+  oiiotool "$t/shot.0002.tile-0-of-4.exr" "$t/shot.0002.tile-1-of-4.exr" --add "$t/shot.0002.tile-2-of-4.exr" --add \
+    "$t/shot.0002.tile-3-of-4.exr" --add -d float -o "$shot/oiio.0002.exr"
+  expect_rc 0 "$build/shaft-diff" --exact "$shot/oiio.0002.exr" "$shot/out/shot.0002.exr"
+else
+  echo "farm_tool_test: oiiotool not installed; skipping the OpenImageIO cross-check" >&2
+fi
+
+# A missing tile: the merge refuses (exit 2), names the pixels, keeps the old frame.
+before=$(md5sum <"$shot/out/shot.0001.exr")
+rm "$shot/out/farm/tiles/shot.0001.tile-2-of-4.exr"
+expect_rc 2 "$farm" merge "$plan" 1
+grep -q 'shot.0001.tile-2-of-4.exr: no such tile file' "$work/last.err" || fail "$(cat "$work/last.err")"
+[ "$(md5sum <"$shot/out/shot.0001.exr")" = "$before" ] || fail "a failed merge changed the frame"
+
+# Bad input is not retried (exit 2); a runtime failure is (75) until --max-retries, then 3.
+printf '{ "version": 1, "camera": { "fov": "wide" } }\n' >"$shot/broken.0001.json"
+expect_rc 0 "$farm" submit "$shot/broken.####.json" -o "$shot/out/broken.####.exr" --tiles 2 --bin "$build" \
+  --farm-dir "$work/broken" --dry-run
+expect_rc 2 "$farm" task "$work/broken/plan.json" --index 0
+grep -q 'bad input (exit 2); not retried' "$work/last.err" || fail "$(cat "$work/last.err")"
+mkdir -p "$work/fakebin"
+printf '#!/bin/sh\necho "shaft-render: error: disk full" >&2\nexit 3\n' >"$work/fakebin/shaft-render"
+cp "$build/shaft-merge" "$work/fakebin/"
+chmod +x "$work/fakebin/shaft-render"
+expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/io.####.exr" --frames 1 --tiles 2 \
+  --bin "$work/fakebin" --farm-dir "$work/io" --max-retries 2 --dry-run
+SLURM_RESTART_COUNT=1 expect_rc 75 "$farm" task "$work/io/plan.json" --index 0
+SLURM_RESTART_COUNT=2 expect_rc 3 "$farm" task "$work/io/plan.json" --index 0
+echo "farm_tool_test: PASS" >&2
