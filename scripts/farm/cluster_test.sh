@@ -86,7 +86,7 @@ bash "$here/make_test_shot.sh" "$build" "$shot" 64 36
 mkdir -p "$shot/out"
 export SHAFT_FARM_FAIL_ONCE=2:1  # frame 2, tile 1 fails once with 75
 sub=$("$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-3 --tiles 4 --bin "$build" \
-  --sbatch-args "-c 1")
+  --sbatch-args "-c 1" --hold)
 array=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["array"])' "$sub")
 merges=$(python3 -c 'import json,sys; print(" ".join(json.loads(sys.argv[1])["merges"]))' "$sub")
 note "submitted array $array, merges $merges"
@@ -99,6 +99,7 @@ for m in $merges; do
   [ "$dep" = "Dependency=${want}(unfulfilled)" ] || fail "merge $m: $dep, expected Dependency=${want}(unfulfilled)"
   k=$((k + 1))
 done
+scontrol release "$array" $merges
 
 # ---- wait: nudge requeued tasks past their BeginTime hold (SLURM_NOTES) ---------------
 deadline=$(( $(date +%s) + 110 ))

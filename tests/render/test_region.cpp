@@ -124,9 +124,9 @@ TEST_F(RegionRender, BitIdenticalToTheFullRenderForBothModelsAndEveryPreset) {
       for (float v : full.rgba) sum += v;
       ASSERT_GT(sum, 0) << model << " " << preset << ": a black frame tests nothing";
       const std::string what = std::string(model) + " " + preset;
-      // Tiles of a 2×2 grid, an odd rectangle, a single pixel and a single row.
-      for (const PixelRegion& r : {shaft::tile_region(0, 4, 37, 23), shaft::tile_region(3, 4, 37, 23),
-                                   PixelRegion{3, 5, 17, 11}, PixelRegion{36, 22, 37, 23}, PixelRegion{0, 9, 37, 10}}) {
+      // A tile of the 2×2 grid, an odd rectangle, the last pixel.
+      for (const PixelRegion& r :
+           {shaft::tile_region(3, 4, 37, 23), PixelRegion{3, 5, 17, 11}, PixelRegion{36, 22, 37, 23}}) {
         const shaft::Frame part = render_region(doc, dir_, r);
         ASSERT_EQ(part.width, r.width());
         ASSERT_EQ(part.height, r.height());

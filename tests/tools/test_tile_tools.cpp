@@ -32,6 +32,7 @@ class TileTools : public ::testing::Test {
                                  {"cone_angle", 20}, {"intensity", 10}}})},
         {"geometry", Json::array({{{"type", "quad"}, {"corner", {-2, -2, 0}}, {"u", {5, 0, 0}}, {"v", {0, 5, 0}}}})},
         {"volume", {{"path", "dust.vdb"}}},
+        {"model", {{"is_gain", 0.0}}},  // no Sun05 table per process: fast (test_region covers I_s)
         {"render", {{"spp", 2}}}};
     write_text(dir_ + "/scene.json", scene.dump());
   }

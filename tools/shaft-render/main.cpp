@@ -93,12 +93,6 @@ int render_main(const Options& o) {
   const std::optional<shaft::PixelRegion> region = region_option(o, scene);
   const shaft::PixelRegion out_region =
       region ? *region : shaft::full_region(scene.camera.width, scene.camera.height);
-  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
-  if (o.resume && already_done(o.output, fp.id, out_region)) {
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
-                               o.output.c_str(), fp.id.c_str());
-    return shaft::kExitOk;
-  }
   const bool need_direction = shaft::needs_direction(scene.model);
   // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
   // descriptors) against --max-memory or the machine's available memory.
@@ -130,6 +124,13 @@ int render_main(const Options& o) {
     std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
+  // After the loads: they name a missing or broken input better than the digest would.
+  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
+  if (o.resume && already_done(o.output, fp.id, out_region)) {
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
+                               o.output.c_str(), fp.id.c_str());
+    return shaft::kExitOk;
+  }
   if (geometry.degenerate_count() > 0)
     std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
                  geometry.degenerate_count());
