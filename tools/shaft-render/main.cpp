@@ -20,8 +20,10 @@
 #include "shaft/core/version.h"
 #include "shaft/io/image_io.h"
 #include "shaft/render/diagnostics.h"
+#include "shaft/render/fingerprint.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/medium.h"
+#include "shaft/render/region.h"
 #include "shaft/render/render.h"
 #include "shaft/render/scene.h"
 #include "shaft/sun05/sun05.h"
@@ -36,6 +38,8 @@ constexpr double kThickOpticalDepth = 8.0;
 
 struct Options {
   std::string scene, output, preset, preview, list_grids, max_memory, exposure, command_line;
+  std::string region, tile;  // farm: a part of the frame (render/region.h)
+  bool resume = false;
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
@@ -106,6 +110,28 @@ void warn_before_render(const shaft::Scene& scene, const shaft::Medium& medium) 
   }
 }
 
+// --region / --tile: the pixels to render (nothing: the whole frame).
+std::optional<shaft::PixelRegion> region_option(const Options& o, const shaft::Scene& scene) {
+  if (!o.region.empty() && !o.tile.empty()) throw shaft::InputError("--region and --tile: give one of them");
+  const int w = scene.camera.width, h = scene.camera.height;
+  if (!o.region.empty()) return shaft::parse_region(o.region, w, h);
+  if (!o.tile.empty()) return shaft::parse_tile(o.tile, w, h);
+  return std::nullopt;
+}
+
+// --resume: true when OUT already holds this render (same fingerprint and data window).
+bool already_done(const std::string& path, const std::string& fingerprint, const shaft::PixelRegion& r) {
+  if (!std::filesystem::exists(path)) return false;
+  try {
+    const shaft::ExrImage old = shaft::read_exr(path);
+    const auto it = old.attributes.find("shaft:fingerprint");
+    return it != old.attributes.end() && it->second == fingerprint && old.x0 == r.x0 && old.y0 == r.y0 &&
+           old.width == r.width() && old.height == r.height();
+  } catch (const shaft::Error&) {
+    return false;  // unreadable (e.g. a truncated file): render again
+  }
+}
+
 int render_main(const Options& o) {
   if (o.scene.empty()) throw shaft::InputError("missing SCENE.json (see --help)");
   if (o.output.empty()) throw shaft::InputError("missing -o OUT.exr");
@@ -145,11 +171,14 @@ int render_main(const Options& o) {
     if (o.preview == o.output) throw shaft::InputError("--preview: must differ from -o");
   }
 
+  const std::optional<shaft::PixelRegion> region = region_option(o, scene);
+  const shaft::PixelRegion out_region =
+      region ? *region : shaft::full_region(scene.camera.width, scene.camera.height);
   const bool need_direction = shaft::needs_direction(scene.model);
   // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
   // descriptors) against --max-memory or the machine's available memory.
   const double max_memory = o.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(o.max_memory, "--max-memory");
-  const double frame_bytes = shaft::estimate_frame_memory(scene);
+  const double frame_bytes = shaft::estimate_frame_memory(scene, region);
   const double grid_bytes = shaft::estimate_grid_memory(scene.volume, need_direction);
   shaft::check_memory(frame_bytes + grid_bytes, max_memory,
                       o.scene + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
@@ -180,6 +209,13 @@ int render_main(const Options& o) {
     std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
+  // After the loads: they name a missing or broken input better than the digest would.
+  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
+  if (o.resume && already_done(o.output, fp.id, out_region)) {
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
+                               o.output.c_str(), fp.id.c_str());
+    return shaft::kExitOk;
+  }
   if (geometry.degenerate_count() > 0)
     std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
                  geometry.degenerate_count());
@@ -196,7 +232,7 @@ int render_main(const Options& o) {
     if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: built in %s\n", shaft::format_duration(seconds).c_str());
   }
   shaft::StreamProgress progress(stderr, o.quiet);
-  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress);
+  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region);
   const auto& st = frame.stats;
 
   std::map<std::string, std::string> attrs;
@@ -221,12 +257,15 @@ int render_main(const Options& o) {
   }
   const std::map<std::string, std::array<double, 16>> matrices{
       {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
+  attrs["shaft:fingerprint"] = fp.id;
+  attrs["shaft:inputs"] = fp.inputs;
+  if (region) attrs["shaft:region"] = out_region.text();
   shaft::write_exr(o.output, frame, attrs, matrices);
   const double exposure = scene.render.exposure_auto ? shaft::auto_exposure(frame) : scene.render.exposure;
   if (!o.preview.empty()) shaft::write_preview(o.preview, frame, exposure);
 
   const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
-  if (!(lum.max > 0))
+  if (!(lum.max > 0) && !region)  // a tile of sky may well be 0
     std::fprintf(stderr,
                  "shaft-render: warning: the whole image is 0: no light reaches the dust or a surface the camera "
                  "sees; check the warnings above, the lights' intensity and aim, and what casts shadows "
@@ -278,6 +317,9 @@ int main(int argc, char** argv) {
     app.add_option("--exposure", o.exposure, "preview exposure in stops, or auto (render.exposure; default auto)");
     app.add_option("--max-memory", o.max_memory,
                    "refuse renders whose frame, shadow maps and grids need more memory than this (e.g. 4G)");
+    app.add_option("--region", o.region, "render only pixels [X0, X1) × [Y0, Y1) (X0,Y0,X1,Y1; y = 0 the top row)");
+    app.add_option("--tile", o.tile, "render only tile I of N (I/N, 0-based; docs/farm.md); merge with shaft-merge");
+    app.add_flag("--resume", o.resume, "skip the render when -o already holds it (same fingerprint and region)");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");
