@@ -12,17 +12,20 @@ Prints medians over the repeats; the machine is shared, so only ratios from one 
 """
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+def cpu_children():
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
-def header_seconds(build, path, key):
-    # shaft-diff is not needed: the attribute is plain text in the EXR header.
+def header_seconds(path, key):
+    # The attribute is plain text in the EXR header: name, "string", length, value.
     data = open(path, "rb").read(1 << 20)
     i = data.find(key.encode() + b"\0string\0")
     if i < 0:
@@ -33,8 +36,9 @@ def header_seconds(build, path, key):
 
 
 def split_run(a, tiles, out_dir):
-    """Summed wall time and summed setup time of rendering the frame as `tiles` processes."""
+    """Summed wall, CPU and setup time of rendering the frame as `tiles` processes."""
     wall = setup = 0.0
+    c0 = cpu_children()
     for i in range(tiles):
         out = os.path.join(out_dir, f"t{i}.exr")
         cmd = [os.path.join(a.build, "shaft-render"), a.scene, "-o", out, "--quiet", "--threads", str(a.threads)]
@@ -44,8 +48,8 @@ def split_run(a, tiles, out_dir):
         t0 = time.monotonic()
         subprocess.run(cmd, check=True)
         wall += time.monotonic() - t0
-        setup += header_seconds(a.build, out, "shaft:setup_seconds")
-    return wall, setup
+        setup += header_seconds(out, "shaft:setup_seconds")
+    return wall, cpu_children() - c0, setup
 
 
 def merge_run(a, w, h, tiles, work):
@@ -85,13 +89,13 @@ def main():
         for rep in range(a.repeats):
             for n in [int(t) for t in a.tiles.split(",")]:  # interleaved: load drifts hit all alike
                 results.setdefault(n, []).append(split_run(a, n, work))
-        base = statistics.median(w for w, _ in results[1]) if 1 in results else None
+        base = [statistics.median(r[k] for r in results[1]) for k in range(3)] if 1 in results else None
         print(f"scene {a.scene} {a.render_args}, {a.threads} threads per process, median of {a.repeats}")
         for n, runs in results.items():
-            wall = statistics.median(w for w, _ in runs)
-            setup = statistics.median(s for _, s in runs)
-            ratio = f", {wall / base:.2f}x one process" if base else ""
-            print(f"{n:3d} tile(s): summed task time {wall:7.2f} s (setup {setup:6.2f} s){ratio}")
+            wall, cpu, setup = (statistics.median(r[k] for r in runs) for k in range(3))
+            ratio = f" = {wall / base[0]:.2f}x / {cpu / base[1]:.2f}x one process" if base else ""
+            print(f"{n:3d} tile(s): summed task wall {wall:7.2f} s, CPU {cpu:7.2f} s{ratio}; "
+                  f"summed setup {setup:6.2f} s")
         for size in a.merge_sizes.split(","):
             if size:
                 w, h = (int(v) for v in size.split("x"))

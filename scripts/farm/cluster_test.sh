@@ -17,8 +17,9 @@ if [ "${1:-}" != "--inside" ]; then
     command -v "$b" >/dev/null || { echo "cluster_test: $b missing (bash scripts/setup-debian.sh installs it)" >&2; exit 1; }
   done
   rm -rf "$work" && mkdir -p "$work"
-  # PID 1 of the namespace is the inner shell: when it exits, the kernel kills every daemon.
-  exec timeout -k 5 170 unshare --net --pid --fork --mount-proc bash "$0" --inside "$build" "$work"
+  # PID 1 of the namespace is the inner shell: when it exits, the kernel kills every daemon;
+  # --kill-child: when timeout stops unshare, that shell goes too.
+  exec timeout -k 5 170 unshare --net --pid --fork --mount-proc --kill-child bash "$0" --inside "$build" "$work"
 fi
 
 build=$2 work=$3

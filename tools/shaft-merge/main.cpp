@@ -20,7 +20,7 @@ namespace {
 struct Options {
   std::vector<std::string> tiles;
   std::string output;
-  int band_rows = 32;
+  int band_rows = 64, threads = 0;
   bool no_fingerprint = false, quiet = false;
 };
 
@@ -30,6 +30,7 @@ int merge_main(const Options& o) {
   const auto t0 = std::chrono::steady_clock::now();
   shaft::MergeOptions mo;
   mo.band_rows = o.band_rows;
+  mo.threads = o.threads;
   mo.require_fingerprint = !o.no_fingerprint;
   shaft::StreamProgress progress(stderr, o.quiet);
   const shaft::MergeReport r = shaft::merge_tiles(o.tiles, o.output, mo, progress);
@@ -57,6 +58,7 @@ int main(int argc, char** argv) {
     app.add_option("tiles", o.tiles, "the tiles (EXR)");
     app.add_option("-o,--output", o.output, "the merged frame (EXR; written atomically)");
     app.add_option("--band-rows", o.band_rows, "scanlines per band: memory is one band of the frame and of each tile");
+    app.add_option("--threads", o.threads, "OpenEXR (de)compression threads (0: none; each costs a line buffer per tile)");
     app.add_flag("--no-fingerprint", o.no_fingerprint, "merge tiles without a shaft:fingerprint (they must still agree)");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
     app.set_version_flag("--version", "shaft-merge " + shaft::version() + " (" + shaft::library_versions() + ")");

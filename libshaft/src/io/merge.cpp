@@ -14,6 +14,7 @@
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfPartType.h>
 #include <OpenEXR/ImfStringAttribute.h>
+#include <OpenEXR/ImfThreading.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
@@ -222,6 +223,7 @@ MergeReport merge_tiles(const std::vector<std::string>& paths, const std::string
   if (paths.empty()) throw InputError("no tiles to merge");
   if (o.band_rows < 1) throw InputError("band rows must be positive");
   refuse_output_over_input(output, paths, "-o");
+  if (o.threads > 0) Imf::setGlobalThreadCount(o.threads);  // blocks (de)compressed in parallel; same bits
   std::vector<Tile> tiles;
   tiles.reserve(paths.size());
   for (const std::string& p : paths) {

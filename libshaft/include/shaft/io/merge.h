@@ -12,7 +12,10 @@
 namespace shaft {
 
 struct MergeOptions {
-  int band_rows = 32;  ///< scanlines per band (a multiple of ZIP's 16-line blocks)
+  int band_rows = 64;  ///< scanlines per band (a multiple of ZIP's 16-line blocks)
+  /// OpenEXR (de)compression threads (sets its global pool; 0: none, all in this thread).
+  /// Threads buy little here and cost a line buffer per thread in every open tile.
+  int threads = 0;
   /// Require the same `shaft:fingerprint` attribute in every tile (off: tiles from elsewhere).
   bool require_fingerprint = true;
 };
