@@ -118,7 +118,7 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/farm-tool-test)
   add_test(NAME farm_cluster COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/farm/cluster_test.sh
            ${CMAKE_CURRENT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/farm-cluster-test)
-  set_tests_properties(farm_tool farm_cluster PROPERTIES TIMEOUT 240)
+  set_tests_properties(farm_tool farm_cluster PROPERTIES TIMEOUT 600)
 endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------

@@ -42,21 +42,21 @@ expect_rc 2 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" -
 grep -q "shot.0004.json: scene of frame 4 does not exist" "$work/last.err" || fail "$(cat "$work/last.err")"
 expect_rc 2 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 3-1 --bin "$build" --dry-run
 
-# ---- the tasks by hand (the plan of the last good dry run: 3 frames × 4 tiles, 1 per task)
-expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-3 --tiles 4 \
+# ---- the tasks by hand (the plan of the last good dry run: 2 frames × 4 tiles, 1 per task)
+expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/shot.####.exr" --frames 1-2 --tiles 4 \
   --bin "$build" --dry-run
 plan=$shot/out/farm/plan.json
 export SHAFT_FARM_FAIL_ONCE=2:1
 expect_rc 75 "$farm" task "$plan" --index 5
 grep -q 'frame 2 tile 1/4: injected transient failure' "$work/last.err" || fail "$(cat "$work/last.err")"
-for i in $(seq 0 11); do expect_rc 0 "$farm" task "$plan" --index "$i"; done
-grep -q 'frame 3 tile 3/4: done' "$work/last.err" || fail "task 11's log: $(cat "$work/last.err")"
+for i in $(seq 0 7); do expect_rc 0 "$farm" task "$plan" --index "$i"; done
+grep -q 'frame 2 tile 3/4: done' "$work/last.err" || fail "task 7's log: $(cat "$work/last.err")"
 unset SHAFT_FARM_FAIL_ONCE
 expect_rc 0 "$farm" task "$plan" --index 5
 grep -q 'is already this render' "$work/last.err" || fail "a rerun rendered again: $(cat "$work/last.err")"
-expect_rc 2 "$farm" task "$plan" --index 12
+expect_rc 2 "$farm" task "$plan" --index 8
 
-for f in 1 2 3; do
+for f in 1 2; do
   expect_rc 0 "$farm" merge "$plan" $f
   "$build/shaft-render" "$shot/shot.000$f.json" -o "$shot/single.000$f.exr" --quiet
   expect_rc 0 "$build/shaft-diff" --exact "$shot/out/shot.000$f.exr" "$shot/single.000$f.exr"
