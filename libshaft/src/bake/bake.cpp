@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <mutex>
 
 #include <openvdb/tools/Interpolation.h>
 #include <tbb/blocked_range.h>
@@ -12,6 +13,7 @@
 
 #include "shaft/bake/directions.h"
 #include "shaft/bake/lognormal.h"
+#include "shaft/bake/motion.h"
 #include "shaft/core/error.h"
 #include "shaft/core/hash.h"
 #include "shaft/core/output_file.h"
@@ -148,6 +150,7 @@ double bytes_per_leaf(const Recipe& r) {
   // for a float leaf, ~6.2 KiB for a Vec3s leaf).
   double b = sizeof(float) * kLeafVoxels + 160;
   if (r.direction.model != DirectionSpec::Model::kNone) b += 3 * sizeof(float) * kLeafVoxels + 160;
+  if (r.motion.enabled && r.motion.velocity) b += 3 * sizeof(float) * kLeafVoxels + 160;
   return b;
 }
 
@@ -171,13 +174,69 @@ std::vector<Coord> touched_leaves(const IndexBounds& b, const Coverage& cov, dou
   return out;
 }
 
+// The spacing of the moving bake's particle lattice, world units: one particle per voxel.
+double particle_unit(const Recipe& r) { return r.domain.voxel_size; }
+
 // ---- drivers of the log-normal model -------------------------------------------------
 // Each fills u ∈ [0, 1] for the covered voxels of one leaf.
 class Driver {
  public:
   virtual ~Driver() = default;
   virtual void fill(const Coord& origin, double vs, const bool* covered, double* u) const = 0;
+  /// The moving bake: u of the t = 0 field at the back-traced world points `at`.
+  virtual void fill_at(const Vec3d* at, const bool* covered, double* u) const = 0;
 };
+
+// ---- the particle lattice of a moving bake ---------------------------------------------
+// One particle per cell of the lattice (spacing `unit`, node i at world i·unit, the voxel
+// centres of the still bake). A particle carries a standard normal value g (or vector); at
+// a point between particles the field is Σ w_c g_c / √(Σ w_c²), w the trilinear weights:
+// again exactly standard normal (a unit-variance sum of independent normals) and
+// continuous in the point, so dust that moves a tenth of a voxel changes a tenth as much.
+// Φ(g) is then exactly uniform, the white driver's distribution (docs/bake.md, "Motion").
+constexpr double kMaxLattice = double(1 << 20);  // pack_coord's ±2^20 per axis
+
+struct LatticeWeights {
+  int32_t i0[3];
+  double w[8];
+  double inv_norm;
+  int nearest;  // the corner of the largest weight
+};
+
+LatticeWeights lattice_weights(const Vec3d& p, double inv_unit) {
+  LatticeWeights lw;
+  double f[3];
+  for (int a = 0; a < 3; ++a) {
+    const double q = p[a] * inv_unit;
+    if (!(std::fabs(q) < kMaxLattice))
+      throw InputError("motion: the dust has travelled beyond the particle lattice's range (|position| < 2^20 "
+                       "voxels); lower motion.wind, motion.settle or the frame number");
+    const double fl = std::floor(q);
+    lw.i0[a] = int32_t(fl);
+    f[a] = q - fl;
+  }
+  double sum2 = 0, best = -1;
+  for (int c = 0; c < 8; ++c) {
+    const double w = ((c & 4) ? f[0] : 1 - f[0]) * ((c & 2) ? f[1] : 1 - f[1]) * ((c & 1) ? f[2] : 1 - f[2]);
+    lw.w[c] = w;
+    sum2 += w * w;
+    if (w > best) {
+      best = w;
+      lw.nearest = c;
+    }
+  }
+  lw.inv_norm = 1.0 / std::sqrt(sum2);  // Σ w² ≥ 1/64: never zero
+  return lw;
+}
+
+inline void corner(const LatticeWeights& lw, int c, int32_t& x, int32_t& y, int32_t& z) {
+  x = lw.i0[0] + ((c >> 2) & 1);
+  y = lw.i0[1] + ((c >> 1) & 1);
+  z = lw.i0[2] + (c & 1);
+}
+
+// A standard normal from a uniform hash, avoiding the endpoint 0.
+inline double normal_from_hash(uint64_t h) { return normal_quantile(unit_double(h) + 0x1.0p-54); }
 
 inline void local_coord(int n, int& x, int& y, int& z) {
   x = n >> 6;
@@ -201,7 +260,22 @@ double shape_falloff(DriverSpec::Falloff f, double t) {
 
 class WhiteDriver : public Driver {
  public:
-  explicit WhiteDriver(uint64_t seed) : key_(hash_words(uint64_t(Channel::kDensityWhite), seed)) {}
+  WhiteDriver(uint64_t seed, double unit)
+      : key_(hash_words(uint64_t(Channel::kDensityWhite), seed)), inv_unit_(1.0 / unit) {}
+  void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      const LatticeWeights lw = lattice_weights(at[n], inv_unit_);
+      double g = 0;
+      for (int c = 0; c < 8; ++c) {
+        if (lw.w[c] == 0.0) continue;
+        int32_t x, y, z;
+        corner(lw, c, x, y, z);
+        g += lw.w[c] * normal_from_hash(hash_coord(x, y, z, key_));
+      }
+      u[n] = normal_cdf(g * lw.inv_norm);
+    }
+  }
   void fill(const Coord& o, double, const bool*, double* u) const override {
     // hash_coord(x, y, z, key) with its z-half computed once per leaf column.
     uint64_t zkey[kLeafDim];
@@ -216,6 +290,7 @@ class WhiteDriver : public Driver {
 
  private:
   uint64_t key_;
+  double inv_unit_;
 };
 
 class GaborDriver : public Driver {
@@ -230,6 +305,11 @@ class GaborDriver : public Driver {
       const double v = noise_.evaluate((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs);
       u[n] = std::clamp(0.5 + scale * v, 0.0, 1.0);
     }
+  }
+  void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
+    const double scale = contrast_ / (6.0 * noise_.sigma());
+    for (int n = 0; n < kLeafVoxels; ++n)
+      if (covered[n]) u[n] = std::clamp(0.5 + scale * noise_.evaluate(at[n][0], at[n][1], at[n][2]), 0.0, 1.0);
   }
 
  private:
@@ -253,6 +333,14 @@ class GradientDriver : public Driver {
       u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
     }
   }
+  void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      const double px = at[n][0] - s_.from[0], py = at[n][1] - s_.from[1], pz = at[n][2] - s_.from[2];
+      const double t = (px * d_[0] + py * d_[1] + pz * d_[2]) * inv_len2_;
+      u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+    }
+  }
 
  private:
   DriverSpec s_;
@@ -269,6 +357,14 @@ class RadialDriver : public Driver {
       local_coord(n, x, y, z);
       const double px = (o.x() + x) * vs - s_.center[0], py = (o.y() + y) * vs - s_.center[1],
                    pz = (o.z() + z) * vs - s_.center[2];
+      const double t = std::sqrt(px * px + py * py + pz * pz) / s_.radius;
+      u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+    }
+  }
+  void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      const double px = at[n][0] - s_.center[0], py = at[n][1] - s_.center[1], pz = at[n][2] - s_.center[2];
       const double t = std::sqrt(px * px + py * py + pz * pz) / s_.radius;
       u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
     }
@@ -294,16 +390,27 @@ class GridDriver : public Driver {
       u[n] = std::clamp((v - s_.grid_min) * inv, 0.0, 1.0);
     }
   }
+  void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
+    openvdb::FloatGrid::ConstAccessor acc = grid_->getConstAccessor();
+    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
+        acc, grid_->transform());
+    const double inv = 1.0 / (s_.grid_max - s_.grid_min);
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      const double v = sampler.wsSample(openvdb::Vec3d(at[n][0], at[n][1], at[n][2]));
+      u[n] = std::clamp((v - s_.grid_min) * inv, 0.0, 1.0);
+    }
+  }
 
  private:
   DriverSpec s_;
   openvdb::FloatGrid::Ptr grid_;
 };
 
-std::unique_ptr<Driver> make_driver(const DriverSpec& s, uint64_t seed, uint64_t index) {
+std::unique_ptr<Driver> make_driver(const DriverSpec& s, uint64_t seed, uint64_t index, double unit) {
   switch (s.type) {
     case DriverSpec::Type::kWhite:
-      return std::make_unique<WhiteDriver>(hash_words(seed, index));
+      return std::make_unique<WhiteDriver>(hash_words(seed, index), unit);
     case DriverSpec::Type::kGabor:
       return std::make_unique<GaborDriver>(s.gabor, s.contrast, 0x6A09E667ull + index);
     case DriverSpec::Type::kGradient:
@@ -323,7 +430,8 @@ class DensityField {
     if (spec_.model == DensitySpec::Model::kGabor) {
       gabor_ = std::make_unique<GaborNoise>(spec_.gabor, 0x243F6A88ull);
     } else {
-      for (size_t i = 0; i < spec_.drivers.size(); ++i) drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i));
+      for (size_t i = 0; i < spec_.drivers.size(); ++i)
+        drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i, particle_unit(r)));
     }
   }
 
@@ -346,8 +454,35 @@ class DensityField {
       drivers_[d]->fill(o, vs, covered, tmp);
       combine(u, tmp);
     }
+    finish(u, covered, out);
+  }
+
+  // d̄ of the t = 0 field at the back-traced points `at` (the moving bake).
+  void fill_at(const Vec3d* at, const bool* covered, float* out) const {
+    if (gabor_) {
+      const double scale = spec_.contrast / (6.0 * gabor_->sigma());
+      for (int n = 0; n < kLeafVoxels; ++n) {
+        if (!covered[n]) continue;
+        const double v = gabor_->evaluate(at[n][0], at[n][1], at[n][2]);
+        out[n] = float(std::clamp(0.5 + scale * v + spec_.offset, 0.0, 1.0));
+      }
+      return;
+    }
+    double u[kLeafVoxels], tmp[kLeafVoxels];
+    std::fill(u, u + kLeafVoxels, 0.0);
+    std::fill(tmp, tmp + kLeafVoxels, 0.0);
+    drivers_[0]->fill_at(at, covered, u);
+    for (size_t d = 1; d < drivers_.size(); ++d) {
+      drivers_[d]->fill_at(at, covered, tmp);
+      combine(u, tmp);
+    }
+    finish(u, covered, out);
+  }
+
+ private:
+  void finish(double* u, const bool* covered, float* out) const {
     if (spec_.combine == DensitySpec::Combine::kMean && drivers_.size() > 1)
-      for (double& v : u) v /= double(drivers_.size());
+      for (int n = 0; n < kLeafVoxels; ++n) u[n] /= double(drivers_.size());
     const double range = spec_.x_max - spec_.x_min;
     const double inv_sigma = 1.0 / spec_.sigma;
     for (int n = 0; n < kLeafVoxels; ++n) {
@@ -358,7 +493,6 @@ class DensityField {
     }
   }
 
- private:
   void combine(double* u, const double* v) const {
     switch (spec_.combine) {
       case DensitySpec::Combine::kMultiply:
@@ -383,7 +517,7 @@ class DensityField {
 
 class DirectionField {
  public:
-  explicit DirectionField(const Recipe& r) : spec_(r.direction), seed_(r.seed) {
+  explicit DirectionField(const Recipe& r) : spec_(r.direction), seed_(r.seed), inv_unit_(1.0 / particle_unit(r)) {
     if (spec_.model == DirectionSpec::Model::kGabor) gabor_ = std::make_unique<GaborDirections>(spec_.gabor);
   }
   void fill(const Coord& o, double vs, const bool* covered, openvdb::Vec3s* out) const {
@@ -411,9 +545,49 @@ class DirectionField {
     }
   }
 
+  // Directions of the t = 0 field at the back-traced points: uniform directions are the
+  // normalised interpolation of the particles' standard normal 3-vectors (isotropic for
+  // any weights, so uniform on the sphere); Fibonacci directions are the nearest
+  // particle's (they stay in the set); Gabor directions are a continuous field.
+  void fill_at(const Vec3d* at, const bool* covered, openvdb::Vec3s* out) const {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      const LatticeWeights lw = lattice_weights(at[n], inv_unit_);
+      int32_t x, y, z;
+      corner(lw, lw.nearest, x, y, z);
+      Vec3d d{0.0, 0.0, 0.0};
+      switch (spec_.model) {
+        case DirectionSpec::Model::kUniform: {
+          double g[3] = {0, 0, 0};
+          for (int c = 0; c < 8; ++c) {
+            if (lw.w[c] == 0.0) continue;
+            int32_t cx, cy, cz;
+            corner(lw, c, cx, cy, cz);
+            const uint64_t h = cell_hash(pack_coord(cx, cy, cz), Channel::kDirection, seed_);
+            for (int a = 0; a < 3; ++a) g[a] += lw.w[c] * normal_from_hash(hash_words(h, uint64_t(a) + 16));
+          }
+          const double len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+          if (len > 1e-300) d = {g[0] / len, g[1] / len, g[2] / len};
+          else d = direction_uniform(x, y, z, seed_);  // measure zero
+          break;
+        }
+        case DirectionSpec::Model::kFibonacci:
+          d = direction_fibonacci(x, y, z, spec_.count, seed_);
+          break;
+        case DirectionSpec::Model::kGabor:
+          d = gabor_->at(at[n][0], at[n][1], at[n][2], x, y, z);
+          break;
+        case DirectionSpec::Model::kNone:
+          break;
+      }
+      out[n] = openvdb::Vec3s(float(d[0]), float(d[1]), float(d[2]));
+    }
+  }
+
  private:
   DirectionSpec spec_;
   uint64_t seed_;
+  double inv_unit_;
   std::unique_ptr<GaborDirections> gabor_;
 };
 
@@ -468,6 +642,49 @@ void activate(LeafT& leaf, const bool* covered, int count) {
     if (covered[n]) leaf.setActiveState(n, true);
 }
 
+// World points at t = 0 of the dust now (time t) at the covered voxels of the leaf at o.
+// A uniform flow is a shift, exact per voxel. Turbulence is traced at every `spacing`-th
+// voxel of the leaf (the leaf's far faces included, so that neighbouring leaves agree
+// there) and the displacement interpolated trilinearly between: the flow varies over
+// length_scale, many voxels, so this costs little accuracy (docs/bake.md).
+void trace_leaf(const Flow& flow, double t, const Coord& o, double vs, int spacing, const bool* covered, Vec3d* at) {
+  if (flow.uniform() || spacing <= 1) {
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      int x, y, z;
+      local_coord(n, x, y, z);
+      at[n] = flow.trace_back({(o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs}, t);
+    }
+    return;
+  }
+  const int m = kLeafDim / spacing + 1;  // nodes per axis
+  Vec3d disp[9 * 9 * 9];
+  for (int a = 0; a < m; ++a)
+    for (int b = 0; b < m; ++b)
+      for (int c = 0; c < m; ++c) {
+        const Vec3d p{(o.x() + a * spacing) * vs, (o.y() + b * spacing) * vs, (o.z() + c * spacing) * vs};
+        const Vec3d q = flow.trace_back(p, t);
+        disp[(a * m + b) * m + c] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]};
+      }
+  const double inv = 1.0 / spacing;
+  for (int n = 0; n < kLeafVoxels; ++n) {
+    if (!covered[n]) continue;
+    int x, y, z;
+    local_coord(n, x, y, z);
+    const int a = x / spacing, b = y / spacing, c = z / spacing;
+    const double fx = (x - a * spacing) * inv, fy = (y - b * spacing) * inv, fz = (z - c * spacing) * inv;
+    Vec3d d{0, 0, 0};
+    for (int k = 0; k < 8; ++k) {
+      const int da = (k >> 2) & 1, db = (k >> 1) & 1, dc = k & 1;
+      const double w = (da ? fx : 1 - fx) * (db ? fy : 1 - fy) * (dc ? fz : 1 - fz);
+      if (w == 0.0) continue;
+      const Vec3d& v = disp[((a + da) * m + (b + db)) * m + (c + dc)];
+      for (int j = 0; j < 3; ++j) d[j] += w * v[j];
+    }
+    at[n] = {(o.x() + x) * vs + d[0], (o.y() + y) * vs + d[1], (o.z() + z) * vs + d[2]};
+  }
+}
+
 }  // namespace
 
 namespace {
@@ -503,6 +720,10 @@ BakeEstimate estimate_bake(const Recipe& recipe) {
 }
 
 BakedGrids bake(const Recipe& recipe, Progress& progress, double max_memory_bytes) {
+  return bake_frame(recipe, recipe.motion.start_frame, progress, max_memory_bytes);
+}
+
+BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress, double max_memory_bytes) {
   init_openvdb();
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<Coord> origins;
@@ -516,9 +737,29 @@ BakedGrids bake(const Recipe& recipe, Progress& progress, double max_memory_byte
   const DensityField density(recipe);
   const bool with_direction = recipe.direction.model != DirectionSpec::Model::kNone;
   const DirectionField direction(recipe);
+  const MotionSpec& motion = recipe.motion;
+  const Flow flow(motion, recipe.seed);
+  const double time = motion.enabled ? motion.time_of(frame) : 0.0;
+  const bool with_velocity = motion.enabled && motion.velocity;
+  if (motion.enabled && !flow.uniform() && std::fabs(time) / flow.step_seconds() > 1e6)
+    throw InputError(recipe.source + ": motion.step: frame " + std::to_string(frame) + " (t = " +
+                     std::to_string(time) + " s) would take more than 10^6 back-trace steps of " +
+                     std::to_string(flow.step_seconds()) + " s; raise motion.step or leave it 0 (automatic)");
+  // The automatic trace lattice: the largest power of two ≤ length_scale / 10 voxels (the
+  // curl's features are ~length_scale/4: at 20 voxels per length_scale, 2 voxels cost
+  // 0.2% of the motion in density error, 8 voxels several per cent; test_motion.cpp).
+  int spacing = int(motion.trace_spacing);
+  if (spacing == 0) {
+    spacing = 1;
+    while (spacing < 8 && 2 * spacing * 10.0 * vs <= motion.length_scale) spacing *= 2;
+  }
 
   std::vector<std::unique_ptr<FloatLeaf>> dleaves(origins.size());
   std::vector<std::unique_ptr<VecLeaf>> vleaves(with_direction ? origins.size() : 0);
+  std::vector<std::unique_ptr<VecLeaf>> uleaves(with_velocity ? origins.size() : 0);
+  std::atomic<bool> bad_input{false};
+  std::string bad_message;
+  std::mutex bad_mutex;
   std::vector<LeafStats> stats(origins.size());
   std::atomic<bool> stop{false};
 
@@ -532,24 +773,51 @@ BakedGrids bake(const Recipe& recipe, Progress& progress, double max_memory_byte
       const Coord& o = origins[li];
       bool covered[kLeafVoxels];
       const int count = cover_leaf(cov, o, vs, covered);
-      if (count > 0) {
+      if (count > 0) try {
         auto leaf = std::make_unique<FloatLeaf>(o, 0.0f, false);
         float* values = leaf->buffer().data();  // a fresh leaf: its buffer is in memory
-        density.fill(o, vs, covered, values);
+        std::unique_ptr<Vec3d[]> at;
+        if (motion.enabled) {
+          at.reset(new Vec3d[kLeafVoxels]);
+          trace_leaf(flow, time, o, vs, spacing, covered, at.get());
+          density.fill_at(at.get(), covered, values);
+        } else {
+          density.fill(o, vs, covered, values);
+        }
         stats[li] = leaf_stats(values, covered, count);
         activate(*leaf, covered, count);
         dleaves[li] = std::move(leaf);
         if (with_direction) {
           auto vleaf = std::make_unique<VecLeaf>(o, openvdb::Vec3s(0.0f), false);
-          direction.fill(o, vs, covered, vleaf->buffer().data());
+          if (motion.enabled) direction.fill_at(at.get(), covered, vleaf->buffer().data());
+          else direction.fill(o, vs, covered, vleaf->buffer().data());
           activate(*vleaf, covered, count);
           vleaves[li] = std::move(vleaf);
         }
+        if (with_velocity) {
+          auto uleaf = std::make_unique<VecLeaf>(o, openvdb::Vec3s(0.0f), false);
+          openvdb::Vec3s* v = uleaf->buffer().data();
+          for (int n = 0; n < kLeafVoxels; ++n) {
+            if (!covered[n]) continue;
+            int x, y, z;
+            local_coord(n, x, y, z);
+            const Vec3d u = flow.velocity({(o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs}, time);
+            v[n] = openvdb::Vec3s(float(u[0]), float(u[1]), float(u[2]));
+          }
+          activate(*uleaf, covered, count);
+          uleaves[li] = std::move(uleaf);
+        }
+      } catch (const InputError& e) {
+        std::lock_guard<std::mutex> lock(bad_mutex);
+        if (!bad_input.exchange(true)) bad_message = e.what();
+        stop = true;
+        return;
       }
       progress.advance(1);
     }
   });
   progress.end();
+  if (bad_input) throw InputError(recipe.source + ": frame " + std::to_string(frame) + ": " + bad_message);
   if (stop || cancel_requested()) throw Cancelled();
 
   // Serial insertion in a fixed order: the tree is the same for any thread count.
@@ -565,12 +833,22 @@ BakedGrids bake(const Recipe& recipe, Progress& progress, double max_memory_byte
     out.direction->setGridClass(openvdb::GRID_UNKNOWN);
     out.direction->setVectorType(openvdb::VEC_CONTRAVARIANT_RELATIVE);
   }
+  if (with_velocity) {
+    out.velocity = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
+    out.velocity->setTransform(out.density->transform().copy());
+    out.velocity->setName("velocity");
+    out.velocity->setGridClass(openvdb::GRID_UNKNOWN);  // cell-centred, not staggered
+    out.velocity->setVectorType(openvdb::VEC_CONTRAVARIANT_RELATIVE);
+  }
+  out.frame = frame;
+  out.time = time;
   BakeStats& st = out.stats;
   double sum = 0;
   for (size_t li = 0; li < origins.size(); ++li) {
     if (!dleaves[li]) continue;
     out.density->tree().addLeaf(dleaves[li].release());
     if (with_direction) out.direction->tree().addLeaf(vleaves[li].release());
+    if (with_velocity) out.velocity->tree().addLeaf(uleaves[li].release());
     const LeafStats& s = stats[li];
     if (st.active_voxels == 0) {
       st.density_min = s.lo;
@@ -618,6 +896,10 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
   meta.insertMeta("shaft:recipe", openvdb::StringMetadata(recipe.resolved.dump()));
   meta.insertMeta("shaft:source", openvdb::StringMetadata(recipe.source));
   add_flat_metadata(meta, recipe.resolved, "");
+  if (recipe.motion.enabled) {
+    meta.insertMeta("shaft:frame", openvdb::Int64Metadata(grids.frame));
+    meta.insertMeta("shaft:time", openvdb::DoubleMetadata(grids.time));
+  }
 
   openvdb::GridPtrVec list;
   auto tag = [&](openvdb::GridBase& g) {
@@ -630,6 +912,10 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
   if (grids.direction) {
     tag(*grids.direction);
     list.push_back(grids.direction);
+  }
+  if (grids.velocity) {
+    tag(*grids.velocity);
+    list.push_back(grids.velocity);
   }
   const VdbCompression c = recipe.output.compression == OutputSpec::Compression::kNone   ? VdbCompression::kNone
                            : recipe.output.compression == OutputSpec::Compression::kBlosc ? VdbCompression::kBlosc

@@ -182,6 +182,30 @@ void read_output(ParamReader r, OutputSpec& o) {
   r.finish();
 }
 
+void read_motion(ParamReader r, MotionSpec& m) {
+  m.enabled = true;
+  m.fps = r.number("fps", 24.0, "frames/s", "frames per second: frame f is at t = (f - start_frame)/fps",
+                   Range::left_open(0, 1e6));
+  m.start_frame = r.integer("start_frame", 1, "", "the frame at t = 0 (the still field)", -1000000000, 1000000000);
+  m.wind = r.vec3("wind", {0, 0, 0}, "world units/s", "uniform wind carrying the dust", Range::closed(-1e6, 1e6));
+  m.settle = r.number("settle", 0.0, "world units/s", "slow downward (-z) drift of the dust", Range::closed(-1e6, 1e6));
+  ParamReader t = r.object("turbulence", "divergence-free curl-noise flow added to the wind");
+  m.turbulence = t.number("amplitude", 0.0, "world units/s", "RMS speed of the turbulent flow (0: none)",
+                          Range::closed(0, 1e6));
+  m.length_scale = t.number("length_scale", 0.5, kWorld, "size of the eddies", Range::left_open(0, 1e9));
+  m.time_scale = t.number("time_scale", 2.0, "s", "time over which the eddies renew", Range::left_open(0, 1e9));
+  t.finish();
+  m.step = r.number("step", 0.0, "s", "back-trace step (0: min(time_scale, length_scale/amplitude)/8)",
+                    Range::closed(0, 1e9));
+  const int64_t spacing = r.integer("trace_spacing", 0, kVoxels,
+                                    "turbulence: positions traced every N voxels, interpolated between (1, 2, 4, 8; "
+                                    "0: the largest with N <= length_scale/(10 voxels))", 0, 8);
+  if (spacing != 0 && 8 % spacing != 0) r.fail("trace_spacing", "0, 1, 2, 4 or 8 (0 or a divisor of the 8-voxel leaf)");
+  m.trace_spacing = double(spacing);
+  m.velocity = r.boolean("velocity", false, "also write a `velocity` Vec3SGrid (world units/s, Blender's motion blur)");
+  r.finish();
+}
+
 }  // namespace
 
 std::vector<std::string> Recipe::inputs() const {
@@ -207,6 +231,9 @@ Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs) {
   read_density(r.object("density", "particle density d (paper Eq. 2)"), rec.density, rec.seed, file);
   read_direction(r.object("direction", "neighbour direction field (paper Eq. 4)"), rec.direction, rec.seed);
   read_output(r.object("output", "grid names and file options"), rec.output);
+  // Only a recipe that has the section moves (and records it): one without bakes, and
+  // describes itself, exactly as before motion existed.
+  if (r.has("motion") || docs) read_motion(r.object("motion", "dust over time: wind, settle, turbulence (docs/bake.md)"), rec.motion);
   r.finish();
   return rec;
 }

@@ -24,6 +24,9 @@ struct BakeStats {
 struct BakedGrids {
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;  ///< null when the direction model is "none"
+  openvdb::Vec3SGrid::Ptr velocity;   ///< motion.velocity: the flow at each voxel, world units/s
+  int64_t frame = 1;                  ///< the frame baked (motion.start_frame for a still bake)
+  double time = 0;                    ///< its time, seconds (0 for a still bake)
   BakeStats stats;
 };
 
@@ -42,6 +45,13 @@ BakeEstimate estimate_bake(const Recipe& recipe);
 /// `max_memory_bytes` (≤ 0: the machine's available memory). Deterministic: identical
 /// grids for any thread count. Reports progress per leaf; throws Cancelled on request.
 BakedGrids bake(const Recipe& recipe, Progress& progress = null_progress(), double max_memory_bytes = 0);
+
+/// Bakes one frame of a recipe with a `motion` section: the t = 0 field carried by the flow
+/// to t = (frame − start_frame)/fps (docs/bake.md, "Motion"). A pure function of (recipe,
+/// frame): frame N baked alone is bit-identical to frame N of a sequence. Without motion
+/// every frame is the still bake. bake() is bake_frame(recipe, motion.start_frame).
+BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress = null_progress(),
+                      double max_memory_bytes = 0);
 
 /// Writes the grids and the recipe's metadata (creator, shaft:* keys) to `path` through a
 /// temporary file and a rename.

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "shaft/bake/gabor.h"
+#include "shaft/bake/motion.h"
 #include "shaft/core/params.h"
 
 namespace shaft {
@@ -90,6 +91,7 @@ struct Recipe {
   DensitySpec density;
   DirectionSpec direction;
   OutputSpec output;
+  MotionSpec motion;  ///< `motion` section; disabled when absent (a still bake)
   std::string source = "(built-in default)";  ///< where it came from, for messages
   Json resolved;  ///< every parameter with defaults filled in (goes into the .vdb metadata)
   /// Input files the bake reads (grid drivers), for the output-over-input check.
