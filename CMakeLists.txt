@@ -61,6 +61,20 @@ foreach(stage ${SHAFT_STAGES})
   list(APPEND SHAFT_SOURCES ${_stage_src})
 endforeach()
 add_library(shaft STATIC ${SHAFT_SOURCES})
+# The Sun05 table cache keys its files by a hash of the sources that compute the tables
+# (libshaft/src/sun05/sun05_cache.cpp): editing them re-configures and retires old files.
+file(GLOB _sun05_files CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src/sun05/*)
+list(SORT _sun05_files)
+set(_sun05_hashes "")
+foreach(_f ${_sun05_files})
+  file(SHA256 ${_f} _h)
+  string(APPEND _sun05_hashes "${_h}")
+endforeach()
+string(SHA256 SHAFT_SUN05_SOURCE_HASH "${_sun05_hashes}")
+string(SUBSTRING ${SHAFT_SUN05_SOURCE_HASH} 0 16 SHAFT_SUN05_SOURCE_HASH)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${_sun05_files})
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src/sun05/sun05_cache.cpp PROPERTIES
+  COMPILE_DEFINITIONS SHAFT_SUN05_SOURCE_HASH="${SHAFT_SUN05_SOURCE_HASH}")
 target_include_directories(shaft PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/include
                            PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/libshaft/src)
 target_link_libraries(shaft

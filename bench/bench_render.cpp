@@ -12,7 +12,9 @@
 #include <string>
 #include <vector>
 
+#include <glm/geometric.hpp>
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
 #include <tbb/global_control.h>
 
 #include "shaft/bake/lognormal.h"
@@ -60,6 +62,131 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+// Per-lookup cost of the density along the scene's own camera rays (coherent, one per pixel,
+// lattice points 1 voxel apart inside the medium's spans), one thread, three ways over the
+// same points: OpenVDB's bare BoxSampler on a ValueAccessor; the previous shaft lookup (the
+// nearest voxel's active state probed, then BoxSampler); and shaft's Sampler::density. The
+// sums must agree (the same field), which also keeps the loops from being optimised away.
+void bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, int runs) {
+  if (scene.volume.scale != 1.0 || glm::length(scene.volume.translate) != 0.0) {
+    std::printf("(sampling bench skipped: the scene moves its volume)\n");
+    return;
+  }
+  openvdb::io::File file(scene.volume.path);
+  file.open();
+  auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid(scene.volume.density_grid));
+  file.close();
+  const shaft::Camera& c = scene.camera;
+  const glm::dvec3 fwd = glm::normalize(c.to - c.from), right = glm::normalize(glm::cross(fwd, c.up)),
+                   up = glm::cross(right, fwd);
+  const double tan_half = std::tan(c.fov_deg * 3.14159265358979323846 / 360.0), aspect = double(c.width) / c.height;
+  const double vs = medium.info().voxel_size;
+  auto sampler = medium.make_sampler();
+  struct Seg {
+    glm::dvec3 o, d;
+    double t0, t1;
+  };
+  std::vector<Seg> segs;
+  std::vector<shaft::Span> spans;
+  uint64_t points = 0;
+  for (int y = 0; y < c.height; ++y)
+    for (int x = 0; x < c.width; ++x) {
+      const double u = (2.0 * (x + 0.5) / c.width - 1.0) * tan_half * aspect, v = (1.0 - 2.0 * (y + 0.5) / c.height) * tan_half;
+      const glm::dvec3 d = glm::normalize(fwd + u * right + v * up);
+      sampler->spans(c.from, d, 0, 1e3, spans);
+      for (const auto& sp : spans) {
+        segs.push_back({c.from, d, sp.t0, sp.t1});
+        points += uint64_t(std::ceil(sp.t1 / vs - 0.5) - std::ceil(sp.t0 / vs - 0.5));
+      }
+    }
+  auto each = [&](auto&& fn) {
+    double sum = 0;
+    for (const Seg& g : segs)
+      for (double k = std::ceil(g.t0 / vs - 0.5); k < std::ceil(g.t1 / vs - 0.5); k += 1.0) sum += fn(g.o + (k + 0.5) * vs * g.d);
+    return sum;
+  };
+  const openvdb::math::Transform& xf = grid->transform();
+  std::vector<double> t_bare, t_before, t_now;
+  double s_bare = 0, s_before = 0, s_now = 0;
+  for (int r = 0; r < runs; ++r) {
+    auto acc = grid->getConstAccessor();
+    auto t0 = Clock::now();
+    s_bare = each([&](const glm::dvec3& p) {
+      return double(openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(openvdb::Vec3d(p.x, p.y, p.z))));
+    });
+    t_bare.push_back(since(t0));
+    auto acc2 = grid->getConstAccessor();
+    t0 = Clock::now();
+    s_before = each([&](const glm::dvec3& p) {
+      const openvdb::Vec3d xi = xf.worldToIndex(openvdb::Vec3d(p.x, p.y, p.z));
+      float v = 0;
+      const openvdb::Coord n(int(std::floor(xi[0] + 0.5)), int(std::floor(xi[1] + 0.5)), int(std::floor(xi[2] + 0.5)));
+      if (!acc2.probeValue(n, v)) return 0.0;
+      return double(openvdb::tools::BoxSampler::sample(acc2, xi));
+    });
+    t_before.push_back(since(t0));
+    auto fresh = medium.make_sampler();
+    t0 = Clock::now();
+    s_now = each([&](const glm::dvec3& p) {
+      bool active = false;
+      return double(fresh->density(p, true, active));
+    });
+    t_now.push_back(since(t0));
+  }
+  const double n = double(points);
+  std::printf("\n== density lookups along the camera rays (%.1f M points, 1 voxel apart, 1 thread, median of %d) ==\n",
+              n * 1e-6, runs);
+  std::printf("%-52s %8s %14s\n", "lookup", "ns", "sum");
+  std::printf("%-52s %8.1f %14.6g\n", "OpenVDB BoxSampler on a ValueAccessor (bare)", median(t_bare) / n * 1e9, s_bare);
+  std::printf("%-52s %8.1f %14.6g\n", "shaft before: probe nearest + BoxSampler", median(t_before) / n * 1e9, s_before);
+  std::printf("%-52s %8.1f %14.6g\n", "shaft now: Sampler::density (leaf-local stencil)", median(t_now) / n * 1e9, s_now);
+  std::printf("speed-up of the lookup, before/now: %.2fx\n", median(t_before) / median(t_now));
+}
+
+// The cost follows the lit, active voxels, not the bounding box: the same dust plus one
+// active voxel far off in a corner (the bounding box grows ~27× in volume) renders in about
+// the same time with the same number of march steps.
+void bench_bounding_box(const shaft::Scene& base, const std::vector<std::string>& overrides, const std::string& scene_path,
+                        int runs) {
+  openvdb::io::File file(base.volume.path);
+  file.open();
+  auto grids = file.getGrids();
+  file.close();
+  auto d = openvdb::gridPtrCast<openvdb::FloatGrid>((*grids)[0]);
+  for (auto& g : *grids)
+    if (g->getName() == base.volume.density_grid) d = openvdb::gridPtrCast<openvdb::FloatGrid>(g);
+  const openvdb::CoordBBox box = d->evalActiveVoxelBoundingBox();
+  const openvdb::Coord far = box.max() + box.dim() + box.dim();
+  d->tree().setValueOn(far, 0.5f);
+  const std::string path = (fs::temp_directory_path() / "shaft_bench_far_voxel.vdb").string();
+  openvdb::io::File(path).write(*grids);
+  std::printf("\n== cost vs bounding box (640x360, preview, 2 threads, median of %d) ==\n", runs);
+  std::printf("%-44s %14s %9s %10s\n", "volume", "bbox voxels M", "time s", "steps M");
+  for (int k = 0; k < 2; ++k) {
+    shaft::SceneOptions so;
+    so.overrides = overrides;
+    if (k == 1) so.overrides.push_back("volume.path=\"" + path + "\"");
+    const shaft::Scene scene = shaft::load_scene(scene_path, so);
+    const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
+    const shaft::Geometry geometry(scene.geometry);
+    const auto& mi = medium.info();
+    const double bbox = (mi.world_max.x - mi.world_min.x) * (mi.world_max.y - mi.world_min.y) *
+                        (mi.world_max.z - mi.world_min.z) / std::pow(mi.voxel_size, 3);
+    std::vector<double> times;
+    uint64_t steps = 0;
+    for (int r = 0; r < runs; ++r) {
+      const shaft::Frame f = shaft::render(scene, medium, geometry, shaft::null_progress());
+      times.push_back(f.stats.seconds);
+      steps = f.stats.steps;
+    }
+    std::printf("%-44s %14.1f %9.3f %10.2f\n", k == 0 ? "the scene's dust" : "the same + 1 active voxel far away",
+                bbox * 1e-6, median(times), steps * 1e-6);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -94,6 +221,7 @@ int main(int argc, char** argv) {
     double step;
   };
   const Config configs[] = {{320, 180, 1.0}, {640, 360, 1.0}, {640, 360, 0.5}, {1280, 720, 1.0}};
+  double step_ns_640 = 0;
   for (const Config& c : configs) {
     double t1 = 0;
     for (int threads : {1, 2}) {
@@ -115,10 +243,20 @@ int main(int argc, char** argv) {
       }
       const double t = median(times), tm = median(march);
       if (threads == 1) t1 = t;
+      if (threads == 1 && c.w == 640 && c.step == 1.0) step_ns_640 = tm / double(steps) * 1e9;
       std::printf("%4dx%-5d %-6.2f %-7d %8.3f %10.2f %12.2f %10.1f %9.2f\n", c.w, c.h, c.step, threads, t,
                   steps * 1e-6, steps / tm * 1e-6, tm / double(steps) * 1e9 * threads, t1 / t);
     }
   }
   std::printf("ns/step is thread-seconds per step: equal across thread counts when scaling is perfect.\n");
+  {
+    shaft::SceneOptions so;
+    so.overrides = overrides;
+    const shaft::Scene scene = shaft::load_scene(scene_path, so);
+    const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
+    bench_sampling(scene, medium, runs);
+    bench_bounding_box(scene, overrides, scene_path, runs);
+    std::printf("shaft march step (640x360, step 1, 1 thread, everything per step): %.1f ns\n", step_ns_640);
+  }
   return 0;
 }

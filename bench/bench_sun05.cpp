@@ -189,9 +189,9 @@ int main(int argc, char** argv) {
               "airlight max");
   const std::vector<TableResolution> sizes = {{96, 96, 65, 65}, {192, 192, 129, 129}, {384, 384, 256, 257}, {384, 384, 512, 257}, {768, 768, 1024, 513}};
   for (const TableResolution& r : sizes) {
-    const auto t1 = Clock::now();
+    // Built without the cache (what a first process pays); the Evaluator then goes through it.
+    const double build = shaft::sun05::load_or_build_tables("", r).seconds;
     const Evaluator e(r);
-    const double build = seconds(t1);
     const bool is_default = r == TableResolution{};
     FILE* f_g0 = nullptr;
     FILE* f_F = nullptr;
@@ -213,9 +213,9 @@ int main(int argc, char** argv) {
     char label[64];
     std::snprintf(label, sizeof label, "%d×%d, %d×%d%s", r.airlight_u, r.airlight_v, r.surface_t, r.surface_angle,
                   is_default ? " (default)" : "");
-    std::printf("%-34s %10.2f %12.2e %12.2e %12.2e\n", label, is_default ? 0.0 : build, eg, ef, ea);
+    std::printf("%-34s %10.2f %12.2e %12.2e %12.2e\n", label, build, eg, ef, ea);
   }
-  std::printf("(default build time is the first table above; 0 here because it is shared)\n");
+  std::printf("(build s: a build without the table cache, what the first process on a machine pays)\n");
   if (!dir.empty()) std::printf("\nerror maps written to %s/sun05_error_{G0,F,airlight}.csv\n", dir.c_str());
   return 0;
 }

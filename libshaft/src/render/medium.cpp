@@ -191,25 +191,65 @@ class VdbSampler final : public Medium::Sampler {
 
   openvdb::Vec3d to_index(const dvec3& p) const { return inv_.transform(openvdb::Vec3d(p.x, p.y, p.z)); }
 
+  // BoxSampler's interpolation step: (b − a)·w in double, rounded to float, added to a.
+  static float lerp(float a, float b, double w) { return a + float((b - a) * w); }
+  // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (MODEL.md).
+  float clamp(float v) const {
+    if (!(v > 0.f)) return 0.f;
+    return v < max_value_ ? v : max_value_;
+  }
+
   static openvdb::Coord nearest(const openvdb::Vec3d& x) {
     return openvdb::Coord(int(std::floor(x[0] + 0.5)), int(std::floor(x[1] + 0.5)), int(std::floor(x[2] + 0.5)));
   }
 
   float density(const dvec3& p, bool trilinear, bool& active) override {
     const openvdb::Vec3d x = to_index(p);
+    last_p_ = p;
+    last_voxel_ = nearest(x);
     float v = 0.f;
-    active = dacc_.probeValue(nearest(x), v);
+    if (!trilinear) {
+      active = dacc_.probeValue(last_voxel_, v);
+      if (!active) return 0.f;
+      return clamp(v);
+    }
+    // Trilinear, leaf-local: when the 2×2×2 stencil lies in one leaf node (7 of 8 positions
+    // per axis), the eight values come straight from that leaf's buffer, and consecutive
+    // steps of a ray mostly reuse the leaf of the previous step without a tree walk. The
+    // arithmetic is BoxSampler's, term for term (bit-identical results).
+    const openvdb::Coord b(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
+    if ((b.x() & 7) != 7 && (b.y() & 7) != 7 && (b.z() & 7) != 7) {
+      const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
+      if (origin != leaf_origin_ || !leaf_valid_) {
+        leaf_ = dacc_.probeConstLeaf(b);
+        leaf_origin_ = origin;
+        leaf_valid_ = true;
+      }
+      if (leaf_) {
+        active = leaf_->isValueOn(last_voxel_);
+        if (!active) return 0.f;
+        const openvdb::Index o = openvdb::FloatTree::LeafNodeType::coordToOffset(b);
+        const float d000 = leaf_->getValue(o), d001 = leaf_->getValue(o + 1), d010 = leaf_->getValue(o + 8),
+                    d011 = leaf_->getValue(o + 9), d100 = leaf_->getValue(o + 64), d101 = leaf_->getValue(o + 65),
+                    d110 = leaf_->getValue(o + 72), d111 = leaf_->getValue(o + 73);
+        const double u = x[0] - b.x(), w1 = x[1] - b.y(), w2 = x[2] - b.z();
+        v = lerp(lerp(lerp(d000, d001, w2), lerp(d010, d011, w2), w1),
+                 lerp(lerp(d100, d101, w2), lerp(d110, d111, w2), w1), u);
+        return clamp(v);
+      }
+    }
+    active = dacc_.probeValue(last_voxel_, v);
     if (!active) return 0.f;
-    if (trilinear) v = openvdb::tools::BoxSampler::sample(dacc_, x);
-    // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (MODEL.md).
-    if (!(v > 0.f)) return 0.f;
-    return v < max_value_ ? v : max_value_;
+    v = openvdb::tools::BoxSampler::sample(dacc_, x);
+    return clamp(v);
   }
 
   dvec3 direction(const dvec3& p, const glm::ivec3& off) override {
     if (!vacc_) return dvec3(0);
-    const openvdb::Vec3d xi = dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z));
-    const openvdb::Coord c = nearest(xi).offsetBy(off.x, off.y, off.z);
+    // Density and direction share one transform (checked on load), so the voxel of the
+    // last density lookup at p is the one this would compute.
+    const openvdb::Coord c = (p == last_p_ ? last_voxel_ : nearest(dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z))))
+                                 .offsetBy(off.x, off.y, off.z);
     const openvdb::Vec3s v = vacc_->getValue(c);
     const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
     if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
@@ -217,7 +257,7 @@ class VdbSampler final : public Medium::Sampler {
   }
 
   glm::ivec3 voxel(const dvec3& p) const override {
-    const openvdb::Coord c = nearest(to_index(p));
+    const openvdb::Coord c = p == last_p_ ? last_voxel_ : nearest(to_index(p));
     return {c.x(), c.y(), c.z()};
   }
 
@@ -250,6 +290,12 @@ class VdbSampler final : public Medium::Sampler {
   double voxel_size_;
   openvdb::Mat4d inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
+  // The leaf of the last trilinear lookup (null: no leaf node there) and the last point.
+  const openvdb::FloatTree::LeafNodeType* leaf_ = nullptr;
+  openvdb::Coord leaf_origin_;
+  bool leaf_valid_ = false;
+  dvec3 last_p_{std::numeric_limits<double>::quiet_NaN()};
+  openvdb::Coord last_voxel_;
 };
 
 }  // namespace

@@ -200,8 +200,9 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
 }  // namespace
 
 double estimate_frame_memory(const Scene& scene) {
-  // The frame's 12 float layers, and per light a cube of 6 float maps, two layers each.
-  const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
+  // The frame's 12 float layers, and per light a cube of 6 float maps, four layers each
+  // (depth, its max pyramid or filter, and the PCF taps' min and max).
+  const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size + 1) * (scene.render.shadow_map_size + 1) * 4;
   return 48.0 * scene.camera.width * scene.camera.height + map_bytes * double(scene.lights.size());
 }
 

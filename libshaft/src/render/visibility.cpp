@@ -61,22 +61,68 @@ struct DepthImage {
   }
   // PCF: a (2r+1)-texel box filter convolved with the bilinear tent, i.e. separable
   // weights over 2r+2 texels per axis ((1 − w), 1, …, 1, w), normalised by (2r+1)².
+  // Where the min/max of the taps (build_tap_bounds) prove every tap lit or every tap dark,
+  // no tap is read; the lit case sums the same weights in the same order (bit-identical).
   double pcf(double s, double t, double d, double bias, int r) const {
     const double fs = s - 0.5, ft = t - 0.5;  // texel centres at integer + ½
     const int i0 = int(std::floor(fs)) - r, j0 = int(std::floor(ft)) - r;
     const double wx = fs - std::floor(fs), wy = ft - std::floor(ft);
     const int m = 2 * r + 2;
+    bool all_lit = false;
+    if (r == tap_r && i0 + r >= -1 && i0 + r < n && j0 + r >= -1 && j0 + r < n) {
+      const size_t k = size_t(j0 + r + 1) * (n + 1) + size_t(i0 + r + 1);
+      const double dd = d - bias;
+      if (dd > double(tap_max[k])) return 0.0;  // every tap dark
+      all_lit = dd <= double(tap_min[k]);
+    }
     double sum = 0;
     for (int b = 0; b < m; ++b) {
       const double wyb = b == 0 ? 1 - wy : b == m - 1 ? wy : 1.0;
       double row = 0;
       for (int a = 0; a < m; ++a) {
         const double wxa = a == 0 ? 1 - wx : a == m - 1 ? wx : 1.0;
-        row += wxa * lit(i0 + a, j0 + b, d, bias);
+        row += wxa * (all_lit ? 1.0 : lit(i0 + a, j0 + b, d, bias));
       }
       sum += wyb * row;
     }
     return sum / double((2 * r + 1) * (2 * r + 1));
+  }
+
+  // Min and max depth over the (2r+2)² PCF taps of every anchor texel (floor(s − ½),
+  // floor(t − ½)) ∈ [−1, n−1]², with the taps' clamping to the image: separable, O(n² r).
+  int tap_r = -1;
+  std::vector<float> tap_min, tap_max;
+  void build_tap_bounds(int r) {
+    const int m = 2 * r + 2, na = n + 1;
+    std::vector<float> row_min(size_t(n) * na), row_max(size_t(n) * na);
+    auto clampi = [&](int i) { return std::clamp(i, 0, n - 1); };
+    tbb::parallel_for(0, n, [&](int j) {
+      for (int a = -1; a < n; ++a) {
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+        for (int q = 0; q < m; ++q) {
+          const float v = depth[size_t(j) * n + size_t(clampi(a - r + q))];
+          lo = std::min(lo, v);
+          hi = std::max(hi, v);
+        }
+        row_min[size_t(j) * na + size_t(a + 1)] = lo;
+        row_max[size_t(j) * na + size_t(a + 1)] = hi;
+      }
+    });
+    tap_min.assign(size_t(na) * na, 0.f);
+    tap_max.assign(size_t(na) * na, 0.f);
+    tbb::parallel_for(-1, n, [&](int b) {
+      for (int a = 0; a < na; ++a) {
+        float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+        for (int q = 0; q < m; ++q) {
+          const size_t k = size_t(clampi(b - r + q)) * na + size_t(a);
+          lo = std::min(lo, row_min[k]);
+          hi = std::max(hi, row_max[k]);
+        }
+        tap_min[size_t(b + 1) * na + size_t(a)] = lo;
+        tap_max[size_t(b + 1) * na + size_t(a)] = hi;
+      }
+    });
+    tap_r = r;
   }
 
   // Max filter of the depth over (2R+1)² texels (van Herk / Gil–Werman, separable, O(n²)).
@@ -187,6 +233,7 @@ class PerspectiveShadowMap final : public Visibility {
     }
     progress.end();
     texel_angle_ = 2 * tan_half_ / n;
+    for (auto& face : faces_) face.image.build_tap_bounds(pcf_);
     reach_ = o.reach;
     if (reach_ > 0)
       for (auto& face : faces_) face.image.build_pyramid();
@@ -301,6 +348,7 @@ class OrthoShadowMap final : public Visibility {
       }
     });
     progress.end();
+    image_.build_tap_bounds(pcf_);
     texel_ = extent_ / n;
     reach_ = o.reach;
     // A fixed footprint in texels: the exact max filter of that radius is the tightest test.

@@ -79,7 +79,7 @@ Evaluator::Evaluator(Mode mode, const std::vector<double>& specular_exponents) :
 Evaluator::Evaluator(const TableResolution& resolution, const std::vector<double>& specular_exponents)
     : mode_(Mode::table) {
   for (double n : specular_exponents) check_exponent(n);
-  tables_ = resolution == TableResolution{} ? default_tables() : build_tables(resolution);
+  tables_ = resolution == TableResolution{} ? default_tables() : shared_tables(resolution);
   for (double n : specular_exponents) specular_.push_back({n, tables_->gn(n)});
 }
 

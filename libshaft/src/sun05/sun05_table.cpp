@@ -69,7 +69,7 @@ std::vector<Node> column_nodes(double n, double mu) {
   return out;
 }
 
-std::shared_ptr<const SurfaceTable> build_surface(double n, const Tables& tb) {
+std::shared_ptr<SurfaceTable> build_surface(double n, const Tables& tb) {
   const auto t0 = std::chrono::steady_clock::now();
   auto st = std::make_shared<SurfaceTable>();
   st->n = n;
@@ -115,6 +115,21 @@ std::shared_ptr<const SurfaceTable> build_surface(double n, const Tables& tb) {
   return st;
 }
 
+// H rows h_i(γ) = H(T_i sin γ, (π − γ)/2) on γ = π s⁴ for every T node: the input of
+// every surface table (G0 and each Gn), and most of the build's time.
+void build_h_rows(Tables& tb) {
+  const int nt = int(tb.T_nodes.size());
+  tb.h_rows.assign(nt, std::vector<double>(kRowNodes));
+  tbb::parallel_for(tbb::blocked_range<int>(0, nt * kRowNodes, 256), [&](const tbb::blocked_range<int>& r) {
+    for (int idx = r.begin(); idx != r.end(); ++idx) {
+      const int i = idx / kRowNodes, k = idx % kRowNodes;
+      const double s = double(k) / (kRowNodes - 1);
+      const double g = kPi * s * s * s * s;
+      tb.h_rows[i][k] = H_exact(tb.T_nodes[i] * std::sin(g), 0.5 * (kPi - g), kBuildRel);
+    }
+  });
+}
+
 void check_resolution(const TableResolution& r) {
   auto bad = [](int v) { return v < 8 || v > 8192; };
   if (bad(r.airlight_u) || bad(r.airlight_v) || bad(r.surface_t) || bad(r.surface_angle))
@@ -123,16 +138,64 @@ void check_resolution(const TableResolution& r) {
 
 }  // namespace
 
+
+// ---- single entries (shared by the build and the cache's spot check) -------------------
+
+double table_rho_entry(int k) {
+  const double w = double(k) / (kRhoNodes - 1);
+  if (k == 0 || k == kRhoNodes - 1) return 1.0;
+  const double z = (w / (1 - w)) * (w / (1 - w));
+  // φ(z) = H(z·η, η)/η as η → 0, here by its own quadrature on x = s/(1 − s)
+  auto f = [&](double s) {
+    const double r = 1 - s;
+    if (!(r > 0)) return 0.0;
+    const double x = s / r;
+    return std::exp(-z * x) / (r * r * (1 + x) * (1 + x));
+  };
+  std::vector<double> pts{0.0, 0.5, 1.0};
+  for (double c : {0.1, 1.0, 10.0, 100.0}) pts.push_back((c / z) / (1 + c / z));
+  return (1 + z) * integrate(f, pts, kBuildRel);
+}
+
+namespace {
+double table_u(const Tables& tb, int i) {
+  const double s = expand(tb.F.x_node(i));
+  return i == tb.res.airlight_u - 1 ? kTableUMax : s * s;
+}
+}  // namespace
+
+float table_F_entry(const Tables& tb, int i, int j) {
+  const double u = table_u(tb, i), v = tb.F.y_node(j);
+  return j == 0 ? 1.0f : float(F_quad(u, v, kBuildRel) / (v * e1(u * v)));
+}
+
+float table_H_entry(const Tables& tb, int i, int j) {
+  // R̃ − 1 = 0 in the limits η → 0 (H → η ρ(z)/(1 + z)) and u = 0 (H = η)
+  if (j == 0 || i == 0) return 0.0f;
+  const double u = table_u(tb, i), eta = tb.H.y_node(j);
+  const double se = std::sin(eta);
+  return float(H_exact(u, eta, kBuildRel) * (1 / eta + u / (se * se)) / tb.rho_lookup(u / eta) - 1);
+}
+
 std::shared_ptr<const SurfaceTable> Tables::gn(double n) const {
   if (n == 1) return g0;
   std::lock_guard<std::mutex> lock(gn_mutex);
   for (const auto& t : gn_cache)
     if (t->n == n) return t;
-  gn_cache.push_back(build_surface(n, *this));
+  const auto t0 = std::chrono::steady_clock::now();
+  std::shared_ptr<SurfaceTable> st = load_surface(cache_dir, res, n);
+  if (!st) {
+    // Tables loaded from the cache come without the H rows: build them on the first Gn miss.
+    if (h_rows.empty()) build_h_rows(const_cast<Tables&>(*this));
+    st = build_surface(n, *this);
+    store_surface(cache_dir, res, *st);
+  }
+  st->build_seconds = seconds_since(t0);
+  gn_cache.push_back(st);
   return gn_cache.back();
 }
 
-std::shared_ptr<const Tables> build_tables(const TableResolution& res) {
+std::shared_ptr<Tables> build_tables(const TableResolution& res) {
   check_resolution(res);
   const auto t0 = std::chrono::steady_clock::now();
   auto tb = std::make_shared<Tables>();
@@ -143,45 +206,19 @@ std::shared_ptr<const Tables> build_tables(const TableResolution& res) {
   // Corner function ρ(z) = (1 + z)·φ(z), φ(z) = ∫₀^∞ e^{−zx}/(1 + x)² dx = H at η → 0
   // in units of η; w = √z/(1 + √z) uniform, ρ(0) = ρ(∞) = 1.
   tb->rho.resize(kRhoNodes);
-  tbb::parallel_for(0, kRhoNodes, [&](int k) {
-    const double w = double(k) / (kRhoNodes - 1);
-    if (k == 0 || k == kRhoNodes - 1) {
-      tb->rho[k] = 1.0;
-      return;
-    }
-    const double z = (w / (1 - w)) * (w / (1 - w));
-    // φ(z) = H(z·η, η)/η as η → 0, here by its own quadrature on x = s/(1 − s)
-    auto f = [&](double s) {
-      const double r = 1 - s;
-      if (!(r > 0)) return 0.0;
-      const double x = s / r;
-      return std::exp(-z * x) / (r * r * (1 + x) * (1 + x));
-    };
-    std::vector<double> pts{0.0, 0.5, 1.0};
-    for (double c : {0.1, 1.0, 10.0, 100.0}) pts.push_back((c / z) / (1 + c / z));
-    tb->rho[k] = (1 + z) * integrate(f, pts, kBuildRel);
-  });
+  tbb::parallel_for(0, kRhoNodes, [&](int k) { tb->rho[k] = table_rho_entry(k); });
 
   // H table: R̃ = H·(1/η + u/sin²η)/ρ(u/η) on (p(u), η).
   tb->H.init(res.airlight_u, res.airlight_v, compress(std::sqrt(kTableUMax)), kHalfPi);
   tbb::parallel_for(0, res.airlight_u, [&](int i) {
-    const double s = expand(tb->F.x_node(i));
-    const double u = i == res.airlight_u - 1 ? kTableUMax : s * s;
     for (int j = 0; j < res.airlight_v; ++j) {
-      const double v = tb->F.y_node(j);
-      tb->F.at(i, j) = j == 0 ? 1.0f : float(F_quad(u, v, kBuildRel) / (v * e1(u * v)));
-      const double eta = tb->H.y_node(j);
-      float r = 0.0f;  // R̃ − 1 = 0 in the limits η → 0 (H → η ρ(z)/(1 + z)) and u = 0 (H = η)
-      if (j > 0 && i > 0) {
-        const double se = std::sin(eta);
-        r = float(H_exact(u, eta, kBuildRel) * (1 / eta + u / (se * se)) / tb->rho_lookup(u / eta) - 1);
-      }
-      tb->H.at(i, j) = r;
+      tb->F.at(i, j) = table_F_entry(*tb, i, j);
+      tb->H.at(i, j) = table_H_entry(*tb, i, j);
     }
   });
 
-  // Surface tables: H rows h_i(γ) = H(T_i sin γ, (π − γ)/2) on γ = π s⁴, shared by G0 and
-  // every later Gn table, then one γ quadrature per angle column.
+  // Surface tables: the H rows on the T nodes, shared by G0 and every later Gn table, then
+  // one γ quadrature per angle column.
   const int nt = res.surface_t;
   tb->T_nodes.resize(nt);
   const double x_max = compress(std::sqrt(kTableTMax));
@@ -189,25 +226,62 @@ std::shared_ptr<const Tables> build_tables(const TableResolution& res) {
     const double s = expand(i * x_max / (nt - 1));
     tb->T_nodes[i] = i == nt - 1 ? kTableTMax : s * s;
   }
-  tb->h_rows.assign(nt, std::vector<double>(kRowNodes));
-  tbb::parallel_for(tbb::blocked_range<int>(0, nt * kRowNodes, 256), [&](const tbb::blocked_range<int>& r) {
-    for (int idx = r.begin(); idx != r.end(); ++idx) {
-      const int i = idx / kRowNodes, k = idx % kRowNodes;
-      const double s = double(k) / (kRowNodes - 1);
-      const double g = kPi * s * s * s * s;
-      tb->h_rows[i][k] = H_exact(tb->T_nodes[i] * std::sin(g), 0.5 * (kPi - g), kBuildRel);
-    }
-  });
+  build_h_rows(*tb);
   tb->g0 = build_surface(1.0, *tb);
   tb->build_seconds = seconds_since(t0);
   return tb;
 }
 
+std::shared_ptr<const Tables> obtain_tables(const TableResolution& res, const std::string& dir, TableCacheResult* info) {
+  check_resolution(res);
+  const auto t0 = std::chrono::steady_clock::now();
+  TableCacheResult r;
+  r.file = dir.empty() ? "" : tables_cache_path(dir, res);
+  std::shared_ptr<Tables> tb = load_tables(dir, res, r.rejected);
+  if (tb) {
+    r.loaded = true;
+    r.rejected.clear();
+  } else {
+    tb = build_tables(res);
+    r.stored = store_tables(dir, *tb);
+  }
+  tb->cache_dir = dir;
+  tb->build_seconds = r.seconds = seconds_since(t0);
+  if (info) *info = r;
+  return tb;
+}
+
 std::shared_ptr<const Tables> default_tables() {
-  static const std::shared_ptr<const Tables> tables = build_tables(TableResolution{});
+  static TableCacheResult info;
+  static const std::shared_ptr<const Tables> tables = obtain_tables(TableResolution{}, table_cache_dir(), &info);
   return tables;
 }
 
+std::shared_ptr<const Tables> shared_tables(const TableResolution& res) {
+  if (res == TableResolution{}) return default_tables();
+  static std::mutex mutex;
+  static std::vector<std::shared_ptr<const Tables>> all;
+  std::lock_guard<std::mutex> lock(mutex);
+  for (const auto& t : all)
+    if (t->res == res) return t;
+  all.push_back(obtain_tables(res, table_cache_dir()));
+  return all.back();
+}
+
 double default_table_build_seconds() { return default_tables()->build_seconds; }
+
+TableCacheResult load_or_build_tables(const std::string& dir, const TableResolution& res,
+                                      const std::vector<double>& exponents) {
+  for (double n : exponents)
+    if (!(n >= 1 && n <= 1000)) throw InputError("sun05: Phong exponent n must be in [1, 1000], got " + std::to_string(n));
+  TableCacheResult r;
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto tb = obtain_tables(res, dir, &r);
+  std::vector<std::shared_ptr<const SurfaceTable>> gns;
+  for (double n : exponents) gns.push_back(tb->gn(n));
+  r.seconds = seconds_since(t0);
+  r.digest = table_digest(*tb, gns);
+  return r;
+}
 
 }  // namespace shaft::sun05

@@ -15,6 +15,7 @@
 #include <cmath>
 #include <memory>
 #include <mutex>
+#include <string>
 #include <vector>
 
 #include "shaft/sun05/sun05.h"
@@ -124,15 +125,37 @@ struct Tables {
   std::shared_ptr<const SurfaceTable> gn(double n) const;
 
   // State for building Gn tables later: e^{T}-free H rows on the γ grid of each T node.
+  // Empty when the tables came from the cache: built on the first Gn table that misses it.
   std::vector<double> T_nodes;
-  std::vector<std::vector<double>> h_rows;
+  mutable std::vector<std::vector<double>> h_rows;
+  std::string cache_dir;  ///< where Gn tables are looked up and stored ("" = no cache)
   mutable std::mutex gn_mutex;
   mutable std::vector<std::shared_ptr<const SurfaceTable>> gn_cache;
 };
 
 /// Builds every table of `res` (in parallel); Gn tables come later through Tables::gn.
-std::shared_ptr<const Tables> build_tables(const TableResolution& res);
+std::shared_ptr<Tables> build_tables(const TableResolution& res);
+/// The tables of `res` from the cache in `dir` ("" = none), else built and stored there.
+std::shared_ptr<const Tables> obtain_tables(const TableResolution& res, const std::string& dir,
+                                            TableCacheResult* info = nullptr);
 /// The process-wide tables of the default resolution, built on first call.
 std::shared_ptr<const Tables> default_tables();
+/// The process-wide tables of `res` (through the cache), one set per resolution.
+std::shared_ptr<const Tables> shared_tables(const TableResolution& res);
+
+// Single table entries, as the build computes them (the cache's spot check recomputes a few).
+double table_rho_entry(int k);
+float table_F_entry(const Tables& tb, int i, int j);  // needs tb.F's axes
+float table_H_entry(const Tables& tb, int i, int j);  // needs tb.H's axes and tb.rho
+
+// The cache files (sun05_cache.cpp). Loads return null on any mismatch (`why` says which).
+std::string tables_cache_path(const std::string& dir, const TableResolution& res);
+std::string surface_cache_path(const std::string& dir, const TableResolution& res, double n);
+std::shared_ptr<Tables> load_tables(const std::string& dir, const TableResolution& res, std::string& why);
+bool store_tables(const std::string& dir, const Tables& tb);
+std::shared_ptr<SurfaceTable> load_surface(const std::string& dir, const TableResolution& res, double n);
+bool store_surface(const std::string& dir, const TableResolution& res, const SurfaceTable& st);
+/// Checksum of the tables' stored values (F, H, ρ, G0 and the given Gn tables).
+uint64_t table_digest(const Tables& tb, const std::vector<std::shared_ptr<const SurfaceTable>>& gn);
 
 }  // namespace shaft::sun05

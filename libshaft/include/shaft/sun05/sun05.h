@@ -37,7 +37,9 @@
 // tests/sun05/test_sun05.cpp.
 #pragma once
 
+#include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 namespace shaft::sun05 {
@@ -145,7 +147,33 @@ double airlight_exact(double beta, double I0, double T_sv, double T_vp, double g
 /// e^{T}·Gn(T, θ) by quadrature (n = 1 gives G0), with cos θ; finite for any T ≥ 0.
 double Gn_scaled_exact(double n, double T_sp, double cos_theta);
 
-/// Seconds spent building the process-wide default tables (builds them on first call).
+/// Seconds the process spent getting its default tables: loading them from the cache, or
+/// building them on a miss (on first call it gets them).
 double default_table_build_seconds();
+
+// ---- the table cache (docs/sun05.md, "Table cache") -------------------------------------
+// Table mode's tables (each resolution, and each Gn exponent) are built once per machine and
+// stored in table_cache_dir(); every later process loads them (milliseconds instead of
+// seconds). Files are versioned by the Sun05 sources and compiler, checksummed, spot-checked
+// against the quadrature and written by rename, so concurrent processes never see a partial,
+// corrupt or stale table: such a file is rebuilt and replaced.
+
+/// $SHAFT_CACHE_DIR/sun05 (SHAFT_CACHE_DIR empty, "0" or "off": no cache), else
+/// $XDG_CACHE_HOME/shaft/sun05, else $HOME/.cache/shaft/sun05, else "" (no cache).
+std::string table_cache_dir();
+
+struct TableCacheResult {
+  bool loaded = false;   ///< the tables came from the cache file
+  bool stored = false;   ///< they were built and written to it
+  std::string file;      ///< the cache file of the F/H/G0 tables ("" without a cache)
+  std::string rejected;  ///< why an existing file was not used (missing, stale, corrupt, …)
+  double seconds = 0;    ///< spent loading or building
+  uint64_t digest = 0;   ///< checksum of every table's values (equal for loaded and built)
+};
+/// Gets the tables of `res` and the Gn tables of `exponents` through the cache in `dir`
+/// (the directory itself; "" = build without a cache). Tests, benchmarks and the farm's
+/// warm-up use it; Evaluator does the same through table_cache_dir().
+TableCacheResult load_or_build_tables(const std::string& dir, const TableResolution& res = {},
+                                      const std::vector<double>& exponents = {});
 
 }  // namespace shaft::sun05
