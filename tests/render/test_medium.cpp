@@ -289,3 +289,121 @@ TEST(Medium, GridMemoryEstimateFromDescriptors) {
 }
 
 }  // namespace
+
+namespace {
+
+// A hard-edged box of d̄ = 1 whose low faces lie on leaf boundaries (index 0), voxel 1.
+shaft::Medium hard_box(const std::string& dir) {
+  GridSpec g;
+  g.voxel_size = 1.0;
+  g.lo = openvdb::Coord(0, 0, 0);
+  g.hi = openvdb::Coord(15, 15, 15);
+  g.density = 1.0f;
+  write_grid(dir + "/hard.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/hard.vdb";
+  return shaft::Medium(vd, true);
+}
+
+}  // namespace
+
+// Issue 12 §6: the trilinear field has a one-voxel ramp into the inactive zero voxels
+// beyond a hard edge (OpenVDB's BoxSampler, vdb_render, Cycles); it is sampled, while the
+// nearest filter keeps each voxel's own cube.
+TEST(Medium, TrilinearSamplesTheRampBeyondAHardEdge) {
+  const shaft::Medium m = hard_box(test_dir());
+  auto s = m.make_sampler();
+  bool active = false;
+  // Inside: 1. Half a voxel beyond a face: halfway down the ramp; beyond an edge and a
+  // corner: the products of the per-axis ramps.
+  EXPECT_EQ(s->density({5, 5, 5}, true, active), 1.f);
+  EXPECT_EQ(s->density({-0.5, 5.2, 5.7}, true, active), 0.5f);
+  EXPECT_TRUE(active);
+  EXPECT_EQ(s->density({-0.5, -0.5, 5.3}, true, active), 0.25f);
+  EXPECT_TRUE(active);
+  EXPECT_EQ(s->density({-0.5, -0.5, -0.5}, true, active), 0.125f);
+  EXPECT_EQ(s->density({15.75, 5, 5}, true, active), 0.25f);  // a high face
+  EXPECT_TRUE(active);
+  EXPECT_EQ(s->density({-0.25, 15.5, 15.5}, true, active), 0.1875f);  // an edge, the stencil across leaves
+  EXPECT_TRUE(active);
+  EXPECT_EQ(s->density({-1.5, 5, 5}, true, active), 0.f);  // beyond the ramp
+  EXPECT_FALSE(active);
+  EXPECT_EQ(s->density({5, 5, 17.01}, true, active), 0.f);
+  EXPECT_FALSE(active);
+  // nearest: a voxel's cube [i − ½, i + ½)
+  EXPECT_EQ(s->density({-0.49, 5, 5}, false, active), 1.f);
+  EXPECT_TRUE(active);
+  EXPECT_EQ(s->density({-0.51, 5, 5}, false, active), 0.f);
+  EXPECT_FALSE(active);
+  // A box inside one leaf: the leaf-local path sees the same ramp.
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.voxel_size = 1.0;
+  g.lo = openvdb::Coord(2, 2, 2);
+  g.hi = openvdb::Coord(5, 5, 5);
+  g.density = 1.0f;
+  write_grid(dir + "/small.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/small.vdb";
+  const shaft::Medium small(vd, true);
+  auto t = small.make_sampler();
+  EXPECT_EQ(t->density({1.5, 3.3, 4.1}, true, active), 0.5f);
+  EXPECT_TRUE(active);
+  EXPECT_EQ(t->density({5.75, 5.5, 3}, true, active), 0.125f);
+  EXPECT_TRUE(active);
+  EXPECT_EQ(t->density({0.9, 3, 3}, true, active), 0.f);
+  EXPECT_FALSE(active);
+}
+
+// Empty-space skipping is exact: every lattice point of a ray where the field is active
+// lies inside a span, including rays along the strips of the box's edges where two low
+// faces lie on leaf boundaries (face-only dilation gave them no span), and rays across the
+// corners. Brute force: every lattice point of the whole ray, no spans.
+TEST(Medium, SpansCoverTheWholeSupportAlongEdgesAndCorners) {
+  const shaft::Medium m = hard_box(test_dir());
+  auto s = m.make_sampler();
+  std::vector<shaft::Span> spans;
+  struct Ray {
+    glm::dvec3 o, d;
+  };
+  std::vector<Ray> rays = {
+      {{-0.5, -0.5, -30}, {0, 0, 1}},    // along the edge x = y = −½ (the low faces' shared edge)
+      {{-0.9, -0.2, -30}, {0, 0, 1}},    // the same strip, off centre
+      {{-30, -0.6, -0.4}, {1, 0, 0}},    // along the edge y = z = −½
+      {{-0.3, -30, 15.8}, {0, 1, 0}},    // along a low/high edge
+      {{15.6, 15.6, -30}, {0, 0, 1}},    // along the high-high edge
+  };
+  // Nearly axis-parallel and diagonal rays grazing the corners.
+  for (int k = 0; k < 40; ++k) {
+    const double a = 0.05 * k;
+    rays.push_back({{-0.5 - 0.02 * k, -0.5, -30}, glm::normalize(glm::dvec3(0.001 * k, 0.0005 * k, 1))});
+    rays.push_back({{-20 - a, -20, -20 + a}, glm::normalize(glm::dvec3(1, 1, 1))});
+  }
+  for (int mode = 0; mode < 2; ++mode) {
+    const bool trilinear = mode == 0;
+    for (size_t r = 0; r < rays.size(); ++r) {
+      SCOPED_TRACE("ray " + std::to_string(r) + (trilinear ? " trilinear" : " nearest"));
+      const Ray& ray = rays[r];
+      const double step = 0.05, t_end = 80;
+      double all = 0, in_spans = 0;
+      int active_points = 0;
+      s->spans(ray.o, ray.d, 0, t_end, spans);
+      for (double t = 0.5 * step; t < t_end; t += step) {
+        bool active = false;
+        const float v = s->density(ray.o + t * ray.d, trilinear, active);
+        if (!active) continue;
+        ++active_points;
+        all += v;
+        for (const auto& sp : spans)
+          if (t >= sp.t0 && t <= sp.t1) {
+            in_spans += v;
+            break;
+          }
+      }
+      if (trilinear) {
+        EXPECT_GT(active_points, 0);  // (nearest: some strips lie outside every voxel)
+      }
+      EXPECT_EQ(in_spans, all);
+    }
+  }
+}

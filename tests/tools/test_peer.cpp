@@ -120,6 +120,42 @@ TEST(Peer, HomogeneousBoxAgreesWithVdbRender) {
   EXPECT_GT(bad.rel_rmse, 0.1);
 }
 
+// Issue 12 §6: a hard-edged box of density 1 (what modelling tools and simulators write),
+// with no taper. vdb_render integrates the trilinear ramp into the inactive zero voxels
+// beyond each face; shaft samples the same full support now. Before, shaft read 0 wherever
+// the nearest voxel was inactive and came out ~3% dark (a band at the silhouette black).
+TEST(Peer, HardEdgedBoxAgreesWithVdbRender) {
+  if (!have_vdb_render()) GTEST_SKIP() << "vdb_render is not on PATH (Debian: libopenvdb-tools)";
+  const std::string dir = shaft_test::test_dir();
+  const BoxCase box;
+  shaft_test::GridSpec g;
+  g.voxel_size = box.voxel;
+  g.lo = {3, 3, 3};  // not on a leaf boundary: vdb_render drops half a voxel there (docs/peer.md)
+  g.hi = {28, 28, 26};
+  g.density = 1.0f;
+  g.with_direction = false;
+  const std::string vdb = dir + "/hard.vdb";
+  shaft_test::write_grid(vdb, g);
+  const shaft::ExrImage coarse = vdb_render(dir, vdb, box, 0.2), fine = vdb_render(dir, vdb, box, 0.1);
+  shaft::ExrImage ref = fine;
+  for (const char* c : {"R", "G", "B"})
+    for (size_t i = 0; i < ref.channels[c].size(); ++i)
+      ref.channels[c][i] = 2 * fine.channels.at(c)[i] - coarse.channels.at(c)[i];
+  shaft_test::write_text(dir + "/scene.json", box.scene_json(vdb, 0.25, 1, 1));
+  const auto r = run(SHAFT_RENDER_EXE, "'" + dir + "/scene.json' -o '" + dir + "/shaft.exr' --quiet");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const shaft::CompareResult cmp = shaft::compare_images(shaft::read_exr(dir + "/shaft.exr"), ref, {}, "shaft", "vdb_render");
+  std::printf("hard-edged box vs vdb_render: rel_rmse %.3g, rel_bias %+.3g, lit %zu\n", cmp.rel_rmse, cmp.rel_bias,
+              size_t(cmp.lit_pixels));
+  EXPECT_GT(cmp.lit_pixels, 100u);
+  // Measured: 1.9e-3 RMSE, −7e-5 bias. The RMSE bound is twice the soft box's: at a hard
+  // edge vdb_render's two steps differ by 3.7e-3, and the ramp's kinks leave part of that
+  // in the Richardson extrapolation. The old reading (0 beyond the last voxel's half-width)
+  // was 3.7e-2 RMSE and −2.7e-2 bias against the same reference, ten times these bounds.
+  EXPECT_LT(cmp.rel_rmse, 4e-3);
+  EXPECT_LT(std::fabs(cmp.rel_bias), 1e-3);
+}
+
 }  // namespace
 
 #endif  // SHAFT_RENDER_EXE

@@ -10,6 +10,7 @@
 
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/RayIntersector.h>
 
 #include "shaft/core/error.h"
@@ -18,7 +19,7 @@
 namespace shaft {
 namespace {
 
-using Intersector = openvdb::tools::VolumeRayIntersector<openvdb::FloatGrid, 0>;
+using Intersector = openvdb::tools::VolumeRayIntersector<openvdb::MaskGrid, 0>;
 using VdbRay = openvdb::math::Ray<double>;
 
 std::string type_list(const openvdb::io::File& f) {
@@ -109,6 +110,7 @@ void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
 struct Medium::Impl {
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
+  openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans)
   std::unique_ptr<Intersector> intersector;  // the master; samplers hold shallow copies
   double voxel_size = 1;
 };
@@ -165,9 +167,18 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
     info_.world_min[i] = std::min(lo[i], hi[i]);
     info_.world_max[i] = std::max(lo[i], hi[i]);
   }
-  // One voxel of dilation covers the intersector's cell-corner convention ([i, i+1]) vs
-  // OpenVDB's cell-centred voxels ([i − ½, i + ½]) and the trilinear kernel's reach.
-  impl_->intersector = std::make_unique<Intersector>(dg, 1);
+  // The spans: leaf nodes of the active topology dilated by one voxel across faces, edges
+  // and vertices. A sample at index x has its stencil at b = floor(x) … b + 1 (trilinear)
+  // or its nearest voxel in b … b + 1 (nearest), and the intersector's leaf cells are
+  // [origin, origin + 8), so x is inside a span iff voxel b is in the dilated topology:
+  // b is one of the 26 neighbours of an active voxel. (Face neighbours alone missed the
+  // strips along edges where two low faces of the active region lie on leaf boundaries.)
+  impl_->span_mask = openvdb::MaskGrid::create();
+  impl_->span_mask->setTransform(dg.transformPtr());
+  impl_->span_mask->tree().topologyUnion(dg.tree());
+  openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                     openvdb::tools::PRESERVE_TILES);
+  impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
 }
 
 Medium::~Medium() = default;
@@ -213,10 +224,13 @@ class VdbSampler final : public Medium::Sampler {
       if (!active) return 0.f;
       return clamp(v);
     }
-    // Trilinear, leaf-local: when the 2×2×2 stencil lies in one leaf node (7 of 8 positions
-    // per axis), the eight values come straight from that leaf's buffer, and consecutive
-    // steps of a ray mostly reuse the leaf of the previous step without a tree walk. The
-    // arithmetic is BoxSampler's, term for term (bit-identical results).
+    // Trilinear: OpenVDB's field, over its full support. The point is sampled wherever any
+    // of the 8 voxels of its stencil is active, so the ramp into inactive (zero) voxels
+    // beyond a hard edge counts, as in vdb_render and Cycles; all-inactive stencils read 0.
+    // Leaf-local: when the 2×2×2 stencil lies in one leaf node (7 of 8 positions per axis),
+    // the values and active bits come straight from that leaf, and consecutive steps of a
+    // ray mostly reuse the previous step's leaf without a tree walk. The arithmetic is
+    // BoxSampler's, term for term (bit-identical to it).
     const openvdb::Coord b(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
     if ((b.x() & 7) != 7 && (b.y() & 7) != 7 && (b.z() & 7) != 7) {
       const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
@@ -226,9 +240,11 @@ class VdbSampler final : public Medium::Sampler {
         leaf_valid_ = true;
       }
       if (leaf_) {
-        active = leaf_->isValueOn(last_voxel_);
-        if (!active) return 0.f;
         const openvdb::Index o = openvdb::FloatTree::LeafNodeType::coordToOffset(b);
+        const auto& mask = leaf_->getValueMask();
+        active = mask.isOn(o) || mask.isOn(o + 1) || mask.isOn(o + 8) || mask.isOn(o + 9) || mask.isOn(o + 64) ||
+                 mask.isOn(o + 65) || mask.isOn(o + 72) || mask.isOn(o + 73);
+        if (!active) return 0.f;
         const float d000 = leaf_->getValue(o), d001 = leaf_->getValue(o + 1), d010 = leaf_->getValue(o + 8),
                     d011 = leaf_->getValue(o + 9), d100 = leaf_->getValue(o + 64), d101 = leaf_->getValue(o + 65),
                     d110 = leaf_->getValue(o + 72), d111 = leaf_->getValue(o + 73);
@@ -238,9 +254,8 @@ class VdbSampler final : public Medium::Sampler {
         return clamp(v);
       }
     }
-    active = dacc_.probeValue(last_voxel_, v);
+    active = openvdb::tools::BoxSampler::sample(dacc_, x, v);
     if (!active) return 0.f;
-    v = openvdb::tools::BoxSampler::sample(dacc_, x);
     return clamp(v);
   }
 
