@@ -47,7 +47,9 @@ double io_closed_form(const glm::dvec3& o, const glm::dvec3& d, const glm::dvec3
 // Mean |render − closed form| / mean closed form over the pixels whose ray meets the box.
 double analytic_error(const std::string& dir, double step) {
   const shaft::Frame f = render_doc(analytic_scene(step), dir);
-  const glm::dvec3 o(1.6, -4.0, 1.6), L(1.6, 1.6, 4.0), lo(-0.05), hi(3.15);
+  // The box's voxels 0…31 (voxel 0.1) cover [−0.05, 3.15]; the trilinear field's support,
+  // where the march samples (any stencil voxel active), reaches half a voxel further.
+  const glm::dvec3 o(1.6, -4.0, 1.6), L(1.6, 1.6, 4.0), lo(-0.1), hi(3.2);
   const glm::dvec3 fwd(0, 1, 0), right(1, 0, 0), up(0, 0, 1);
   const double tan_half = std::tan(20.0 * M_PI / 180.0), aspect = 40.0 / 30.0;
   double err = 0, ref = 0;

@@ -249,7 +249,7 @@ TEST_F(Tool, HostileObjFilesFailWithOneClearLine) {
 TEST_F(Tool, MaxMemoryRefusesBeforeRendering) {
   const std::string scene = dir_ + "/s.json";
   write_text(scene, good_scene().dump());
-  // 1024² shadow maps: 6 faces × 2 float layers = 48 MiB, far over 10M.
+  // 1024² shadow maps: 6 faces × 4 float layers = 96 MiB, far over 10M.
   expect_failure("over", good_scene().dump(), "would need about", "--max-memory 10M");
   ToolRun r = run(dir_, scene + " -o " + dir_ + "/o.exr --quiet --max-memory 10M");
   EXPECT_NE(r.err.find("more than the --max-memory limit of 10.0 MiB"), std::string::npos) << r.err;
@@ -266,7 +266,7 @@ TEST_F(Tool, MaxMemoryRefusesBeforeRendering) {
   j["camera"]["resolution"] = {4, 4};
   j["render"] = {{"shadow_map_size", 16}};
   j["model"]["is_gain"] = 1.0;
-  expect_failure("grids", j.dump(), "(frame and 1 shadow map(s) 12.8 KiB, grids ", "--max-memory 1M");
+  expect_failure("grids", j.dump(), "(frame and 1 shadow map(s) 27.8 KiB, grids ", "--max-memory 1M");
   expect_failure("bad_size", good_scene().dump(), "--max-memory", "--max-memory lots");
 }
 

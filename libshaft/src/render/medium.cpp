@@ -186,6 +186,8 @@ Medium::~Medium() = default;
 namespace {
 
 class VdbSampler final : public Medium::Sampler {
+  using Leaf = openvdb::FloatTree::LeafNodeType;
+
  public:
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
              double voxel_size, float max_value)
@@ -227,35 +229,56 @@ class VdbSampler final : public Medium::Sampler {
     // Trilinear: OpenVDB's field, over its full support. The point is sampled wherever any
     // of the 8 voxels of its stencil is active, so the ramp into inactive (zero) voxels
     // beyond a hard edge counts, as in vdb_render and Cycles; all-inactive stencils read 0.
-    // Leaf-local: when the 2×2×2 stencil lies in one leaf node (7 of 8 positions per axis),
-    // the values and active bits come straight from that leaf, and consecutive steps of a
-    // ray mostly reuse the previous step's leaf without a tree walk. The arithmetic is
-    // BoxSampler's, term for term (bit-identical to it).
+    // Leaf-local: the stencil's values and active bits come straight from the leaf nodes'
+    // buffers, and consecutive steps of a ray mostly reuse the previous step's leaves
+    // without a tree walk. The arithmetic is BoxSampler's, term for term (bit-identical).
     const openvdb::Coord b(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
-    if ((b.x() & 7) != 7 && (b.y() & 7) != 7 && (b.z() & 7) != 7) {
-      const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
-      if (origin != leaf_origin_ || !leaf_valid_) {
-        leaf_ = dacc_.probeConstLeaf(b);
-        leaf_origin_ = origin;
-        leaf_valid_ = true;
-      }
-      if (leaf_) {
-        const openvdb::Index o = openvdb::FloatTree::LeafNodeType::coordToOffset(b);
-        const auto& mask = leaf_->getValueMask();
+    const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
+    if (origin != block_origin_ || !block_valid_) {
+      block_origin_ = origin;
+      block_valid_ = true;
+      block_fetched_ = 0;
+    }
+    const double u = x[0] - b.x(), w1 = x[1] - b.y(), w2 = x[2] - b.z();
+    const int ex = (b.x() & 7) == 7, ey = (b.y() & 7) == 7, ez = (b.z() & 7) == 7;
+    if (!(ex | ey | ez)) {
+      const Leaf* leaf = block_leaf(0);
+      if (leaf) {
+        const openvdb::Index o = Leaf::coordToOffset(b);
+        const auto& mask = leaf->getValueMask();
         active = mask.isOn(o) || mask.isOn(o + 1) || mask.isOn(o + 8) || mask.isOn(o + 9) || mask.isOn(o + 64) ||
                  mask.isOn(o + 65) || mask.isOn(o + 72) || mask.isOn(o + 73);
         if (!active) return 0.f;
-        const float d000 = leaf_->getValue(o), d001 = leaf_->getValue(o + 1), d010 = leaf_->getValue(o + 8),
-                    d011 = leaf_->getValue(o + 9), d100 = leaf_->getValue(o + 64), d101 = leaf_->getValue(o + 65),
-                    d110 = leaf_->getValue(o + 72), d111 = leaf_->getValue(o + 73);
-        const double u = x[0] - b.x(), w1 = x[1] - b.y(), w2 = x[2] - b.z();
+        const float d000 = leaf->getValue(o), d001 = leaf->getValue(o + 1), d010 = leaf->getValue(o + 8),
+                    d011 = leaf->getValue(o + 9), d100 = leaf->getValue(o + 64), d101 = leaf->getValue(o + 65),
+                    d110 = leaf->getValue(o + 72), d111 = leaf->getValue(o + 73);
         v = lerp(lerp(lerp(d000, d001, w2), lerp(d010, d011, w2), w1),
                  lerp(lerp(d100, d101, w2), lerp(d110, d111, w2), w1), u);
         return clamp(v);
       }
     }
-    active = openvdb::tools::BoxSampler::sample(dacc_, x, v);
+    // The stencil crosses leaf boundaries (or lies in a tile): each corner from the leaf of
+    // the 2×2×2 block of leaves at `origin` it falls in, fetched once per block; corners in
+    // no leaf (tiles, background) through the accessor.
+    float d[2][2][2];
+    active = false;
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j)
+        for (int k = 0; k < 2; ++k) {
+          const openvdb::Coord c = b.offsetBy(i, j, k);
+          const int which = ((b.x() & 7) + i > 7) | (((b.y() & 7) + j > 7) << 1) | (((b.z() & 7) + k > 7) << 2);
+          const Leaf* leaf = block_leaf(which);
+          if (leaf) {
+            const openvdb::Index o = Leaf::coordToOffset(c);
+            d[i][j][k] = leaf->getValue(o);
+            active = active || leaf->isValueOn(o);
+          } else {
+            active = dacc_.probeValue(c, d[i][j][k]) || active;
+          }
+        }
     if (!active) return 0.f;
+    v = lerp(lerp(lerp(d[0][0][0], d[0][0][1], w2), lerp(d[0][1][0], d[0][1][1], w2), w1),
+             lerp(lerp(d[1][0][0], d[1][0][1], w2), lerp(d[1][1][0], d[1][1][1], w2), w1), u);
     return clamp(v);
   }
 
@@ -305,10 +328,19 @@ class VdbSampler final : public Medium::Sampler {
   double voxel_size_;
   openvdb::Mat4d inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
-  // The leaf of the last trilinear lookup (null: no leaf node there) and the last point.
-  const openvdb::FloatTree::LeafNodeType* leaf_ = nullptr;
-  openvdb::Coord leaf_origin_;
-  bool leaf_valid_ = false;
+  // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear
+  // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.
+  const Leaf* block_leaf(int k) {
+    if (!(block_fetched_ >> k & 1)) {
+      block_[k] = dacc_.probeConstLeaf(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0));
+      block_fetched_ |= 1u << k;
+    }
+    return block_[k];
+  }
+  const Leaf* block_[8] = {};
+  unsigned block_fetched_ = 0;
+  openvdb::Coord block_origin_;
+  bool block_valid_ = false;
   dvec3 last_p_{std::numeric_limits<double>::quiet_NaN()};
   openvdb::Coord last_voxel_;
 };
