@@ -111,32 +111,36 @@ void bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, int 
   const openvdb::math::Transform& xf = grid->transform();
   std::vector<double> t_bare, t_before, t_now;
   double s_bare = 0, s_before = 0, s_now = 0;
-  // Run 0 is a warm-up (delayed loading reads the leaf buffers on first touch); runs interleave.
-  for (int r = 0; r <= runs; ++r) {
-    if (r == 1) t_bare.clear(), t_before.clear(), t_now.clear();
-    auto acc = grid->getConstAccessor();
+  // Each timed pass follows an untimed pass of the same lookup over the same points, so
+  // that each starts with its own grid in the caches (the medium's grid and this bench's
+  // copy are two allocations; delayed loading also reads leaf buffers on first touch).
+  auto acc = grid->getConstAccessor();
+  auto bare = [&](const glm::dvec3& p) {
+    return double(openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(openvdb::Vec3d(p.x, p.y, p.z))));
+  };
+  auto before = [&](const glm::dvec3& p) {
+    const openvdb::Vec3d xi = xf.worldToIndex(openvdb::Vec3d(p.x, p.y, p.z));
+    float v = 0;
+    const openvdb::Coord n(int(std::floor(xi[0] + 0.5)), int(std::floor(xi[1] + 0.5)), int(std::floor(xi[2] + 0.5)));
+    if (!acc.probeValue(n, v)) return 0.0;
+    return double(openvdb::tools::BoxSampler::sample(acc, xi));
+  };
+  auto now = [&](const glm::dvec3& p) {
+    bool active = false;
+    return double(sampler->density(p, true, active));
+  };
+  for (int r = 0; r < runs; ++r) {
+    each(bare);
     auto t0 = Clock::now();
-    s_bare = each([&](const glm::dvec3& p) {
-      return double(openvdb::tools::BoxSampler::sample(acc, xf.worldToIndex(openvdb::Vec3d(p.x, p.y, p.z))));
-    });
+    s_bare = each(bare);
     t_bare.push_back(since(t0));
-    auto acc2 = grid->getConstAccessor();
+    each(before);
     t0 = Clock::now();
-    s_before = each([&](const glm::dvec3& p) {
-      const openvdb::Vec3d xi = xf.worldToIndex(openvdb::Vec3d(p.x, p.y, p.z));
-      float v = 0;
-      const openvdb::Coord n(int(std::floor(xi[0] + 0.5)), int(std::floor(xi[1] + 0.5)), int(std::floor(xi[2] + 0.5)));
-      if (!acc2.probeValue(n, v)) return 0.0;
-      return double(openvdb::tools::BoxSampler::sample(acc2, xi));
-    });
+    s_before = each(before);
     t_before.push_back(since(t0));
-    auto fresh = medium.make_sampler();
-    fresh->spans(c.from, fwd, 0, 1e3, spans);
+    each(now);
     t0 = Clock::now();
-    s_now = each([&](const glm::dvec3& p) {
-      bool active = false;
-      return double(fresh->density(p, true, active));
-    });
+    s_now = each(now);
     t_now.push_back(since(t0));
   }
   const double n = double(points);
