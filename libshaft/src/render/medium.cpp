@@ -10,6 +10,7 @@
 
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
+#include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/RayIntersector.h>
 
 #include "shaft/core/error.h"
@@ -18,7 +19,7 @@
 namespace shaft {
 namespace {
 
-using Intersector = openvdb::tools::VolumeRayIntersector<openvdb::FloatGrid, 0>;
+using Intersector = openvdb::tools::VolumeRayIntersector<openvdb::MaskGrid, 0>;
 using VdbRay = openvdb::math::Ray<double>;
 
 std::string type_list(const openvdb::io::File& f) {
@@ -109,6 +110,7 @@ void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
 struct Medium::Impl {
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
+  openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans)
   std::unique_ptr<Intersector> intersector;  // the master; samplers hold shallow copies
   double voxel_size = 1;
 };
@@ -165,9 +167,18 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
     info_.world_min[i] = std::min(lo[i], hi[i]);
     info_.world_max[i] = std::max(lo[i], hi[i]);
   }
-  // One voxel of dilation covers the intersector's cell-corner convention ([i, i+1]) vs
-  // OpenVDB's cell-centred voxels ([i − ½, i + ½]) and the trilinear kernel's reach.
-  impl_->intersector = std::make_unique<Intersector>(dg, 1);
+  // The spans: leaf nodes of the active topology dilated by one voxel across faces, edges
+  // and vertices. A sample at index x has its stencil at b = floor(x) … b + 1 (trilinear)
+  // or its nearest voxel in b … b + 1 (nearest), and the intersector's leaf cells are
+  // [origin, origin + 8), so x is inside a span iff voxel b is in the dilated topology:
+  // b is one of the 26 neighbours of an active voxel. (Face neighbours alone missed the
+  // strips along edges where two low faces of the active region lie on leaf boundaries.)
+  impl_->span_mask = openvdb::MaskGrid::create();
+  impl_->span_mask->setTransform(dg.transformPtr());
+  impl_->span_mask->tree().topologyUnion(dg.tree());
+  openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                     openvdb::tools::PRESERVE_TILES);
+  impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
 }
 
 Medium::~Medium() = default;
@@ -175,6 +186,8 @@ Medium::~Medium() = default;
 namespace {
 
 class VdbSampler final : public Medium::Sampler {
+  using Leaf = openvdb::FloatTree::LeafNodeType;
+
  public:
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
              double voxel_size, float max_value)
@@ -191,25 +204,90 @@ class VdbSampler final : public Medium::Sampler {
 
   openvdb::Vec3d to_index(const dvec3& p) const { return inv_.transform(openvdb::Vec3d(p.x, p.y, p.z)); }
 
+  // BoxSampler's interpolation step: (b − a)·w in double, rounded to float, added to a.
+  static float lerp(float a, float b, double w) { return a + float((b - a) * w); }
+  // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (docs/model.md).
+  float clamp(float v) const {
+    if (!(v > 0.f)) return 0.f;
+    return v < max_value_ ? v : max_value_;
+  }
+
   static openvdb::Coord nearest(const openvdb::Vec3d& x) {
     return openvdb::Coord(int(std::floor(x[0] + 0.5)), int(std::floor(x[1] + 0.5)), int(std::floor(x[2] + 0.5)));
   }
 
   float density(const dvec3& p, bool trilinear, bool& active) override {
     const openvdb::Vec3d x = to_index(p);
+    last_p_ = p;
+    last_voxel_ = nearest(x);
     float v = 0.f;
-    active = dacc_.probeValue(nearest(x), v);
+    if (!trilinear) {
+      active = dacc_.probeValue(last_voxel_, v);
+      if (!active) return 0.f;
+      return clamp(v);
+    }
+    // Trilinear: OpenVDB's field, over its full support. The point is sampled wherever any
+    // of the 8 voxels of its stencil is active, so the ramp into inactive (zero) voxels
+    // beyond a hard edge counts, as in vdb_render and Cycles; all-inactive stencils read 0.
+    // Leaf-local: the stencil's values and active bits come straight from the leaf nodes'
+    // buffers, and consecutive steps of a ray mostly reuse the previous step's leaves
+    // without a tree walk. The arithmetic is BoxSampler's, term for term (bit-identical).
+    const openvdb::Coord b(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
+    const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
+    if (origin != block_origin_ || !block_valid_) {
+      block_origin_ = origin;
+      block_valid_ = true;
+      block_fetched_ = 0;
+    }
+    const double u = x[0] - b.x(), w1 = x[1] - b.y(), w2 = x[2] - b.z();
+    const int ex = (b.x() & 7) == 7, ey = (b.y() & 7) == 7, ez = (b.z() & 7) == 7;
+    if (!(ex | ey | ez)) {
+      const Leaf* leaf = block_leaf(0);
+      if (leaf) {
+        const openvdb::Index o = Leaf::coordToOffset(b);
+        const auto& mask = leaf->getValueMask();
+        active = mask.isOn(o) || mask.isOn(o + 1) || mask.isOn(o + 8) || mask.isOn(o + 9) || mask.isOn(o + 64) ||
+                 mask.isOn(o + 65) || mask.isOn(o + 72) || mask.isOn(o + 73);
+        if (!active) return 0.f;
+        const float d000 = leaf->getValue(o), d001 = leaf->getValue(o + 1), d010 = leaf->getValue(o + 8),
+                    d011 = leaf->getValue(o + 9), d100 = leaf->getValue(o + 64), d101 = leaf->getValue(o + 65),
+                    d110 = leaf->getValue(o + 72), d111 = leaf->getValue(o + 73);
+        v = lerp(lerp(lerp(d000, d001, w2), lerp(d010, d011, w2), w1),
+                 lerp(lerp(d100, d101, w2), lerp(d110, d111, w2), w1), u);
+        return clamp(v);
+      }
+    }
+    // The stencil crosses leaf boundaries (or lies in a tile): each corner from the leaf of
+    // the 2×2×2 block of leaves at `origin` it falls in, fetched once per block; corners in
+    // no leaf (tiles, background) through the accessor.
+    float d[2][2][2];
+    active = false;
+    for (int i = 0; i < 2; ++i)
+      for (int j = 0; j < 2; ++j)
+        for (int k = 0; k < 2; ++k) {
+          const openvdb::Coord c = b.offsetBy(i, j, k);
+          const int which = ((b.x() & 7) + i > 7) | (((b.y() & 7) + j > 7) << 1) | (((b.z() & 7) + k > 7) << 2);
+          const Leaf* leaf = block_leaf(which);
+          if (leaf) {
+            const openvdb::Index o = Leaf::coordToOffset(c);
+            d[i][j][k] = leaf->getValue(o);
+            active = active || leaf->isValueOn(o);
+          } else {
+            active = dacc_.probeValue(c, d[i][j][k]) || active;
+          }
+        }
     if (!active) return 0.f;
-    if (trilinear) v = openvdb::tools::BoxSampler::sample(dacc_, x);
-    // d̄ is a fraction: interpolation and foreign grids can leave [0, 1] (docs/model.md).
-    if (!(v > 0.f)) return 0.f;
-    return v < max_value_ ? v : max_value_;
+    v = lerp(lerp(lerp(d[0][0][0], d[0][0][1], w2), lerp(d[0][1][0], d[0][1][1], w2), w1),
+             lerp(lerp(d[1][0][0], d[1][0][1], w2), lerp(d[1][1][0], d[1][1][1], w2), w1), u);
+    return clamp(v);
   }
 
   dvec3 direction(const dvec3& p, const glm::ivec3& off) override {
     if (!vacc_) return dvec3(0);
-    const openvdb::Vec3d xi = dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z));
-    const openvdb::Coord c = nearest(xi).offsetBy(off.x, off.y, off.z);
+    // Density and direction share one transform (checked on load), so the voxel of the
+    // last density lookup at p is the one this would compute.
+    const openvdb::Coord c = (p == last_p_ ? last_voxel_ : nearest(dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z))))
+                                 .offsetBy(off.x, off.y, off.z);
     const openvdb::Vec3s v = vacc_->getValue(c);
     const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
     if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
@@ -217,7 +295,7 @@ class VdbSampler final : public Medium::Sampler {
   }
 
   glm::ivec3 voxel(const dvec3& p) const override {
-    const openvdb::Coord c = nearest(to_index(p));
+    const openvdb::Coord c = p == last_p_ ? last_voxel_ : nearest(to_index(p));
     return {c.x(), c.y(), c.z()};
   }
 
@@ -250,6 +328,21 @@ class VdbSampler final : public Medium::Sampler {
   double voxel_size_;
   openvdb::Mat4d inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
+  // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear
+  // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.
+  const Leaf* block_leaf(int k) {
+    if (!(block_fetched_ >> k & 1)) {
+      block_[k] = dacc_.probeConstLeaf(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0));
+      block_fetched_ |= 1u << k;
+    }
+    return block_[k];
+  }
+  const Leaf* block_[8] = {};
+  unsigned block_fetched_ = 0;
+  openvdb::Coord block_origin_;
+  bool block_valid_ = false;
+  dvec3 last_p_{std::numeric_limits<double>::quiet_NaN()};
+  openvdb::Coord last_voxel_;
 };
 
 }  // namespace
