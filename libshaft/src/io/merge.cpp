@@ -146,11 +146,17 @@ void check_coverage(const std::vector<Tile>& tiles, const Box& display) {
 }
 
 Imf::Header output_header(const std::vector<Tile>& tiles) {
-  Imf::Header h = tiles.front().file->header();
+  // Copied attribute by attribute, leaving out the tile-only ones, instead of erasing them
+  // from a copy: OpenEXR 3.1's Header::erase drops an attribute without freeing it.
+  const Imf::Header& first = tiles.front().file->header();
+  Imf::Header h;
+  for (Imf::Header::ConstIterator it = first.begin(); it != first.end(); ++it) {
+    const std::string name = it.name();
+    if (name == "shaft:region" || name == "tiles" || name == "chunkCount") continue;
+    h.insert(name, it.attribute());
+  }
   h.dataWindow() = h.displayWindow();
   h.lineOrder() = Imf::INCREASING_Y;
-  for (const char* name : {"shaft:region", "tiles", "chunkCount"})
-    if (h.find(name) != h.end()) h.erase(name);
   if (h.hasType()) h.setType(Imf::SCANLINEIMAGE);
   double seconds = 0;
   bool all = true;
