@@ -303,14 +303,19 @@ std::shared_ptr<Tables> load_tables(const std::string& dir, const TableResolutio
   return tb;
 }
 
-bool store_tables(const std::string& dir, const Tables& tb) {
-  if (dir.empty()) return false;
-  Writer w;
+// The table set in its serialised order: what the cache file stores and the digest covers.
+static void write_tables(Writer& w, const Tables& tb) {
   w.grid(tb.F);
   w.grid(tb.H);
   w.vec(tb.rho);
   w.vec(tb.T_nodes);
   w.surface(*tb.g0);
+}
+
+bool store_tables(const std::string& dir, const Tables& tb) {
+  if (dir.empty()) return false;
+  Writer w;
+  write_tables(w, tb);
   return write_payload(tables_cache_path(dir, tb.res), key_text(tb.res, "tables", 1.0), w.data());
 }
 
@@ -333,11 +338,7 @@ bool store_surface(const std::string& dir, const TableResolution& res, const Sur
 
 uint64_t table_digest(const Tables& tb, const std::vector<std::shared_ptr<const SurfaceTable>>& gn) {
   Writer w;
-  w.grid(tb.F);
-  w.grid(tb.H);
-  w.vec(tb.rho);
-  w.vec(tb.T_nodes);
-  w.surface(*tb.g0);
+  write_tables(w, tb);
   for (const auto& s : gn) w.surface(*s);
   return checksum(w.data());
 }
