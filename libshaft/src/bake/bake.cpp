@@ -327,22 +327,23 @@ class GradientDriver : public Driver {
     for (int n = 0; n < kLeafVoxels; ++n) {
       int x, y, z;
       local_coord(n, x, y, z);
-      const double px = (o.x() + x) * vs - s_.from[0], py = (o.y() + y) * vs - s_.from[1],
-                   pz = (o.z() + z) * vs - s_.from[2];
-      const double t = (px * d_[0] + py * d_[1] + pz * d_[2]) * inv_len2_;
-      u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+      u[n] = value((o.x() + x) * vs - s_.from[0], (o.y() + y) * vs - s_.from[1], (o.z() + z) * vs - s_.from[2]);
     }
   }
   void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
     for (int n = 0; n < kLeafVoxels; ++n) {
       if (!covered[n]) continue;
-      const double px = at[n][0] - s_.from[0], py = at[n][1] - s_.from[1], pz = at[n][2] - s_.from[2];
-      const double t = (px * d_[0] + py * d_[1] + pz * d_[2]) * inv_len2_;
-      u[n] = s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+      u[n] = value(at[n][0] - s_.from[0], at[n][1] - s_.from[1], at[n][2] - s_.from[2]);
     }
   }
 
  private:
+  // The driver at a point (px, py, pz) relative to `from`.
+  double value(double px, double py, double pz) const {
+    const double t = (px * d_[0] + py * d_[1] + pz * d_[2]) * inv_len2_;
+    return s_.value_from + (s_.value_to - s_.value_from) * shape_falloff(s_.falloff, t);
+  }
+
   DriverSpec s_;
   double d_[3];
   double inv_len2_;
