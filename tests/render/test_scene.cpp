@@ -27,7 +27,7 @@ TEST(Scene, DefaultsAndPathsResolved) {
   EXPECT_EQ(s.camera.width, 640);
   EXPECT_EQ(s.model.k_c, 7.0);
   EXPECT_EQ(s.model.c1, 0.05);
-  EXPECT_EQ(s.model.c2, 0.03);
+  EXPECT_EQ(s.model.c2.x, 0.03);
   EXPECT_EQ(s.model.exponent, 0.4);
   EXPECT_EQ(s.render.preset, "preview");
   EXPECT_EQ(s.resolved["render"]["step"], 1.0);

@@ -15,6 +15,7 @@
 #include "shaft/core/version.h"
 #include "shaft/io/image_io.h"
 #include "shaft/render/geometry.h"
+#include "shaft/render/integrator.h"
 #include "shaft/render/medium.h"
 #include "shaft/render/render.h"
 #include "shaft/render/scene.h"
@@ -79,10 +80,12 @@ int render_main(const Options& o) {
   if (!o.quiet) {
     std::fprintf(stderr,
                  "shaft-render: loaded %s: grid \"%s\": %llu active voxels, voxel %g, world bounds "
-                 "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s\n",
+                 "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s; particle cell %g (%s)\n",
                  mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.active_voxels, mi.voxel_size,
                  mi.world_min.x, mi.world_min.y, mi.world_min.z, mi.world_max.x, mi.world_max.y, mi.world_max.z,
-                 mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none");
+                 mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none",
+                 shaft::particle_unit(scene.model, mi),
+                 scene.model.unit > 0 ? "model.unit" : mi.unit_voxels > 0 ? "recorded in the grid" : "the voxel size");
   }
   if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
     std::fprintf(stderr,
@@ -127,10 +130,11 @@ int render_main(const Options& o) {
       std::fprintf(stderr, "shaft-render: light %zu shadows: %s\n", i, st.shadow[i].c_str());
     std::fprintf(stderr,
                  "shaft-render: %llu camera rays, %llu march steps (%.3g M/s), %llu neighbour particles, "
-                 "%llu shadow queries; %s (setup %s), peak memory %s\n",
+                 "%llu shadow queries, %llu neighbour-segment queries; %s (setup %s), peak memory %s\n",
                  (unsigned long long)st.camera_rays, (unsigned long long)st.steps,
                  st.seconds > 0 ? st.steps / st.seconds * 1e-6 : 0.0, (unsigned long long)st.neighbours,
-                 (unsigned long long)st.shadow_queries, shaft::format_duration(st.seconds).c_str(),
+                 (unsigned long long)st.shadow_queries, (unsigned long long)st.segment_queries,
+                 shaft::format_duration(st.seconds).c_str(),
                  shaft::format_duration(st.setup_seconds).c_str(), shaft::format_bytes(st.peak_memory).c_str());
     std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", o.output.c_str(), o.preview.empty() ? "" : " and ",
                  o.preview.c_str());

@@ -199,10 +199,33 @@ double shape_falloff(DriverSpec::Falloff f, double t) {
   return t;
 }
 
+// The particle cell of voxel index i (MODEL.md "Units and spaces"): cells of `unit_voxels`
+// voxels centred on multiples of the unit, as voxels are centred on multiples of the voxel
+// size, so that unit = voxel size gives cell i for voxel i.
+int32_t cell_of(int i, double unit_voxels) {
+  // Wraps past ±2^31 cells (a unit 1e6 times finer than the voxel far from the origin):
+  // the hash then repeats, deterministically.
+  return int32_t(uint32_t(int64_t(std::floor(double(i) / unit_voxels + 0.5))));
+}
+
+// Per leaf, the cell of each of its 8 index values along the three axes.
+struct LeafCells {
+  int32_t x[kLeafDim], y[kLeafDim], z[kLeafDim];
+  LeafCells(const Coord& o, double unit_voxels) {
+    for (int n = 0; n < kLeafDim; ++n) {
+      x[n] = cell_of(o.x() + n, unit_voxels);
+      y[n] = cell_of(o.y() + n, unit_voxels);
+      z[n] = cell_of(o.z() + n, unit_voxels);
+    }
+  }
+};
+
 class WhiteDriver : public Driver {
  public:
-  explicit WhiteDriver(uint64_t seed) : key_(hash_words(uint64_t(Channel::kDensityWhite), seed)) {}
+  WhiteDriver(uint64_t seed, double unit_voxels)
+      : key_(hash_words(uint64_t(Channel::kDensityWhite), seed)), unit_voxels_(unit_voxels) {}
   void fill(const Coord& o, double, const bool*, double* u) const override {
+    if (unit_voxels_ != 1.0) return fill_cells(o, u);
     // hash_coord(x, y, z, key) with its z-half computed once per leaf column.
     uint64_t zkey[kLeafDim];
     for (int z = 0; z < kLeafDim; ++z) zkey[z] = mix64(uint64_t(uint32_t(o.z() + z)) ^ key_);
@@ -215,7 +238,15 @@ class WhiteDriver : public Driver {
   }
 
  private:
+  // The same hash of the voxel's particle cell instead of the voxel (unit ≠ voxel size).
+  void fill_cells(const Coord& o, double* u) const {
+    const LeafCells c(o, unit_voxels_);
+    for (int x = 0; x < kLeafDim; ++x)
+      for (int y = 0; y < kLeafDim; ++y)
+        for (int z = 0; z < kLeafDim; ++z) u[(x << 6) + (y << 3) + z] = unit_double(hash_coord(c.x[x], c.y[y], c.z[z], key_));
+  }
   uint64_t key_;
+  double unit_voxels_;
 };
 
 class GaborDriver : public Driver {
@@ -300,10 +331,10 @@ class GridDriver : public Driver {
   openvdb::FloatGrid::Ptr grid_;
 };
 
-std::unique_ptr<Driver> make_driver(const DriverSpec& s, uint64_t seed, uint64_t index) {
+std::unique_ptr<Driver> make_driver(const DriverSpec& s, uint64_t seed, uint64_t index, double unit_voxels) {
   switch (s.type) {
     case DriverSpec::Type::kWhite:
-      return std::make_unique<WhiteDriver>(hash_words(seed, index));
+      return std::make_unique<WhiteDriver>(hash_words(seed, index), unit_voxels);
     case DriverSpec::Type::kGabor:
       return std::make_unique<GaborDriver>(s.gabor, s.contrast, 0x6A09E667ull + index);
     case DriverSpec::Type::kGradient:
@@ -323,7 +354,7 @@ class DensityField {
     if (spec_.model == DensitySpec::Model::kGabor) {
       gabor_ = std::make_unique<GaborNoise>(spec_.gabor, 0x243F6A88ull);
     } else {
-      for (size_t i = 0; i < spec_.drivers.size(); ++i) drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i));
+      for (size_t i = 0; i < spec_.drivers.size(); ++i) drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i, r.domain.unit_voxels()));
     }
   }
 
@@ -383,15 +414,19 @@ class DensityField {
 
 class DirectionField {
  public:
-  explicit DirectionField(const Recipe& r) : spec_(r.direction), seed_(r.seed) {
+  explicit DirectionField(const Recipe& r) : spec_(r.direction), seed_(r.seed), unit_voxels_(r.domain.unit_voxels()) {
     if (spec_.model == DirectionSpec::Model::kGabor) gabor_ = std::make_unique<GaborDirections>(spec_.gabor);
   }
   void fill(const Coord& o, double vs, const bool* covered, openvdb::Vec3s* out) const {
+    const LeafCells cells(o, unit_voxels_);
     for (int n = 0; n < kLeafVoxels; ++n) {
       if (!covered[n]) continue;
       int x, y, z;
       local_coord(n, x, y, z);
-      const int i = o.x() + x, j = o.y() + y, k = o.z() + z;
+      // The hashed directions belong to the particle cell (the voxel when unit = voxel size);
+      // Gabor directions are a function of the world position.
+      const int i = cells.x[x], j = cells.y[y], k = cells.z[z];
+      const double px = (o.x() + x) * vs, py = (o.y() + y) * vs, pz = (o.z() + z) * vs;
       Vec3d d{0.0, 0.0, 0.0};
       switch (spec_.model) {
         case DirectionSpec::Model::kUniform:
@@ -401,7 +436,7 @@ class DirectionField {
           d = direction_fibonacci(i, j, k, spec_.count, seed_);
           break;
         case DirectionSpec::Model::kGabor:
-          d = gabor_->at(i * vs, j * vs, k * vs, i, j, k);
+          d = gabor_->at(px, py, pz, i, j, k);
           break;
         case DirectionSpec::Model::kNone:
           d = {0, 0, 0};
@@ -414,6 +449,7 @@ class DirectionField {
  private:
   DirectionSpec spec_;
   uint64_t seed_;
+  double unit_voxels_;
   std::unique_ptr<GaborDirections> gabor_;
 };
 
@@ -623,6 +659,9 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
   auto tag = [&](openvdb::GridBase& g) {
     g.insertMeta("creator", openvdb::StringMetadata(creator));
     g.insertMeta("shaft:seed", openvdb::Int64Metadata(int64_t(recipe.seed)));
+    // The particle cell, world units (MODEL.md "Units and spaces"): shaft-render's default
+    // model.unit. On the grids too, so that it survives copying a grid into another file.
+    g.insertMeta("shaft:unit", openvdb::DoubleMetadata(recipe.domain.unit));
     g.setSaveFloatAsHalf(recipe.output.half_float);
   };
   tag(*grids.density);

@@ -86,8 +86,14 @@ DriverSpec read_driver(ParamReader& r, uint64_t seed, const std::string& file) {
 }
 
 void read_domain(ParamReader r, DomainSpec& d) {
-  d.voxel_size = r.number("voxel_size", 0.02, kWorld, "edge of one voxel (the paper's unit space)",
+  d.voxel_size = r.number("voxel_size", 0.02, kWorld, "edge of one voxel (an accuracy knob once unit is fixed)",
                           Range::left_open(0, 1e9));
+  d.unit = r.number("unit", d.voxel_size, kWorld,
+                    "particle cell, the paper's unit space: white driver and hashed directions are constant per "
+                    "cell (default: voxel_size)",
+                    Range::left_open(0, 1e9));
+  if (d.unit / d.voxel_size > 1e6 || d.voxel_size / d.unit > 1e6)
+    r.fail("unit", "a particle cell within 1e6 of voxel_size (" + std::to_string(d.voxel_size) + ")");
   const std::string shape = r.choice("shape", "box", {"box", "sphere", "cone"}, "region whose voxels are active");
   if (shape == "box") {
     d.shape = DomainSpec::Shape::kBox;
@@ -105,7 +111,9 @@ void read_domain(ParamReader r, DomainSpec& d) {
     d.axis = normalized(r.vec3("axis", {0, 0, -1}, "", "cone axis (normalised)"), r, "axis");
     d.half_angle_deg = r.number("half_angle", 20.0, "degrees", "cone half angle", Range::open(0, 89.9));
     d.length = r.number("length", 4.0, kWorld, "cone length along its axis", Range::positive());
-    d.dilate_voxels = r.number("dilate", 7.0, kVoxels, "margin around the cone (the neighbour radius k_c)",
+    // The neighbour reach is k_c = 7 particle cells: 7 voxels when unit is the voxel size.
+    d.dilate_voxels = r.number("dilate", 7.0 * d.unit_voxels(), kVoxels,
+                               "margin around the cone (default: the neighbour reach k_c = 7 units)",
                                Range::non_negative());
   }
   r.finish();

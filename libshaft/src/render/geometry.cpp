@@ -196,6 +196,7 @@ struct Geometry::Impl {
   RTCDevice device = nullptr;
   RTCScene visible = nullptr, casters = nullptr;
   std::vector<dvec3> albedo;  // by geometry ID in the visible scene
+  std::vector<std::pair<unsigned, size_t>> caster_meshes;  // (geometry ID, triangles) in `casters`
   ~Impl() {
     if (visible) rtcReleaseScene(visible);
     if (casters) rtcReleaseScene(casters);
@@ -267,7 +268,7 @@ Geometry::Geometry(const std::vector<GeometryItem>& items) : impl_(std::make_uni
       visible_triangles_ += m.triangles.size();
     }
     if (item.casts_shadow) {
-      attach(impl_->device, impl_->casters, m);
+      impl_->caster_meshes.emplace_back(attach(impl_->device, impl_->casters, m), m.triangles.size());
       caster_triangles_ += m.triangles.size();
       for (const auto& v : m.vertices) {
         caster_min_ = glm::min(caster_min_, v);
@@ -306,6 +307,18 @@ double Geometry::first_caster(const dvec3& o, const dvec3& d, double tmin, doubl
   rtcIntersect1(impl_->casters, &ctx, &rh);
   if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::numeric_limits<double>::infinity();
   return rh.ray.tfar;
+}
+
+void Geometry::for_each_caster_triangle(const std::function<void(const dvec3&, const dvec3&, const dvec3&)>& f) const {
+  // Read back from Embree's own buffers (the float vertices the queries use).
+  for (const auto& [id, count] : impl_->caster_meshes) {
+    RTCGeometry g = rtcGetGeometry(impl_->casters, id);
+    const auto* v = static_cast<const float*>(rtcGetGeometryBufferData(g, RTC_BUFFER_TYPE_VERTEX, 0));
+    const auto* t = static_cast<const unsigned*>(rtcGetGeometryBufferData(g, RTC_BUFFER_TYPE_INDEX, 0));
+    if (!v || !t) continue;
+    auto vert = [&](unsigned i) { return dvec3(v[3 * i], v[3 * i + 1], v[3 * i + 2]); };
+    for (size_t k = 0; k < count; ++k) f(vert(t[3 * k]), vert(t[3 * k + 1]), vert(t[3 * k + 2]));
+  }
 }
 
 bool Geometry::occluded(const dvec3& o, const dvec3& d, double tmin, double tmax) const {

@@ -26,26 +26,132 @@ glm::ivec3 neighbour_cell(const glm::ivec3& voxel, int k) {
   return {idx % 3 - 1, (idx / 3) % 3 - 1, idx / 9 - 1};
 }
 
-}  // namespace
-
-double neighbour_reach(const ModelParams& model, double voxel_size) {
-  return (needs_direction(model) ? model.k_c : 0.0) * voxel_size * 1.01 + voxel_size;
+// Closest point of triangle abc to p (Ericson, Real-Time Collision Detection, §5.1.5).
+dvec3 closest_on_triangle(const dvec3& p, const dvec3& a, const dvec3& b, const dvec3& c) {
+  const dvec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = glm::dot(ab, ap), d2 = glm::dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const dvec3 bp = p - b;
+  const double d3 = glm::dot(ab, bp), d4 = glm::dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + ab * (d1 / (d1 - d3));
+  const dvec3 cp = p - c;
+  const double d5 = glm::dot(ab, cp), d6 = glm::dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + ac * (d2 / (d2 - d6));
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+  const double denom = va + vb + vc;
+  if (!(std::fabs(denom) > 0)) return a;  // degenerate (Embree's float copy of a sliver)
+  return a + ab * (vb / denom) + ac * (vc / denom);
 }
 
+// Up to this many cells per axis: a few MB at most, built in milliseconds for the scenes
+// of docs/ (the cell grows beyond the reach when the region is large).
+constexpr int kMaxOccluderCells = 256;
+
+}  // namespace
+
+OccluderGrid::OccluderGrid(const Geometry& geometry, const dvec3& lo, const dvec3& hi, double reach) : lo_(lo) {
+  const dvec3 ext = glm::max(hi - lo, dvec3(1e-300));
+  // Cells of a quarter of the reach: a cell is marked out to reach + 0.43·reach, so few
+  // samples farther than the reach from a caster pay for a test.
+  double h = std::max(0.25 * reach, std::max({ext.x, ext.y, ext.z}) / kMaxOccluderCells);
+  if (!(h > 0) || !std::isfinite(h)) h = std::max({ext.x, ext.y, ext.z, 1e-300});
+  inv_h_ = 1.0 / h;
+  for (int i = 0; i < 3; ++i) n_[i] = std::clamp(int(std::ceil(ext[i] * inv_h_)), 1, kMaxOccluderCells);
+  cells_.assign(size_t(n_[0]) * n_[1] * n_[2], 0);
+  // A cell is near when its centre lies within reach + half its diagonal of a triangle:
+  // then some point of the cell may lie within reach of it.
+  const double r = reach + 0.5 * std::sqrt(3.0) * h;
+  geometry.for_each_caster_triangle([&](const dvec3& a, const dvec3& b, const dvec3& c) {
+    const dvec3 tlo = glm::min(a, glm::min(b, c)) - dvec3(r), thi = glm::max(a, glm::max(b, c)) + dvec3(r);
+    int i0[3], i1[3];
+    for (int k = 0; k < 3; ++k) {
+      i0[k] = int(std::clamp(std::floor((tlo[k] - lo_[k]) * inv_h_), 0.0, double(n_[k])));
+      i1[k] = int(std::clamp(std::floor((thi[k] - lo_[k]) * inv_h_), -1.0, double(n_[k] - 1)));
+    }
+    for (int z = i0[2]; z <= i1[2]; ++z)
+      for (int y = i0[1]; y <= i1[1]; ++y)
+        for (int x = i0[0]; x <= i1[0]; ++x) {
+          uint8_t& cell = cells_[(size_t(z) * n_[1] + y) * n_[0] + x];
+          if (cell) continue;
+          const dvec3 centre = lo_ + (dvec3(x, y, z) + 0.5) * h;
+          const dvec3 q = closest_on_triangle(centre, a, b, c);
+          if (glm::dot(q - centre, q - centre) <= r * r) {
+            cell = 1;
+            ++marked_;
+          }
+        }
+  });
+}
+
+bool OccluderGrid::near(const dvec3& p) const {
+  int idx[3];
+  for (int k = 0; k < 3; ++k) {
+    const double f = std::floor((p[k] - lo_[k]) * inv_h_);
+    if (!(f >= 0 && f < n_[k])) return true;  // outside (or NaN): test
+    idx[k] = int(f);
+  }
+  return cells_[(size_t(idx[2]) * n_[1] + idx[1]) * n_[0] + idx[0]] != 0;
+}
+
+double particle_unit(const ModelParams& model, const MediumInfo& info) {
+  if (model.unit > 0) return model.unit;
+  if (info.unit_voxels > 0) return info.unit_voxels * info.voxel_size;
+  return info.voxel_size;
+}
+
+double neighbour_reach(const ModelParams& model, double voxel_size, double unit) {
+  return (needs_direction(model) ? model.k_c : 0.0) * unit * 1.01 + voxel_size;
+}
+
+namespace {
+
+std::vector<double> specular_exponents(const ModelParams& m) {
+  if (m.kind == ModelKind::kShaft && m.k_s > 0) return {m.phong_n};
+  return {};
+}
+
+}  // namespace
+
 Integrator::Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-                       std::vector<LitLight> lights, Progress* progress)
+                       std::vector<LitLight> lights, Progress* progress, const Geometry* occluders)
     : model_(model),
       render_(render),
       medium_(medium),
       lights_(std::move(lights)),
       voxel_size_(medium.info().voxel_size),
       step_(render.step_voxels * medium.info().voxel_size),
-      impl_(std::make_unique<Impl>(needs_direction(model), render.sun05)) {
-  reach_ = neighbour_reach(model_, voxel_size_);
+      impl_(std::make_unique<Impl>(needs_direction(model), render.sun05, specular_exponents(model))) {
+  unit_ = particle_unit(model_, medium.info());
+  unit_voxels_ = unit_ / voxel_size_;
+  if (!(unit_voxels_ >= 1e-6 && unit_voxels_ <= 1e6))
+    throw InputError("model.unit: expected a particle cell within 1e6 of the grid's voxel size " +
+                     std::to_string(voxel_size_) + ", found " + std::to_string(unit_));
+  reach_ = neighbour_reach(model_, voxel_size_, unit_);
   if (model_.kind == ModelKind::kPhysical) build_physical(*impl_, model_, render_, medium_, lights_, progress);
+  // No light through walls: the segment R → C is tested where a caster lies within the
+  // neighbour distance (k_c units) of R; the grid of such places makes the test free elsewhere.
+  if (needs_direction(model_) && model_.neighbour_occlusion && occluders && occluders->has_casters() &&
+      render_.shadow != ShadowMode::kNone && model_.k_c > 0) {
+    occluders_ = occluders;
+    const MediumInfo& mi = medium.info();
+    const double r = model_.k_c * unit_ * 1.01;
+    impl_->walls = std::make_unique<OccluderGrid>(*occluders, mi.world_min - dvec3(voxel_size_),
+                                                  mi.world_max + dvec3(voxel_size_), r);
+    if (impl_->walls->marked() == 0) {  // no caster near the dust: no test anywhere
+      impl_->walls.reset();
+      occluders_ = nullptr;
+    }
+  }
 }
 
 Integrator::~Integrator() = default;
+
+bool Integrator::walls_near(const dvec3& p) const { return impl_->walls && impl_->walls->near(p); }
 
 Integrator::State Integrator::make_state() const {
   State s;
@@ -54,7 +160,7 @@ Integrator::State Integrator::make_state() const {
   return s;
 }
 
-void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec3& is) const {
+void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec3& is, const dvec3& ray_dir) const {
   const double dbar = dbar_f;
   io = dvec3(0);
   is = dvec3(0);
@@ -74,25 +180,45 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
     io += a * v;
   }
   io *= model_.io_gain;
+  // Paper §7: I_o weighted by the local dust's single-scattering coefficient σ_s ∝ d̄,
+  // relative to that of d̄ = io_reference (docs/render.md).
+  if (model_.io_weight == IoWeight::kDensity) io *= dbar / model_.io_reference;
 
   // Eq. 1 weight first: with d̄ = 0 it is exactly 0 and I_s is never evaluated.
   const double w = 1.0 - std::pow(1.0 - dbar, model_.exponent);
   if (!(w > 0) || !(model_.is_gain > 0)) return;
 
-  // Step 3: the neighbour particle C_i = R_i + D_i·dir(R_i), D_i = k_c (1 − d̄) voxels (Eq. 3–4).
-  const double D_vox = model_.k_c * (1.0 - dbar);
-  const double D_i = D_vox * voxel_size_;
-  // β = ((1 − d̄) + c1)·c2 per voxel (Eq. 5), in 1/world unit for Sun's formulas.
-  const double beta_vox = ((1.0 - dbar) + model_.c1) * model_.c2;
-  const double beta = beta_vox / voxel_size_;
-  const glm::ivec3 voxel = st.sampler->voxel(R);
+  // Step 3: the neighbour particle C_i = R_i + D_i·dir(R_i), D_i = k_c (1 − d̄) units (Eq. 3–4).
+  const double D_units = model_.k_c * (1.0 - dbar);
+  const double D_i = D_units * unit_;
+  // β = ((1 − d̄) + c1)·c2 per unit (Eq. 5), in 1/world unit for Sun's formulas; per channel.
+  const dvec3 beta = ((1.0 - dbar) + model_.c1) * model_.c2 / unit_;
+  const bool grey = beta.x == beta.y && beta.y == beta.z;
+  // The particle cell of R (its voxel when unit = voxel size: the grids of old, unchanged).
+  const bool per_voxel = unit_voxels_ == 1.0;
+  const glm::ivec3 cell = per_voxel ? st.sampler->voxel(R) : st.sampler->cell(R, unit_voxels_);
+  // No light through walls: only near a caster is the segment R → C_i tested.
+  const bool test_walls = occluders_ && impl_->walls->near(R) && D_i > 0;
+  // The specular term mirrors the view direction (toward the eye) about the facing.
+  const bool specular = model_.k_s > 0 && (ray_dir.x != 0 || ray_dir.y != 0 || ray_dir.z != 0);
   const int n = model_.neighbours;
   for (int k = 0; k < n; ++k) {
-    const dvec3 dir = st.sampler->direction(R, neighbour_cell(voxel, k));
+    const glm::ivec3 off = neighbour_cell(cell, k);
+    const dvec3 dir = per_voxel || k == 0 ? st.sampler->direction(R, off)
+                                          : st.sampler->cell_direction(cell + off, unit_voxels_);
     if (dir.x == 0 && dir.y == 0 && dir.z == 0) continue;  // "no direction": no particle
     ++st.stats.neighbours;
+    if (test_walls) {
+      ++st.stats.segment_queries;
+      if (occluders_->occluded(R, dir, 0.0, D_i)) continue;  // C_i lies behind a wall
+    }
     const dvec3 C = R + D_i * dir;
     const dvec3 facing = -dir;  // n = normalize(R_i − C_i), well defined also as D_i → 0
+    dvec3 mirror(0);
+    if (specular) {
+      const dvec3 v = -ray_dir;  // toward the eye
+      mirror = 2.0 * glm::dot(facing, v) * facing - v;
+    }
     for (const auto& l : lights_) {
       const double prof = l.model->profile(C);
       if (!(prof > 0)) continue;
@@ -101,15 +227,28 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
       double D_sp = 0;
       const dvec3 to = l.model->to_light(C, D_sp);
       if (l.model->at_infinity()) D_sp = l.model->light().distance;
-      // T_sp: the paper's App. A form d̄ / |C_i − R_i| (in voxels, the paper's unit space),
-      // or Sun's physical β·D_sp; clamped because the paper form diverges (docs/render.md).
-      double T_sp = model_.t_sp == TspForm::kPaper ? (D_vox > 0 ? dbar / D_vox : model_.t_sp_max)
-                                                   : beta * D_sp;
-      T_sp = std::clamp(T_sp, model_.t_sp_min, model_.t_sp_max);
       const double cos_s = std::clamp(glm::dot(facing, to), -1.0, 1.0);
-      // Eq. 9 with I0 = cone profile × V(C_i) (no distance falloff: Eq. 9 has its own 1/D_sp²).
-      const double Lp = impl_->Lp(model_.k_d, beta, T_sp, D_sp, cos_s);
-      if (std::isfinite(Lp)) is += l.model->power() * (prof * vis * Lp);
+      const double cos_r = specular ? std::clamp(glm::dot(mirror, to), -1.0, 1.0) : 0.0;
+      // T_sp: the paper's App. A form d̄ / |C_i − R_i| (in units, the paper's unit space),
+      // or Sun's physical β·D_sp; clamped because the paper form diverges (docs/render.md).
+      auto radiance = [&](double b) {
+        double T_sp = model_.t_sp == TspForm::kPaper ? (D_units > 0 ? dbar / D_units : model_.t_sp_max) : b * D_sp;
+        T_sp = std::clamp(T_sp, model_.t_sp_min, model_.t_sp_max);
+        // Eq. 9 with I0 = cone profile × V(C_i) (no distance falloff: Eq. 9 has its own 1/D_sp²).
+        double Lp = impl_->Lp(model_.k_d, b, T_sp, D_sp, cos_s);
+        if (specular)  // Eq. 8's second line, which the paper dropped
+          Lp += impl_->sun->specular_radiance(1.0, model_.k_s, model_.phong_n, b, T_sp, D_sp, cos_r).total();
+        return Lp;
+      };
+      if (grey) {
+        const double Lp = radiance(beta.x);
+        if (std::isfinite(Lp)) is += l.model->power() * (prof * vis * Lp);
+      } else {
+        dvec3 Lp(radiance(beta.x), radiance(beta.y), radiance(beta.z));
+        for (int c = 0; c < 3; ++c)
+          if (!std::isfinite(Lp[c])) Lp[c] = 0;
+        is += l.model->power() * (prof * vis) * Lp;
+      }
     }
   }
   is *= model_.is_gain * w / double(n);
@@ -149,7 +288,7 @@ void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, 
       if (!active) continue;
       ++out.steps;
       dvec3 io, is;
-      sample(st, R, dbar, io, is);
+      sample(st, R, dbar, io, is, d);
       out.io += io * step_;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0
       out.is += is * step_;
     }

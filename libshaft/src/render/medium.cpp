@@ -104,6 +104,19 @@ void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
                        "; expected a unit vector or 0");
 }
 
+// The particle cell shaft-bake recorded (MODEL.md "Units and spaces"), world units of the
+// file: the grid's own "shaft:unit", else the file's "shaft:domain.unit"; 0 when neither.
+double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file_meta) {
+  for (const openvdb::MetaMap* m : {static_cast<const openvdb::MetaMap*>(&grid), file_meta}) {
+    if (!m) continue;
+    for (const char* key : {"shaft:unit", "shaft:domain.unit"}) {
+      const auto v = m->getMetadata<openvdb::DoubleMetadata>(key);
+      if (v && std::isfinite(v->value()) && v->value() > 0) return v->value();
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 struct Medium::Impl {
@@ -134,6 +147,14 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
                        "\" (needed by the I_s term; set model.is_gain=0 to render without it); the file holds " +
                        type_list(file));
     }
+    const openvdb::MetaMap::Ptr file_meta = file.getMetadata();
+    const double unit = recorded_unit(*impl_->density, file_meta.get());
+    // In voxels of the file's own transform, so that volume.scale scales both alike.
+    if (unit > 0) info_.unit_voxels = unit / impl_->density->voxelSize()[0];
+    if (unit > 0 && !(info_.unit_voxels >= 1e-6 && info_.unit_voxels <= 1e6))
+      throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:unit = " + std::to_string(unit) +
+                       ": expected a particle cell within 1e6 of the voxel size " +
+                       std::to_string(impl_->density->voxelSize()[0]));
   } catch (const openvdb::Exception& e) {
     throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
   }
@@ -219,6 +240,21 @@ class VdbSampler final : public Medium::Sampler {
   glm::ivec3 voxel(const dvec3& p) const override {
     const openvdb::Coord c = nearest(to_index(p));
     return {c.x(), c.y(), c.z()};
+  }
+
+  glm::ivec3 cell(const dvec3& p, double unit_voxels) const override {
+    // The cell of p's voxel, as shaft-bake assigns it (bake.cpp cell_of; wraps past 2^31).
+    const openvdb::Coord c = nearest(to_index(p));
+    auto of = [&](int i) { return int32_t(uint32_t(int64_t(std::floor(double(i) / unit_voxels + 0.5)))); };
+    return {of(c.x()), of(c.y()), of(c.z())};
+  }
+
+  dvec3 cell_direction(const glm::ivec3& c, double unit_voxels) override {
+    if (!vacc_) return dvec3(0);
+    const openvdb::Vec3s v = vacc_->getValue(nearest(openvdb::Vec3d(c.x, c.y, c.z) * unit_voxels));
+    const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
+    if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
+    return dvec3(v[0], v[1], v[2]) / len;
   }
 
   void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) override {

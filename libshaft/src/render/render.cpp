@@ -127,7 +127,7 @@ LightRig build_lights(const Scene& scene, const MediumInfo& info, const Geometry
   vo.mode = scene.render.shadow == ShadowMode::kAuto ? ShadowMode::kShadowMap : scene.render.shadow;
   vo.map_size = scene.render.shadow_map_size;
   vo.pcf = scene.render.shadow_pcf;
-  vo.reach = neighbour_reach(scene.model, vs);
+  vo.reach = neighbour_reach(scene.model, vs, particle_unit(scene.model, info));
   vo.region_min = info.world_min - dvec3(vo.reach + vs);
   vo.region_max = info.world_max + dvec3(vo.reach + vs);
   vo.epsilon = eps;
@@ -225,7 +225,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
   Frame frame;
   const LightRig rig = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
-  const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress);
+  const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
     frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
@@ -270,6 +270,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     st.steps += td.state.stats.steps;
     st.shadow_queries += td.state.stats.shadow_queries;
     st.neighbours += td.state.stats.neighbours;
+    st.segment_queries += td.state.stats.segment_queries;
   }
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   st.peak_memory = peak_memory_bytes();

@@ -138,7 +138,17 @@ VolumeDesc read_volume(ParamReader r, const std::string& base_dir) {
   return v;
 }
 
-ModelParams read_model(ParamReader r) {
+// A coefficient that is a number (grey) or an RGB triple [r, g, b] (coloured dust).
+dvec3 number_or_rgb(ParamReader& r, const Json& raw, const std::string& key, double fallback, const char* unit,
+                    const char* doc, Range range) {
+  if (raw.is_object() && raw.contains(key) && raw[key].is_array())
+    return v3(r.vec3(key, {fallback, fallback, fallback}, unit, doc, range));
+  return dvec3(r.number(key, fallback, unit, doc, range));
+}
+
+Json rgb_json(const dvec3& v) { return v.x == v.y && v.y == v.z ? Json(v.x) : j3(v); }
+
+ModelParams read_model(ParamReader r, const Json& raw) {
   ModelParams m;
   const std::string name = r.choice("name", "shaft", {"shaft", "physical"},
                                     "the rendering model: the paper's, or single scattering (docs/physical.md)");
@@ -153,15 +163,31 @@ ModelParams read_model(ParamReader r) {
                           "physical: absorption coefficient σ_a = absorption · d̄", Range::non_negative());
   m.g = r.number("g", 0.0, "", "physical: Henyey–Greenstein anisotropy (0 isotropic, > 0 forward)",
                  Range::open(-1.0, 1.0));
-  m.k_c = r.number("k_c", 7.0, "voxels", "neighbour distance scale, D_i = k_c (1 - d̄) (Eq. 3)", Range::non_negative());
+  m.unit = r.number("unit", 0.0, "world units",
+                    "particle cell, the paper's unit space (0: the value the grid records, else its voxel size)",
+                    Range::closed(0, 1e9));
+  m.k_c = r.number("k_c", 7.0, "units", "neighbour distance scale, D_i = k_c (1 - d̄) (Eq. 3)", Range::non_negative());
   m.c1 = r.number("c1", 0.05, "", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
-  m.c2 = r.number("c2", 0.03, "1/voxel", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
+  m.c2 = number_or_rgb(r, raw, "c2", 0.03, "1/unit",
+                       "β = ((1 - d̄) + c1) c2 (Eq. 5); a number or [r, g, b] (coloured scattering)",
+                       Range::non_negative());
   m.k_d = r.number("k_d", 1.0, "", "diffuse coefficient of the particle radiance L_p (Eq. 9)", Range::non_negative());
+  m.k_s = r.number("k_s", 0.0, "", "specular coefficient of L_p (Eq. 8, dropped by the paper: 0)", Range::non_negative());
+  m.phong_n = r.number("phong_n", 10.0, "", "Phong exponent of the specular lobe (Sun's G_n)", Range::closed(1, 1000));
   m.exponent = r.number("exponent", 0.4, "", "Eq. 1 weight 1 - (1 - d̄)^exponent", Range::positive());
   m.io_gain = r.number("io_gain", 1.0, "", "constant multiplying I_o (paper §7)", Range::non_negative());
+  m.io_weight = r.choice("io_weight", "constant", {"constant", "density"},
+                         "I_o times a constant (the paper) or times d̄ / io_reference (σ_s of the local dust)") ==
+                        "density"
+                    ? IoWeight::kDensity
+                    : IoWeight::kConstant;
+  m.io_reference = r.number("io_reference", 0.5, "", "io_weight density: the d̄ whose I_o weight is 1",
+                            Range::left_open(0, 1));
+  m.neighbour_occlusion = r.boolean("neighbour_occlusion", true,
+                                    "a neighbour particle behind a shadow caster does not light R_i");
   m.is_gain = r.number("is_gain", 1.0, "", "constant multiplying I_s; 0 turns the term off", Range::non_negative());
   const std::string tsp = r.choice("t_sp", "paper", {"paper", "sun05"},
-                                   "T_sp: paper App. A d̄/|C_i - R_i| (voxels) or Sun05 β D_sp");
+                                   "T_sp: paper App. A d̄/|C_i - R_i| (units) or Sun05 β D_sp");
   m.t_sp = tsp == "paper" ? TspForm::kPaper : TspForm::kSun05;
   m.t_sp_min = r.number("t_sp_min", 1e-2, "", "lower clamp of T_sp (the paper form → 0 as d̄ → 0)", Range::positive());
   m.t_sp_max = r.number("t_sp_max", 50.0, "", "upper clamp of T_sp (the paper form → ∞ as d̄ → 1)", Range::positive());
@@ -293,7 +319,8 @@ Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir
   for (auto& gr : root.object_array("geometry", "occluders and receiving surfaces"))
     s.geometry.push_back(read_geometry(gr, base_dir));
   s.volume = read_volume(root.object("volume", "the dust grids"), base_dir);
-  s.model = read_model(root.object("model", "the rendering model and its constants"));
+  s.model = read_model(root.object("model", "the rendering model and its constants"),
+                       doc.contains("model") ? doc["model"] : Json::object());
   s.render = read_render(root.object("render", "render knobs (presets set most of them)"));
   root.finish();
   s.resolved = scene_to_json(s);
@@ -356,8 +383,12 @@ Json scene_to_json(const Scene& s) {
                  {"scale", s.volume.scale}};
   const ModelParams& m = s.model;
   j["model"] = {{"name", m.kind == ModelKind::kPhysical ? "physical" : "shaft"},
-                {"k_c", m.k_c}, {"c1", m.c1}, {"c2", m.c2}, {"k_d", m.k_d},
-                {"exponent", m.exponent}, {"io_gain", m.io_gain}, {"is_gain", m.is_gain},
+                {"unit", m.unit}, {"k_c", m.k_c}, {"c1", m.c1}, {"c2", rgb_json(m.c2)}, {"k_d", m.k_d},
+                {"k_s", m.k_s}, {"phong_n", m.phong_n},
+                {"exponent", m.exponent}, {"io_gain", m.io_gain},
+                {"io_weight", m.io_weight == IoWeight::kDensity ? "density" : "constant"},
+                {"io_reference", m.io_reference}, {"is_gain", m.is_gain},
+                {"neighbour_occlusion", m.neighbour_occlusion},
                 {"t_sp", m.t_sp == TspForm::kPaper ? "paper" : "sun05"}, {"t_sp_min", m.t_sp_min},
                 {"t_sp_max", m.t_sp_max}, {"neighbours", m.neighbours},
                 {"density_scale", m.density_scale}, {"absorption", m.absorption}, {"g", m.g}};

@@ -28,8 +28,14 @@ struct DomainSpec {
   Vec3 axis{0, 0, -1};                 ///< cone axis, normalised on parsing
   double half_angle_deg = 20.0;        ///< cone half angle, degrees
   double length = 4.0;                 ///< cone length along the axis, world units
-  double dilate_voxels = 7.0;          ///< extra margin around the cone, voxels
-  double voxel_size = 0.02;            ///< world units per voxel (the paper's unit space)
+  double dilate_voxels = 7.0;          ///< extra margin around the cone, voxels (default k_c·unit/voxel_size)
+  double voxel_size = 0.02;            ///< world units per voxel
+  /// The particle cell: the paper's unit space as a world length (MODEL.md "Units and
+  /// spaces"). The white driver and the hashed directions are constant per cell, so a
+  /// finer voxel_size samples the same field more finely. Default: voxel_size.
+  double unit = 0.02;
+  /// unit / voxel_size (exactly 1 when unit is the voxel size: the per-voxel fields of old).
+  double unit_voxels() const { return unit / voxel_size; }
 };
 
 /// One driver of the log-normal model: a field u(p) ∈ [0, 1].

@@ -2,6 +2,7 @@
 // surfaces the camera sees (`visible`) and the occluders of the lights (`casts_shadow`).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -65,6 +66,8 @@ class Geometry {
   bool intersect(const dvec3& o, const dvec3& d, double tmin, double tmax, SurfaceHit& hit) const;
   /// Distance to the first shadow caster in (tmin, tmax), or +inf. Thread-safe.
   double first_caster(const dvec3& o, const dvec3& d, double tmin, double tmax) const;
+  /// Calls f(a, b, c) for every shadow-caster triangle, world units (as Embree holds them).
+  void for_each_caster_triangle(const std::function<void(const dvec3&, const dvec3&, const dvec3&)>& f) const;
   /// True when a shadow caster lies on o + t·d, t in (tmin, tmax). Thread-safe.
   bool occluded(const dvec3& o, const dvec3& d, double tmin, double tmax) const;
 

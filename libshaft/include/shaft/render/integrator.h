@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "shaft/core/progress.h"
+#include "shaft/render/geometry.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/medium.h"
 #include "shaft/render/scene.h"
@@ -19,10 +20,12 @@ struct MarchStats {
   uint64_t steps = 0;           ///< march samples inside active voxels
   uint64_t shadow_queries = 0;  ///< Embree rays cast for visibility
   uint64_t neighbours = 0;      ///< neighbour particles evaluated (I_s)
+  uint64_t segment_queries = 0; ///< Embree rays R_i → C_i (neighbour occlusion by walls)
   void add(const MarchStats& o) {
     steps += o.steps;
     shadow_queries += o.shadow_queries;
     neighbours += o.neighbours;
+    segment_queries += o.segment_queries;
   }
 };
 
@@ -35,10 +38,14 @@ struct RayResult {
   uint32_t steps = 0;
 };
 
+/// The particle cell in world units (MODEL.md "Units and spaces"): model.unit, else the
+/// value the grid records, else its voxel size.
+double particle_unit(const ModelParams& model, const MediumInfo& info);
+
 /// The radius around a sample within which its I_o and I_s can gather light, world units:
-/// the neighbour distance k_c·voxel (with 1% margin) when I_s is on, plus one voxel for the
+/// the neighbour distance k_c·unit (with 1% margin) when I_s is on, plus one voxel for the
 /// trilinear kernel. Samples farther than this from a light's reach see none of it.
-double neighbour_reach(const ModelParams& model, double voxel_size);
+double neighbour_reach(const ModelParams& model, double voxel_size, double unit);
 
 /// One light with its shadowing.
 struct LitLight {
@@ -49,8 +56,10 @@ struct LitLight {
 class Integrator {
  public:
   /// The physical model's light volumes are built here (reporting through `progress`).
+  /// `occluders`: the scene's geometry, whose shadow casters block the segment R_i → C_i
+  /// of a neighbour particle (model.neighbour_occlusion); null: nothing blocks it.
   Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-             std::vector<LitLight> lights, Progress* progress = nullptr);
+             std::vector<LitLight> lights, Progress* progress = nullptr, const Geometry* occluders = nullptr);
   ~Integrator();
 
   /// Per-thread state: the medium's accessors and scratch buffers.
@@ -71,11 +80,19 @@ class Integrator {
                       RayResult& out) const;
 
   /// Light scattered by one sample at R with density d̄ (exposed for tests):
-  /// I_o (with visibility, times io_gain) and I_s (Eq. 9 averaged over the neighbours).
-  void sample(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is) const;
+  /// I_o (with visibility, times io_gain) and I_s (Eq. 8/9 averaged over the neighbours).
+  /// `ray_dir`: the camera ray's unit direction, which the specular term (k_s > 0) mirrors
+  /// about the particle's facing; (0,0,0) leaves the specular term out.
+  void sample(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is,
+              const dvec3& ray_dir = dvec3(0)) const;
 
   /// Step Δ in world units.
   double step() const { return step_; }
+  /// The particle cell in world units.
+  double unit() const { return unit_; }
+  /// True when the neighbour segment R → C needs an occlusion test near p (some shadow
+  /// caster lies within the neighbour reach of p; conservative). Exposed for tests.
+  bool walls_near(const dvec3& p) const;
 
   /// Physical model: the medium's transmittance from p toward light `index` (1 in the
   /// paper's model, which has no medium shadow). Surfaces use it for their lighting.
@@ -96,6 +113,8 @@ class Integrator {
   const Medium& medium_;
   std::vector<LitLight> lights_;
   double voxel_size_, step_, reach_;
+  double unit_ = 0, unit_voxels_ = 1;  // the particle cell: world units, voxels
+  const Geometry* occluders_ = nullptr;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -22,6 +22,9 @@ struct MediumInfo {
   double value_min = 0, value_max = 0;  ///< of the active density values (before clamping)
   uint64_t out_of_range = 0;         ///< active density voxels outside [0, 1] (clamped when sampled)
   double voxel_size = 1;             ///< world units (after the scene's volume.scale)
+  /// The particle cell recorded by shaft-bake (grid or file metadata "shaft:unit" /
+  /// "shaft:domain.unit"), in voxels: 0 when the file records none (then it is the voxel).
+  double unit_voxels = 0;
 };
 
 /// A ray interval [t0, t1] in world units along a unit-direction ray.
@@ -58,6 +61,13 @@ class Medium {
     /// Spans of the ray o + t·d (|d| = 1), t ∈ [tmin, tmax], over active leaf nodes
     /// (dilated by one voxel), merged and sorted. Cleared first.
     virtual void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) = 0;
+    /// The particle cell containing p (MODEL.md "Units and spaces"): cells of `unit_voxels`
+    /// voxels centred on multiples of the unit in the grid's index space, as shaft-bake
+    /// places them (unit_voxels = 1: the voxel).
+    virtual glm::ivec3 cell(const dvec3& p, double unit_voxels) const = 0;
+    /// The stored direction of particle cell `c` (read at the voxel nearest the cell's
+    /// centre); (0,0,0) where there is none.
+    virtual dvec3 cell_direction(const glm::ivec3& c, double unit_voxels) = 0;
   };
   /// `max_value`: the clamp of density(): 1 for d̄ (a fraction; the paper's model), FLT_MAX
   /// for the physical model, which reads any fog grid's density as it is.

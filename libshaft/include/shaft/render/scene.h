@@ -61,15 +61,27 @@ enum class TspForm { kPaper, kSun05 };
 /// the reference the paper's model and other renderers are measured against (docs/physical.md).
 enum class ModelKind { kShaft, kPhysical };
 
+/// How I_o is weighted (paper §7 limitation): a constant (the paper), or by the local
+/// single-scattering coefficient σ_s(d̄) ∝ d̄ relative to that of d̄ = io_reference.
+enum class IoWeight { kConstant, kDensity };
+
 /// The model constants: the paper's (§4, Eq. 1, 3–5, 9; MODEL.md) and the physical model's.
+/// Lengths of the paper's unit space are in particle cells (`unit`, MODEL.md "Units and spaces").
 struct ModelParams {
   ModelKind kind = ModelKind::kShaft;
-  double k_c = 7.0;          ///< neighbour distance scale, voxels (Eq. 3)
-  double c1 = 0.05, c2 = 0.03;  ///< β = ((1 − d̄) + c1)·c2 (Eq. 5), per voxel
+  double unit = 0;           ///< particle cell, world units; 0: recorded in the grid, else its voxel size
+  double k_c = 7.0;          ///< neighbour distance scale, units (Eq. 3)
+  double c1 = 0.05;          ///< β = ((1 − d̄) + c1)·c2 (Eq. 5)
+  dvec3 c2{0.03};            ///< per unit, per channel (equal channels: the paper's grey dust)
   double k_d = 1.0;          ///< diffuse coefficient of L_p (Eq. 9)
+  double k_s = 0.0;          ///< specular coefficient of L_p (Eq. 8's second line; 0: the paper)
+  double phong_n = 10.0;     ///< Phong exponent n of the specular lobe (Sun's G_n), [1, 1000]
   double exponent = 0.4;     ///< Eq. 1: weight 1 − (1 − d̄)^exponent
   double io_gain = 1.0;      ///< constant multiplying I_o (paper §7)
+  IoWeight io_weight = IoWeight::kConstant;
+  double io_reference = 0.5; ///< io_weight density: the d̄ whose I_o weight is 1
   double is_gain = 1.0;      ///< 0 turns the I_s term off
+  bool neighbour_occlusion = true;  ///< a neighbour behind a shadow caster does not light R_i
   TspForm t_sp = TspForm::kPaper;
   double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (MODEL.md: the paper form diverges)
   int neighbours = 1;

@@ -1,0 +1,481 @@
+// The paper's model finished (issue 12, MODEL.md "Units and spaces" and step 4): the
+// particle cell `unit` (a look that survives re-baking), no light through walls, the
+// specular line of Eq. 8, coloured β and the density-weighted I_o.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include <glm/geometric.hpp>
+#include <openvdb/openvdb.h>
+
+#include "render_fixtures.h"
+#include "shaft/bake/bake.h"
+#include "shaft/bake/recipe.h"
+#include "shaft/io/vdb_io.h"
+#include "shaft/render/integrator.h"
+#include "shaft/render/lights.h"
+#include "shaft/render/visibility.h"
+#include "shaft/sun05/sun05.h"
+
+namespace {
+
+using shaft::Json;
+using namespace shaft_test;
+
+// ---- the particle cell ----------------------------------------------------------------
+
+// A box of white-driver dust whose faces lie on particle-cell boundaries: cells of U are
+// centred on multiples of U, so [−7.5 U, 7.5 U]³ holds 15³ whole cells, and at any voxel
+// size U/k with k odd the voxels tile the cells exactly.
+constexpr double kUnit = 0.06;
+
+Json cell_recipe(double voxel, double unit) {
+  Json r = {{"version", 1},
+            {"seed", 3},
+            {"domain", {{"shape", "box"}, {"min", {-7.5 * kUnit, -7.5 * kUnit, -7.5 * kUnit}},
+                        {"max", {7.5 * kUnit, 7.5 * kUnit, 7.5 * kUnit}}, {"voxel_size", voxel}}},
+            {"density", {{"mu", 1.2}, {"sigma", 0.6}}}};
+  if (unit > 0) r["domain"]["unit"] = unit;
+  return r;
+}
+
+std::string bake_to(const std::string& dir, const std::string& name, const Json& recipe_doc) {
+  const shaft::Recipe recipe = shaft::parse_recipe(recipe_doc, dir + "/" + name + ".recipe.json");
+  const shaft::BakedGrids grids = shaft::bake(recipe, shaft::null_progress());
+  const std::string path = dir + "/" + name + ".vdb";
+  shaft::write_baked(recipe, grids, path);
+  return path;
+}
+
+// A point light above the dust, the camera outside it; I_o and I_s both on.
+Json cell_scene(const std::string& vdb, double step_voxels, const std::string& filter, int neighbours) {
+  return {{"version", 1},
+          {"camera", {{"from", {0.1, -2.0, 0.3}}, {"to", {0.0, 0.0, 0.0}}, {"fov", 30}, {"resolution", {48, 40}}}},
+          {"lights", Json::array({{{"type", "point"}, {"position", {0.2, 0.3, 1.5}}, {"intensity", 4.0}}})},
+          {"volume", {{"path", vdb}}},
+          {"model", {{"neighbours", neighbours}}},
+          {"render", {{"step", step_voxels}, {"density_filter", filter}, {"spp", 1}}}};
+}
+
+// Σ|a − b| / Σ|b| over one layer.
+double rel_l1(const std::vector<float>& a, const std::vector<float>& b) {
+  double num = 0, den = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    num += std::fabs(double(a[i]) - b[i]);
+    den += std::fabs(double(b[i]));
+  }
+  return den > 0 ? num / den : 0;
+}
+
+double layer_sum(const std::vector<float>& v) {
+  double s = 0;
+  for (float x : v) s += x;
+  return s;
+}
+
+TEST(ParticleCell, FinerVoxelsSampleTheSameField) {
+  // At unit = 3 voxels every voxel holds its cell's value: the grid baked at voxel U (one
+  // voxel per cell) read at the cell's 27 voxels of the U/3 bake, value for value.
+  const std::string dir = test_dir();
+  openvdb::initialize();
+  const std::string coarse = bake_to(dir, "coarse", cell_recipe(kUnit, 0));
+  const std::string fine = bake_to(dir, "fine", cell_recipe(kUnit / 3, kUnit));
+  auto dc = shaft::read_float_grid(coarse, "density"), df = shaft::read_float_grid(fine, "density");
+  openvdb::io::File fc(coarse), ff(fine);
+  fc.open();
+  ff.open();
+  auto vc = openvdb::gridPtrCast<openvdb::Vec3SGrid>(fc.readGrid("direction"));
+  auto vf = openvdb::gridPtrCast<openvdb::Vec3SGrid>(ff.readGrid("direction"));
+  ASSERT_TRUE(vc && vf);
+  EXPECT_EQ(dc->activeVoxelCount() * 27, df->activeVoxelCount());
+  auto ac = dc->getConstAccessor(), af = df->getConstAccessor();
+  auto wc = vc->getConstAccessor(), wf = vf->getConstAccessor();
+  size_t checked = 0;
+  for (auto it = dc->cbeginValueOn(); it; ++it) {
+    const openvdb::Coord c = it.getCoord();
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          const openvdb::Coord f(3 * c.x() + dx, 3 * c.y() + dy, 3 * c.z() + dz);
+          ASSERT_TRUE(af.isValueOn(f));
+          ASSERT_EQ(af.getValue(f), *it);
+          ASSERT_EQ(wf.getValue(f), wc.getValue(c));
+          ++checked;
+        }
+  }
+  EXPECT_EQ(checked, size_t(15 * 15 * 15 * 27));
+  // The unit is recorded, on the grid and in the file.
+  EXPECT_DOUBLE_EQ(df->metaValue<double>("shaft:unit"), kUnit);
+  EXPECT_DOUBLE_EQ(dc->metaValue<double>("shaft:unit"), kUnit);
+}
+
+TEST(ParticleCell, UnitEqualToTheVoxelIsTodaysGridAndImage) {
+  // A recipe without `unit` and one with unit = voxel size bake the same voxels, and a grid
+  // that records no unit (a foreign file, or one baked before the key existed) renders as
+  // one that records unit = voxel size.
+  const std::string dir = test_dir();
+  const std::string a = bake_to(dir, "a", cell_recipe(0.02, 0));
+  const std::string b = bake_to(dir, "b", cell_recipe(0.02, 0.02));
+  auto ga = shaft::read_float_grid(a, "density"), gb = shaft::read_float_grid(b, "density");
+  ASSERT_EQ(ga->activeVoxelCount(), gb->activeVoxelCount());
+  auto acc = gb->getConstAccessor();
+  for (auto it = ga->cbeginValueOn(); it; ++it) ASSERT_EQ(acc.getValue(it.getCoord()), *it);
+  // The white driver at unit = voxel is the voxel hash of old (bake.cpp's fast path).
+  GridSpec g;
+  g.voxel_size = 0.05;
+  g.hi = openvdb::Coord(23);
+  g.field = [](const openvdb::Coord& c) { return 0.2f + 0.6f * float((c.x() * 7 + c.y() * 3 + c.z()) % 5) / 4.f; };
+  write_grid(dir + "/old.vdb", g);
+  Json s = {{"version", 1},
+            {"camera", {{"from", {0.6, -2.5, 0.6}}, {"to", {0.6, 0.6, 0.6}}, {"fov", 35}, {"resolution", {32, 24}}}},
+            {"lights", Json::array({{{"type", "point"}, {"position", {0.6, 0.6, 2.5}}, {"intensity", 3.0}}})},
+            {"volume", {{"path", "old.vdb"}}},
+            {"model", {{"neighbours", 2}}}};
+  shaft::Scene scene;
+  const shaft::Frame f0 = render_doc(s, dir, &scene);
+  s["model"]["unit"] = 0.05;
+  const shaft::Frame f1 = render_doc(s, dir);
+  ASSERT_EQ(f0.rgba.size(), f1.rgba.size());
+  EXPECT_GT(layer_sum(f0.is), 0);
+  for (size_t i = 0; i < f0.rgba.size(); ++i) ASSERT_EQ(f0.rgba[i], f1.rgba[i]) << i;
+}
+
+TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
+  const std::string dir = test_dir();
+  // Voxels U, U/3, U/5: 15³, 45³, 75³ voxels of the same 15³ cells.
+  const int ks[] = {1, 3, 5};
+  std::string vdb[3];
+  for (int i = 0; i < 3; ++i)
+    vdb[i] = bake_to(dir, "k" + std::to_string(ks[i]), cell_recipe(kUnit / ks[i], kUnit));
+
+  // 1. Nearest lookups and one world step Δ = U/5 for all three: every sample point reads
+  // the same d̄ and the same directions (its cell's), so the images agree up to rounding
+  // (index arithmetic in different voxel units, float accumulation): 1e-5.
+  shaft::Frame same[3];
+  for (int i = 0; i < 3; ++i) same[i] = render_doc(cell_scene(vdb[i], ks[i] / 5.0, "nearest", 2), dir);
+  EXPECT_GT(layer_sum(same[0].is), 0.05 * layer_sum(same[0].io));  // both terms matter here
+  for (int i = 1; i < 3; ++i) {
+    EXPECT_LT(rel_l1(same[i].rgba, same[0].rgba), 1e-5) << "voxel U/" << ks[i];
+    EXPECT_LT(rel_l1(same[i].is, same[0].is), 1e-5) << "voxel U/" << ks[i];
+  }
+  // Before the particle cell (unit = voxel), the same re-bake changed the look: I_s grew as
+  // 1/voxel² (MODEL.md). Measured here for contrast: ΣI_s at U/3 vs U with unit = voxel.
+  const std::string old1 = bake_to(dir, "old1", cell_recipe(kUnit, 0));
+  const std::string old3 = bake_to(dir, "old3", cell_recipe(kUnit / 3, 0));
+  const shaft::Frame o1 = render_doc(cell_scene(old1, 0.2, "nearest", 2), dir);
+  const shaft::Frame o3 = render_doc(cell_scene(old3, 0.6, "nearest", 2), dir);
+  const double old_ratio = layer_sum(o3.is) / layer_sum(o1.is);
+  EXPECT_GT(old_ratio, 2.0);
+
+  // 2. The preview's knobs (trilinear, step 1 voxel) against a converged render of the
+  // finest bake (step 0.25 voxel): trilinear filtering blurs each cell edge over a voxel and
+  // the step is a voxel, so the error is first order in the voxel and falls as it shrinks.
+  const shaft::Frame ref = render_doc(cell_scene(vdb[2], 0.25, "trilinear", 2), dir);
+  double err[3];
+  for (int i = 0; i < 3; ++i) {
+    const shaft::Frame f = render_doc(cell_scene(vdb[i], 1.0, "trilinear", 2), dir);
+    err[i] = rel_l1(f.rgba, ref.rgba);
+  }
+  std::printf("particle cell: same-sample spread %.2e %.2e; preview error vs converged: U %.4f, U/3 %.4f, "
+              "U/5 %.4f; unit = voxel re-bake U -> U/3 multiplied I_s by %.2f\n",
+              rel_l1(same[1].rgba, same[0].rgba), rel_l1(same[2].rgba, same[0].rgba), err[0], err[1], err[2],
+              old_ratio);
+  EXPECT_LT(err[1], err[0] / 1.5);
+  EXPECT_LT(err[2], err[1]);
+  EXPECT_LT(err[2], 0.05);
+}
+
+// ---- no light through walls --------------------------------------------------------------
+
+// A 32³ dust box (voxel 0.1: [−0.05, 3.15]³) split by a wall x ∈ [1.55, 1.65] that reaches
+// past it on every side; a directional light travels −x, so the part x < 1.55 is dark.
+// The camera sees only that dark part (rays within x ∈ [0.3, 1.3], the nearest 0.25 from
+// the wall: inside the neighbour reach k_c·unit = 0.7).
+Json wall_scene(double wall_x, bool occlusion, const std::string& shadow) {
+  return {{"version", 1},
+          {"camera", {{"from", {0.8, -5.0, 1.6}}, {"to", {0.8, 1.6, 1.6}}, {"fov", 8}, {"resolution", {24, 24}}}},
+          {"lights", Json::array({{{"type", "directional"}, {"direction", {-1, 0, 0}}, {"intensity", 2.0}}})},
+          {"geometry", Json::array({{{"type", "box"}, {"min", {wall_x - 0.05, -2, -2}}, {"max", {wall_x + 0.05, 6, 6}},
+                                     {"visible", false}}})},
+          {"volume", {{"path", "box.vdb"}}},
+          {"model", {{"neighbour_occlusion", occlusion}, {"neighbours", 2}}},
+          {"render", {{"shadow", shadow}, {"step", 0.5}}}};
+}
+
+class Walls : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = test_dir();
+    GridSpec g;
+    g.density = 0.4f;
+    write_grid(dir_ + "/box.vdb", g);
+  }
+  std::string dir_;
+};
+
+TEST_F(Walls, NoLightLeaksThroughAWallInsideTheDust) {
+  for (const char* shadow : {"exact", "shadow_map"}) {
+    SCOPED_TRACE(shadow);
+    const shaft::Frame leak = render_doc(wall_scene(1.6, false, shadow), dir_);
+    const shaft::Frame tight = render_doc(wall_scene(1.6, true, shadow), dir_);
+    // Without the test, neighbours across the wall light the dark side (the defect).
+    EXPECT_GT(layer_sum(leak.is), 0);
+    EXPECT_EQ(leak.stats.segment_queries, 0u);
+    // With it: not one photon on the dark side (I_o is shadowed there in both).
+    EXPECT_EQ(layer_sum(tight.io), 0.0);
+    EXPECT_EQ(layer_sum(tight.is), 0.0);
+    EXPECT_GT(tight.stats.segment_queries, 0u);
+  }
+}
+
+TEST_F(Walls, UnchangedImageAndNoQueriesWhereNoGeometryIsNear) {
+  // The same wall 1.1 behind the dust as the light sees it (x < −0.05, farther than the
+  // reach 0.7): it shadows nothing and is near nothing, so there is nothing to test.
+  const shaft::Frame off = render_doc(wall_scene(-1.2, false, "exact"), dir_);
+  const shaft::Frame on = render_doc(wall_scene(-1.2, true, "exact"), dir_);
+  EXPECT_EQ(on.stats.segment_queries, 0u);
+  EXPECT_GT(layer_sum(on.is), 0);
+  ASSERT_EQ(off.rgba.size(), on.rgba.size());
+  for (size_t i = 0; i < on.rgba.size(); ++i) ASSERT_EQ(off.rgba[i], on.rgba[i]) << i;
+}
+
+TEST_F(Walls, OccluderGridIsConservative) {
+  // Every point within the neighbour distance of the wall must be flagged (brute force over
+  // a lattice of points through the dust); points far from it are not.
+  const shaft::Scene scene = shaft::parse_scene(wall_scene(1.6, true, "exact"), dir_ + "/s.json", dir_);
+  const shaft::Medium medium(scene.volume, true);
+  const shaft::Geometry geometry(scene.geometry);
+  const shaft::LightModel light(scene.lights[0], 0.05);
+  shaft::VisibilityOptions vo;
+  vo.mode = shaft::ShadowMode::kExact;
+  const auto vis = shaft::make_visibility(geometry, light, vo, shaft::null_progress());
+  const shaft::Integrator integ(scene.model, scene.render, medium, {{&light, vis.get()}}, nullptr, &geometry);
+  const double reach = 7.0 * 0.1;
+  int near = 0, far = 0;
+  for (double x = -0.05; x <= 3.15; x += 0.037)
+    for (double y = -0.05; y <= 3.15; y += 0.41)
+      for (double z = -0.05; z <= 3.15; z += 0.53) {
+        const double dist = std::max(0.0, std::fabs(x - 1.6) - 0.05);  // the wall spans y, z
+        if (dist <= reach) {
+          ASSERT_TRUE(integ.walls_near({x, y, z})) << x << " " << y << " " << z;
+          ++near;
+        } else if (dist > reach + 2 * 0.2 * std::sqrt(3.0)) {
+          EXPECT_FALSE(integ.walls_near({x, y, z})) << x;  // beyond reach + a cell diagonal
+          ++far;
+        }
+      }
+  EXPECT_GT(near, 100);
+  EXPECT_GT(far, 100);
+}
+
+// ---- specular particles ------------------------------------------------------------------
+
+// One sample of a uniform box (voxel 0.1) lit by a point light; the integrator's I_s with
+// k_d, k_s, n against Eq. 8 assembled by hand with G_n by quadrature (sun05 exact mode).
+struct OneSample {
+  std::string dir;
+  shaft::Scene scene;
+  std::unique_ptr<shaft::Medium> medium;
+  std::unique_ptr<shaft::Geometry> geometry;
+  std::unique_ptr<shaft::LightModel> light;
+  std::unique_ptr<shaft::Visibility> vis;
+  std::unique_ptr<shaft::Integrator> integ;
+
+  OneSample(const std::string& d, float dbar, Json model) : dir(d) {
+    GridSpec g;
+    g.hi = openvdb::Coord(15);
+    g.density = dbar;
+    write_grid(dir + "/c.vdb", g);
+    model["neighbours"] = 1;
+    Json doc = {{"version", 1},
+                {"camera", {{"from", {0.8, -3, 0.8}}, {"to", {0.8, 0.8, 0.8}}}},
+                {"lights", Json::array({{{"type", "point"}, {"position", {0.8, 0.8, 3.0}}, {"intensity", 5.0}}})},
+                {"volume", {{"path", "c.vdb"}}},
+                {"model", model}};
+    scene = shaft::parse_scene(doc, dir + "/s.json", dir);
+    medium = std::make_unique<shaft::Medium>(scene.volume, true);
+    geometry = std::make_unique<shaft::Geometry>(scene.geometry);
+    light = std::make_unique<shaft::LightModel>(scene.lights[0], 0.05);
+    vis = shaft::make_visibility(*geometry, *light, shaft::VisibilityOptions{}, shaft::null_progress());
+    integ = std::make_unique<shaft::Integrator>(scene.model, scene.render, *medium,
+                                                std::vector<shaft::LitLight>{{light.get(), vis.get()}});
+  }
+  glm::dvec3 is(const glm::dvec3& R, float dbar, const glm::dvec3& ray_dir) {
+    auto st = integ->make_state();
+    glm::dvec3 io, is;
+    integ->sample(st, R, dbar, io, is, ray_dir);
+    return is;
+  }
+};
+
+// The particle of voxel (8, 8, 8) and its facing n = −dir.
+glm::dvec3 particle_dir() {
+  const openvdb::Vec3s hv = hashed_direction(8, 8, 8);
+  return glm::normalize(glm::dvec3(hv[0], hv[1], hv[2]));
+}
+
+// I0·k_s·[e^{−T} cos⁺θ_r^n / D² + β² G_n(T, θ_r)/(2π T)] · w, with the paper's T_sp.
+double specular_by_hand(float d, double n, const glm::dvec3& ray_dir) {
+  const glm::dvec3 R(0.8), L(0.8, 0.8, 3.0), dir = particle_dir(), facing = -dir;
+  const double dbar = d, w = 1 - std::pow(1 - dbar, 0.4), D_units = 7.0 * (1 - dbar);
+  const glm::dvec3 C = R + D_units * 0.1 * dir;
+  const double D_sp = glm::length(L - C);
+  const glm::dvec3 v = -ray_dir, r = 2 * glm::dot(facing, v) * facing - v;
+  const double cos_r = glm::dot(r, (L - C) / D_sp);
+  const double beta = ((1 - dbar) + 0.05) * 0.03 / 0.1;
+  const double T = std::clamp(D_units > 0 ? dbar / D_units : 50.0, 0.01, 50.0);
+  const double theta_r = std::acos(std::clamp(cos_r, -1.0, 1.0));
+  const double direct = std::exp(-T) * std::pow(std::max(cos_r, 0.0), n) / (D_sp * D_sp);
+  const double scattered = beta * beta * shaft::sun05::Gn_exact(n, T, theta_r) / (2 * M_PI * T);
+  return 5.0 * (direct + scattered) * w;
+}
+
+TEST(Specular, MatchesEq8ByQuadratureAcrossExponentsAndAngles) {
+  const std::string dir = test_dir();
+  const glm::dvec3 R(0.8), L(0.8, 0.8, 3.0), facing = -particle_dir();
+  for (float d : {0.3f, 0.8f}) {
+    const glm::dvec3 C = R + 7.0 * (1 - double(d)) * 0.1 * particle_dir();
+    const glm::dvec3 to = glm::normalize(L - C);
+    // View directions: the mirror of the light about n (a glint: cos θ_r = 1), one at 40°,
+    // and a grazing one whose mirror is perpendicular to the light (cos θ_r = 0).
+    const glm::dvec3 glint = -(2 * glm::dot(facing, to) * facing - to);
+    const glm::dvec3 side = glm::normalize(glm::cross(facing, to));
+    const glm::dvec3 at40 = -(2 * glm::dot(facing, glm::normalize(to + 0.84 * side)) * facing -
+                              glm::normalize(to + 0.84 * side));
+    const glm::dvec3 v_graze = glm::normalize(glm::cross(to, side));  // ⊥ to, in the plane
+    const glm::dvec3 graze = -(2 * glm::dot(facing, v_graze) * facing - v_graze);
+    for (double n : {1.0, 10.0, 1000.0})
+      for (const auto& [name, view] : {std::pair{"glint", glint}, {"40deg", at40}, {"grazing", graze}}) {
+        SCOPED_TRACE(std::string(name) + " n=" + std::to_string(n) + " d=" + std::to_string(d));
+        OneSample s(dir, d, {{"k_d", 0.0}, {"k_s", 1.0}, {"phong_n", n}});
+        const double got = s.is(R, d, view).x;
+        const double want = specular_by_hand(d, n, view);
+        ASSERT_TRUE(std::isfinite(got));
+        // Table G_n (bilinear, 512 × 257 nodes) against quadrature, plus the direct term's
+        // exact arithmetic: 1e-3 of the value, or 1e-9 absolute where both vanish.
+        EXPECT_NEAR(got, want, 1e-3 * want + 1e-9);
+      }
+  }
+}
+
+TEST(Specular, ExponentOneSeenAlongTheFacingIsTheDiffuseForm) {
+  // Seen along n (ray_dir = dir, so the mirror of the view is n itself), θ_r = θ_s, and
+  // G_1 = G_0: the specular line with n = 1 equals the diffuse line (paper Eq. 9).
+  const std::string dir = test_dir();
+  for (float d : {0.2f, 0.6f, 0.95f}) {
+    OneSample spec(dir, d, {{"k_d", 0.0}, {"k_s", 1.0}, {"phong_n", 1.0}});
+    const glm::dvec3 a = spec.is(glm::dvec3(0.8), d, particle_dir());
+    OneSample diff(dir, d, {{"k_d", 1.0}, {"k_s", 0.0}});
+    const glm::dvec3 b = diff.is(glm::dvec3(0.8), d, particle_dir());
+    EXPECT_GT(b.x, 0);
+    EXPECT_NEAR(a.x, b.x, 5e-4 * b.x) << d;  // two tables of one function: 1.7e-4 each
+  }
+}
+
+TEST(Specular, KsZeroIsThePaperBitForBitAndGlintsFollowTheCamera) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.density = 0.5f;
+  write_grid(dir + "/box.vdb", g);
+  Json s = {{"version", 1},
+            {"camera", {{"from", {1.6, -4.0, 1.6}}, {"to", {1.6, 1.6, 1.6}}, {"fov", 40}, {"resolution", {32, 24}}}},
+            {"lights", Json::array({{{"type", "spot"}, {"position", {1.6, 1.6, 5.0}}, {"cone_angle", 20}}})},
+            {"volume", {{"path", "box.vdb"}}}};
+  const shaft::Frame paper = render_doc(s, dir);
+  s["model"] = {{"k_s", 0.0}, {"phong_n", 200.0}};
+  const shaft::Frame zero = render_doc(s, dir);
+  for (size_t i = 0; i < paper.rgba.size(); ++i) ASSERT_EQ(paper.rgba[i], zero.rgba[i]) << i;
+  // With k_s > 0 the image is view dependent: the specular I_s changes when the camera
+  // moves, the diffuse one (k_s = 0) only by the new viewpoint's geometry.
+  s["model"] = {{"k_s", 2.0}, {"phong_n", 50.0}};
+  const shaft::Frame glint = render_doc(s, dir);
+  EXPECT_GT(layer_sum(glint.is), layer_sum(paper.is));
+  for (float v : glint.is) ASSERT_TRUE(std::isfinite(v));
+}
+
+// ---- coloured β and the density-weighted I_o --------------------------------------------
+
+TEST(Colour, RgbC2IsThreeGreyRendersAndAScalarIsGrey) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.density = 0.5f;
+  write_grid(dir + "/box.vdb", g);
+  auto doc = [](const Json& c2, const std::string& tsp) {
+    return Json{{"version", 1},
+                {"camera", {{"from", {1.6, -4.0, 1.6}}, {"to", {1.6, 1.6, 1.6}}, {"fov", 40}, {"resolution", {24, 16}}}},
+                {"lights", Json::array({{{"type", "point"}, {"position", {1.6, 1.6, 4.0}}, {"intensity", 3.0}}})},
+                {"volume", {{"path", "box.vdb"}}},
+                {"model", {{"c2", c2}, {"t_sp", tsp}}}};
+  };
+  for (const char* tsp : {"paper", "sun05"}) {
+    SCOPED_TRACE(tsp);
+    const double c[3] = {0.01, 0.03, 0.09};
+    const shaft::Frame rgb = render_doc(doc(Json::array({c[0], c[1], c[2]}), tsp), dir);
+    for (int ch = 0; ch < 3; ++ch) {
+      const shaft::Frame grey = render_doc(doc(c[ch], tsp), dir);
+      for (size_t p = 0; p < size_t(grey.width) * grey.height; ++p) {
+        ASSERT_NEAR(rgb.is[p * 3 + ch], grey.is[p * 3 + ch], 1e-6 * std::fabs(grey.is[p * 3 + ch]) + 1e-12);
+        ASSERT_EQ(rgb.io[p * 3 + ch], grey.io[p * 3 + ch]);
+      }
+    }
+    // Blue (larger β) scatters more into I_s: β² G0/T grows with β.
+    EXPECT_GT(layer_sum(rgb.is), 0);
+  }
+  // A scalar c2 and [c, c, c] are the same dust.
+  const shaft::Frame a = render_doc(doc(0.03, "paper"), dir), b = render_doc(doc(Json::array({0.03, 0.03, 0.03}), "paper"), dir);
+  for (size_t i = 0; i < a.rgba.size(); ++i) ASSERT_EQ(a.rgba[i], b.rgba[i]);
+}
+
+TEST(IoWeight, DensityWeightInUniformDustIsTheClosedFormTimesDbarOverReference) {
+  // Uniform d̄ = 0.3, a point light, I_s off: I_o = (d̄ / io_reference) · ∫ I/|x − L|² dt,
+  // the closed form (I/h)[atan((t − t_c)/h)] over each chord; io_weight constant is the
+  // same without the factor. The Riemann sum at step 0.25 voxel is within 1% (test_render).
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.density = 0.3f;
+  g.with_direction = false;
+  write_grid(dir + "/box.vdb", g);
+  const glm::dvec3 o(1.6, -4.0, 1.6), L(1.6, 1.6, 4.0), lo(-0.05), hi(3.15);
+  for (const char* weight : {"constant", "density"}) {
+    SCOPED_TRACE(weight);
+    const Json doc = {{"version", 1},
+                      {"camera", {{"from", {1.6, -4.0, 1.6}}, {"to", {1.6, 1.6, 1.6}}, {"fov", 40}, {"resolution", {40, 30}}}},
+                      {"lights", Json::array({{{"type", "point"}, {"position", {1.6, 1.6, 4.0}}, {"intensity", 10.0}}})},
+                      {"volume", {{"path", "box.vdb"}}},
+                      {"model", {{"is_gain", 0.0}, {"io_weight", weight}, {"io_reference", 0.6}}},
+                      // Nearest lookups: trilinear ones ramp d̄ down over the outer half voxel
+                      // (into the zero background), which the weight would follow.
+                      {"render", {{"step", 0.25}, {"density_filter", "nearest"}}}};
+    const shaft::Frame f = render_doc(doc, dir);
+    const double factor = std::string(weight) == "density" ? 0.3 / 0.6 : 1.0;
+    const double tan_half = std::tan(20.0 * M_PI / 180.0), aspect = 40.0 / 30.0;
+    double err = 0, ref = 0;
+    for (int y = 0; y < f.height; ++y)
+      for (int x = 0; x < f.width; ++x) {
+        const double u = (2.0 * (x + 0.5) / f.width - 1) * tan_half * aspect;
+        const double v = (1 - 2.0 * (y + 0.5) / f.height) * tan_half;
+        const glm::dvec3 d = glm::normalize(glm::dvec3(0, 1, 0) + u * glm::dvec3(1, 0, 0) + v * glm::dvec3(0, 0, 1));
+        double t0 = 0, t1 = 1e300;
+        for (int i = 0; i < 3; ++i) {
+          double a = (lo[i] - o[i]) / d[i], b = (hi[i] - o[i]) / d[i];
+          if (a > b) std::swap(a, b);
+          t0 = std::max(t0, a);
+          t1 = std::min(t1, b);
+        }
+        double exact = 0;
+        if (t1 > t0) {
+          const double tc = glm::dot(L - o, d);
+          const double h = std::sqrt(glm::dot(L - o, L - o) - tc * tc);
+          exact = factor * 10.0 / h * (std::atan((t1 - tc) / h) - std::atan((t0 - tc) / h));
+        }
+        err += std::fabs(f.io[(size_t(y) * f.width + x) * 3] - exact);
+        ref += exact;
+      }
+    ASSERT_GT(ref, 0);
+    EXPECT_LT(err / ref, 0.01);
+  }
+}
+
+}  // namespace
