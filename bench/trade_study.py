@@ -53,8 +53,11 @@ QUICK_SWEEPS = {  # --quick: the ends of each sweep
 SCENES = [
     {"name": "default", "scene": "grids/default_scene.json", "model": "shaft",
      "vdb": "grids/default_dust.vdb", "recipe": "grids/default.recipe.json"},
+    # The voxel size at a fixed particle cell (docs/bake.md): the same recipe re-baked with
+    # domain.unit = 0.02 (its own voxel size) at coarser voxels; the reference is the 0.02 bake.
     {"name": "fig5_mu2_thick", "scene": "grids/fig5_mu2_thick.json", "model": "shaft",
-     "vdb": "grids/fig5_mu2.vdb", "recipe": "grids/fig5_mu2.recipe.json"},
+     "vdb": "grids/fig5_mu2.vdb", "recipe": "grids/fig5_mu2.recipe.json",
+     "voxel_sweep": {"unit": 0.02, "values": [0.06, 0.04, 0.02]}},
     {"name": "fog_paper", "scene": "bench/trade/fog_paper_scene.json", "model": "shaft",
      "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json"},
     # The same fog with MODEL.md's physical single scattering (σ_s = density_scale · d̄).
@@ -117,6 +120,15 @@ class Study:
             subprocess.run([self.bake_exe, os.path.join(ROOT, sc["recipe"]), "-o", vdb, "--quiet"], check=True)
         return vdb
 
+    def rebaked(self, sc, unit, voxel):
+        """The scene's recipe baked at `voxel` with the particle cell fixed at `unit`."""
+        vdb = os.path.join(self.work, f"{sc['name']}_unit{unit:g}_voxel{voxel:g}.vdb")
+        if not os.path.exists(vdb):
+            self.log(f"  baking {os.path.basename(vdb)} (domain.unit={unit:g}, domain.voxel_size={voxel:g})")
+            subprocess.run([self.bake_exe, os.path.join(ROOT, sc["recipe"]), "-o", vdb, "--quiet",
+                            "--set", f"domain.unit={unit}", "--set", f"domain.voxel_size={voxel}"], check=True)
+        return vdb
+
     def render(self, sc, vdb, tag, preset, sets, runs):
         """Renders `runs` times; returns the EXR of the last run and the timings."""
         exr = exr_name(self.work, sc["name"], *tag)
@@ -165,6 +177,10 @@ class Study:
         # Convergence in the step alone: every other knob at the reference's values.
         for v in ([1] if self.args.quick else [2, 1, 0.5]):
             yield ("convergence_step", v, "reference", self.reference_sets() + [f"render.step={v}"])
+        vs = sc.get("voxel_sweep")
+        if vs and sc["model"] == "shaft":
+            for v in (vs["values"][:1] if self.args.quick else vs["values"]):
+                yield ("bake.voxel_size", v, "preview", [f"volume.path={self.rebaked(sc, vs['unit'], v)}"])
         for key, values in sweeps:
             if self.args.quick:
                 values = QUICK_SWEEPS.get(key, values)
