@@ -112,6 +112,22 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME layering_self_test COMMAND Python3::Interpreter
            ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
+  # Faults of the real tools (issue 17): full disk, read-only and vanishing output
+  # directories, SIGKILL mid-write, concurrent writers, hostile names; and grids written by
+  # pyopenvdb. Scripts, so they run once (not again in the sanitizer pass); 77 = skipped.
+  foreach(fault full readonly vanished killed concurrent names)
+    add_test(NAME faults.${fault} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/faults.sh ${fault}
+             $<TARGET_FILE_DIR:shaft-bake>)
+    set_tests_properties(faults.${fault} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  endforeach()
+  # Debian's pyopenvdb is built for /usr/bin/python3, not for another python3 on PATH.
+  find_program(SHAFT_SYSTEM_PYTHON NAMES python3 PATHS /usr/bin NO_DEFAULT_PATH)
+  if(NOT SHAFT_SYSTEM_PYTHON)
+    set(SHAFT_SYSTEM_PYTHON ${Python3_EXECUTABLE})
+  endif()
+  add_test(NAME foreign_grids COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/foreign_grids.py
+           $<TARGET_FILE_DIR:shaft-bake>)
+  set_tests_properties(foreign_grids PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
 endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------

@@ -1,8 +1,13 @@
 // The bake recipe: defaults, validation messages, overrides, and the generated reference.
 #include <gtest/gtest.h>
 
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+
 #include "shaft/bake/recipe.h"
 #include "shaft/core/error.h"
+#include "shaft/core/params.h"
 
 namespace {
 
@@ -79,6 +84,29 @@ TEST(Recipe, ReferenceListsEveryBranch) {
                           "direction.count", "output.half_float"})
     EXPECT_NE(ref.find(key), std::string::npos) << key;
   EXPECT_NE(ref.find("world units"), std::string::npos);
+}
+
+}  // namespace
+
+namespace {
+
+// The fuzz corpus of tests/fuzz/fuzz_recipe.cpp replayed (deep and wide seeds included,
+// issue 17): every input is a recipe or one InputError, never a crash.
+TEST(Recipe, FuzzCorpusParsesOrFailsCleanly) {
+  int parsed = 0, refused = 0;
+  for (const auto& e : std::filesystem::directory_iterator(std::string(SHAFT_SOURCE_DIR) + "/tests/fuzz/corpus/recipe")) {
+    std::ifstream in(e.path(), std::ios::binary);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    try {
+      const shaft::Recipe r = shaft::parse_recipe(shaft::parse_json_text(text, "fuzz.json"), "/tmp/fuzz/recipe.json");
+      (void)r.resolved.dump();
+      ++parsed;
+    } catch (const shaft::InputError&) {
+      ++refused;
+    }
+  }
+  EXPECT_GT(parsed, 0);
+  EXPECT_GT(refused, 0);
 }
 
 }  // namespace

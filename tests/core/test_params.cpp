@@ -33,6 +33,54 @@ TEST(Params, NumberOverflowIsAnInputErrorWithPosition) {
   EXPECT_NE(msg.find("number overflow"), std::string::npos) << msg;
 }
 
+// Issue 17: a file of a few hundred thousand `[` inside an object crashed shaft-bake and
+// shaft-render with SIGSEGV (the parse succeeded; recursive copies and dump() of the
+// parsed value overflowed the stack). Nesting is now bounded before parsing.
+TEST(Params, DeepNestingIsRefusedBeforeParsing) {
+  const std::string deep = "{\"density\":\n" + std::string(300000, '[') + std::string(300000, ']') + "}";
+  const std::string msg = error_of([&] { shaft::parse_json_text(deep, "r.json"); });
+  // The 64th '[' is level 65: line 2, column 64.
+  EXPECT_NE(msg.find("r.json:2:64: JSON nesting deeper than 64 levels"), std::string::npos) << msg;
+  // Exactly at the limit parses; one more level does not.
+  const auto nest = [](int levels) { return std::string(size_t(levels), '[') + std::string(size_t(levels), ']'); };
+  EXPECT_EQ(error_of([&] { shaft::parse_json_text(nest(shaft::kMaxJsonDepth), "r.json"); }), "");
+  EXPECT_NE(error_of([&] { shaft::parse_json_text(nest(shaft::kMaxJsonDepth + 1), "r.json"); }).find("nesting"),
+            std::string::npos);
+  // Objects count as levels too.
+  std::string objects;
+  for (int i = 0; i <= shaft::kMaxJsonDepth; ++i) objects += "{\"a\":";
+  objects += "1" + std::string(size_t(shaft::kMaxJsonDepth) + 1, '}');
+  EXPECT_NE(error_of([&] { shaft::parse_json_text(objects, "r.json"); }).find("nesting deeper"), std::string::npos);
+}
+
+TEST(Params, BracketsInStringsAndCommentsDoNotCountAsNesting) {
+  const std::string many(1000, '[');
+  const std::string text = "{\"name\": \"" + many + "\\\"" + many + "\", // " + many + "\n /* " + many +
+                           " */ \"b\": [[1]]}";
+  const Json j = shaft::parse_json_text(text, "r.json");
+  EXPECT_EQ(j["name"].get<std::string>(), many + "\"" + many);
+  EXPECT_EQ(j["b"][0][0].get<int>(), 1);
+}
+
+TEST(Params, WideInputsParse) {
+  // Wide is fine: a 200,000-element array and an object of 20,000 keys at depth 2.
+  std::string arr = "{\"a\": [";
+  for (int i = 0; i < 200000; ++i) arr += (i ? ",[" : "[") + std::to_string(i) + "]";
+  arr += "]}";
+  EXPECT_EQ(shaft::parse_json_text(arr, "w.json")["a"].size(), 200000u);
+  std::string obj = "{";
+  for (int i = 0; i < 20000; ++i) obj += (i ? ",\"k" : "\"k") + std::to_string(i) + "\": {\"v\": " + std::to_string(i) + "}";
+  obj += "}";
+  EXPECT_EQ(shaft::parse_json_text(obj, "w.json").size(), 20000u);
+}
+
+TEST(Params, DeepSetOverrideIsRefused) {
+  Json doc = Json::object();
+  const std::string msg =
+      error_of([&] { shaft::apply_override(doc, "density.mu=" + std::string(5000, '[') + std::string(5000, ']')); });
+  EXPECT_NE(msg.find("--set density.mu:1:65: JSON nesting deeper than 64 levels"), std::string::npos) << msg;
+}
+
 TEST(Params, UnknownKeySuggestsNearest) {
   const Json j = Json::parse(R"({"sigma": 1, "mue": 2})");
   ParamReader r(j, "r.json", "density");

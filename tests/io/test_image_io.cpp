@@ -76,3 +76,76 @@ TEST(ImageIo, PreviewIsExposedSrgb) {
 }
 
 }  // namespace
+
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <csignal>
+#include <filesystem>
+#include <functional>
+
+#include <openvdb/openvdb.h>
+
+#include "shaft/core/error.h"
+#include "shaft/io/vdb_io.h"
+
+namespace {
+
+// Issue 17: on a full disk the .vdb writer (OpenVDB's io::File) left a truncated file and
+// reported success; the EXR writer's last flush happened in a destructor that swallows
+// errors. Each writer, in a child process under a 64 KiB file size limit, must now throw
+// RuntimeFailure naming the file and the reason, and leave the previous file and no
+// temporary behind.
+TEST(ImageIo, WritersReportAFileSizeLimit) {
+  const std::string dir = shaft_test::test_dir();
+  const shaft::Frame f = ramp(400, 300);  // ~5 MB of floats: EXR and PNG far above 64 KiB
+  shaft::init_openvdb();
+  auto grid = openvdb::FloatGrid::create(0.f);
+  grid->setName("density");
+  for (int i = 0; i < 200000; ++i) grid->tree().setValue(openvdb::Coord(i % 97, (i / 97) % 89, i / (97 * 89) * 3), float(i));
+  const std::vector<std::pair<std::string, std::function<void(const std::string&)>>> writers = {
+      {"out.exr", [&](const std::string& p) { shaft::write_exr(p, f, {}); }},
+      {"out.png", [&](const std::string& p) { shaft::write_png_preview(p, f, 0.0); }},
+      {"out.vdb", [&](const std::string& p) { shaft::write_vdb(p, {grid}, openvdb::MetaMap()); }},
+  };
+  for (const auto& [name, write] : writers) {
+    const std::string path = dir + "/" + name;
+    { std::FILE* fp = std::fopen(path.c_str(), "wb"); std::fputs("previous", fp); std::fclose(fp); }
+    const pid_t pid = fork();
+    if (pid == 0) {
+      std::signal(SIGXFSZ, SIG_IGN);
+      const rlimit lim{64 << 10, 64 << 10};
+      setrlimit(RLIMIT_FSIZE, &lim);
+      try {
+        write(path);
+      } catch (const shaft::RuntimeFailure& e) {
+        const std::string msg = e.what();
+        std::fprintf(stderr, "%s: %s\n", name.c_str(), msg.c_str());
+        _exit(msg.find(path + ": cannot write") != std::string::npos && msg.find("File too large") != std::string::npos ? 0 : 2);
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "%s: not a RuntimeFailure: %s\n", name.c_str(), e.what());
+        _exit(3);
+      }
+      _exit(1);  // wrote "successfully" past the limit
+    }
+    int status = 0;
+    waitpid(pid, &status, 0);
+    ASSERT_TRUE(WIFEXITED(status)) << name << ": killed by signal " << WTERMSIG(status);
+    EXPECT_EQ(WEXITSTATUS(status), 0) << name << ": 1 = no error reported, 2 = wrong message, 3 = wrong exception";
+    std::FILE* fp = std::fopen(path.c_str(), "rb");
+    char buf[16] = {};
+    const size_t got = fp ? std::fread(buf, 1, sizeof buf, fp) : 0;
+    if (fp) std::fclose(fp);
+    EXPECT_EQ(std::string(buf, got), "previous") << name;
+    for (const auto& e : std::filesystem::directory_iterator(dir))
+      EXPECT_EQ(e.path().filename().string().find(".tmp-shaft-"), std::string::npos) << e.path();
+  }
+  // Without the limit the same writers succeed: the failure above was the limit's.
+  for (const auto& [name, write] : writers) {
+    write(dir + "/" + name);
+    EXPECT_GT(std::filesystem::file_size(dir + "/" + name), size_t(64 << 10)) << name;
+  }
+}
+
+}  // namespace

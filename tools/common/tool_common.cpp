@@ -23,6 +23,9 @@ int run(const char* tool, const std::function<int()>& body) {
   sigemptyset(&sa.sa_mask);
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
+  // Over a file size limit (ulimit -f, set by some schedulers) write() fails with EFBIG
+  // and the output's writer reports it; the default SIGXFSZ would kill without a word.
+  std::signal(SIGXFSZ, SIG_IGN);
   try {
     return body();
   } catch (const Cancelled&) {

@@ -78,7 +78,7 @@ int run(int argc, char** argv) {
   if (opt.output.empty()) throw shaft::InputError("-o OUT.vdb is required (see shaft-bake --help)");
   shaft::refuse_output_over_input(opt.output, recipe.inputs(), "-o");
   const double max_memory = opt.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(opt.max_memory, "--max-memory");
-  { shaft::AtomicOutput probe(opt.output); }  // fail on an unwritable path before the bake, not after
+  shaft::AtomicOutput::probe(opt.output);  // fail on an unwritable path before the bake, not after
 
   shaft::StreamProgress progress(stderr, opt.quiet);
   const shaft::BakedGrids grids = shaft::bake(recipe, progress, max_memory);

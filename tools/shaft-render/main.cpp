@@ -48,6 +48,7 @@ int render_main(const Options& o) {
     const auto dir = std::filesystem::absolute(path).parent_path();
     if (!std::filesystem::is_directory(dir))
       throw shaft::InputError(std::string(opt) + " " + path + ": directory " + dir.string() + " does not exist");
+    shaft::AtomicOutput::probe(path);  // read-only or full: exit 3 now, not after the render
   }
   shaft::SceneOptions so;
   so.overrides = o.sets;

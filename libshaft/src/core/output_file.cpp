@@ -1,6 +1,10 @@
 #include "shaft/core/output_file.h"
 
+#include <dirent.h>
+#include <fcntl.h>
+#include <sys/file.h>
 #include <sys/resource.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -8,6 +12,8 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <random>
+#include <streambuf>
 #include <sstream>
 
 #include "shaft/core/error.h"
@@ -17,26 +23,203 @@ namespace fs = std::filesystem;
 
 namespace shaft {
 
+// A write-only, seekable stream buffer on a file descriptor that remembers the first
+// error (std::ofstream forgets errno and, at close, the failure of its last flush: a
+// full disk then passed for a complete file).
+class AtomicOutput::Buffer : public std::streambuf {
+ public:
+  explicit Buffer(int fd) : fd_(fd), data_(size_t(1) << 16) { reset(); }
+  int error() const { return error_; }
+
+ protected:
+  int_type overflow(int_type ch) override {
+    if (!drain()) return traits_type::eof();
+    if (!traits_type::eq_int_type(ch, traits_type::eof())) {
+      *pptr() = traits_type::to_char_type(ch);
+      pbump(1);
+    }
+    return traits_type::not_eof(ch);
+  }
+  int sync() override { return drain() ? 0 : -1; }
+  pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode) override {
+    if (!drain()) return pos_type(off_type(-1));
+    const int whence = dir == std::ios_base::beg ? SEEK_SET : dir == std::ios_base::cur ? SEEK_CUR : SEEK_END;
+    const off_t at = ::lseek(fd_, off_t(off), whence);
+    if (at < 0) {
+      error_ = errno;
+      return pos_type(off_type(-1));
+    }
+    return pos_type(off_type(at));
+  }
+  pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
+    return seekoff(off_type(pos), std::ios_base::beg, which);
+  }
+
+ private:
+  void reset() { setp(data_.data(), data_.data() + data_.size()); }
+  bool drain() {
+    if (error_ != 0) return false;
+    const char* p = pbase();
+    while (p < pptr()) {
+      const ssize_t n = ::write(fd_, p, size_t(pptr() - p));
+      if (n < 0 && errno == EINTR) continue;  // SIGINT's handler does not restart calls
+      if (n <= 0) {
+        error_ = n < 0 ? errno : EIO;
+        return false;
+      }
+      p += n;
+    }
+    reset();
+    return true;
+  }
+
+  int fd_;
+  std::vector<char> data_;
+  int error_ = 0;
+};
+
+namespace {
+
+fs::path directory_of(const std::string& path) {
+  const fs::path p(path);
+  return p.has_parent_path() ? p.parent_path() : fs::path(".");
+}
+
+std::string reason(int err) {
+  std::string r = std::strerror(err);
+  if (err == ENOSPC) r += " (the disk is full)";
+  if (err == EFBIG) r += " (over the file size limit, ulimit -f)";
+  if (err == EDQUOT) r += " (over the disk quota)";
+  return r;
+}
+
+}  // namespace
+
+std::string AtomicOutput::temp_prefix(const std::string& final_path) {
+  std::string name = fs::path(final_path).filename().string();
+  // ".NAME.tmp-shaft-" + "PID-RANDOM" must fit in one directory entry (255 bytes): a long
+  // NAME is shortened, at a UTF-8 character boundary.
+  constexpr size_t kRoom = 255 - 1 - 11 - 20;
+  if (name.size() > kRoom) {
+    size_t cut = kRoom;
+    while (cut > 0 && (static_cast<unsigned char>(name[cut]) & 0xC0) == 0x80) --cut;
+    name.resize(cut);
+  }
+  return "." + name + ".tmp-shaft-";
+}
+
+int remove_stale_temporaries(const std::string& final_path) {
+  const fs::path dir = directory_of(final_path);
+  const std::string prefix = AtomicOutput::temp_prefix(final_path);
+  DIR* d = ::opendir(dir.c_str());
+  if (!d) return 0;
+  int removed = 0;
+  while (const dirent* e = ::readdir(d)) {
+    if (std::strncmp(e->d_name, prefix.c_str(), prefix.size()) != 0) continue;
+    const std::string path = (dir / e->d_name).string();
+    const int fd = ::open(path.c_str(), O_RDWR | O_NOFOLLOW | O_CLOEXEC | O_NONBLOCK);
+    if (fd < 0) continue;
+    // A live writer holds the lock until it has renamed its temporary; a killed one
+    // released it when it died (the kernel drops flock locks of dead processes).
+    if (::flock(fd, LOCK_EX | LOCK_NB) == 0) {
+      struct stat held {}, named {};
+      if (::fstat(fd, &held) == 0 && ::lstat(path.c_str(), &named) == 0 && S_ISREG(held.st_mode) &&
+          held.st_dev == named.st_dev && held.st_ino == named.st_ino && ::unlink(path.c_str()) == 0)
+        ++removed;
+    }
+    ::close(fd);
+  }
+  ::closedir(d);
+  return removed;
+}
+
 AtomicOutput::AtomicOutput(std::string final_path) : final_(std::move(final_path)) {
   if (final_.empty()) throw InputError("output path is empty");
-  const fs::path p(final_);
   std::error_code ec;
-  if (fs::is_directory(p, ec)) throw InputError(final_ + ": output path is a directory");
-  const fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
-  if (!fs::is_directory(dir, ec)) throw InputError(final_ + ": output directory " + dir.string() + " does not exist");
-  if (access(dir.c_str(), W_OK) != 0) throw InputError(final_ + ": output directory " + dir.string() + " is not writable");
-  // A hidden temporary in the same directory, so rename() stays on one file system.
-  temp_ = (dir / ("." + p.filename().string() + ".tmp-" + std::to_string(getpid()))).string();
+  if (fs::is_directory(final_, ec)) throw InputError(final_ + ": output path is a directory");
+  const fs::path dir = directory_of(final_);
+  remove_stale_temporaries(final_);
+  const std::string prefix = (dir / temp_prefix(final_)).string();
+  std::random_device entropy;
+  for (int attempt = 0;; ++attempt) {
+    char suffix[32];
+    std::snprintf(suffix, sizeof suffix, "%d-%08x", int(getpid()), unsigned(entropy()));
+    temp_ = prefix + suffix;
+    fd_ = ::open(temp_.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+    if (fd_ < 0) {
+      const int err = errno;
+      if (err == EEXIST && attempt < 100) continue;
+      temp_.clear();
+      if (err == ENOENT || err == ENOTDIR)
+        throw RuntimeFailure(final_ + ": output directory " + dir.string() + " does not exist (removed during the run?)");
+      throw RuntimeFailure(final_ + ": cannot create a file in " + dir.string() + ": " + reason(err));
+    }
+    while (::flock(fd_, LOCK_EX) != 0 && errno == EINTR) {
+    }
+    // A stale-temporary sweep of another run may have taken the file between open() and
+    // flock(); it is unlinked then, and we start over with a new name.
+    struct stat st {};
+    if (::fstat(fd_, &st) == 0 && st.st_nlink > 0) break;
+    ::close(fd_);
+    fd_ = -1;
+  }
+  buf_ = std::make_unique<Buffer>(fd_);
 }
 
 AtomicOutput::~AtomicOutput() {
-  if (!committed_) std::remove(temp_.c_str());
+  stream_.reset();
+  buf_.reset();
+  // Unlink before closing: the lock keeps other runs' sweeps off it until it is gone.
+  if (!committed_ && !temp_.empty()) ::unlink(temp_.c_str());
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void AtomicOutput::probe(const std::string& final_path) {
+  if (final_path.empty()) throw InputError("output path is empty");
+  std::error_code ec;
+  if (fs::is_directory(final_path, ec)) throw InputError(final_path + ": output path is a directory");
+  const fs::path dir = directory_of(final_path);
+  if (!fs::is_directory(dir, ec))
+    throw InputError(final_path + ": output directory " + dir.string() + " does not exist");
+  AtomicOutput trial(final_path);  // creates and removes a temporary: can we write here?
+}
+
+std::ostream& AtomicOutput::stream() {
+  if (!stream_) stream_ = std::make_unique<std::ostream>(buf_.get());
+  return *stream_;
+}
+
+void AtomicOutput::throw_if_failed() const {
+  const int err = buf_ ? buf_->error() : 0;
+  if (err != 0) throw RuntimeFailure(final_ + ": cannot write: " + reason(err) + "; nothing was replaced");
+  if (stream_ && stream_->fail()) throw RuntimeFailure(final_ + ": cannot write: the stream failed; nothing was replaced");
 }
 
 void AtomicOutput::commit() {
-  if (std::rename(temp_.c_str(), final_.c_str()) != 0)
-    throw RuntimeFailure(final_ + ": cannot rename temporary output into place: " + std::strerror(errno));
+  if (committed_) return;
+  if (stream_) stream_->flush();
+  throw_if_failed();
+  if (::fsync(fd_) != 0) {
+    const int err = errno;
+    throw RuntimeFailure(final_ + ": cannot write: " + reason(err) + " (while syncing to disk); nothing was replaced");
+  }
+  // Rename while the lock is still held, so no sweep takes the finished temporary.
+  if (std::rename(temp_.c_str(), final_.c_str()) != 0) {
+    const int err = errno;
+    throw RuntimeFailure(final_ + ": cannot rename the temporary output into place: " + reason(err) +
+                         (err == ENOENT ? " (was the output directory removed during the run?)" : ""));
+  }
   committed_ = true;
+  stream_.reset();
+  buf_.reset();
+  ::close(fd_);  // after fsync, close reports nothing new
+  fd_ = -1;
+  // Make the rename itself durable (best effort: some file systems refuse to sync a directory).
+  const int dfd = ::open(directory_of(final_).c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
+  }
 }
 
 void refuse_output_over_input(const std::string& output, const std::vector<std::string>& inputs,

@@ -55,7 +55,36 @@ size_t edit_distance(const std::string& a, const std::string& b) {
 
 }  // namespace
 
+void check_json_depth(const std::string& text, const std::string& name) {
+  // Brackets inside strings and comments (the parser accepts // and /* */) do not count.
+  // On malformed text the count may be off; the parser reports such text anyway.
+  int depth = 0;
+  const size_t n = text.size();
+  for (size_t i = 0; i < n; ++i) {
+    const char c = text[i];
+    if (c == '"') {
+      for (++i; i < n && text[i] != '"'; ++i)
+        if (text[i] == '\\') ++i;
+    } else if (c == '/' && i + 1 < n && text[i + 1] == '/') {
+      while (i < n && text[i] != '\n') ++i;
+    } else if (c == '/' && i + 1 < n && text[i + 1] == '*') {
+      const size_t end = text.find("*/", i + 2);
+      i = end == std::string::npos ? n : end + 1;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxJsonDepth) {
+        const auto [line, col] = line_column(text, i);
+        throw InputError(name + ":" + std::to_string(line) + ":" + std::to_string(col) +
+                         ": JSON nesting deeper than " + std::to_string(kMaxJsonDepth) +
+                         " levels; parameter files nest a few levels");
+      }
+    } else if (c == ']' || c == '}') {
+      if (depth > 0) --depth;
+    }
+  }
+}
+
 Json parse_json_text(const std::string& text, const std::string& name) {
+  check_json_depth(text, name);
   try {
     return Json::parse(text, nullptr, true, /*ignore_comments=*/true);
   } catch (const Json::parse_error& e) {
@@ -103,6 +132,7 @@ void apply_override(Json& doc, const std::string& assignment) {
     throw InputError("--set " + assignment + ": expected key=value (e.g. density.mu=2)");
   const std::string key = assignment.substr(0, eq);
   const std::string text = assignment.substr(eq + 1);
+  check_json_depth(text, "--set " + key);
   Json value;
   try {
     value = Json::parse(text);

@@ -5,10 +5,13 @@
 #include <cstddef>
 #include <cstdio>
 #include <memory>
+#include <ostream>
+#include <stdexcept>
 
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfIO.h>
 #include <OpenEXR/ImfInputFile.h>
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfStringAttribute.h>
@@ -25,6 +28,34 @@ struct Plane {
   const float* base;
   size_t stride;  // floats per pixel
 };
+
+// OpenEXR's own file stream deletes its std::ofstream in OutputFile's destructor, where a
+// failed final flush is swallowed; this one writes to the AtomicOutput's stream, whose
+// buffer records the error for commit().
+class ExrOut : public Imf::OStream {
+ public:
+  ExrOut(std::ostream& os, const std::string& name) : Imf::OStream(name.c_str()), os_(os) {}
+  void write(const char c[], int n) override {
+    os_.write(c, n);
+    if (!os_) throw std::runtime_error("write failed");
+  }
+  uint64_t tellp() override { return uint64_t(os_.tellp()); }
+  void seekp(uint64_t pos) override {
+    os_.seekp(std::streamoff(pos));
+    if (!os_) throw std::runtime_error("seek failed");
+  }
+
+ private:
+  std::ostream& os_;
+};
+
+void png_write_to_stream(png_structp png, png_bytep data, png_size_t n) {
+  auto* os = static_cast<std::ostream*>(png_get_io_ptr(png));
+  os->write(reinterpret_cast<const char*>(data), std::streamsize(n));
+  if (!*os) png_error(png, "write failed");
+}
+
+void png_flush_stream(png_structp png) { static_cast<std::ostream*>(png_get_io_ptr(png))->flush(); }
 
 uint8_t srgb8(double v) {
   v = std::clamp(v, 0.0, 1.0);
@@ -52,10 +83,14 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)p.base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
-    Imf::OutputFile file(out.temp_path().c_str(), header);
-    file.setFrameBuffer(fb);
-    file.writePixels(f.height);
+    ExrOut stream(out.stream(), path);
+    {
+      Imf::OutputFile file(stream, header);
+      file.setFrameBuffer(fb);
+      file.writePixels(f.height);
+    }  // the destructor writes the line offset table
   } catch (const std::exception& e) {
+    out.throw_if_failed();
     throw RuntimeFailure(path + ": cannot write EXR (" + e.what() + ")");
   }
   out.commit();
@@ -67,16 +102,15 @@ void write_png_preview(const std::string& path, const Frame& f, double exposure_
   std::vector<uint8_t> rows(size_t(f.width) * f.height * 3);
   for (size_t i = 0; i < size_t(f.width) * f.height; ++i)
     for (int c = 0; c < 3; ++c) rows[i * 3 + c] = srgb8(double(f.rgba[i * 4 + c]) * gain);
-  std::FILE* fp = std::fopen(out.temp_path().c_str(), "wb");
-  if (!fp) throw RuntimeFailure(path + ": cannot open for writing");
+  std::ostream& os = out.stream();
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (!png || !info || setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    std::fclose(fp);
+    out.throw_if_failed();
     throw RuntimeFailure(path + ": libpng failed to write the preview");
   }
-  png_init_io(png, fp);
+  png_set_write_fn(png, &os, png_write_to_stream, png_flush_stream);
   png_set_IHDR(png, info, png_uint_32(f.width), png_uint_32(f.height), 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
                PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_set_sRGB(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
@@ -84,7 +118,6 @@ void write_png_preview(const std::string& path, const Frame& f, double exposure_
   for (int y = 0; y < f.height; ++y) png_write_row(png, rows.data() + size_t(y) * f.width * 3);
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
-  if (std::fclose(fp) != 0) throw RuntimeFailure(path + ": write error");
   out.commit();
 }
 

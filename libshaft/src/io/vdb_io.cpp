@@ -18,25 +18,39 @@ void init_openvdb() {
   std::call_once(once, [] { openvdb::initialize(); });
 }
 
+namespace {
+
+// io::File::write() writes through its own std::ofstream and never looks at it again, so
+// a full disk went unnoticed. Archive's seekable write (the same bytes File writes) goes
+// to the AtomicOutput's stream instead, which records every failed write.
+class SeekableArchive : public openvdb::io::Archive {
+ public:
+  void write_to(std::ostream& os, const openvdb::GridPtrVec& grids, const openvdb::MetaMap& meta) const {
+    openvdb::io::Archive::write(os, grids, /*seekable=*/true, meta);
+  }
+};
+
+}  // namespace
+
 void write_vdb(const std::string& path, const openvdb::GridPtrVec& grids, const openvdb::MetaMap& metadata,
                VdbCompression compression) {
   init_openvdb();
+  uint32_t flags = openvdb::io::COMPRESS_ACTIVE_MASK;
+  if (compression == VdbCompression::kZip) flags |= openvdb::io::COMPRESS_ZIP;
+  if (compression == VdbCompression::kBlosc) {
+    if (!openvdb::io::Archive::hasBloscCompression())
+      throw InputError(path + ": Blosc compression is not available in this OpenVDB build; use \"zip\"");
+    flags |= openvdb::io::COMPRESS_BLOSC;
+  }
   AtomicOutput out(path);
   try {
-    openvdb::io::File file(out.temp_path());
-    uint32_t flags = openvdb::io::COMPRESS_ACTIVE_MASK;
-    if (compression == VdbCompression::kZip) flags |= openvdb::io::COMPRESS_ZIP;
-    if (compression == VdbCompression::kBlosc) {
-      if (!openvdb::io::Archive::hasBloscCompression())
-        throw InputError(path + ": Blosc compression is not available in this OpenVDB build; use \"zip\"");
-      flags |= openvdb::io::COMPRESS_BLOSC;
-    }
-    file.setCompression(flags);
-    file.write(grids, metadata);
-    file.close();
+    SeekableArchive archive;
+    archive.setCompression(flags);
+    archive.write_to(out.stream(), grids, metadata);
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
+    out.throw_if_failed();
     throw RuntimeFailure(path + ": cannot write: " + e.what());
   }
   out.commit();

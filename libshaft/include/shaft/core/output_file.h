@@ -1,32 +1,69 @@
-// Safe outputs: write to a temporary name beside the target, rename on success, so a
-// failed or interrupted run leaves the previous output untouched and no partial file.
+// Safe outputs: write to a temporary name beside the target, check the write, sync it to
+// disk and rename it onto the target, so that a failed, full, killed or overlapping run
+// never leaves a partial file where an output belongs and a failure never passes for
+// success. Every writer of a file the user asked for (VDB, EXR, PNG, tiles, merges,
+// sequences) goes through AtomicOutput.
 #pragma once
 
+#include <memory>
+#include <ostream>
 #include <string>
 #include <vector>
 
 namespace shaft {
 
-/// A pending output. Write to temp_path(); commit() renames it onto the final path.
-/// Destruction without commit() removes the temporary file.
+/// A pending output.
+///
+/// The constructor creates the temporary `.NAME.tmp-shaft-PID-RANDOM` beside NAME
+/// (hidden, and never ending in the output's extension, so globs and loaders do not take
+/// it for an output), holds an exclusive flock on it while the writer lives, and first
+/// removes stale temporaries of the same NAME left by killed runs (the ones whose lock is
+/// free). Write through stream(): its buffer records the first failed write (ENOSPC,
+/// EFBIG, EIO). commit() flushes, checks that every byte reached the file, fsyncs, closes
+/// and renames onto NAME (atomic on POSIX: concurrent writers leave one complete file),
+/// then fsyncs the directory. Destruction without commit() removes the temporary.
 class AtomicOutput {
  public:
-  /// Checks that the directory exists and is writable; throws InputError if not.
+  /// Throws RuntimeFailure when the temporary cannot be created (directory missing,
+  /// read-only, full): at write time these are failures of the run, exit 3.
   explicit AtomicOutput(std::string final_path);
   ~AtomicOutput();
   AtomicOutput(const AtomicOutput&) = delete;
   AtomicOutput& operator=(const AtomicOutput&) = delete;
 
+  /// Before long work: InputError when the directory does not exist or the path is a
+  /// directory (bad input, exit 2); RuntimeFailure when a file cannot be created there
+  /// (read-only, permissions, full: exit 3). Creates and removes a temporary to find out.
+  static void probe(const std::string& final_path);
+
+  /// The temporary's stream (binary, seekable). Writers must use it, not temp_path().
+  std::ostream& stream();
+  /// For libraries that insist on a file name. Their write errors are theirs to detect:
+  /// commit() can only sync what reached the file.
   const std::string& temp_path() const { return temp_; }
   const std::string& final_path() const { return final_; }
-  /// Renames the temporary onto the final path (atomic on POSIX). Throws RuntimeFailure.
+  /// Throws RuntimeFailure "NAME: cannot write: REASON" if a write through stream() has
+  /// failed. Writers call it when their library reports an error, for the real reason.
+  void throw_if_failed() const;
+  /// Flush, check, fsync, close, rename. Throws RuntimeFailure; the target is untouched then.
   void commit();
 
+  /// The prefix of NAME's temporaries (".NAME.tmp-shaft-", NAME shortened to fit NAME_MAX).
+  static std::string temp_prefix(const std::string& final_path);
+
  private:
+  class Buffer;
   std::string final_;
   std::string temp_;
+  int fd_ = -1;
+  std::unique_ptr<Buffer> buf_;
+  std::unique_ptr<std::ostream> stream_;
   bool committed_ = false;
 };
+
+/// Removes stale temporaries of `final_path` (killed runs: lock free). Returns how many.
+/// The constructor calls it; exposed for tests.
+int remove_stale_temporaries(const std::string& final_path);
 
 /// Throws InputError when `output` names the same file as any of `inputs`
 /// (after resolving links and relative paths). `what` names the option ("-o").

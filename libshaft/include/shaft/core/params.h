@@ -18,6 +18,16 @@ namespace shaft {
 
 using Json = nlohmann::json;
 
+/// Deepest nesting of arrays and objects any parameter file may have. Our documents nest
+/// a handful of levels; the limit keeps a file of a million `[` from exhausting the stack
+/// in code that walks a parsed document recursively (nlohmann's dump() and copies recurse).
+inline constexpr int kMaxJsonDepth = 64;
+
+/// Throws InputError "NAME:LINE:COL: JSON nesting deeper than 64 levels" when `text` nests
+/// arrays/objects deeper than kMaxJsonDepth. Called by every parser here before parsing;
+/// a new JSON reader (keyframes, tile metadata) goes through parse_json_text or calls this.
+void check_json_depth(const std::string& text, const std::string& name);
+
 /// Reads and parses a JSON file. Syntax errors become InputError "FILE:LINE:COL: ...".
 Json read_json_file(const std::string& path);
 

@@ -1,0 +1,236 @@
+#!/usr/bin/env bash
+# Fault tests of the real tools (issue 17): full disks, read-only and vanishing output
+# directories, SIGKILL mid-write, two writers at once, and hostile path names. Registered
+# as CTest tests (one per CASE) so they run once, not again in the sanitizer pass.
+#
+# Usage: faults.sh CASE BIN_DIR       CASE: full | readonly | vanished | killed | concurrent | names
+# Exit 0 pass, 1 fail, 77 skipped (the machine cannot make the fault: no mount namespace).
+#
+# Full disks are real: a size-limited tmpfs in a private mount namespace (unshare -m, as
+# root). Where that is impossible the full-disk case falls back to a file size limit
+# (ulimit -f: write() fails with EFBIG, the tools ignore SIGXFSZ).
+set -uo pipefail
+case_name=$1
+bin=$(cd "$2" && pwd)
+BAKE=$bin/shaft-bake
+RENDER=$bin/shaft-render
+
+fail() {
+  echo "FAIL [$case_name]: $*" >&2
+  exit 1
+}
+note() { echo "[$case_name] $*" >&2; }
+
+# Re-run this script inside a private mount namespace when we may mount (root + unshare).
+if [ "${SHAFT_FAULTS_NS:-}" != 1 ] && [ "$(id -u)" = 0 ] && command -v unshare >/dev/null &&
+  unshare -m --propagation private true 2>/dev/null; then
+  SHAFT_FAULTS_NS=1 exec unshare -m --propagation private bash "$0" "$@"
+fi
+can_mount=0
+if [ "${SHAFT_FAULTS_NS:-}" = 1 ]; then can_mount=1; fi
+
+work=$(mktemp -d "${TMPDIR:-/tmp}/shaft-faults.XXXXXX")
+trap 'umount -R "$work"/* 2>/dev/null; rm -rf "$work"' EXIT
+cd "$work" || exit 1
+
+# A small recipe (about 1 MiB of .vdb uncompressed) and a scene that renders it.
+cat >recipe.json <<'EOF'
+{"domain": {"min": [0, 0, 0], "max": [1.28, 1.28, 1.28], "voxel_size": 0.02}, "seed": 3}
+EOF
+scene_json() { # $1 = volume path (JSON-escaped by the caller), $2 = width
+  cat <<EOF
+{"version": 1,
+ "camera": {"from": [0.64, -3.0, 0.64], "to": [0.64, 0.64, 0.64], "fov": 40, "resolution": [$2, $(($2 * 3 / 4))]},
+ "lights": [{"type": "spot", "position": [0.64, 0.64, 4.0], "direction": [0, 0, -1], "cone_angle": 20, "intensity": 10}],
+ "volume": {"path": $1},
+ "render": {"preset": "draft"}}
+EOF
+}
+"$BAKE" recipe.json -o dust.vdb --quiet || fail "the baseline bake failed"
+scene_json '"'"$work"'/dust.vdb"' 64 >scene.json
+"$RENDER" scene.json -o base.exr --preview base.png --quiet || fail "the baseline render failed"
+
+# expect CODE MESSAGE -- command...: runs it, checks exit code and a one-line error containing MESSAGE.
+expect() {
+  local code=$1 msg=$2
+  shift 3
+  "$@" 2>err.txt >/dev/null
+  local got=$?
+  [ "$got" = "$code" ] || fail "exit $got, expected $code: $* :: $(cat err.txt)"
+  grep -qF -- "$msg" err.txt || fail "message lacks '$msg': $(cat err.txt)"
+  local lines
+  lines=$(grep -cv '^$' err.txt)
+  [ "$lines" = 1 ] || fail "expected one line on stderr, got $lines: $(cat err.txt)"
+  note "ok: exit $code: $(cat err.txt)"
+}
+
+no_temporaries() { # $1 = dir
+  local left
+  left=$(find "$1" -maxdepth 1 -name '*.tmp-shaft-*' | head -5)
+  [ -z "$left" ] || fail "temporaries left in $1: $left"
+}
+
+# The previous outputs to protect: distinct contents, so replacing them shows.
+seed_previous() { # $1 = dir
+  printf 'previous vdb' >"$1/out.vdb"
+  printf 'previous exr' >"$1/out.exr"
+  printf 'previous png' >"$1/out.png"
+}
+check_previous() { # $1 = dir
+  [ "$(cat "$1/out.vdb")" = "previous vdb" ] || fail "the previous .vdb was replaced"
+  [ "$(cat "$1/out.exr")" = "previous exr" ] || fail "the previous .exr was replaced"
+  [ "$(cat "$1/out.png")" = "previous png" ] || fail "the previous .png was replaced"
+  no_temporaries "$1"
+}
+
+case $case_name in
+full)
+  mkdir full roomy
+  if [ $can_mount = 1 ]; then
+    # 12 KiB: room for the previous files (one page each), not for any new output.
+    mount -t tmpfs -o size=16k tmpfs full || fail "mount failed"
+    seed_previous full
+    cap=()
+    why="No space left on device"
+  else
+    note "no mount namespace: a file size limit (ulimit -f 8) stands in for the full disk"
+    seed_previous full
+    cap=(bash -c 'ulimit -f 8; exec "$@"' cap)
+    why="File too large"
+  fi
+  expect 3 "$why" -- "${cap[@]}" "$BAKE" recipe.json -o full/out.vdb --quiet
+  expect 3 "$why" -- "${cap[@]}" "$RENDER" scene.json -o full/out.exr --quiet
+  if [ $can_mount = 1 ]; then
+    expect 3 "$why" -- "$RENDER" scene.json -o roomy/out.exr --preview full/out.png --quiet
+  else
+    note "PNG on a full disk: needs the tmpfs (the file size limit stops the larger EXR first);"
+    note "write_png_preview under a size limit is covered by ImageIo.WritersReportAFileSizeLimit"
+  fi
+  check_previous full
+  ;;
+
+readonly)
+  mkdir ro
+  seed_previous ro
+  if [ $can_mount = 1 ]; then
+    mount --bind ro ro && mount -o remount,bind,ro ro || fail "read-only bind mount failed"
+  elif [ "$(id -u)" != 0 ]; then
+    chmod 555 ro
+  else
+    note "root without a mount namespace: cannot make a directory read-only"
+    exit 77
+  fi
+  expect 3 "ro/out.vdb: cannot create a file in ro" -- "$BAKE" recipe.json -o ro/out.vdb --quiet
+  expect 3 "ro/out.exr: cannot create a file in ro" -- "$RENDER" scene.json -o ro/out.exr --quiet
+  expect 3 "ro/out.png: cannot create a file in ro" -- "$RENDER" scene.json -o base2.exr --preview ro/out.png --quiet
+  check_previous ro
+  [ ! -e base2.exr ] || fail "the EXR was written although the preview could not be"
+  ;;
+
+vanished)
+  # The output directory is removed while the tool works: exit 3 at the write, no file.
+  run_and_remove() { # $1 = what to wait for in stderr, rest = command
+    local wait_for=$1
+    shift
+    rm -rf out && mkdir out
+    "$@" 2>err.txt &
+    local pid=$!
+    for _ in $(seq 400); do grep -q "$wait_for" err.txt 2>/dev/null && break; sleep 0.025; done
+    rm -rf out
+    wait $pid
+    echo $?
+  }
+  code=$(run_and_remove baking "$BAKE" recipe.json -o out/x.vdb --set domain.voxel_size=0.005)
+  [ "$code" = 3 ] || fail "bake: exit $code, expected 3: $(tail -1 err.txt)"
+  grep -q "out/x.vdb: output directory out does not exist (removed during the run?)" err.txt ||
+    fail "bake message: $(tail -1 err.txt)"
+  note "ok: bake: $(tail -1 err.txt)"
+  scene_json '"'"$work"'/dust.vdb"' 640 >slow.json
+  code=$(run_and_remove render "$RENDER" slow.json -o out/x.exr --set render.preset=final)
+  [ "$code" = 3 ] || fail "render: exit $code, expected 3: $(tail -1 err.txt)"
+  grep -q "out/x.exr: output directory out does not exist" err.txt || fail "render message: $(tail -1 err.txt)"
+  note "ok: render: $(tail -1 err.txt)"
+  [ ! -e out ] || fail "the removed directory came back"
+  ;;
+
+killed)
+  # SIGKILL while the .vdb is being written (a scheduler's kill): the temporary left
+  # behind is hidden, never named like an output, and the rerun sweeps it.
+  mkdir k
+  printf 'previous vdb' >k/out.vdb
+  caught=0
+  for attempt in 1 2 3 4 5 6 7 8; do
+    "$BAKE" recipe.json -o k/out.vdb --set domain.voxel_size=0.006 --set output.compression=\"zip\" --quiet &
+    pid=$!
+    for _ in $(seq 4000); do
+      if find k -maxdepth 1 -name '.out.vdb.tmp-shaft-*' -size +0 | grep -q .; then
+        kill -KILL $pid
+        break
+      fi
+      kill -0 $pid 2>/dev/null || break
+      sleep 0.005
+    done
+    wait $pid
+    code=$?
+    if [ $code = 137 ] && find k -maxdepth 1 -name '.out.vdb.tmp-shaft-*' | grep -q .; then
+      caught=1
+      break
+    fi
+    note "attempt $attempt: the write finished before the kill (exit $code); again"
+  done
+  [ $caught = 1 ] || fail "never caught the bake mid-write"
+  [ "$(cat k/out.vdb)" = "previous vdb" ] || fail "the killed run replaced the output"
+  listed=$(cd k && ls -- *.vdb)
+  [ "$listed" = out.vdb ] || fail "a glob for outputs sees: $listed"
+  note "left by the kill: $(cd k && ls -A)"
+  "$BAKE" recipe.json -o k/out.vdb --quiet || fail "the rerun failed"
+  no_temporaries k
+  "$RENDER" --list-grids k/out.vdb >/dev/null || fail "the rerun's output does not read"
+  cmp -s <(tail -c +58 k/out.vdb) <(tail -c +58 dust.vdb) || fail "the rerun's output differs from a clean bake"
+  note "ok: the rerun swept the temporary and wrote a complete file"
+  ;;
+
+concurrent)
+  same_image() { "$bin"/shaft-diff "$1" "$2" --json 2>/dev/null | grep -q '"max_err": *0[,}]'; }
+  # Two runs writing one output at once (an overlapping retry): always one complete file
+  # from one of them. Different seeds make the two candidates distinguishable; the bytes
+  # after the header's random UUID (offset 57) must equal one run's exactly.
+  "$BAKE" recipe.json -o a.vdb --seed 1 --quiet && "$BAKE" recipe.json -o b.vdb --seed 2 --quiet || fail "references"
+  mkdir c
+  wins_a=0 wins_b=0
+  for round in $(seq 8); do
+    "$BAKE" recipe.json -o c/out.vdb --seed 1 --quiet &
+    p1=$!
+    "$BAKE" recipe.json -o c/out.vdb --seed 2 --quiet &
+    p2=$!
+    wait $p1 || fail "round $round: the first writer failed"
+    wait $p2 || fail "round $round: the second writer failed"
+    if cmp -s <(tail -c +58 c/out.vdb) <(tail -c +58 a.vdb); then
+      wins_a=$((wins_a + 1))
+    elif cmp -s <(tail -c +58 c/out.vdb) <(tail -c +58 b.vdb); then
+      wins_b=$((wins_b + 1))
+    else
+      fail "round $round: the output is neither run's file (a mix or a truncation)"
+    fi
+    no_temporaries c
+  done
+  note "ok: 8 rounds, seed 1 won $wins_a, seed 2 won $wins_b, never a mix"
+  # The same for EXR outputs of two renders (different seeds); compared by pixels.
+  "$RENDER" scene.json -o ra.exr --seed 1 --quiet && "$RENDER" scene.json -o rb.exr --seed 2 --quiet || fail "refs"
+  for round in 1 2 3 4; do
+    "$RENDER" scene.json -o c/out.exr --seed 1 --quiet &
+    p1=$!
+    "$RENDER" scene.json -o c/out.exr --seed 2 --quiet &
+    p2=$!
+    wait $p1 && wait $p2 || fail "round $round: a render failed"
+    same_image c/out.exr ra.exr || same_image c/out.exr rb.exr || fail "round $round: the EXR is neither render's"
+    no_temporaries c
+  done
+  note "ok: 4 rounds of two renders onto one EXR, always one complete image"
+  ;;
+
+*)
+  fail "unknown case $case_name"
+  ;;
+esac
+echo "PASS [$case_name]"
