@@ -99,7 +99,12 @@ namespace {
 // temporary behind.
 TEST(ImageIo, WritersReportAFileSizeLimit) {
   const std::string dir = shaft_test::test_dir();
-  const shaft::Frame f = ramp(400, 300);  // ~5 MB of floats: EXR and PNG far above 64 KiB
+  shaft::Frame f = ramp(400, 300);  // ~5 MB of floats; noise keeps the PNG far above 64 KiB
+  uint32_t state = 12345;
+  for (float& v : f.rgba) {
+    state = state * 1664525u + 1013904223u;
+    v = float(state >> 8) / float(1 << 24);
+  }
   shaft::init_openvdb();
   auto grid = openvdb::FloatGrid::create(0.f);
   grid->setName("density");
@@ -107,7 +112,7 @@ TEST(ImageIo, WritersReportAFileSizeLimit) {
   const std::vector<std::pair<std::string, std::function<void(const std::string&)>>> writers = {
       {"out.exr", [&](const std::string& p) { shaft::write_exr(p, f, {}); }},
       {"out.png", [&](const std::string& p) { shaft::write_png_preview(p, f, 0.0); }},
-      {"out.vdb", [&](const std::string& p) { shaft::write_vdb(p, {grid}, openvdb::MetaMap()); }},
+      {"out.vdb", [&](const std::string& p) { shaft::write_vdb(p, {grid}, openvdb::MetaMap(), shaft::VdbCompression::kNone); }},
   };
   for (const auto& [name, write] : writers) {
     const std::string path = dir + "/" + name;

@@ -87,9 +87,9 @@ case $case_name in
 full)
   mkdir full roomy
   if [ $can_mount = 1 ]; then
-    # 12 KiB: room for the previous files (one page each), not for any new output.
     mount -t tmpfs -o size=16k tmpfs full || fail "mount failed"
     seed_previous full
+    head -c 1M /dev/zero >full/filler 2>/dev/null  # fill what is left: now nothing fits
     cap=()
     why="No space left on device"
   else
@@ -191,11 +191,15 @@ killed)
   ;;
 
 concurrent)
-  same_image() { "$bin"/shaft-diff "$1" "$2" --json 2>/dev/null | grep -q '"max_err": *0[,}]'; }
+  same_image() {
+    "$bin"/shaft-diff "$1" "$2" --json 2>/dev/null |
+      python3 -c 'import json, sys; d = json.load(sys.stdin); sys.exit(0 if d["max_err"] == 0 and d["rel_rmse"] == 0 else 1)'
+  }
   # Two runs writing one output at once (an overlapping retry): always one complete file
   # from one of them. Different seeds make the two candidates distinguishable; the bytes
   # after the header's random UUID (offset 57) must equal one run's exactly.
   "$BAKE" recipe.json -o a.vdb --seed 1 --quiet && "$BAKE" recipe.json -o b.vdb --seed 2 --quiet || fail "references"
+  cmp -s <(tail -c +58 a.vdb) <(tail -c +58 b.vdb) && fail "seeds 1 and 2 bake the same file: the test cannot tell them apart"
   mkdir c
   wins_a=0 wins_b=0
   for round in $(seq 8); do
@@ -217,6 +221,7 @@ concurrent)
   note "ok: 8 rounds, seed 1 won $wins_a, seed 2 won $wins_b, never a mix"
   # The same for EXR outputs of two renders (different seeds); compared by pixels.
   "$RENDER" scene.json -o ra.exr --seed 1 --quiet && "$RENDER" scene.json -o rb.exr --seed 2 --quiet || fail "refs"
+  same_image ra.exr rb.exr && fail "seeds 1 and 2 render the same image: the test cannot tell them apart"
   for round in 1 2 3 4; do
     "$RENDER" scene.json -o c/out.exr --seed 1 --quiet &
     p1=$!
@@ -227,6 +232,44 @@ concurrent)
     no_temporaries c
   done
   note "ok: 4 rounds of two renders onto one EXR, always one complete image"
+  ;;
+
+names)
+  # Paths that bite, through bake and render: spaces, both quotes, ';', $(...), backticks,
+  # non-ASCII, a leading '-', a name near NAME_MAX and a path over 1,000 bytes. Nothing may
+  # be evaluated by a shell (no PWNED file appears) and every output lands where asked.
+  json() { python3 -c 'import json, sys; print(json.dumps(sys.argv[1]))' "$1"; }
+  weird='sp ace '"'"'q'"'"' "dq" ; $(touch PWNED) `touch PWNED2` ü日本 & | > <'
+  d="$work/$weird/-lead dir"
+  mkdir -p "$d" || fail "mkdir"
+  cp recipe.json "$d/-recipe \$(touch PWNED3).json"
+  vdbname='-dust;$(touch PWNED4).vdb'
+  (cd "$d" && "$BAKE" -o "$vdbname" --quiet -- "-recipe \$(touch PWNED3).json") || fail "bake in a hostile directory"
+  [ -s "$d/$vdbname" ] || fail "the bake's output is not where asked"
+  scene_json "$(json "$vdbname")" 32 >"$d/-scene 'x' \"y\".json"
+  (cd "$d" && "$RENDER" -o "-out ü \`x\`.exr" --preview "-prev;|.png" --quiet -- "-scene 'x' \"y\".json") ||
+    fail "render in a hostile directory"
+  [ -s "$d/-out ü \`x\`.exr" ] && [ -s "$d/-prev;|.png" ] || fail "the render's outputs are not where asked"
+  # Absolute hostile paths, a 255-byte file name (its temporary must be shortened).
+  long=$(printf 'n%.0s' $(seq 251))  # + .vdb = 255 bytes, NAME_MAX
+  "$BAKE" "$d/-recipe \$(touch PWNED3).json" -o "$d/$long.vdb" --quiet || fail "bake to a 255-byte name"
+  scene_json "$(json "$d/$long.vdb")" 32 >"$d/long.json"
+  "$RENDER" "$d/long.json" -o "$d/$long.exr" --preview "$d/$long.png" --quiet || fail "render to 255-byte names"
+  [ -s "$d/$long.exr" ] && [ -s "$d/$long.png" ] || fail "long-name outputs missing"
+  # A path over 1,000 bytes (five 200-byte directories).
+  deep="$d"
+  for i in 1 2 3 4 5; do deep="$deep/$(printf "$i%.0s" $(seq 200))"; done
+  mkdir -p "$deep" || fail "mkdir deep"
+  "$BAKE" recipe.json -o "$deep/x.vdb" --quiet || fail "bake to a ${#deep}-byte path"
+  scene_json "$(json "$deep/x.vdb")" 32 >"$deep/s.json"
+  "$RENDER" "$deep/s.json" -o "$deep/x.exr" --quiet || fail "render to a ${#deep}-byte path"
+  # --set values are data, never code.
+  "$RENDER" scene.json -o "$d/set.exr" --quiet --set 'render.preset=$(touch PWNED5)' 2>err.txt
+  [ $? = 2 ] || fail "a hostile --set value was not refused as bad input"
+  found=$(find "$work" / -maxdepth 1 -name 'PWNED*' 2>/dev/null; find "$work" -name 'PWNED*')
+  [ -z "$found" ] || fail "a shell evaluated a name: $found"
+  no_temporaries "$d"
+  note "ok: hostile names through bake and render (path lengths up to ${#deep} bytes)"
   ;;
 
 *)

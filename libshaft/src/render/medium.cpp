@@ -165,6 +165,12 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
     info_.world_min[i] = std::min(lo[i], hi[i]);
     info_.world_max[i] = std::max(lo[i], hi[i]);
   }
+  // Active tiles (files from other tools: a constant region stored as one value) hold no
+  // leaf voxels, and the intersector's one-voxel dilation skips tiles, so the shell around
+  // them that trilinear lookups reach went unmarched (issue 17: a tiled grid rendered 13%
+  // dimmer than the same values stored as voxels). Tiles become voxels here; the memory
+  // check already counted every active voxel as stored.
+  if (dg.tree().activeTileCount() > 0) dg.tree().voxelizeActiveTiles();
   // One voxel of dilation covers the intersector's cell-corner convention ([i, i+1]) vs
   // OpenVDB's cell-centred voxels ([i − ½, i + ½]) and the trilinear kernel's reach.
   impl_->intersector = std::make_unique<Intersector>(dg, 1);
