@@ -19,6 +19,7 @@
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
+#include "shaft/io/exr_output.h"
 
 namespace shaft {
 namespace {
@@ -27,26 +28,6 @@ struct Plane {
   const char* name;
   const float* base;
   size_t stride;  // floats per pixel
-};
-
-// OpenEXR's own file stream deletes its std::ofstream in OutputFile's destructor, where a
-// failed final flush is swallowed; this one writes to the AtomicOutput's stream, whose
-// buffer records the error for commit().
-class ExrOut : public Imf::OStream {
- public:
-  ExrOut(std::ostream& os, const std::string& name) : Imf::OStream(name.c_str()), os_(os) {}
-  void write(const char c[], int n) override {
-    os_.write(c, n);
-    if (!os_) throw std::runtime_error("write failed");
-  }
-  uint64_t tellp() override { return uint64_t(os_.tellp()); }
-  void seekp(uint64_t pos) override {
-    os_.seekp(std::streamoff(pos));
-    if (!os_) throw std::runtime_error("seek failed");
-  }
-
- private:
-  std::ostream& os_;
 };
 
 void png_write_to_stream(png_structp png, png_bytep data, png_size_t n) {
@@ -64,6 +45,20 @@ uint8_t srgb8(double v) {
 }
 
 }  // namespace
+
+ExrOutStream::ExrOutStream(std::ostream& os, const std::string& name) : Imf::OStream(name.c_str()), os_(os) {}
+
+void ExrOutStream::write(const char c[], int n) {
+  os_.write(c, n);
+  if (!os_) throw std::runtime_error("write failed");
+}
+
+uint64_t ExrOutStream::tellp() { return uint64_t(os_.tellp()); }
+
+void ExrOutStream::seekp(uint64_t pos) {
+  os_.seekp(std::streamoff(pos));
+  if (!os_) throw std::runtime_error("seek failed");
+}
 
 void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes) {
   AtomicOutput out(path);
@@ -89,7 +84,7 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
-    ExrOut stream(out.stream(), path);
+    ExrOutStream stream(out.stream(), path);
     {
       Imf::OutputFile file(stream, header);
       file.setFrameBuffer(fb);

@@ -17,6 +17,7 @@
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
+#include "shaft/io/exr_output.h"
 
 namespace shaft {
 namespace {
@@ -251,7 +252,8 @@ MergeReport merge_tiles(const std::vector<std::string>& paths, const std::string
   const int bands = (report.height + o.band_rows - 1) / o.band_rows;
   progress.begin("merging", uint64_t(bands));
   try {
-    Imf::OutputFile file(out.temp_path().c_str(), output_header(tiles));
+    ExrOutStream stream(out.stream(), output);
+    Imf::OutputFile file(stream, output_header(tiles));
     for (int y0 = display.min.y; y0 <= display.max.y; y0 += o.band_rows) {
       progress.check_cancel();
       band.y0 = y0;
@@ -276,6 +278,7 @@ MergeReport merge_tiles(const std::vector<std::string>& paths, const std::string
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
+    out.throw_if_failed();
     throw RuntimeFailure(output + ": cannot write EXR (" + e.what() + ")");
   }
   progress.end();
