@@ -3,7 +3,7 @@
 # directories, SIGKILL mid-write, two writers at once, and hostile path names. Registered
 # as CTest tests (one per CASE) so they run once, not again in the sanitizer pass.
 #
-# Usage: faults.sh CASE BIN_DIR       CASE: full | readonly | vanished | killed | concurrent | names
+# Usage: faults.sh CASE BIN_DIR       CASE: full | readonly | vanished | killed | concurrent | names | longrun
 # Exit 0 pass, 1 fail, 77 skipped (the machine cannot make the fault: no mount namespace).
 #
 # Full disks are real: a size-limited tmpfs in a private mount namespace (unshare -m, as
@@ -270,6 +270,31 @@ names)
   [ -z "$found" ] || fail "a shell evaluated a name: $found"
   no_temporaries "$d"
   note "ok: hostile names through bake and render (path lengths up to ${#deep} bytes)"
+  ;;
+
+longrun)
+  # 200 frames baked in one process (shaft-bake --frames): peak RSS after the first 20
+  # frames stays within 3%, and the open file descriptors do not grow.
+  mkdir seq
+  "$BAKE" recipe.json -o 'seq/f.####.vdb' --frames 1-200 --set domain.voxel_size=0.03 2>bake.err &
+  pid=$!
+  hwm20='' fd20='' hwm='' fd='' frame=0
+  while kill -0 $pid 2>/dev/null; do
+    h=$(awk '/^VmHWM:/ {print $2}' /proc/$pid/status 2>/dev/null)
+    n=$(ls /proc/$pid/fd 2>/dev/null | wc -l)
+    frame=$(grep -o 'frame [0-9]* (' bake.err | tail -1 | tr -dc 0-9)
+    if [ -n "$h" ] && [ "$n" -gt 0 ]; then
+      hwm=$h fd=$n
+      if [ -z "$hwm20" ] && [ "${frame:-0}" -ge 21 ]; then hwm20=$h fd20=$n; fi
+    fi
+    sleep 0.05
+  done
+  wait $pid || fail "the sequence bake failed: $(tail -2 bake.err)"
+  [ "$(ls seq | wc -l)" = 200 ] || fail "expected 200 frames, found $(ls seq | wc -l)"
+  [ -n "$hwm20" ] || fail "the bake finished before frame 21 could be sampled"
+  note "figures: after frame 20 peak RSS ${hwm20} KiB, ${fd20} fds; at frame ${frame}: peak RSS ${hwm} KiB, ${fd} fds"
+  [ "$hwm" -le $((hwm20 + hwm20 * 3 / 100 + 1024)) ] || fail "peak RSS grew from $hwm20 to $hwm KiB"
+  [ "$fd" -le "$fd20" ] || fail "file descriptors grew from $fd20 to $fd"
   ;;
 
 *)
