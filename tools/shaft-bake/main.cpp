@@ -114,7 +114,7 @@ int run(int argc, char** argv) {
     shaft::refuse_output_over_input(paths.back(), recipe.inputs(), "-o");
   }
   const double max_memory = opt.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(opt.max_memory, "--max-memory");
-  { shaft::AtomicOutput probe(paths.front()); }  // fail on an unwritable path before the bake, not after
+  shaft::AtomicOutput::probe(paths.front());  // fail on an unwritable path before the bake, not after
 
   shaft::StreamProgress progress(stderr, opt.quiet);
   size_t done = 0, skipped = 0;

@@ -6,11 +6,15 @@
 #include <cstddef>
 #include <csetjmp>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
+#include <ostream>
+#include <stdexcept>
 
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfIO.h>
 #include <OpenEXR/ImfInputFile.h>
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfMatrixAttribute.h>
@@ -21,6 +25,7 @@
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
+#include "shaft/io/exr_output.h"
 
 namespace shaft {
 namespace {
@@ -30,6 +35,14 @@ struct Plane {
   const float* base;
   size_t stride;  // floats per pixel
 };
+
+void png_write_to_stream(png_structp png, png_bytep data, png_size_t n) {
+  auto* os = static_cast<std::ostream*>(png_get_io_ptr(png));
+  os->write(reinterpret_cast<const char*>(data), std::streamsize(n));
+  if (!*os) png_error(png, "write failed");
+}
+
+void png_flush_stream(png_structp png) { static_cast<std::ostream*>(png_get_io_ptr(png))->flush(); }
 
 uint8_t srgb8(double v) {
   v = std::clamp(tone_curve(v), 0.0, 1.0);
@@ -55,19 +68,19 @@ void jpeg_fail(j_common_ptr c) { std::longjmp(reinterpret_cast<JpegError*>(c->er
 void write_jpeg_preview(const std::string& path, const Frame& f, double exposure_stops) {
   AtomicOutput out(path);
   std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
-  std::FILE* fp = std::fopen(out.temp_path().c_str(), "wb");
-  if (!fp) throw RuntimeFailure(path + ": cannot open for writing");
   jpeg_compress_struct cinfo{};
   JpegError err{};
+  unsigned char* buf = nullptr;
+  unsigned long size = 0;
   cinfo.err = jpeg_std_error(&err.mgr);
   err.mgr.error_exit = jpeg_fail;
   if (setjmp(err.jump)) {
     jpeg_destroy_compress(&cinfo);
-    std::fclose(fp);
+    std::free(buf);
     throw RuntimeFailure(path + ": libjpeg failed to write the preview");
   }
   jpeg_create_compress(&cinfo);
-  jpeg_stdio_dest(&cinfo, fp);
+  jpeg_mem_dest(&cinfo, &buf, &size);
   cinfo.image_width = JDIMENSION(f.width);
   cinfo.image_height = JDIMENSION(f.height);
   cinfo.input_components = 3;
@@ -81,7 +94,8 @@ void write_jpeg_preview(const std::string& path, const Frame& f, double exposure
   }
   jpeg_finish_compress(&cinfo);
   jpeg_destroy_compress(&cinfo);
-  if (std::fclose(fp) != 0) throw RuntimeFailure(path + ": write error");
+  out.stream().write(reinterpret_cast<const char*>(buf), std::streamsize(size));
+  std::free(buf);
   out.commit();
 }
 
@@ -158,6 +172,20 @@ void write_preview(const std::string& path, const Frame& f, double exposure_stop
   throw InputError(path + ": unknown preview format; expected a name ending in .png, .jpg or .jpeg");
 }
 
+ExrOutStream::ExrOutStream(std::ostream& os, const std::string& name) : Imf::OStream(name.c_str()), os_(os) {}
+
+void ExrOutStream::write(const char c[], int n) {
+  os_.write(c, n);
+  if (!os_) throw std::runtime_error("write failed");
+}
+
+uint64_t ExrOutStream::tellp() { return uint64_t(os_.tellp()); }
+
+void ExrOutStream::seekp(uint64_t pos) {
+  os_.seekp(std::streamoff(pos));
+  if (!os_) throw std::runtime_error("seek failed");
+}
+
 void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes,
                const std::map<std::string, std::array<double, 16>>& matrices) {
   AtomicOutput out(path);
@@ -189,10 +217,14 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
-    Imf::OutputFile file(out.temp_path().c_str(), header);
-    file.setFrameBuffer(fb);
-    file.writePixels(f.height);
+    ExrOutStream stream(out.stream(), path);
+    {
+      Imf::OutputFile file(stream, header);
+      file.setFrameBuffer(fb);
+      file.writePixels(f.height);
+    }  // the destructor writes the line offset table
   } catch (const std::exception& e) {
+    out.throw_if_failed();
     throw RuntimeFailure(path + ": cannot write EXR (" + e.what() + ")");
   }
   out.commit();
@@ -201,16 +233,15 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
 void write_png_preview(const std::string& path, const Frame& f, double exposure_stops) {
   AtomicOutput out(path);
   std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
-  std::FILE* fp = std::fopen(out.temp_path().c_str(), "wb");
-  if (!fp) throw RuntimeFailure(path + ": cannot open for writing");
+  std::ostream& os = out.stream();
   png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
   png_infop info = png ? png_create_info_struct(png) : nullptr;
   if (!png || !info || setjmp(png_jmpbuf(png))) {
     png_destroy_write_struct(&png, &info);
-    std::fclose(fp);
+    out.throw_if_failed();
     throw RuntimeFailure(path + ": libpng failed to write the preview");
   }
-  png_init_io(png, fp);
+  png_set_write_fn(png, &os, png_write_to_stream, png_flush_stream);
   png_set_IHDR(png, info, png_uint_32(f.width), png_uint_32(f.height), 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
                PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
   png_set_sRGB(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
@@ -218,7 +249,6 @@ void write_png_preview(const std::string& path, const Frame& f, double exposure_
   for (int y = 0; y < f.height; ++y) png_write_row(png, rows.data() + size_t(y) * f.width * 3);
   png_write_end(png, nullptr);
   png_destroy_write_struct(&png, &info);
-  if (std::fclose(fp) != 0) throw RuntimeFailure(path + ": write error");
   out.commit();
 }
 
