@@ -1,6 +1,8 @@
 // shaft-render: renders dust in a shaft of light (the paper's model) from a scene file.
 // A thin front end: options → load → report → render → write; errors map to exit codes
 // in shaft::tool::run.
+#include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <ctime>
@@ -10,6 +12,7 @@
 #include <CLI/CLI.hpp>
 
 #include "shaft/core/error.h"
+#include "shaft/core/frames.h"
 #include "shaft/core/output_file.h"
 #include "shaft/core/progress.h"
 #include "shaft/core/version.h"
@@ -29,6 +32,8 @@ struct Options {
   std::string scene, output, preset, preview, list_grids, max_memory;
   std::string region, tile;  // farm: a part of the frame (render/region.h)
   bool resume = false;
+  std::string frames;  // a sequence: --frames, with '#' in -o and volume.path
+  bool skip_existing = false;
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
@@ -64,32 +69,15 @@ bool already_done(const std::string& path, const std::string& fingerprint, const
   }
 }
 
-int render_main(const Options& o) {
-  if (o.scene.empty()) throw shaft::InputError("missing SCENE.json (see --help)");
-  if (o.output.empty()) throw shaft::InputError("missing -o OUT.exr");
-  shaft::tool::ThreadLimit limit(o.threads);
-  // Fail before the render, not after it, when an output cannot be written.
-  for (const auto& [opt, path] : {std::pair<const char*, std::string>{"-o", o.output}, {"--preview", o.preview}}) {
-    if (path.empty()) continue;
-    const auto dir = std::filesystem::absolute(path).parent_path();
-    if (!std::filesystem::is_directory(dir))
-      throw shaft::InputError(std::string(opt) + " " + path + ": directory " + dir.string() + " does not exist");
-  }
-  shaft::SceneOptions so;
-  so.overrides = o.sets;
-  if (o.seed >= 0) so.overrides.push_back("render.seed=" + std::to_string(o.seed));
-  so.preset = o.preset;
-  const shaft::Scene scene = shaft::load_scene(o.scene, so);
+// One frame: the scene (its volume.path already the frame's file) → the EXR at `output`.
+// The geometry is shared by every frame of a sequence (it does not move).
+struct FrameResult {
+  double seconds = 0;
+  bool skipped = false;
+};
 
-  std::vector<std::string> inputs{o.scene, scene.volume.path};
-  for (const auto& g : scene.geometry)
-    if (g.kind == shaft::GeometryKind::kObj) inputs.push_back(g.path);
-  shaft::refuse_output_over_input(o.output, inputs, "-o");
-  if (!o.preview.empty()) {
-    shaft::refuse_output_over_input(o.preview, inputs, "--preview");
-    if (o.preview == o.output) throw shaft::InputError("--preview: must differ from -o");
-  }
-
+FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaft::Geometry& geometry,
+                         shaft::RenderCache& cache, const std::string& output, const std::string& preview, bool report) {
   const std::optional<shaft::PixelRegion> region = region_option(o, scene);
   const shaft::PixelRegion out_region =
       region ? *region : shaft::full_region(scene.camera.width, scene.camera.height);
@@ -103,9 +91,10 @@ int render_main(const Options& o) {
                       o.scene + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
                           shaft::format_bytes(frame_bytes) + ", grids " + shaft::format_bytes(grid_bytes) + ")",
                       "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
+  const auto t0 = std::chrono::steady_clock::now();
   const shaft::Medium medium(scene.volume, need_direction);
   const shaft::MediumInfo& mi = medium.info();
-  if (!o.quiet) {
+  if (report) {
     std::fprintf(stderr,
                  "shaft-render: loaded %s: grid \"%s\": %llu active voxels, voxel %g, world bounds "
                  "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s\n",
@@ -119,27 +108,26 @@ int render_main(const Options& o) {
                  "they are clamped to [0, 1]\n",
                  mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,
                  mi.value_max);
-  const shaft::Geometry geometry(scene.geometry);
-  if (!o.quiet)
+  if (report)
     std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
   // After the loads: they name a missing or broken input better than the digest would.
   const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
-  if (o.resume && already_done(o.output, fp.id, out_region)) {
+  if (o.resume && already_done(output, fp.id, out_region)) {
     if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
-                               o.output.c_str(), fp.id.c_str());
-    return shaft::kExitOk;
+                               output.c_str(), fp.id.c_str());
+    return {0.0, true};
   }
-  if (geometry.degenerate_count() > 0)
+  if (report && geometry.degenerate_count() > 0)
     std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
                  geometry.degenerate_count());
 
-  if (!o.quiet && scene.render.sun05 == shaft::Sun05Mode::kExact && shaft::needs_direction(scene.model))
+  if (report && scene.render.sun05 == shaft::Sun05Mode::kExact && shaft::needs_direction(scene.model))
     std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
                          "each); --set render.sun05=table is ~10^4 times faster at ~1e-4 relative error\n");
   shaft::StreamProgress progress(stderr, o.quiet);
-  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region);
+  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region, &cache);
   const auto& st = frame.stats;
 
   std::map<std::string, std::string> attrs;
@@ -158,10 +146,11 @@ int render_main(const Options& o) {
   attrs["shaft:fingerprint"] = fp.id;
   attrs["shaft:inputs"] = fp.inputs;
   if (region) attrs["shaft:region"] = out_region.text();
-  shaft::write_exr(o.output, frame, attrs);
-  if (!o.preview.empty()) shaft::write_png_preview(o.preview, frame, scene.render.exposure);
+  shaft::write_exr(output, frame, attrs);
+  if (!preview.empty()) shaft::write_png_preview(preview, frame, scene.render.exposure);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  if (!o.quiet) {
+  if (report) {
     for (size_t i = 0; i < st.shadow.size(); ++i)
       std::fprintf(stderr, "shaft-render: light %zu shadows: %s\n", i, st.shadow[i].c_str());
     std::fprintf(stderr,
@@ -171,8 +160,99 @@ int render_main(const Options& o) {
                  st.seconds > 0 ? st.steps / st.seconds * 1e-6 : 0.0, (unsigned long long)st.neighbours,
                  (unsigned long long)st.shadow_queries, shaft::format_duration(st.seconds).c_str(),
                  shaft::format_duration(st.setup_seconds).c_str(), shaft::format_bytes(st.peak_memory).c_str());
-    std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", o.output.c_str(), o.preview.empty() ? "" : " and ",
-                 o.preview.c_str());
+    std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", output.c_str(), preview.empty() ? "" : " and ",
+                 preview.c_str());
+  }
+  return {seconds, false};
+}
+
+int render_main(const Options& o) {
+  if (o.scene.empty()) throw shaft::InputError("missing SCENE.json (see --help)");
+  if (o.output.empty()) throw shaft::InputError("missing -o OUT.exr");
+  shaft::tool::ThreadLimit limit(o.threads);
+  // Fail before the render, not after it, when an output cannot be written.
+  for (const auto& [opt, path] : {std::pair<const char*, std::string>{"-o", o.output}, {"--preview", o.preview}}) {
+    if (path.empty()) continue;
+    const auto dir = std::filesystem::absolute(path).parent_path();
+    if (!std::filesystem::is_directory(dir))
+      throw shaft::InputError(std::string(opt) + " " + path + ": directory " + dir.string() + " does not exist");
+  }
+  shaft::SceneOptions so;
+  so.overrides = o.sets;
+  if (o.seed >= 0) so.overrides.push_back("render.seed=" + std::to_string(o.seed));
+  so.preset = o.preset;
+  const shaft::Scene scene = shaft::load_scene(o.scene, so);
+
+  // The frames: one (no --frames), or a sequence whose -o, --preview and volume.path
+  // carry a run of '#' for the frame number. Everything is checked before the first
+  // frame renders: a bad list or a missing frame file writes nothing.
+  const bool sequence = !o.frames.empty();
+  const std::vector<int64_t> frames = sequence ? shaft::parse_frames(o.frames, "--frames") : std::vector<int64_t>{0};
+  if (sequence) {
+    shaft::check_frame_pattern(o.output, frames, "-o");
+    if (!o.preview.empty()) shaft::check_frame_pattern(o.preview, frames, "--preview");
+  } else {
+    if (shaft::has_frame_pattern(o.output)) throw shaft::InputError("-o " + o.output + ": the name holds '#' (a frame pattern); give --frames");
+    if (shaft::has_frame_pattern(scene.volume.path))
+      throw shaft::InputError(o.scene + ": volume.path " + scene.volume.path + " is a frame pattern ('#'); give --frames");
+  }
+  if (o.skip_existing && !sequence) throw shaft::InputError("--skip-existing: needs --frames");
+  struct Job {
+    int64_t frame;
+    shaft::Scene scene;
+    std::string output, preview;
+  };
+  std::vector<Job> jobs;
+  for (int64_t f : frames) {
+    Job j{f, scene, sequence ? shaft::frame_path(o.output, f) : o.output,
+          sequence && !o.preview.empty() ? shaft::frame_path(o.preview, f) : o.preview};
+    j.scene.volume.path = sequence ? shaft::frame_path(scene.volume.path, f) : scene.volume.path;
+    if (sequence) shaft::apply_keys(j.scene, f);
+    if (sequence && !std::filesystem::exists(j.scene.volume.path))
+      throw shaft::InputError(o.scene + ": volume.path: frame " + std::to_string(f) + ": " + j.scene.volume.path +
+                              " does not exist");
+    std::vector<std::string> inputs{o.scene, j.scene.volume.path};
+    for (const auto& g : scene.geometry)
+      if (g.kind == shaft::GeometryKind::kObj) inputs.push_back(g.path);
+    shaft::refuse_output_over_input(j.output, inputs, "-o");
+    if (!j.preview.empty()) {
+      shaft::refuse_output_over_input(j.preview, inputs, "--preview");
+      if (j.preview == j.output) throw shaft::InputError("--preview: must differ from -o");
+    }
+    jobs.push_back(std::move(j));
+  }
+
+  // Built once for the whole sequence: the Embree scene (and, process-wide, the Sun05 table).
+  const auto t_geo = std::chrono::steady_clock::now();
+  const shaft::Geometry geometry(scene.geometry);
+  const double geometry_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_geo).count();
+  shaft::RenderCache cache;  // shadow maps: rebuilt only when a light, the bounds or the camera offset change
+  std::vector<double> times;
+  size_t skipped = 0;
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    const Job& j = jobs[i];
+    if (o.skip_existing && std::filesystem::exists(j.output)) {
+      ++skipped;
+      continue;
+    }
+    if (sequence && !o.quiet)
+      std::fprintf(stderr, "shaft-render: frame %lld (%zu/%zu) %s -> %s\n", (long long)j.frame, i + 1, jobs.size(),
+                   j.scene.volume.path.c_str(), j.output.c_str());
+    const FrameResult r = render_frame(o, j.scene, geometry, cache, j.output, j.preview, !o.quiet && (i == 0 || !sequence));
+    if (!r.skipped) times.push_back(r.seconds);
+    else ++skipped;
+    if (sequence && !o.quiet && !r.skipped)
+      std::fprintf(stderr, "shaft-render: frame %lld took %s\n", (long long)j.frame, shaft::format_duration(r.seconds).c_str());
+  }
+  if (sequence && !o.quiet) {
+    std::vector<double> later(times.size() > 1 ? times.begin() + 1 : times.end(), times.end());
+    std::sort(later.begin(), later.end());
+    std::fprintf(stderr,
+                 "shaft-render: %zu frame(s) rendered, %zu skipped; geometry %s once, shadow maps built %zu time(s), "
+                 "reused %zu; first frame %s, later frames median %s\n",
+                 times.size(), skipped, shaft::format_duration(geometry_s).c_str(), cache.built, cache.reused,
+                 shaft::format_duration(times.empty() ? 0.0 : times.front()).c_str(),
+                 later.empty() ? "-" : shaft::format_duration(later[later.size() / 2]).c_str());
   }
   return shaft::kExitOk;
 }
@@ -198,6 +278,10 @@ int main(int argc, char** argv) {
     app.add_option("--region", o.region, "render only pixels [X0, X1) × [Y0, Y1) (X0,Y0,X1,Y1; y = 0 the top row)");
     app.add_option("--tile", o.tile, "render only tile I of N (I/N, 0-based; docs/farm.md); merge with shaft-merge");
     app.add_flag("--resume", o.resume, "skip the render when -o already holds it (same fingerprint and region)");
+    app.add_option("--frames", o.frames,
+                   "render a sequence: 12, 1-48, 1-10,20 or 1-48x2; -o (and --preview, volume.path) then hold a run "
+                   "of '#' for the zero-padded frame number (out.####.exr); keys are evaluated per frame");
+    app.add_flag("--skip-existing", o.skip_existing, "with --frames: leave frames whose output exists");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");

@@ -141,6 +141,42 @@ LightRig build_lights(const Scene& scene, const MediumInfo& info, const Geometry
   return rig;
 }
 
+// What the shadowing of the lights depends on, as text: every light field (the rig's
+// LightModels are built from them), the visibility options and the voxel size.
+std::string rig_key(const Scene& scene, const MediumInfo& info, double eps) {
+  std::string k;
+  char buf[64];
+  auto num = [&](double v) {
+    std::snprintf(buf, sizeof buf, "%.17g,", v);
+    k += buf;
+  };
+  auto vec = [&](const dvec3& v) {
+    num(v.x);
+    num(v.y);
+    num(v.z);
+  };
+  for (const Light& l : scene.lights) {
+    num(double(int(l.type)));
+    vec(l.position);
+    vec(l.direction);
+    vec(l.color);
+    num(l.intensity);
+    num(l.cone_angle_deg);
+    num(l.soft_edge_deg);
+    num(l.distance);
+    k += ";";
+  }
+  num(double(int(scene.render.shadow)));
+  num(scene.render.shadow_map_size);
+  num(scene.render.shadow_pcf);
+  num(neighbour_reach(scene.model, info.voxel_size));
+  vec(info.world_min);
+  vec(info.world_max);
+  num(info.voxel_size);
+  num(eps);
+  return k;
+}
+
 struct ThreadData {
   Integrator::State state;
   uint64_t hits = 0, rays = 0, bad = 0;
@@ -201,6 +237,14 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
 
 }  // namespace
 
+struct RenderCache::Impl {
+  std::string key;
+  LightRig rig;
+  std::vector<std::string> descriptions;
+};
+RenderCache::RenderCache() = default;
+RenderCache::~RenderCache() = default;
+
 double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region) {
   // The frame's 12 float layers, and per light a cube of 6 float maps, two layers each.
   const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size) * scene.render.shadow_map_size * 2;
@@ -209,7 +253,7 @@ double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion
 }
 
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
-             const std::optional<PixelRegion>& region) {
+             const std::optional<PixelRegion>& region, RenderCache* cache) {
   const PixelRegion R = region ? *region : full_region(scene.camera.width, scene.camera.height);
   if (!(0 <= R.x0 && R.x0 < R.x1 && R.x1 <= scene.camera.width && 0 <= R.y0 && R.y0 < R.y1 &&
         R.y1 <= scene.camera.height))
@@ -234,7 +278,28 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   check_memory(estimate_frame_memory(scene, R) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
   Frame frame;
-  const LightRig rig = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
+  LightRig own;
+  const LightRig* rig_ptr = &own;
+  if (cache) {
+    const std::string key = rig_key(scene, info, eps);
+    if (cache->impl && cache->impl->key == key) {
+      ++cache->reused;
+      frame.stats.shadow = cache->impl->descriptions;
+      for (auto& d : frame.stats.shadow) d += " (reused)";
+    } else {
+      ++cache->built;
+      cache->impl.reset();  // free the old maps before building the new ones
+      auto impl = std::make_unique<RenderCache::Impl>();
+      impl->key = key;
+      impl->rig = build_lights(scene, info, geometry, eps, progress, impl->descriptions);
+      frame.stats.shadow = impl->descriptions;
+      cache->impl = std::move(impl);
+    }
+    rig_ptr = &cache->impl->rig;
+  } else {
+    own = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
+  }
+  const LightRig& rig = *rig_ptr;
   const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress);
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)

@@ -295,6 +295,11 @@ Scene parse_scene(Json doc, const std::string& file, const std::string& base_dir
   s.volume = read_volume(root.object("volume", "the dust grids"), base_dir);
   s.model = read_model(root.object("model", "the rendering model and its constants"));
   s.render = read_render(root.object("render", "render knobs (presets set most of them)"));
+  // Keyframes: tracks named by the value they animate, read here (not by ParamReader, whose
+  // keys are fixed names); shaft-render --frames applies them per frame.
+  root.declare("keys");
+  if (options.docs) document_keys(*options.docs);
+  if (doc.contains("keys")) s.keys = parse_keys(doc["keys"], file, s.lights.size());
   root.finish();
   s.resolved = scene_to_json(s);
   return s;

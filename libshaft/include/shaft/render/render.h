@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -26,10 +27,28 @@ void check_camera_sees_volume(const Scene& scene, const MediumInfo& info);
 /// shadow maps will take, in bytes.
 double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region = std::nullopt);
 
+/// What the frames of a sequence share, kept by the caller across render() calls: the
+/// lights and their visibility (the shadow maps of the static geometry), reused while the
+/// lights, the shadow options, the volume's bounds and the ray offset stay the same (a
+/// keyed light or camera rebuilds them). One per sequence and geometry; not thread-safe.
+class RenderCache {
+ public:
+  RenderCache();
+  ~RenderCache();
+  RenderCache(const RenderCache&) = delete;
+  RenderCache& operator=(const RenderCache&) = delete;
+  size_t reused = 0;  ///< frames whose lights were reused
+  size_t built = 0;   ///< frames that built them
+  struct Impl;
+  std::unique_ptr<Impl> impl;
+};
+
 /// Renders the scene, or only the pixels of `region`: those are bit-identical to the same
 /// pixels of the full render (a pixel depends on its position in the full frame and the
 /// seed only). Throws Cancelled when progress.check_cancel() fires.
+/// With `cache`, the lights' shadowing is taken from it when still valid (identical images:
+/// the same maps) and stored in it otherwise.
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
-             const std::optional<PixelRegion>& region = std::nullopt);
+             const std::optional<PixelRegion>& region = std::nullopt, RenderCache* cache = nullptr);
 
 }  // namespace shaft

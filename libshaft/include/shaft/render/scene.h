@@ -9,6 +9,7 @@
 #include <glm/vec3.hpp>
 
 #include "shaft/core/params.h"
+#include "shaft/render/keys.h"
 
 namespace shaft {
 
@@ -117,9 +118,15 @@ struct Scene {
   VolumeDesc volume;
   ModelParams model;
   RenderParams render;
+  /// Keyframes (`keys`): applied per frame by apply_keys (render/keys.cpp).
+  Keys keys;
   /// The scene with every default filled in (for the EXR header and replay).
   Json resolved;
 };
+
+/// Sets the keyed camera and light values of `frame` (keys.h) and re-resolves the scene.
+/// Throws InputError naming the frame when a keyed value is invalid there.
+void apply_keys(Scene& scene, int64_t frame);
 
 /// The names of the presets, coarse to fine.
 const std::vector<std::string>& preset_names();

@@ -1,0 +1,43 @@
+// Keyframes (`keys` in a scene): what a shot animates — camera from/to/fov, light
+// intensity/position/direction/color — as tracks of (frame or time → value) with linear or
+// smooth (ease in/out) interpolation. shaft-render --frames evaluates them per frame.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "shaft/core/params.h"
+
+namespace shaft {
+
+struct KeyPoint {
+  double time = 0;             ///< seconds
+  std::vector<double> value;   ///< 1 (number) or 3 (vector) components
+  bool smooth = false;         ///< the segment from this key to the next eases in and out
+};
+
+struct KeyTrack {
+  std::string target;          ///< e.g. "camera.from", "lights.0.intensity"
+  std::vector<KeyPoint> points;  ///< strictly increasing times
+  /// The value at `time`: held before the first and after the last key.
+  std::vector<double> at(double time) const;
+};
+
+struct Keys {
+  double fps = 24.0;           ///< frames per second: frame f is at (f − start_frame)/fps
+  int64_t start_frame = 1;
+  std::vector<KeyTrack> tracks;
+  bool empty() const { return tracks.empty(); }
+  double time_of(int64_t frame) const { return double(frame - start_frame) / fps; }
+};
+
+/// Parses the `keys` object of scene `file` (its `lights` count bounds light indices).
+/// Throws InputError naming the key path: unknown targets, wrong value types, keys out of
+/// order, fps ≤ 0.
+Keys parse_keys(const Json& keys, const std::string& file, size_t light_count);
+
+/// Reference lines for --help-scene.
+void document_keys(ParamDocs& docs);
+
+}  // namespace shaft

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# The animated picture of docs/animation.md: the default scene's dust drifting through the
+# shaft (grids/drift.recipe.json: wind, settle and turbulence), baked and rendered as a
+# sequence, the EXRs' previews assembled into docs/anim/drift.gif (320×180).
+#   bash scripts/make_animation.sh [FRAMES (default 36)] [VOXEL (default 0.03)]
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+frames=${1:-36}
+voxel=${2:-0.03}
+build=${SHAFT_BUILD:-$root/build}
+work=$(mktemp -d /tmp/shaft-anim.XXXXXX)
+trap 'rm -rf "$work"' EXIT
+command -v convert >/dev/null || { echo "make_animation: needs ImageMagick's convert (apt-get install imagemagick)" >&2; exit 2; }
+
+"$build/shaft-bake" "$root/grids/drift.recipe.json" --set domain.voxel_size="$voxel" \
+  -o "$work/dust.####.vdb" --frames "1-$frames" --quiet
+python3 - "$root/grids/default_scene.json" "$work/scene.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+s["camera"]["resolution"] = [320, 180]
+s["volume"] = {"path": "dust.####.vdb"}
+json.dump(s, open(sys.argv[2], "w"), indent=1)
+PY
+"$build/shaft-render" "$work/scene.json" -o "$work/out.####.exr" --preview "$work/out.####.png" \
+  --frames "1-$frames" 2>&1 | grep -E "first frame|error" >&2
+mkdir -p "$root/docs/anim"
+convert -delay 8 -loop 0 "$work"/out.*.png -layers Optimize "$root/docs/anim/drift.gif"
+echo "make_animation: wrote docs/anim/drift.gif ($frames frames)" >&2
