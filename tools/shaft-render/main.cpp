@@ -1,8 +1,10 @@
 // shaft-render: renders dust in a shaft of light (the paper's model) from a scene file.
 // A thin front end: options → load → report → render → write; errors map to exit codes
 // in shaft::tool::run.
+#include <algorithm>
 #include <array>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -15,6 +17,7 @@
 
 #include "shaft/core/error.h"
 #include "shaft/core/file_hash.h"
+#include "shaft/core/frames.h"
 #include "shaft/core/output_file.h"
 #include "shaft/core/progress.h"
 #include "shaft/core/version.h"
@@ -41,6 +44,8 @@ struct Options {
   std::string scene, output, preset, preview, list_grids, max_memory, exposure, command_line;
   std::string region, tile;  // farm: a part of the frame (render/region.h)
   bool resume = false;
+  std::string frames;  // a sequence: --frames, with '#' in -o and volume.path
+  bool skip_existing = false;
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
@@ -133,6 +138,163 @@ bool already_done(const std::string& path, const std::string& fingerprint, const
   }
 }
 
+// One frame: the scene (its volume.path already the frame's file) → the EXR at `output`.
+// The geometry is shared by every frame of a sequence (it does not move).
+struct FrameResult {
+  double seconds = 0;
+  bool skipped = false;
+};
+
+// A sequence's preview exposure: with render.exposure "auto" it is measured on the first
+// frame rendered and held for the rest, so that previews do not flicker.
+struct HeldExposure {
+  bool held = false;
+  double stops = 0;
+};
+
+FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaft::Geometry& geometry,
+                         shaft::RenderCache& cache, const std::vector<std::string>& inputs, const std::string& output,
+                         const std::string& preview, bool report, bool first, HeldExposure* held) {
+  const std::optional<shaft::PixelRegion> region = region_option(o, scene);
+  const shaft::PixelRegion out_region =
+      region ? *region : shaft::full_region(scene.camera.width, scene.camera.height);
+  const bool need_direction = shaft::needs_direction(scene.model);
+  // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
+  // descriptors) against --max-memory or the machine's available memory.
+  const double max_memory = o.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(o.max_memory, "--max-memory");
+  const double frame_bytes = shaft::estimate_frame_memory(scene, region);
+  const double grid_bytes = shaft::estimate_grid_memory(scene.volume, need_direction);
+  shaft::check_memory(frame_bytes + grid_bytes, max_memory,
+                      o.scene + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
+                          shaft::format_bytes(frame_bytes) + ", grids " + shaft::format_bytes(grid_bytes) + ")",
+                      "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
+  const auto t0 = std::chrono::steady_clock::now();
+  const shaft::Medium medium(scene.volume, need_direction);
+  const shaft::MediumInfo& mi = medium.info();
+  if (report) {
+    std::fprintf(stderr,
+                 "shaft-render: loaded %s: grid \"%s\": %llu active voxels, voxel %g, world bounds "
+                 "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s; particle cell %g (%s)\n",
+                 mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.active_voxels, mi.voxel_size,
+                 mi.world_min.x, mi.world_min.y, mi.world_min.z, mi.world_max.x, mi.world_max.y, mi.world_max.z,
+                 mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none",
+                 shaft::particle_unit(scene.model, mi),
+                 scene.model.unit > 0 ? "model.unit" : mi.unit_voxels > 0 ? "recorded in the grid" : "the voxel size");
+  }
+  if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
+    std::fprintf(stderr,
+                 "shaft-render: warning: %s: grid \"%s\": %llu active voxels hold d̄ outside [0, 1] (range [%g, %g]); "
+                 "%s\n",
+                 mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,
+                 mi.value_max,
+                 scene.model.kind == shaft::ModelKind::kPhysical
+                     ? "the physical model reads values below 0 as 0 and uses values above 1 as they are "
+                       "(sigma_s = density_scale * d̄; docs/model.md)"
+                     : "the paper's model clamps them to [0, 1] (docs/model.md)");
+  if (report)
+    std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",
+                 scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
+                 scene.render.step_voxels, scene.render.spp);
+  // After the loads: they name a missing or broken input better than the digest would.
+  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
+  if (o.resume && already_done(output, fp.id, out_region)) {
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
+                               output.c_str(), fp.id.c_str());
+    return {0.0, true};
+  }
+  if (first && geometry.degenerate_count() > 0)
+    std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
+                 geometry.degenerate_count());
+
+  if (first) warn_before_render(scene, medium);  // warnings even with --quiet
+  if (report && scene.render.sun05 == shaft::Sun05Mode::kExact && shaft::needs_direction(scene.model))
+    std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
+                         "each); --set render.sun05=table is ~10^4 times faster at ~1e-4 relative error\n");
+  // The Sun05 tables are built once per process on first use: a phase of its own, so that
+  // the wait before the first progress line is explained.
+  if (report && shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable) {
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: building (once per process) ...\n");
+    const double seconds = shaft::sun05::default_table_build_seconds();
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: built in %s\n", shaft::format_duration(seconds).c_str());
+  }
+  shaft::StreamProgress progress(stderr, o.quiet);
+  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region, &cache);
+  const auto& st = frame.stats;
+
+  std::map<std::string, std::string> attrs;
+  attrs["shaft:scene"] = scene.resolved.dump();
+  attrs["shaft:version"] = "shaft-render " + shaft::version();
+  attrs["shaft:libraries"] = shaft::library_versions();
+  attrs["shaft:seed"] = std::to_string(scene.render.seed);
+  attrs["shaft:render_seconds"] = std::to_string(st.seconds);
+  attrs["shaft:setup_seconds"] = std::to_string(st.setup_seconds);
+  // The once-per-process Sun05 table build is part of the setup but no knob's cost
+  // (bench/trade_study.py takes it out); it was built during setup iff the table is used.
+  if (shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable)
+    attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
+  attrs["shaft:date"] = iso_time();
+  attrs["shaft:volume"] = mi.path;
+  attrs["shaft:scene_file"] = std::filesystem::absolute(o.scene).lexically_normal().string();
+  attrs["shaft:command_line"] = o.command_line;
+  {
+    shaft::Json hashes = shaft::Json::object();
+    for (const auto& in : inputs) hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
+    attrs["shaft:input_hashes"] = hashes.dump();
+  }
+  const std::map<std::string, std::array<double, 16>> matrices{
+      {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
+  attrs["shaft:fingerprint"] = fp.id;
+  attrs["shaft:inputs"] = fp.inputs;
+  if (region) attrs["shaft:region"] = out_region.text();
+  shaft::write_exr(output, frame, attrs, matrices);
+  double exposure = scene.render.exposure;
+  if (scene.render.exposure_auto) {
+    if (held && held->held) {
+      exposure = held->stops;
+    } else {
+      exposure = shaft::auto_exposure(frame);
+      if (held) *held = {true, exposure};
+    }
+  }
+  if (!preview.empty()) shaft::write_preview(preview, frame, exposure);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
+  if (!(lum.max > 0) && !region)  // a tile of sky may well be 0
+    std::fprintf(stderr,
+                 "shaft-render: warning: the whole image is 0: no light reaches the dust or a surface the camera "
+                 "sees; check the warnings above, the lights' intensity and aim, and what casts shadows "
+                 "(geometry[].casts_shadow)\n");
+
+  if (report) {
+    for (size_t i = 0; i < st.shadow.size(); ++i)
+      std::fprintf(stderr, "shaft-render: light %zu shadows: %s\n", i, st.shadow[i].c_str());
+    std::fprintf(stderr,
+                 "shaft-render: %llu camera rays, %llu march steps (%.3g M/s), %llu neighbour particles, "
+                 "%llu shadow queries, %llu neighbour-segment queries; %s (setup %s), peak memory %s\n",
+                 (unsigned long long)st.camera_rays, (unsigned long long)st.steps,
+                 st.seconds > 0 ? st.steps / st.seconds * 1e-6 : 0.0, (unsigned long long)st.neighbours,
+                 (unsigned long long)st.shadow_queries, (unsigned long long)st.segment_queries,
+                 shaft::format_duration(st.seconds).c_str(),
+                 shaft::format_duration(st.setup_seconds).c_str(), shaft::format_bytes(st.peak_memory).c_str());
+    std::fprintf(stderr,
+                 "shaft-render: luminance: median %.4g, 90%% %.4g, 99%% %.4g, 99.9%% %.4g, max %.4g; %.1f%% of pixels "
+                 "are 0\n",
+                 lum.p50, lum.p90, lum.p99, lum.p999, lum.max, 100.0 * lum.zero_fraction);
+    if (!preview.empty())
+      std::fprintf(stderr, "shaft-render: preview exposure %+.2f stops%s; %.1f%% of pixels at full white\n", exposure,
+                   !scene.render.exposure_auto ? ""
+                   : held ? " (auto: the first frame's 99th percentile at the tone curve's knee, held for the "
+                            "sequence)"
+                          : " (auto: the 99th percentile at the tone curve's knee; pin it with --exposure for a "
+                            "sequence rendered frame by frame)",
+                   100.0 * shaft::preview_saturated_fraction(frame, exposure));
+    std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", output.c_str(), preview.empty() ? "" : " and ",
+                 preview.c_str());
+  }
+  return {seconds, false};
+}
+
 int render_main(const Options& o) {
   if (o.scene.empty()) throw shaft::InputError("missing SCENE.json (see --help)");
   if (o.output.empty()) throw shaft::InputError("missing -o OUT.exr");
@@ -164,140 +326,82 @@ int render_main(const Options& o) {
   so.preset = o.preset;
   const shaft::Scene scene = shaft::load_scene(o.scene, so);
 
-  std::vector<std::string> inputs{o.scene, scene.volume.path};
-  for (const auto& g : scene.geometry)
-    if (g.kind == shaft::GeometryKind::kObj) inputs.push_back(g.path);
-  shaft::refuse_output_over_input(o.output, inputs, "-o");
-  if (!o.preview.empty()) {
-    shaft::refuse_output_over_input(o.preview, inputs, "--preview");
-    if (o.preview == o.output) throw shaft::InputError("--preview: must differ from -o");
+  // The frames: one (no --frames), or a sequence whose -o, --preview and volume.path
+  // carry a run of '#' for the frame number. Everything is checked before the first
+  // frame renders: a bad list or a missing frame file writes nothing.
+  const bool sequence = !o.frames.empty();
+  const std::vector<int64_t> frames = sequence ? shaft::parse_frames(o.frames, "--frames") : std::vector<int64_t>{0};
+  if (sequence) {
+    shaft::check_frame_pattern(o.output, frames, "-o");
+    if (!o.preview.empty()) shaft::check_frame_pattern(o.preview, frames, "--preview");
+  } else {
+    if (shaft::has_frame_pattern(o.output)) throw shaft::InputError("-o " + o.output + ": the name holds '#' (a frame pattern); give --frames");
+    if (shaft::has_frame_pattern(scene.volume.path))
+      throw shaft::InputError(o.scene + ": volume.path " + scene.volume.path + " is a frame pattern ('#'); give --frames");
+  }
+  if (o.skip_existing && !sequence) throw shaft::InputError("--skip-existing: needs --frames");
+  struct Job {
+    int64_t frame;
+    shaft::Scene scene;
+    std::string output, preview;
+    std::vector<std::string> inputs;
+  };
+  std::vector<Job> jobs;
+  for (int64_t f : frames) {
+    Job j{f, scene, sequence ? shaft::frame_path(o.output, f) : o.output,
+          sequence && !o.preview.empty() ? shaft::frame_path(o.preview, f) : o.preview, {}};
+    j.scene.volume.path = sequence ? shaft::frame_path(scene.volume.path, f) : scene.volume.path;
+    if (sequence) shaft::apply_keys(j.scene, f);
+    if (sequence && !std::filesystem::exists(j.scene.volume.path))
+      throw shaft::InputError(o.scene + ": volume.path: frame " + std::to_string(f) + ": " + j.scene.volume.path +
+                              " does not exist");
+    std::vector<std::string> inputs{o.scene, j.scene.volume.path};
+    for (const auto& g : scene.geometry)
+      if (g.kind == shaft::GeometryKind::kObj) inputs.push_back(g.path);
+    shaft::refuse_output_over_input(j.output, inputs, "-o");
+    if (!j.preview.empty()) {
+      shaft::refuse_output_over_input(j.preview, inputs, "--preview");
+      if (j.preview == j.output) throw shaft::InputError("--preview: must differ from -o");
+    }
+    j.inputs = std::move(inputs);
+    jobs.push_back(std::move(j));
   }
 
-  const std::optional<shaft::PixelRegion> region = region_option(o, scene);
-  const shaft::PixelRegion out_region =
-      region ? *region : shaft::full_region(scene.camera.width, scene.camera.height);
-  const bool need_direction = shaft::needs_direction(scene.model);
-  // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
-  // descriptors) against --max-memory or the machine's available memory.
-  const double max_memory = o.max_memory.empty() ? 0.0 : shaft::tool::parse_memory_size(o.max_memory, "--max-memory");
-  const double frame_bytes = shaft::estimate_frame_memory(scene, region);
-  const double grid_bytes = shaft::estimate_grid_memory(scene.volume, need_direction);
-  shaft::check_memory(frame_bytes + grid_bytes, max_memory,
-                      o.scene + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
-                          shaft::format_bytes(frame_bytes) + ", grids " + shaft::format_bytes(grid_bytes) + ")",
-                      "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
-  const shaft::Medium medium(scene.volume, need_direction);
-  const shaft::MediumInfo& mi = medium.info();
-  if (!o.quiet) {
-    std::fprintf(stderr,
-                 "shaft-render: loaded %s: grid \"%s\": %llu active voxels, voxel %g, world bounds "
-                 "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s; particle cell %g (%s)\n",
-                 mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.active_voxels, mi.voxel_size,
-                 mi.world_min.x, mi.world_min.y, mi.world_min.z, mi.world_max.x, mi.world_max.y, mi.world_max.z,
-                 mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none",
-                 shaft::particle_unit(scene.model, mi),
-                 scene.model.unit > 0 ? "model.unit" : mi.unit_voxels > 0 ? "recorded in the grid" : "the voxel size");
-  }
-  if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
-    std::fprintf(stderr,
-                 "shaft-render: warning: %s: grid \"%s\": %llu active voxels hold d̄ outside [0, 1] (range [%g, %g]); "
-                 "%s\n",
-                 mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,
-                 mi.value_max,
-                 scene.model.kind == shaft::ModelKind::kPhysical
-                     ? "the physical model reads values below 0 as 0 and uses values above 1 as they are "
-                       "(sigma_s = density_scale * d̄; docs/model.md)"
-                     : "the paper's model clamps them to [0, 1] (docs/model.md)");
+  // Built once for the whole sequence: the Embree scene (and, process-wide, the Sun05 table).
+  const auto t_geo = std::chrono::steady_clock::now();
   const shaft::Geometry geometry(scene.geometry);
-  if (!o.quiet)
-    std::fprintf(stderr, "shaft-render: %zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d\n",
-                 scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
-                 scene.render.step_voxels, scene.render.spp);
-  // After the loads: they name a missing or broken input better than the digest would.
-  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
-  if (o.resume && already_done(o.output, fp.id, out_region)) {
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
-                               o.output.c_str(), fp.id.c_str());
-    return shaft::kExitOk;
+  const double geometry_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_geo).count();
+  HeldExposure held;
+  bool reported = false;  // the full report and the warnings: once, for the first frame rendered
+  shaft::RenderCache cache;  // shadow maps: rebuilt only when a light, the bounds or the camera offset change
+  std::vector<double> times;
+  size_t skipped = 0;
+  for (size_t i = 0; i < jobs.size(); ++i) {
+    const Job& j = jobs[i];
+    if (o.skip_existing && std::filesystem::exists(j.output)) {
+      ++skipped;
+      continue;
+    }
+    if (sequence && !o.quiet)
+      std::fprintf(stderr, "shaft-render: frame %lld (%zu/%zu) %s -> %s\n", (long long)j.frame, i + 1, jobs.size(),
+                   j.scene.volume.path.c_str(), j.output.c_str());
+    const FrameResult r = render_frame(o, j.scene, geometry, cache, j.inputs, j.output, j.preview,
+                                       !o.quiet && !reported, !reported, sequence ? &held : nullptr);
+    reported = true;
+    if (!r.skipped) times.push_back(r.seconds);
+    else ++skipped;
+    if (sequence && !o.quiet && !r.skipped)
+      std::fprintf(stderr, "shaft-render: frame %lld took %s\n", (long long)j.frame, shaft::format_duration(r.seconds).c_str());
   }
-  if (geometry.degenerate_count() > 0)
-    std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
-                 geometry.degenerate_count());
-
-  warn_before_render(scene, medium);
-  if (!o.quiet && scene.render.sun05 == shaft::Sun05Mode::kExact && shaft::needs_direction(scene.model))
-    std::fprintf(stderr, "shaft-render: note: render.sun05=exact integrates G0 per neighbour particle (about 1 ms "
-                         "each); --set render.sun05=table is ~10^4 times faster at ~1e-4 relative error\n");
-  // The Sun05 tables are built once per process on first use: a phase of its own, so that
-  // the wait before the first progress line is explained.
-  if (shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable) {
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: building (once per process) ...\n");
-    const double seconds = shaft::sun05::default_table_build_seconds();
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: built in %s\n", shaft::format_duration(seconds).c_str());
-  }
-  shaft::StreamProgress progress(stderr, o.quiet);
-  const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region);
-  const auto& st = frame.stats;
-
-  std::map<std::string, std::string> attrs;
-  attrs["shaft:scene"] = scene.resolved.dump();
-  attrs["shaft:version"] = "shaft-render " + shaft::version();
-  attrs["shaft:libraries"] = shaft::library_versions();
-  attrs["shaft:seed"] = std::to_string(scene.render.seed);
-  attrs["shaft:render_seconds"] = std::to_string(st.seconds);
-  attrs["shaft:setup_seconds"] = std::to_string(st.setup_seconds);
-  // The once-per-process Sun05 table build is part of the setup but no knob's cost
-  // (bench/trade_study.py takes it out); it was built during setup iff the table is used.
-  if (shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable)
-    attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
-  attrs["shaft:date"] = iso_time();
-  attrs["shaft:volume"] = mi.path;
-  attrs["shaft:scene_file"] = std::filesystem::absolute(o.scene).lexically_normal().string();
-  attrs["shaft:command_line"] = o.command_line;
-  {
-    shaft::Json hashes = shaft::Json::object();
-    for (const auto& in : inputs) hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
-    attrs["shaft:input_hashes"] = hashes.dump();
-  }
-  const std::map<std::string, std::array<double, 16>> matrices{
-      {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
-  attrs["shaft:fingerprint"] = fp.id;
-  attrs["shaft:inputs"] = fp.inputs;
-  if (region) attrs["shaft:region"] = out_region.text();
-  shaft::write_exr(o.output, frame, attrs, matrices);
-  const double exposure = scene.render.exposure_auto ? shaft::auto_exposure(frame) : scene.render.exposure;
-  if (!o.preview.empty()) shaft::write_preview(o.preview, frame, exposure);
-
-  const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
-  if (!(lum.max > 0) && !region)  // a tile of sky may well be 0
+  if (sequence && !o.quiet) {
+    std::vector<double> later(times.size() > 1 ? times.begin() + 1 : times.end(), times.end());
+    std::sort(later.begin(), later.end());
     std::fprintf(stderr,
-                 "shaft-render: warning: the whole image is 0: no light reaches the dust or a surface the camera "
-                 "sees; check the warnings above, the lights' intensity and aim, and what casts shadows "
-                 "(geometry[].casts_shadow)\n");
-
-  if (!o.quiet) {
-    for (size_t i = 0; i < st.shadow.size(); ++i)
-      std::fprintf(stderr, "shaft-render: light %zu shadows: %s\n", i, st.shadow[i].c_str());
-    std::fprintf(stderr,
-                 "shaft-render: %llu camera rays, %llu march steps (%.3g M/s), %llu neighbour particles, "
-                 "%llu shadow queries, %llu neighbour-segment queries; %s (setup %s), peak memory %s\n",
-                 (unsigned long long)st.camera_rays, (unsigned long long)st.steps,
-                 st.seconds > 0 ? st.steps / st.seconds * 1e-6 : 0.0, (unsigned long long)st.neighbours,
-                 (unsigned long long)st.shadow_queries, (unsigned long long)st.segment_queries,
-                 shaft::format_duration(st.seconds).c_str(),
-                 shaft::format_duration(st.setup_seconds).c_str(), shaft::format_bytes(st.peak_memory).c_str());
-    std::fprintf(stderr,
-                 "shaft-render: luminance: median %.4g, 90%% %.4g, 99%% %.4g, 99.9%% %.4g, max %.4g; %.1f%% of pixels "
-                 "are 0\n",
-                 lum.p50, lum.p90, lum.p99, lum.p999, lum.max, 100.0 * lum.zero_fraction);
-    if (!o.preview.empty())
-      std::fprintf(stderr, "shaft-render: preview exposure %+.2f stops%s; %.1f%% of pixels at full white\n", exposure,
-                   scene.render.exposure_auto ? " (auto: the 99th percentile at the tone curve's knee; pin it with "
-                                                "--exposure for a sequence)"
-                                              : "",
-                   100.0 * shaft::preview_saturated_fraction(frame, exposure));
-    std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", o.output.c_str(), o.preview.empty() ? "" : " and ",
-                 o.preview.c_str());
+                 "shaft-render: %zu frame(s) rendered, %zu skipped; geometry %s once, shadow maps built %zu time(s), "
+                 "reused %zu; first frame %s, later frames median %s\n",
+                 times.size(), skipped, shaft::format_duration(geometry_s).c_str(), cache.built, cache.reused,
+                 shaft::format_duration(times.empty() ? 0.0 : times.front()).c_str(),
+                 later.empty() ? "-" : shaft::format_duration(later[later.size() / 2]).c_str());
   }
   return shaft::kExitOk;
 }
@@ -325,6 +429,10 @@ int main(int argc, char** argv) {
     app.add_option("--region", o.region, "render only pixels [X0, X1) × [Y0, Y1) (X0,Y0,X1,Y1; y = 0 the top row)");
     app.add_option("--tile", o.tile, "render only tile I of N (I/N, 0-based; docs/farm.md); merge with shaft-merge");
     app.add_flag("--resume", o.resume, "skip the render when -o already holds it (same fingerprint and region)");
+    app.add_option("--frames", o.frames,
+                   "render a sequence: 12, 1-48, 1-10,20 or 1-48x2; -o (and --preview, volume.path) then hold a run "
+                   "of '#' for the zero-padded frame number (out.####.exr); keys are evaluated per frame");
+    app.add_flag("--skip-existing", o.skip_existing, "with --frames: leave frames whose output exists");
     app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");
