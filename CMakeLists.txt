@@ -112,6 +112,23 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME layering_self_test COMMAND Python3::Interpreter
            ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
+  # Blender tests (docs/blender.md): scripts run headless by Blender 3.4, each its own CTest
+  # test, outside the gtest binary (so the ASan pass does not run them again).
+  find_program(SHAFT_BLENDER blender)
+  file(GLOB SHAFT_BLENDER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/blender/test_*.py)
+  foreach(script ${SHAFT_BLENDER_TESTS})
+    get_filename_component(name ${script} NAME_WE)
+    string(REPLACE "test_" "blender_" name ${name})
+    if(SHAFT_BLENDER)
+      add_test(NAME ${name} COMMAND ${SHAFT_BLENDER} -b --factory-startup -noaudio --python ${script} --
+               --build ${CMAKE_CURRENT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/test_output/${name})
+    else()
+      add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} -E echo
+               "${name}: blender not found; install it with scripts/setup-debian.sh")
+      set_tests_properties(${name} PROPERTIES WILL_FAIL ON)
+    endif()
+    set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=2")
+  endforeach()
 endif()
 
 # ---- fuzz targets (scripts/fuzz.sh) ---------------------------------------------

@@ -10,6 +10,7 @@ PKGS=(
   libopenvdb-tools python3-openvdb openexr
   clang libclang-rt-14-dev
   python3 python3-numpy python3-matplotlib
+  blender python3-openimageio
 )
 missing=()
 for p in "${PKGS[@]}"; do

@@ -84,6 +84,84 @@ TEST(Obj, HostileFilesAreRefusedOrCleaned) {
   EXPECT_NE(input_error_of([&] { shaft::read_obj(dir); }).find("not a regular file"), std::string::npos);
 }
 
+// Blender's default OBJ export writes world (x, y, z) as (x, z, −y) (forward −Z, up +Y);
+// `up_axis: "y"` reads such a file back into shaft's Z-up world, before the item's transform.
+TEST(Obj, UpAxisYReadsBlendersDefaultExport) {
+  const std::string dir = test_dir();
+  const std::vector<shaft::dvec3> world{{1, 2, 3}, {-4, 0.5, 0}, {0, -1, 7}};
+  std::string yup, zup;
+  for (const auto& w : world) {
+    yup += "v " + std::to_string(w.x) + " " + std::to_string(w.z) + " " + std::to_string(-w.y) + "\n";
+    zup += "v " + std::to_string(w.x) + " " + std::to_string(w.y) + " " + std::to_string(w.z) + "\n";
+  }
+  write_text(dir + "/yup.obj", yup + "f 1 2 3\n");
+  write_text(dir + "/zup.obj", zup + "f 1 2 3\n");
+  shaft::GeometryItem y, z;
+  y.kind = z.kind = shaft::GeometryKind::kObj;
+  y.path = dir + "/yup.obj";
+  y.up_axis = shaft::UpAxis::kY;
+  z.path = dir + "/zup.obj";
+  for (auto* g : {&y, &z}) {
+    g->translate = {0.5, -1, 2};
+    g->rotate_deg = {0, 0, 90};
+  }
+  const shaft::Mesh my = shaft::build_mesh(y), mz = shaft::build_mesh(z);
+  ASSERT_EQ(my.vertices.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    // Z-up: rotated 90° about Z, then translated: (x, y, z) → (−y, x, z) + t.
+    const shaft::dvec3 expect = shaft::dvec3(-world[i].y, world[i].x, world[i].z) + shaft::dvec3(0.5, -1, 2);
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_NEAR(my.vertices[i][k], expect[k], 1e-5) << i;
+      EXPECT_NEAR(mz.vertices[i][k], expect[k], 1e-5) << i;
+    }
+  }
+  // Without up_axis the Y-up file lands on its side: the default is z, and it is a real default.
+  shaft::GeometryItem wrong = y;
+  wrong.up_axis = shaft::UpAxis::kZ;
+  EXPECT_GT(std::fabs(shaft::build_mesh(wrong).vertices[0].z - my.vertices[0].z), 1.0);
+  // The scene key: default z, y accepted, anything else named.
+  Json doc = {{"version", 1},
+              {"lights", Json::array({{{"type", "point"}}})},
+              {"geometry", Json::array({{{"type", "obj"}, {"path", "yup.obj"}}, {{"type", "obj"}, {"path", "yup.obj"}, {"up_axis", "y"}}})},
+              {"volume", {{"path", "none.vdb"}}}};
+  const shaft::Scene s = shaft::parse_scene(doc, dir + "/scene.json", dir);
+  EXPECT_EQ(s.geometry[0].up_axis, shaft::UpAxis::kZ);
+  EXPECT_EQ(s.geometry[1].up_axis, shaft::UpAxis::kY);
+  EXPECT_EQ(s.resolved["geometry"][1]["up_axis"], "y");
+  doc["geometry"][1]["up_axis"] = "Y+";
+  EXPECT_NE(input_error_of([&] { shaft::parse_scene(doc, dir + "/scene.json", dir); }).find("up_axis"),
+            std::string::npos);
+}
+
+// camera.pixel_aspect widens every pixel: the image spans width · pixel_aspect / height times
+// the vertical extent. Depth of a wall facing the camera, checked against the pinhole formula.
+TEST(Camera, PixelAspectWidensTheFrame) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.with_direction = false;
+  g.lo = openvdb::Coord(-5, -5, -5);
+  g.hi = openvdb::Coord(5, 5, 5);
+  write_grid(dir + "/v.vdb", g);
+  for (const double pa : {1.0, 2.0, 0.5}) {
+    const int w = 12, h = 8;
+    const double fov = 50, dist = 4;
+    Json doc = {{"version", 1},
+                {"camera", {{"from", {0, -dist, 0}}, {"to", {0, 0, 0}}, {"up", {0, 0, 1}}, {"fov", fov},
+                            {"resolution", {w, h}}, {"pixel_aspect", pa}}},
+                {"lights", Json::array({{{"type", "point"}, {"position", {0, -1, 0}}}})},
+                {"geometry", Json::array({{{"type", "quad"}, {"corner", {-50, 0, -50}}, {"u", {100, 0, 0}}, {"v", {0, 0, 100}}}})},
+                {"volume", {{"path", "v.vdb"}}},
+                {"model", {{"is_gain", 0.0}}}};
+    const shaft::Frame f = render_doc(doc, dir);
+    const double t = std::tan(fov * M_PI / 360.0);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const double u = (2.0 * (x + 0.5) / w - 1.0) * t * w * pa / h, v = (1.0 - 2.0 * (y + 0.5) / h) * t;
+        EXPECT_NEAR(f.depth[size_t(y) * w + x], dist * std::sqrt(1 + u * u + v * v), 1e-4) << pa << " " << x << "," << y;
+      }
+  }
+}
+
 TEST(Geometry, WorldCoordinatesBeyondFloatRangeAreRefused) {
   shaft::GeometryItem box;
   box.kind = shaft::GeometryKind::kBox;

@@ -35,6 +35,24 @@ TEST(Lights, SpotProfileAndFalloff) {
   EXPECT_NEAR(m.arriving({0, 0, 5}).x, 2.0 / (0.01 * 0.01), 1e-6);
 }
 
+// axis_cosine (the add-on sets it for Blender spots: Cycles 3.4 multiplies its smoothstep by
+// the cosine to the axis, measured by tests/blender/test_light_units.py): the same profile
+// times cos θ, computed here from the geometry, inside, across the soft edge and outside.
+TEST(Lights, SpotAxisCosineMultipliesTheProfile) {
+  shaft::Light l = spot();
+  const shaft::LightModel plain(l, 0.01);
+  l.axis_cosine = true;
+  const shaft::LightModel cosine(l, 0.01);
+  for (double deg = 0; deg < 40; deg += 0.5) {
+    const double x = 5 * std::tan(deg * M_PI / 180);
+    const glm::dvec3 p(x, 0.3 * x, 0);
+    const double c = 5 / glm::length(p - glm::dvec3(0, 0, 5));
+    EXPECT_NEAR(cosine.profile(p), c * plain.profile(p), 1e-12) << deg;
+  }
+  EXPECT_NEAR(cosine.profile({5 * std::tan(15 * M_PI / 180), 0, 0}), std::cos(15 * M_PI / 180), 1e-12);
+  EXPECT_EQ(cosine.profile({5 * std::tan(31 * M_PI / 180), 0, 0}), 0.0);
+}
+
 TEST(Lights, ClipMatchesBruteForceConeTest) {
   const shaft::LightModel m(spot(), 0.01);
   const double dilate = 0.3;

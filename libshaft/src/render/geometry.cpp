@@ -176,6 +176,8 @@ Mesh build_mesh(const GeometryItem& g) {
   dvec3 pivot(0);
   if (g.kind == GeometryKind::kObj) {
     m = read_obj(g.path);
+    if (g.up_axis == UpAxis::kY)
+      for (auto& v : m.vertices) v = dvec3(v.x, -v.z, v.y);  // Y-up file → Z-up world
   } else {
     const dvec3 a = g.box_min, b = g.box_max;
     pivot = 0.5 * (a + b);

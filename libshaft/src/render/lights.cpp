@@ -82,9 +82,10 @@ double LightModel::profile(const dvec3& p) const {
   if (!(d > 0)) return 1.0;
   const double c = glm::dot(v, light_.direction) / d;
   if (c <= cos_outer_) return 0.0;
-  if (c >= cos_inner_) return 1.0;
+  const double w = light_.axis_cosine ? c : 1.0;
+  if (c >= cos_inner_) return w;
   const double x = (c - cos_outer_) / (cos_inner_ - cos_outer_);
-  return x * x * (3 - 2 * x);
+  return w * x * x * (3 - 2 * x);
 }
 
 dvec3 LightModel::arriving(const dvec3& p) const {

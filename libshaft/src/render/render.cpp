@@ -36,7 +36,7 @@ struct CameraFrame {
     right = glm::normalize(glm::cross(fwd, c.up));
     up = glm::cross(right, fwd);
     tan_half = std::tan(c.fov_deg * kPi / 360.0);
-    aspect = double(c.width) / double(c.height);
+    aspect = double(c.width) * c.pixel_aspect / double(c.height);
   }
   // Direction through image position (x, y) in pixels from the top-left corner.
   dvec3 ray(double x, double y) const {

@@ -61,6 +61,8 @@ Camera read_camera(ParamReader r, const Json& raw, ParamDocs* docs) {
     c.width = res[0].get<int>();
     c.height = res[1].get<int>();
   }
+  c.pixel_aspect = r.number("pixel_aspect", 1.0, "", "pixel width / pixel height (Blender: pixel aspect X / Y)",
+                            Range::closed(1e-3, 1e3));
   if (glm::length(c.to - c.from) < 1e-12) r.fail("to", "a point different from camera.from");
   const dvec3 fwd = glm::normalize(c.to - c.from);
   if (glm::length(glm::cross(fwd, c.up)) < 1e-9 * glm::length(c.up))
@@ -86,6 +88,8 @@ Light read_light(ParamReader r) {
     l.soft_edge_deg = r.number("soft_edge", 5.0, "degrees", "width of the smooth fall-off inside the edge",
                                Range::closed(0.0, 85.0));
     if (l.soft_edge_deg > l.cone_angle_deg) r.fail("soft_edge", "at most cone_angle");
+    l.axis_cosine = r.boolean("axis_cosine", false,
+                              "multiply the cone profile by the cosine of the angle to the axis (Blender 3.x Cycles spots)");
   }
   if (l.type == LightType::kDirectional)
     l.distance = r.number("distance", 100.0, "world units",
@@ -103,6 +107,11 @@ GeometryItem read_geometry(ParamReader r, const std::string& base_dir) {
   g.visible = r.boolean("visible", true, "seen by camera rays (a receiving surface)");
   if (g.kind == GeometryKind::kObj) {
     g.path = resolve_path(r.required_string("path", "OBJ file, relative to the scene file"), base_dir);
+    g.up_axis = r.choice("up_axis", "z", {"z", "y"},
+                         "the file's up axis: z = world axes; y = Y-up (Blender's default OBJ export: "
+                         "file (x, y, z) is world (x, -z, y))") == "y"
+                    ? UpAxis::kY
+                    : UpAxis::kZ;
   }
   if (g.kind == GeometryKind::kQuad) {
     g.corner = v3(r.vec3("corner", {0, 0, 0}, "world units", "quad: one corner", world_range()));
@@ -311,7 +320,7 @@ Json scene_to_json(const Scene& s) {
   j["version"] = 1;
   const Camera& c = s.camera;
   j["camera"] = {{"from", j3(c.from)}, {"to", j3(c.to)}, {"up", j3(c.up)}, {"fov", c.fov_deg},
-                 {"resolution", {c.width, c.height}}};
+                 {"resolution", {c.width, c.height}}, {"pixel_aspect", c.pixel_aspect}};
   j["lights"] = Json::array();
   for (const Light& l : s.lights) {
     Json lj;
@@ -323,6 +332,7 @@ Json scene_to_json(const Scene& s) {
     if (l.type == LightType::kSpot) {
       lj["cone_angle"] = l.cone_angle_deg;
       lj["soft_edge"] = l.soft_edge_deg;
+      lj["axis_cosine"] = l.axis_cosine;
     }
     if (l.type == LightType::kDirectional) lj["distance"] = l.distance;
     j["lights"].push_back(lj);
@@ -334,7 +344,10 @@ Json scene_to_json(const Scene& s) {
     gj["albedo"] = j3(g.albedo);
     gj["casts_shadow"] = g.casts_shadow;
     gj["visible"] = g.visible;
-    if (g.kind == GeometryKind::kObj) gj["path"] = g.path;
+    if (g.kind == GeometryKind::kObj) {
+      gj["path"] = g.path;
+      gj["up_axis"] = g.up_axis == UpAxis::kY ? "y" : "z";
+    }
     if (g.kind == GeometryKind::kQuad) {
       gj["corner"] = j3(g.corner);
       gj["u"] = j3(g.edge_u);
@@ -407,9 +420,9 @@ std::string scene_reference() {
     if (!seen) unique.push_back(d);
   }
   return "Scene keys (shaft-render scene format, version 1). Paths are relative to the scene file.\n"
-         "Lights: spot keys = type, intensity, color, position, direction, cone_angle, soft_edge;\n"
+         "Lights: spot keys = type, intensity, color, position, direction, cone_angle, soft_edge, axis_cosine;\n"
          "point = type, intensity, color, position; directional = type, intensity, color, direction, distance.\n"
-         "Geometry: obj = path + rotate/translate/scale; quad = corner, u, v; box = min, max + rotate/translate/scale.\n"
+         "Geometry: obj = path, up_axis + rotate/translate/scale; quad = corner, u, v; box = min, max + rotate/translate/scale.\n"
          "Presets (render.preset or --preset): draft, preview, final, reference.\n\n" +
          format_param_docs(unique);
 }

@@ -22,7 +22,8 @@ class LightModel {
   /// infinity for a directional light).
   dvec3 to_light(const dvec3& p, double& distance) const;
   /// Spot cone profile at p in [0, 1]: 1 inside cone_angle − soft_edge, a smoothstep to 0
-  /// at cone_angle. 1 for point and directional lights.
+  /// at cone_angle, times cos(angle to the axis) when `axis_cosine` is set. 1 for point and
+  /// directional lights.
   double profile(const dvec3& p) const;
   /// power · profile · falloff (1/r², none for directional): what I_o uses (no visibility).
   dvec3 arriving(const dvec3& p) const;

@@ -19,6 +19,9 @@ struct Camera {
   dvec3 from{0, -5, 1}, to{0, 0, 1}, up{0, 0, 1};
   double fov_deg = 40.0;
   int width = 640, height = 360;
+  /// Width of a pixel over its height (Blender's pixel aspect X / Y): the image spans
+  /// width · pixel_aspect / height times the vertical extent horizontally.
+  double pixel_aspect = 1.0;
 };
 
 enum class LightType { kPoint, kSpot, kDirectional };
@@ -31,14 +34,20 @@ struct Light {
   double intensity = 1.0;    ///< point/spot: radiant intensity (per sr); directional: irradiance
   double cone_angle_deg = 30.0;  ///< spot: half-angle of the cone's outer edge
   double soft_edge_deg = 5.0;    ///< spot: width of the smooth fall-off inside the edge
+  bool axis_cosine = false;      ///< spot: profile × cos(angle to the axis), as Cycles 3.x spots
   double distance = 100.0;       ///< directional: D_sp used by the Sun05 term, world units
 };
 
 enum class GeometryKind { kObj, kQuad, kBox };
+/// Up axis of an OBJ file's coordinates. `kZ`: the file is in world axes (shaft's Z up).
+/// `kY`: the Y-up convention of Blender's (and most tools') default OBJ export (forward −Z,
+/// up +Y); file (x, y, z) is world (x, −z, y), before the item's scale, rotate, translate.
+enum class UpAxis { kZ, kY };
 
 struct GeometryItem {
   GeometryKind kind = GeometryKind::kBox;
   std::string path;               ///< obj: absolute path (resolved against the scene file)
+  UpAxis up_axis = UpAxis::kZ;    ///< obj: the file's up axis
   dvec3 corner{0, 0, 0}, edge_u{1, 0, 0}, edge_v{0, 1, 0};  ///< quad
   dvec3 box_min{0, 0, 0}, box_max{1, 1, 1};                 ///< box
   dvec3 translate{0, 0, 0}, scale{1, 1, 1}, rotate_deg{0, 0, 0};  ///< obj, box

@@ -1,0 +1,297 @@
+"""Blender scene -> shaft scene (JSON + world-space OBJ files beside it).
+
+What is exported (docs/blender.md has every rule):
+  * the scene's active camera (perspective only, no lens shift);
+  * lights: SUN -> directional, SPOT -> spot, POINT -> point (AREA lights are refused);
+  * visible mesh objects (and curves, text, metaballs: anything that evaluates to a mesh)
+    with their modifiers applied, in world space, one OBJ per object and material;
+    albedo = the material's base colour; Cycles ray visibility: camera -> `visible`,
+    shadow -> `casts_shadow`;
+  * one volume: a Volume object (its .vdb, placement) or, failing that, a fluid domain whose
+    cache is OpenVDB (the current frame's cache file, placed where the domain is).
+Anything shaft cannot represent is refused with a message naming the object and what to
+change, unless `skip_unsupported` is set (then it is skipped with a warning).
+"""
+
+import json
+import math
+import os
+import re
+import tempfile
+
+import bpy
+from mathutils import Matrix, Vector
+
+from . import convert
+
+
+class ExportError(Exception):
+    """A scene shaft cannot represent; the message names the object and what to do."""
+
+
+def _atomic_write(path, text):
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _v(x):
+    return [float(x[0]), float(x[1]), float(x[2])]
+
+
+def _safe_name(name):
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._")
+    return s or "object"
+
+
+class _Exporter:
+    def __init__(self, scene, depsgraph, out_path, skip_unsupported, log):
+        self.scene = scene
+        self.depsgraph = depsgraph
+        self.out_path = os.path.abspath(out_path)
+        self.out_dir = os.path.dirname(self.out_path)
+        self.stem = os.path.splitext(os.path.basename(self.out_path))[0]
+        self.skip = skip_unsupported
+        self.log = log
+        self.used_names = set()
+        self.pending = []  # (path, text) written after everything converted
+
+    def refuse(self, what):
+        if self.skip:
+            self.log("warning: " + what + " (skipped)")
+            return
+        raise ExportError(what + " (or export with --skip-unsupported)")
+
+    # ---- camera --------------------------------------------------------------------------
+    def camera(self):
+        ob = self.scene.camera
+        if ob is None:
+            raise ExportError("the scene has no active camera: set one (Scene properties > Camera)")
+        cam = ob.data
+        if cam.type != "PERSP":
+            raise ExportError("camera \"%s\": type %s; shaft's camera is a perspective pinhole (set Type to Perspective)"
+                              % (ob.name, cam.type))
+        if abs(cam.shift_x) > 1e-9 or abs(cam.shift_y) > 1e-9:
+            raise ExportError("camera \"%s\": lens shift (%g, %g); shaft's camera has none (set Shift X and Y to 0)"
+                              % (ob.name, cam.shift_x, cam.shift_y))
+        r = self.scene.render
+        w, h = convert.effective_resolution(r.resolution_x, r.resolution_y, r.resolution_percentage)
+        fov = convert.blender_vertical_fov(cam.lens, cam.sensor_width, cam.sensor_height, cam.sensor_fit,
+                                           w, h, r.pixel_aspect_x, r.pixel_aspect_y)
+        m = ob.matrix_world
+        loc, rot, scale = m.decompose()
+        R = rot.to_matrix()
+        fwd = R @ Vector((0, 0, -1))
+        up = R @ Vector((0, 1, 0))
+        out = {"from": _v(loc), "to": _v(loc + fwd), "up": _v(up), "fov": fov,
+               "resolution": [w, h], "pixel_aspect": r.pixel_aspect_x / r.pixel_aspect_y}
+        return out
+
+    # ---- lights --------------------------------------------------------------------------
+    def light(self, ob):
+        L = ob.data
+        m = ob.matrix_world
+        pos = m.to_translation()
+        axis = (m.to_3x3() @ Vector((0, 0, -1))).normalized()
+        color = _v(L.color)
+        if L.type == "POINT":
+            out = {"type": "point", "intensity": convert.point_watts_to_intensity(L.energy), "color": color,
+                   "position": _v(pos)}
+        elif L.type == "SPOT":
+            cone, soft = convert.spot_to_shaft(L.spot_size, L.spot_blend)
+            if cone > convert.SHAFT_MAX_CONE_DEG:
+                raise ExportError("spot light \"%s\": cone of %.1f degrees; shaft takes spots up to %g degrees "
+                                  "(Spot Size up to %g degrees), use a point light for wider ones"
+                                  % (ob.name, 2 * cone, 2 * convert.SHAFT_MAX_CONE_DEG, 2 * convert.SHAFT_MAX_CONE_DEG))
+            out = {"type": "spot", "intensity": convert.point_watts_to_intensity(L.energy), "color": color,
+                   "position": _v(pos), "direction": _v(axis), "cone_angle": cone, "soft_edge": min(soft, cone),
+                   "axis_cosine": True}  # Cycles 3.4 spots: smoothstep x cos(angle to the axis)
+        elif L.type == "SUN":
+            out = {"type": "directional", "intensity": convert.sun_strength_to_intensity(L.energy), "color": color,
+                   "direction": _v(axis)}
+            if "shaft_distance" in ob:
+                out["distance"] = float(ob["shaft_distance"])
+        else:
+            self.refuse("light \"%s\": %s lights have no shaft equivalent (use a point, spot or sun light)"
+                        % (ob.name, L.type.lower()))
+            return None
+        if L.type in ("POINT", "SPOT") and L.shadow_soft_size > 0.05:
+            self.log("note: light \"%s\": radius %g is rendered by shaft as a point (sharp shadows)"
+                     % (ob.name, L.shadow_soft_size))
+        return out
+
+    # ---- meshes --------------------------------------------------------------------------
+    @staticmethod
+    def albedo(mat):
+        if mat is None:
+            return [0.8, 0.8, 0.8]  # Blender's default surface
+        if mat.use_nodes and mat.node_tree:
+            out = next((n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output), None)
+            if out is None:
+                out = next((n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL"), None)
+            if out and out.inputs["Surface"].is_linked:
+                node = out.inputs["Surface"].links[0].from_node
+                for key in ("Base Color", "Color"):
+                    if key in node.inputs:
+                        return [min(1.0, max(0.0, float(c))) for c in node.inputs[key].default_value[:3]]
+        return [min(1.0, max(0.0, float(c))) for c in mat.diffuse_color[:3]]
+
+    def obj_path(self, name):
+        base = "%s_%s" % (self.stem, _safe_name(name))
+        cand, k = base, 1
+        while cand in self.used_names:
+            k += 1
+            cand = "%s_%d" % (base, k)
+        self.used_names.add(cand)
+        return cand + ".obj"
+
+    def mesh(self, ob):
+        ev = ob.evaluated_get(self.depsgraph)
+        me = ev.to_mesh()
+        items = []
+        try:
+            if me is None or len(me.polygons) == 0:
+                return items
+            mw = ev.matrix_world
+            verts = [mw @ v.co for v in me.vertices]
+            by_mat = {}
+            for p in me.polygons:
+                by_mat.setdefault(p.material_index, []).append(p)
+            slots = ev.material_slots
+            for mi in sorted(by_mat):
+                mat = slots[mi].material if mi < len(slots) else None
+                polys = by_mat[mi]
+                used = sorted({i for p in polys for i in p.vertices})
+                remap = {old: new + 1 for new, old in enumerate(used)}
+                lines = ["# shaft: exported from Blender object \"%s\"%s, world space, Z up"
+                         % (ob.name, (", material \"%s\"" % mat.name) if mat else "")]
+                lines += ["v %.9g %.9g %.9g" % tuple(verts[i]) for i in used]
+                lines += ["f " + " ".join(str(remap[i]) for i in p.vertices) for p in polys]
+                name = ob.name if len(by_mat) == 1 else "%s_%s" % (ob.name, mat.name if mat else "default")
+                rel = self.obj_path(name)
+                self.pending.append((os.path.join(self.out_dir, rel), "\n".join(lines) + "\n"))
+                items.append({"type": "obj", "path": rel, "up_axis": "z", "albedo": self.albedo(mat),
+                              "casts_shadow": bool(ob.visible_shadow), "visible": bool(ob.visible_camera)})
+        finally:
+            ev.to_mesh_clear()
+        return items
+
+    # ---- volume --------------------------------------------------------------------------
+    @staticmethod
+    def placement(m, what):
+        loc, rot, scale = m.decompose()
+        if rot.angle > 1e-6:
+            raise ExportError("%s is rotated (%.3g degrees); shaft places a volume by translation and uniform "
+                              "scale only (apply the rotation to the grid, or clear it)" % (what, math.degrees(rot.angle)))
+        if max(scale) - min(scale) > 1e-6 * max(abs(max(scale)), 1e-30) or min(scale) <= 0:
+            raise ExportError("%s has scale (%g, %g, %g); shaft takes a positive uniform scale (make the three equal)"
+                              % ((what,) + tuple(scale)))
+        return _v(loc), float(scale[0])
+
+    def rel(self, path):
+        """A path relative to the scene file where it can be (shaft resolves it from there)."""
+        path = os.path.abspath(path)
+        try:
+            return os.path.relpath(path, self.out_dir)
+        except ValueError:
+            return path
+
+    def volume_material(self, ob):
+        mat = ob.active_material
+        if not (mat and mat.use_nodes and mat.node_tree):
+            return {}
+        for n in mat.node_tree.nodes:
+            if n.type == "PRINCIPLED_VOLUME":
+                ds, ab = convert.principled_volume_to_shaft(n.inputs["Density"].default_value,
+                                                            n.inputs["Color"].default_value,
+                                                            n.inputs["Absorption Color"].default_value)
+                return {"density_scale": ds, "absorption": ab, "g": float(n.inputs["Anisotropy"].default_value)}
+        return {}
+
+    def volume(self, objects):
+        vols = [ob for ob in objects if ob.type == "VOLUME"]
+        if len(vols) > 1:
+            raise ExportError("%d volume objects (%s); a shaft scene has one volume (hide all but one from the render)"
+                              % (len(vols), ", ".join('"%s"' % o.name for o in vols)))
+        if vols:
+            ob = vols[0]
+            vol = ob.data
+            path = vol.filepath
+            if vol.is_sequence and vol.grids.frame_filepath:
+                path = vol.grids.frame_filepath  # the file of the current frame
+            path = bpy.path.abspath(path)
+            if not path:
+                raise ExportError("volume \"%s\" has no file (set its OpenVDB file)" % ob.name)
+            translate, scale = self.placement(ob.matrix_world, "volume \"%s\"" % ob.name)
+            out = {"path": self.rel(path), "translate": translate, "scale": scale}
+            return out, self.volume_material(ob)
+        for ob in objects:
+            mod = next((m for m in ob.modifiers if m.type == "FLUID" and m.fluid_type == "DOMAIN"), None)
+            if mod is None:
+                continue
+            ds = mod.domain_settings
+            if ds.cache_data_format != "OPENVDB":
+                raise ExportError("fluid domain \"%s\": cache format %s; shaft reads OpenVDB caches "
+                                  "(Cache > Format Volumes: OpenVDB, then bake again)" % (ob.name, ds.cache_data_format))
+            frame = self.scene.frame_current
+            path = os.path.join(bpy.path.abspath(ds.cache_directory), "data", "fluid_data_%04d.vdb" % frame)
+            # The cache's grid transform is in the domain's frame with index 0 at the domain's
+            # minimum corner (Blender applies the object matrix on load); place it in world space.
+            lo = Vector([min(c[i] for c in ob.bound_box) for i in range(3)])
+            m = ob.matrix_world @ Matrix.Translation(lo)
+            translate, scale = self.placement(m, "fluid domain \"%s\"" % ob.name)
+            return {"path": self.rel(path), "translate": translate, "scale": scale}, {}
+        return None, {}
+
+    # ---- the whole scene -----------------------------------------------------------------
+    def run(self):
+        sc = self.scene
+        objects = [ob for ob in sc.objects
+                   if not ob.hide_render and not any(c.hide_render for c in ob.users_collection)]
+        doc = {"version": 1, "camera": self.camera(), "lights": [], "geometry": []}
+        for ob in objects:
+            if ob.type == "LIGHT":
+                lj = self.light(ob)
+                if lj:
+                    doc["lights"].append(lj)
+        if not doc["lights"]:
+            raise ExportError("no point, spot or sun light is rendered; shaft needs at least one")
+        has_fluid = set()
+        for ob in objects:
+            if any(m.type == "FLUID" and m.fluid_type == "DOMAIN" for m in ob.modifiers):
+                has_fluid.add(ob.name)
+        for ob in objects:
+            if ob.type in ("MESH", "CURVE", "SURFACE", "META", "FONT") and ob.name not in has_fluid:
+                doc["geometry"] += self.mesh(ob)
+        vol, medium = self.volume(objects)
+        if vol is None:
+            raise ExportError("no volume: add a Volume object with the .vdb from shaft-bake (Add > Volume > Import OpenVDB)")
+        doc["volume"] = vol
+        model = dict(json.loads(sc["shaft_model"])) if "shaft_model" in sc else {}
+        model.update(medium)  # the volume's material, as Cycles renders it, wins over the stored keys
+        if model:
+            doc["model"] = model
+        if "shaft_render" in sc:
+            doc["render"] = json.loads(sc["shaft_render"])
+        for path, text in self.pending:
+            _atomic_write(path, text)
+        _atomic_write(self.out_path, json.dumps(doc, indent=2) + "\n")
+        self.log("wrote %s: %d lights, %d geometry items (%d OBJ files), volume %s"
+                 % (self.out_path, len(doc["lights"]), len(doc["geometry"]), len(self.pending), vol["path"]))
+        return doc
+
+
+def export_scene(out_path, scene=None, skip_unsupported=False, log=print):
+    """Writes `scene` (default: the context's) as a shaft scene at `out_path`; returns the document."""
+    scene = scene or bpy.context.scene
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    return _Exporter(scene, depsgraph, out_path, skip_unsupported, log).run()
