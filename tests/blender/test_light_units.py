@@ -80,8 +80,7 @@ compare("sun", c, s, s > 0.02 * s.max())
 doc, c, s = case("spot", "SPOT", (0.2, 0.1, 2.0), (0.2, 0.1, 0), 200.0, spot_size=math.radians(70), spot_blend=0.4)
 L = doc["lights"][0]
 print("spot: cone_angle %.4f soft_edge %.4f" % (L["cone_angle"], L["soft_edge"]), file=sys.stderr)
-inner = s > 0.98 * s.max()
-compare("spot (inside the soft edge)", c, s, inner)
+compare("spot (all lit pixels)", c, s, s > 0.02 * s.max())
 edge = (s > 0.05 * s.max()) & (s < 0.95 * s.max())
 r = c[edge] / s[edge]
 check(edge.sum() > 50 and np.percentile(np.abs(r - 1), 95) < 0.03,

@@ -89,9 +89,23 @@ fx.camera((0.3, -4.5, 1.2), (0, 0, 1.0), lens=35, res=(64, 48))
 scene_path = os.path.join(OUT, "smoke.json")
 doc = exporter.export_scene(scene_path, log=lambda m: print(m, file=sys.stderr))
 vol = doc["volume"]
-check(os.path.normpath(os.path.join(OUT, vol["path"])) == path and np.allclose(vol["translate"], (-1, -1, 0))
-      and abs(vol["scale"] - 1) < 1e-9,
-      "export: the domain's cache for frame %d, placed at its minimum corner (translate %s)" % (FRAMES, vol["translate"]))
+check(os.path.normpath(os.path.join(OUT, vol["path"])) == path
+      and np.allclose(vol["translate"], (-1 + 0.0625, -1 + 0.0625, 0.0625)) and abs(vol["scale"] - 1) < 1e-9,
+      "export: the domain's cache for frame %d, placed at its minimum corner + half a cell (translate %s)"
+      % (FRAMES, vol["translate"]))
+# The transform trap, measured: on frame 1 the smoke sits on the emitter (it has not risen
+# yet): the density centroid of the placed cache is the sphere's centre in x and y.
+import pyopenvdb as vdb  # noqa: E402
+g1 = vdb.read(os.path.join(cache, "data", "fluid_data_0001.vdb"), "density")
+pts, wts = [], []
+for item in g1.citerOnValues():
+    if item.count == 1:
+        pts.append(g1.transform.indexToWorld(item.min))
+        wts.append(item.value)
+cen = (np.array(pts) * np.array(wts)[:, None]).sum(0) / sum(wts) + np.array(vol["translate"])
+check(np.abs(cen[:2] - np.array([0.2, -0.1])).max() < 0.01,
+      "placement: frame 1's smoke centroid (%.4f, %.4f) is on the emitter (0.2, -0.1) (placed at the bare corner "
+      "it would be %.4f off)" % (cen[0], cen[1], 0.0625))
 check(doc["geometry"] == [], "export: the domain and the hidden emitter are not geometry")
 doc["model"] = {"name": "physical", "density_scale": 4.0}
 with open(scene_path, "w") as f:

@@ -244,11 +244,16 @@ class _Exporter:
                                   "(Cache > Format Volumes: OpenVDB, then bake again)" % (ob.name, ds.cache_data_format))
             frame = self.scene.frame_current
             path = os.path.join(bpy.path.abspath(ds.cache_directory), "data", "fluid_data_%04d.vdb" % frame)
-            # The cache's grid transform is in the domain's frame with index 0 at the domain's
-            # minimum corner (Blender applies the object matrix on load); place it in world space.
-            lo = Vector([min(c[i] for c in ob.bound_box) for i in range(3)])
-            m = ob.matrix_world @ Matrix.Translation(lo)
-            translate, scale = self.placement(m, "fluid domain \"%s\"" % ob.name)
+            # Mantaflow's cache files are in world units with voxel centre i at i * dx: cell i
+            # of the domain spans p0 + [i, i + 1] * dx from the domain's world minimum corner p0
+            # (Blender applies that offset when it loads its own cache), so the file goes at
+            # p0 + dx / 2 with scale 1. dx = the largest world extent / resolution_max.
+            self.placement(ob.matrix_world, "fluid domain \"%s\"" % ob.name)  # refuses rotation
+            corners = [ob.matrix_world @ Vector(c) for c in ob.bound_box]
+            p0 = Vector([min(c[i] for c in corners) for i in range(3)])
+            extent = max(max(c[i] for c in corners) - p0[i] for i in range(3))
+            dx = extent / ds.resolution_max
+            translate, scale = _v(p0 + Vector((dx / 2, dx / 2, dx / 2))), 1.0
             return {"path": self.rel(path), "translate": translate, "scale": scale}, {}
         return None, {}
 
