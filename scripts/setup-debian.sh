@@ -11,6 +11,7 @@ PKGS=(
   clang libclang-rt-14-dev
   python3 python3-numpy python3-matplotlib
   blender python3-openimageio
+  slurmctld slurmd slurm-client munge iproute2 openimageio-tools
 )
 missing=()
 for p in "${PKGS[@]}"; do
