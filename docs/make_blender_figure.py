@@ -71,7 +71,7 @@ recipe = {"version": 1, "seed": 7,
           "domain": {"shape": "box", "min": [-2.05, -1.6, 0.02], "max": [1.0, 1.6, 2.2],
                      "voxel_size": 0.04 if quick else 0.02},
           "density": {"model": "lognormal", "mu": 2.0, "sigma": 0.1,
-                      "drivers": [{"type": "white"}, {"type": "gabor"}]},
+                      "drivers": [{"type": "white"}, {"type": "gabor", "contrast": 0.6}]},
           "direction": {"model": "uniform"}}
 with open(dust + ".recipe.json", "w") as f:
     json.dump(recipe, f, indent=1)
@@ -80,11 +80,16 @@ fx.volume(dust)
 
 # ---- export, render both ----------------------------------------------------------------
 scene_path = os.path.join(out, "room.json")
-sc["shaft_model"] = json.dumps({"io_gain": 0.08, "is_gain": 1.0})
+sc["shaft_model"] = json.dumps({"io_gain": 0.02, "is_gain": 0.5})
 doc = exporter.export_scene(scene_path, log=lambda m: print(m, file=sys.stderr))
 bpy.data.objects["dust"].hide_render = True  # the dust is shaft's
 fx.cycles(samples=16 if quick else 96, bounces=4, filter_width=1.5)
 sc.cycles.volume_bounces = 0
+try:  # Debian's Blender has OpenImageDenoise on x86-64 CPUs with SSE4.1
+    sc.cycles.use_denoising = not quick
+    sc.cycles.denoiser = "OPENIMAGEDENOISE"
+except (AttributeError, TypeError):
+    sc.cycles.use_denoising = False
 cyc = fx.render_cycles(os.path.join(out, "room_cycles.exr"))
 rgb_c = np.stack([fx.channel(cyc, "ViewLayer.Combined." + c) for c in "RGB"], axis=2)
 zc = fx.channel(cyc, "ViewLayer.Depth.Z")
