@@ -152,6 +152,23 @@ if(SHAFT_BUILD_TESTS)
   add_test(NAME foreign_grids COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/foreign_grids.py
            $<TARGET_FILE_DIR:shaft-bake>)
   set_tests_properties(foreign_grids PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # Blender tests (docs/blender.md): scripts run headless by Blender 3.4, each its own CTest
+  # test, outside the gtest binary (so the ASan pass does not run them again).
+  find_program(SHAFT_BLENDER blender)
+  file(GLOB SHAFT_BLENDER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/blender/test_*.py)
+  foreach(script ${SHAFT_BLENDER_TESTS})
+    get_filename_component(name ${script} NAME_WE)
+    string(REPLACE "test_" "blender_" name ${name})
+    if(SHAFT_BLENDER)
+      add_test(NAME ${name} COMMAND ${SHAFT_BLENDER} -b --factory-startup -noaudio --python ${script} --
+               --build ${CMAKE_CURRENT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/test_output/${name})
+    else()
+      add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} -E echo
+               "${name}: blender not found; install it with scripts/setup-debian.sh")
+      set_tests_properties(${name} PROPERTIES WILL_FAIL ON)
+    endif()
+    set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "OMP_NUM_THREADS=2")
+  endforeach()
   # The farm path (docs/farm.md): the submit tool without a cluster, then a throwaway Slurm
   # cluster in a network + PID namespace (needs root and the Slurm packages of setup-debian.sh).
   add_test(NAME farm_tool COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/farm/farm_tool_test.sh
