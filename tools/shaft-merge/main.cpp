@@ -60,7 +60,7 @@ int main(int argc, char** argv) {
     app.add_option("--band-rows", o.band_rows, "scanlines per band: memory is one band of the frame and of each tile");
     app.add_option("--threads", o.threads, "OpenEXR (de)compression threads (0: none; each costs a line buffer per tile)");
     app.add_flag("--no-fingerprint", o.no_fingerprint, "merge tiles without a shaft:fingerprint (they must still agree)");
-    app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
+    app.add_flag("-q,--quiet", o.quiet, "no progress or report on stderr");
     app.set_version_flag("--version", "shaft-merge " + shaft::version() + " (" + shaft::library_versions() + ")");
     if (const auto done = shaft::tool::parse_command_line(app, argc, argv, "shaft-merge")) return *done;
     return merge_main(o);

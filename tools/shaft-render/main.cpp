@@ -433,7 +433,7 @@ int main(int argc, char** argv) {
                    "render a sequence: 12, 1-48, 1-10,20 or 1-48x2; -o (and --preview, volume.path) then hold a run "
                    "of '#' for the zero-padded frame number (out.####.exr); keys are evaluated per frame");
     app.add_flag("--skip-existing", o.skip_existing, "with --frames: leave frames whose output exists");
-    app.add_flag("--quiet", o.quiet, "no progress or report on stderr");
+    app.add_flag("-q,--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");
     app.set_version_flag("--version", "shaft-render " + shaft::version() + " (" + shaft::library_versions() + ")");
