@@ -139,7 +139,7 @@ if(SHAFT_BUILD_TESTS)
   # Faults of the real tools (issue 17): full disk, read-only and vanishing output
   # directories, SIGKILL mid-write, concurrent writers, hostile names; and grids written by
   # pyopenvdb. Scripts, so they run once (not again in the sanitizer pass); 77 = skipped.
-  foreach(fault full readonly vanished killed concurrent names longrun)
+  foreach(fault full readonly vanished killed concurrent names longrun renderlong)
     add_test(NAME faults.${fault} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/faults.sh ${fault}
              $<TARGET_FILE_DIR:shaft-bake>)
     set_tests_properties(faults.${fault} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)

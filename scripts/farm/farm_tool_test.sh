@@ -94,4 +94,69 @@ expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/io.####.exr" --f
   --bin "$work/fakebin" --farm-dir "$work/io" --max-retries 2 --dry-run
 SLURM_RESTART_COUNT=1 expect_rc 75 "$farm" task "$work/io/plan.json" --index 0
 SLURM_RESTART_COUNT=2 expect_rc 3 "$farm" task "$work/io/plan.json" --index 0
+
+# ---- names that bite (issue 17): spaces, quotes, ';', $(...), backticks, non-ASCII, '%'
+# (Slurm's log-name patterns), '#' in a directory, a leading '-', and an output name so long
+# that its tile names pass NAME_MAX. The sbatch --wrap commands of a dry run are run through
+# sh -c, as Slurm runs them: every output lands where asked and no shell evaluates a name.
+cd "$work"
+weird="$work/sp ace 'q' \"dq\" ; \$(touch PWNED) \`touch PWNED2\` ü日本 50% #7/-lead"
+mkdir -p "$weird/out"
+vdb='-dust $(touch PWNED3).vdb'
+cp "$shot/dust.vdb" "$weird/$vdb"
+long=$(printf 'o%.0s' $(seq 240))
+/usr/bin/python3 - "$shot" "$weird" "$vdb" <<'PY'
+import json, sys
+shot, weird, vdb = sys.argv[1:]
+for f in (1, 2):
+    doc = json.load(open(f"{shot}/shot.000{f}.json"))
+    doc["volume"]["path"] = vdb
+    json.dump(doc, open(f"{weird}/-shot ;$(x) ü.000{f}.json", "w"))
+PY
+scene="$weird/-shot ;\$(x) ü.####.json"
+out="$weird/out/-$long.####.exr"
+expect_rc 0 "$farm" submit "$scene" -o "$out" --frames 1-2 --tiles 2 --bin "$build" --dry-run
+/usr/bin/python3 - "$work/last.out" "$weird/out/farm/logs" >"$work/wraps" <<'PY' ||
+import shlex, sys
+lines = [l for l in open(sys.argv[1]) if l.startswith("sbatch ")]
+logs = sys.argv[2]
+for l in lines:
+    args = shlex.split(l)
+    outs = [a[len("--output="):] for a in args if a.startswith("--output=")]
+    # Slurm expands '%' patterns in --output: the directory's own '%' must come doubled.
+    if not outs or not outs[0].startswith(logs.replace("%", "%%") + "/"):
+        sys.exit("bad --output: %s" % outs)
+    wrap = [a[len("--wrap="):] for a in args if a.startswith("--wrap=")][0]
+    sys.stdout.write(wrap + "\0")
+PY
+  fail "the dry run's sbatch commands: $(cat "$work/last.out")"
+n=0
+while IFS= read -r -d '' wrap; do
+  if [ $n = 0 ]; then
+    for i in 0 1 2 3; do
+      SLURM_ARRAY_TASK_ID=$i sh -c "$wrap" 2>"$work/wrap.err" || fail "task $i through sh -c: $(tail -3 "$work/wrap.err")"
+    done
+  else
+    sh -c "$wrap" 2>"$work/wrap.err" || fail "merge through sh -c: $(tail -3 "$work/wrap.err")"
+  fi
+  n=$((n + 1))
+done <"$work/wraps"
+[ $n = 3 ] || fail "expected one array and two merges, found $n sbatch commands"
+for f in 1 2; do
+  [ -s "$weird/out/-$long.000$f.exr" ] || fail "frame $f is not where asked: $(ls "$weird/out")"
+  "$build/shaft-render" "$weird/-shot ;\$(x) ü.000$f.json" -o "$weird/single.000$f.exr" --quiet
+  expect_rc 0 "$build/shaft-diff" --exact "$weird/out/-$long.000$f.exr" "$weird/single.000$f.exr"
+done
+for t in "$weird/out/farm/tiles/"*; do
+  b=$(basename "$t")
+  [ "$(printf '%s' "$b" | wc -c)" -le 255 ] || fail "tile name over NAME_MAX: $b"
+done
+[ "$(ls "$weird/out/farm/tiles" | wc -l)" = 4 ] || fail "expected 4 tiles: $(ls "$weird/out/farm/tiles")"
+found=$(find "$work" "$build" -maxdepth 1 -name 'PWNED*'; find "$work" -name 'PWNED*')
+[ -z "$found" ] || fail "a shell evaluated a name: $found"
+# A '\' in the farm directory would turn off Slurm's log patterns: refused.
+mkdir -p "$work/back\\slash"
+expect_rc 2 "$farm" submit "$scene" -o "$out" --frames 1-2 --tiles 2 --bin "$build" --farm-dir "$work/back\\slash/farm" \
+  --dry-run
+grep -q "turns off Slurm's file name patterns" "$work/last.err" || fail "$(cat "$work/last.err")"
 echo "farm_tool_test: PASS" >&2

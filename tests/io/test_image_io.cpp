@@ -15,6 +15,9 @@
 #include "shaft/core/error.h"
 #include "shaft/io/image_io.h"
 
+#include <OpenEXR/ImfHeader.h>
+#include <OpenEXR/ImfInputFile.h>
+
 namespace {
 
 using namespace shaft_test;
@@ -173,6 +176,19 @@ TEST(ImageIo, MatrixAttributesRoundTrip) {
   const shaft::ExrImage img = shaft::read_exr(dir + "/m.exr");
   ASSERT_EQ(img.matrices.count("worldToCamera"), 1u);
   EXPECT_EQ(img.matrices.at("worldToCamera"), m);
+}
+
+// The camera's pixel aspect is the header's standard pixelAspectRatio (read back here by
+// OpenEXR itself and by read_exr); square pixels by default.
+TEST(ImageIo, PixelAspectRatioIsWritten) {
+  const std::string dir = test_dir();
+  shaft::write_exr(dir + "/pa.exr", ramp(4, 3), {}, {}, 1.0 / 1.5);
+  shaft::write_exr(dir + "/sq.exr", ramp(4, 3), {});
+  Imf::InputFile file((dir + "/pa.exr").c_str());
+  EXPECT_FLOAT_EQ(file.header().pixelAspectRatio(), float(1.0 / 1.5));
+  EXPECT_FLOAT_EQ(float(shaft::read_exr(dir + "/pa.exr").pixel_aspect), float(1.0 / 1.5));
+  EXPECT_EQ(shaft::read_exr(dir + "/sq.exr").pixel_aspect, 1.0);
+  EXPECT_THROW(shaft::write_exr(dir + "/bad.exr", ramp(4, 3), {}, {}, 0.0), shaft::InputError);
 }
 
 }  // namespace

@@ -3,7 +3,7 @@
 # directories, SIGKILL mid-write, two writers at once, and hostile path names. Registered
 # as CTest tests (one per CASE) so they run once, not again in the sanitizer pass.
 #
-# Usage: faults.sh CASE BIN_DIR       CASE: full | readonly | vanished | killed | concurrent | names | longrun
+# Usage: faults.sh CASE BIN_DIR       CASE: full | readonly | vanished | killed | concurrent | names | longrun | renderlong
 # Exit 0 pass, 1 fail, 77 skipped (the machine cannot make the fault: no mount namespace).
 #
 # Full disks are real: a size-limited tmpfs in a private mount namespace (unshare -m, as
@@ -293,6 +293,42 @@ longrun)
   [ "$(ls seq | wc -l)" = 200 ] || fail "expected 200 frames, found $(ls seq | wc -l)"
   [ -n "$hwm20" ] || fail "the bake finished before frame 21 could be sampled"
   note "figures: after frame 20 peak RSS ${hwm20} KiB, ${fd20} fds; at frame ${frame}: peak RSS ${hwm} KiB, ${fd} fds"
+  [ "$hwm" -le $((hwm20 + hwm20 * 3 / 100 + 1024)) ] || fail "peak RSS grew from $hwm20 to $hwm KiB"
+  [ "$fd" -le "$fd20" ] || fail "file descriptors grew from $fd20 to $fd"
+  ;;
+
+renderlong)
+  # 200 frames rendered in one process (shaft-render --frames, the camera and the light keyed
+  # so that every frame differs): peak RSS after the first 20 frames stays within 3%, the open
+  # file descriptors do not grow. Progress is read from the finished EXRs.
+  mkdir rseq
+  cat >long.json <<EOF
+{"version": 1,
+ "camera": {"from": [0.64, -3.0, 0.64], "to": [0.64, 0.64, 0.64], "fov": 40, "resolution": [32, 24]},
+ "lights": [{"type": "spot", "position": [0.64, 0.64, 4.0], "direction": [0, 0, -1], "cone_angle": 20, "intensity": 10}],
+ "volume": {"path": "$work/dust.vdb"},
+ "render": {"preset": "draft"},
+ "keys": {"camera.from": [{"frame": 1, "value": [0.64, -3.0, 0.64]}, {"frame": 200, "value": [2.5, -2.0, 1.2]}],
+          "lights.0.intensity": [{"frame": 1, "value": 10}, {"frame": 200, "value": 2}]}}
+EOF
+  "$RENDER" long.json -o 'rseq/f.####.exr' --frames 1-200 --quiet 2>render.err &
+  pid=$!
+  hwm20='' fd20='' rss20='' hwm='' fd='' rss='' done_frames=0
+  while kill -0 $pid 2>/dev/null; do
+    h=$(awk '/^VmHWM:/ {print $2}' /proc/$pid/status 2>/dev/null)
+    r=$(awk '/^VmRSS:/ {print $2}' /proc/$pid/status 2>/dev/null)
+    n=$(ls /proc/$pid/fd 2>/dev/null | wc -l)
+    done_frames=$(ls rseq | grep -c '\.exr$')
+    if [ -n "$h" ] && [ "$n" -gt 0 ]; then
+      hwm=$h fd=$n rss=$r
+      if [ -z "$hwm20" ] && [ "$done_frames" -ge 20 ]; then hwm20=$h fd20=$n rss20=$r; fi
+    fi
+    sleep 0.05
+  done
+  wait $pid || fail "the sequence render failed: $(tail -2 render.err)"
+  [ "$(ls rseq | grep -c '\.exr$')" = 200 ] || fail "expected 200 frames, found $(ls rseq | wc -l)"
+  [ -n "$hwm20" ] || fail "the render finished before frame 20 could be sampled"
+  note "figures: after 20 frames peak RSS ${hwm20} KiB (RSS ${rss20}), ${fd20} fds; at ${done_frames} frames: peak RSS ${hwm} KiB (RSS ${rss}), ${fd} fds"
   [ "$hwm" -le $((hwm20 + hwm20 * 3 / 100 + 1024)) ] || fail "peak RSS grew from $hwm20 to $hwm KiB"
   [ "$fd" -le "$fd20" ] || fail "file descriptors grew from $fd20 to $fd"
   ;;

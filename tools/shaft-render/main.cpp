@@ -246,7 +246,7 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   attrs["shaft:fingerprint"] = fp.id;
   attrs["shaft:inputs"] = fp.inputs;
   if (region) attrs["shaft:region"] = out_region.text();
-  shaft::write_exr(output, frame, attrs, matrices);
+  shaft::write_exr(output, frame, attrs, matrices, scene.camera.pixel_aspect);
   double exposure = scene.render.exposure;
   if (scene.render.exposure_auto) {
     if (held && held->held) {

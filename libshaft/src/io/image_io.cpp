@@ -187,7 +187,9 @@ void ExrOutStream::seekp(uint64_t pos) {
 }
 
 void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes,
-               const std::map<std::string, std::array<double, 16>>& matrices) {
+               const std::map<std::string, std::array<double, 16>>& matrices, double pixel_aspect) {
+  if (!(pixel_aspect > 0 && std::isfinite(pixel_aspect)))
+    throw InputError(path + ": pixel aspect " + std::to_string(pixel_aspect) + ": expected a positive finite number");
   AtomicOutput out(path);
   const Plane planes[] = {
       {"R", f.rgba.data() + 0, 4},  {"G", f.rgba.data() + 1, 4},  {"B", f.rgba.data() + 2, 4},
@@ -199,7 +201,7 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
     // Display window: the full frame; data window: the rendered region (a tile of a farm render).
     const Imath::Box2i display(Imath::V2i(0, 0), Imath::V2i(f.display_width() - 1, f.display_height() - 1));
     const Imath::Box2i data(Imath::V2i(f.x0, f.y0), Imath::V2i(f.x0 + f.width - 1, f.y0 + f.height - 1));
-    Imf::Header header(display, data);
+    Imf::Header header(display, data, float(pixel_aspect));
     header.compression() = Imf::ZIP_COMPRESSION;
     // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
     const ptrdiff_t origin = ptrdiff_t(f.x0) + ptrdiff_t(f.y0) * f.width;
@@ -266,6 +268,7 @@ ExrImage read_exr(const std::string& path) {
     img.display_y0 = disp.min.y;
     img.display_width = disp.max.x - disp.min.x + 1;
     img.display_height = disp.max.y - disp.min.y + 1;
+    img.pixel_aspect = double(file.header().pixelAspectRatio());
     Imf::FrameBuffer fb;
     // Every channel is read into a FLOAT slice: OpenEXR converts HALF (what vdb_render
     // writes) and UINT on the way in. Sub-sampled channels would need another layout.

@@ -8,7 +8,13 @@ What is exported (docs/blender.md has every rule):
     albedo = the material's base colour; Cycles ray visibility: camera -> `visible`,
     shadow -> `casts_shadow`;
   * one volume: a Volume object (its .vdb, placement) or, failing that, a fluid domain whose
-    cache is OpenVDB (the current frame's cache file, placed where the domain is).
+    cache is OpenVDB (the current frame's cache file, placed where the domain is);
+  * animation: when the camera or a light is animated (keyframes, drivers, constraints or an
+    animated parent), the scene's frame range is sampled at every frame (scene.frame_set)
+    and written as linear `keys` (camera.from/to/fov, lights.N.intensity/position/
+    direction/color; runs of identical values and linear stretches collapse to their ends).
+    What keys cannot hold (a camera whose roll changes, an animated resolution, spot cone
+    or light type) is refused.
 Anything shaft cannot represent is refused with a message naming the object and what to
 change, unless `skip_unsupported` is set (then it is skipped with a warning).
 """
@@ -23,6 +29,7 @@ import bpy
 from mathutils import Matrix, Vector
 
 from . import convert
+from . import keys as shaft_keys
 
 
 class ExportError(Exception):
@@ -72,7 +79,8 @@ class _Exporter:
         raise ExportError(what + " (or export with --skip-unsupported)")
 
     # ---- camera --------------------------------------------------------------------------
-    def camera(self):
+    def camera_now(self):
+        """The camera at the current frame: (shaft camera dict without up, forward, up)."""
         ob = self.scene.camera
         if ob is None:
             raise ExportError("the scene has no active camera: set one (Scene properties > Camera)")
@@ -92,8 +100,13 @@ class _Exporter:
         R = rot.to_matrix()
         fwd = R @ Vector((0, 0, -1))
         up = R @ Vector((0, 1, 0))
-        out = {"from": _v(loc), "to": _v(loc + fwd), "up": _v(up), "fov": fov,
+        out = {"from": _v(loc), "to": _v(loc + fwd), "fov": fov,
                "resolution": [w, h], "pixel_aspect": r.pixel_aspect_x / r.pixel_aspect_y}
+        return out, fwd, up
+
+    def camera(self):
+        out, fwd, up = self.camera_now()
+        out["up"] = _v(up)
         return out
 
     # ---- lights --------------------------------------------------------------------------
@@ -257,17 +270,127 @@ class _Exporter:
             return {"path": self.rel(path), "translate": translate, "scale": scale}, {}
         return None, {}
 
+    # ---- animation -----------------------------------------------------------------------
+    @staticmethod
+    def animated(ob):
+        """True when `ob` may change over the frame range: an action or drivers on the object or
+        its data (lens, energy, colour), a constraint, or an animated parent."""
+        while ob is not None:
+            for idb in (ob, ob.data):
+                ad = getattr(idb, "animation_data", None) if idb is not None else None
+                if ad and (ad.action or len(ad.drivers) or len(ad.nla_tracks)):
+                    return True
+            if len(ob.constraints):
+                return True
+            ob = ob.parent
+        return False
+
+    @staticmethod
+    def _static_up(frames):
+        """An up vector that gives shaft's camera Blender's roll at every sampled frame
+        [(forward, up)], or None. shaft rebuilds the camera's up as the part of the (one,
+        fixed) `up` orthogonal to the viewing direction; world Z is tried first (a camera that
+        pans and tilts without roll), then the current frame's own up."""
+        for cand in (Vector((0, 0, 1)), frames[-1][1]):
+            ok = True
+            for fwd, up in frames[:-1]:
+                r = fwd.cross(cand)
+                if r.length < 1e-6:
+                    ok = False
+                    break
+                rebuilt = r.normalized().cross(fwd).normalized()
+                if (rebuilt - up.normalized()).length > 1e-5:
+                    ok = False
+                    break
+            if ok:
+                return cand
+        return None
+
+    def animation(self, doc, light_obs):
+        """Samples the frame range; sets doc["keys"] and (for an animated camera) its up."""
+        sc = self.scene
+        cam_ob = sc.camera
+        want_cam = self.animated(cam_ob)
+        want_lights = [(i, ob) for i, ob in enumerate(light_obs) if self.animated(ob)]
+        if not want_cam and not want_lights:
+            return
+        f0, f1 = sc.frame_start, sc.frame_end
+        if f1 <= f0:
+            return
+        if f1 - f0 + 1 > 100000:
+            raise ExportError("frame range %d-%d: more than 100 000 frames to sample (shorten the range)" % (f0, f1))
+        current, current_sub = sc.frame_current, sc.frame_subframe
+        cams, views, lights = [], [], {i: [] for i, _ in want_lights}
+        try:
+            for f in range(f0, f1 + 1):
+                sc.frame_set(f)
+                if want_cam:
+                    c, fwd, up = self.camera_now()
+                    cams.append((f, c))
+                    views.append((fwd.copy(), up.copy()))
+                for i, ob in want_lights:
+                    lights[i].append((f, self.light(ob)))
+        finally:
+            sc.frame_set(current, subframe=current_sub)
+        fps = sc.render.fps / sc.render.fps_base
+        out = {"fps": fps, "start_frame": f0}
+        if want_cam:
+            name = cam_ob.name
+            for k in ("resolution", "pixel_aspect"):
+                vals = {json.dumps(c[k]) for _, c in cams}
+                if len(vals) > 1:
+                    raise ExportError("camera \"%s\": %s changes over frames %d-%d; shaft keys animate camera.from, "
+                                      "camera.to and camera.fov only (keep the render %s fixed)"
+                                      % (name, k.replace("_", " "), f0, f1, k.replace("_", " ")))
+            cur_fwd, cur_up = self.camera_now()[1:]
+            up = self._static_up(views + [(cur_fwd, cur_up)])
+            if up is None:
+                raise ExportError("camera \"%s\": its roll (the up vector around the viewing direction) changes over "
+                                  "frames %d-%d; shaft's camera has one fixed up vector (keep the roll fixed, or "
+                                  "export a frame at a time with --frame)" % (name, f0, f1))
+            doc["camera"]["up"] = _v(up)
+            for k in ("from", "to", "fov"):
+                tr = shaft_keys.linear_keys([(f, c[k] if isinstance(c[k], list) else [c[k]]) for f, c in cams])
+                if tr:
+                    out["camera." + k] = tr
+        for i, ob in want_lights:
+            samples = lights[i]
+            first = samples[0][1]
+            for f, l in samples:
+                if l is None:
+                    break
+                fixed = {k: v for k, v in l.items() if k not in shaft_keys.LIGHT_FIELDS}
+                ref = {k: v for k, v in first.items() if k not in shaft_keys.LIGHT_FIELDS}
+                if json.dumps(fixed, sort_keys=True) != json.dumps(ref, sort_keys=True):
+                    changed = sorted(k for k in set(fixed) | set(ref) if fixed.get(k) != ref.get(k))
+                    raise ExportError("light \"%s\": %s changes at frame %d; shaft keys animate a light's intensity, "
+                                      "position, direction and color only" % (ob.name, ", ".join(changed), f))
+            if any(l is None for _, l in samples):
+                continue
+            for k in shaft_keys.LIGHT_FIELDS:
+                if k not in first:
+                    continue
+                tr = shaft_keys.linear_keys([(f, l[k] if isinstance(l[k], list) else [l[k]]) for f, l in samples])
+                if tr:
+                    out["lights.%d.%s" % (i, k)] = tr
+        if len(out) > 2:
+            doc["keys"] = out
+            self.log("keys: frames %d-%d at %g fps, %d track(s) (render them with shaft-render --frames %d-%d)"
+                     % (f0, f1, fps, len(out) - 2, f0, f1))
+
     # ---- the whole scene -----------------------------------------------------------------
     def run(self):
         sc = self.scene
         objects = [ob for ob in sc.objects
                    if not ob.hide_render and not any(c.hide_render for c in ob.users_collection)]
         doc = {"version": 1, "camera": self.camera(), "lights": [], "geometry": []}
+        light_obs = []
         for ob in objects:
             if ob.type == "LIGHT":
                 lj = self.light(ob)
                 if lj:
                     doc["lights"].append(lj)
+                    light_obs.append(ob)
         if not doc["lights"]:
             raise ExportError("no point, spot or sun light is rendered; shaft needs at least one")
         has_fluid = set()
@@ -277,6 +400,9 @@ class _Exporter:
         for ob in objects:
             if ob.type in ("MESH", "CURVE", "SURFACE", "META", "FONT") and ob.name not in has_fluid:
                 doc["geometry"] += self.mesh(ob)
+                if sc.frame_end > sc.frame_start and self.animated(ob):
+                    self.log("warning: object \"%s\" is animated; shaft's geometry is static, it is exported as "
+                             "at frame %d" % (ob.name, sc.frame_current))
         vol, medium = self.volume(objects)
         if vol is None:
             raise ExportError("no volume: add a Volume object with the .vdb from shaft-bake (Add > Volume > Import OpenVDB)")
@@ -287,6 +413,7 @@ class _Exporter:
             doc["model"] = model
         if "shaft_render" in sc:
             doc["render"] = json.loads(sc["shaft_render"])
+        self.animation(doc, light_obs)
         for path, text in self.pending:
             _atomic_write(path, text)
         _atomic_write(self.out_path, json.dumps(doc, indent=2) + "\n")

@@ -1,7 +1,11 @@
 """shaft scene -> Blender scene: camera, lights, geometry, volume (the exporter's inverse).
 
 Used to check a scene visually and by the round-trip test (export -> import -> export gives
-the same scene).  Geometry comes in with its world-space vertices and an identity object
+the same scene).  A scene's `keys` become linear fcurves: every track is evaluated as
+shaft-render does at every integer frame of the keys' span, and those samples (runs and
+linear stretches reduced to their ends) are keyed on the camera's location, rotation and
+lens and the lights' location, rotation, energy and colour; the scene's frame range and fps
+are set from the keys.  Geometry comes in with its world-space vertices and an identity object
 transform; keys Blender has no place for (a directional light's `distance`, the `model` and
 `render` objects) are kept as custom properties the exporter reads back.
 """
@@ -14,6 +18,7 @@ import bpy
 from mathutils import Matrix, Vector
 
 from . import convert
+from . import keys as shaft_keys
 
 DEG = math.pi / 180.0
 
@@ -129,6 +134,95 @@ def _volume_material(model):
     return mat
 
 
+def _fcurves(idb, channels):
+    """Linear fcurves on `idb` (an object or its data): channels = {(data_path, index):
+    [(frame, value)]}, each reduced to the keys a linear fcurve needs."""
+    if not channels:
+        return
+    ad = idb.animation_data_create()
+    if ad.action is None:
+        ad.action = bpy.data.actions.new(idb.name + "_shaft_keys")
+    for (path, index), samples in sorted(channels.items()):
+        keep = shaft_keys.reduce_samples([(f, [v]) for f, v in samples], 1e-9)
+        fc = ad.action.fcurves.new(path, index=index)
+        fc.keyframe_points.add(len(keep))
+        for kp, i in zip(fc.keyframe_points, keep):
+            kp.co = (samples[i][0], samples[i][1])
+            kp.interpolation = "LINEAR"
+        fc.update()
+
+
+def _animate(doc, sc, cob, cam_doc, light_objects):
+    keys = doc.get("keys")
+    if not keys or not shaft_keys.tracks(keys):
+        return 0
+    frames = shaft_keys.frames_of(keys)
+    fps = float(keys.get("fps", 24.0))
+    sc.render.fps = max(1, int(round(fps)))
+    sc.render.fps_base = sc.render.fps / fps
+    sc.frame_start = int(keys.get("start_frame", 1))
+    sc.frame_end = max(sc.frame_start, frames[-1])
+
+    def value(target, frame, static):
+        return shaft_keys.track_at(keys, target, frame) if target in keys else static
+
+    # The camera: look-at at every frame, with the scene's one up vector.
+    if any(t in keys for t in shaft_keys.TARGETS_CAMERA):
+        up = cam_doc.get("up", (0, 0, 1))
+        loc, rot, lens = {}, {}, []
+        prev = None
+        cam = cob.data
+        for f in frames:
+            frm = value("camera.from", f, list(cam_doc.get("from", (0, -5, 1))))
+            to = value("camera.to", f, list(cam_doc.get("to", (0, 0, 1))))
+            fov = value("camera.fov", f, [cam_doc.get("fov", 40.0)])[0]
+            m = _look_at(frm, to, up)
+            e = m.to_euler("XYZ", prev) if prev is not None else m.to_euler("XYZ")
+            prev = e
+            for a in range(3):
+                loc.setdefault(("location", a), []).append((f, frm[a]))
+                rot.setdefault(("rotation_euler", a), []).append((f, e[a]))
+            cam.angle_y = fov * DEG
+            lens.append((f, cam.lens))
+        cob.rotation_mode = "XYZ"
+        _fcurves(cob, {**loc, **rot})
+        _fcurves(cam, {("lens", 0): lens})
+    # Lights: location, rotation (direction), energy and colour.
+    for i, (ob, l) in enumerate(light_objects):
+        pre = "lights.%d." % i
+        if not any(pre + k in keys for k in shaft_keys.LIGHT_FIELDS):
+            continue
+        kind = l.get("type", "spot")
+        ob_ch, data_ch = {}, {}
+        prev = None
+        for f in frames:
+            if pre + "position" in keys:
+                p = value(pre + "position", f, None)
+                for a in range(3):
+                    ob_ch.setdefault(("location", a), []).append((f, p[a]))
+            if pre + "direction" in keys:
+                e = _aim(value(pre + "direction", f, None)).to_euler("XYZ", prev) if prev is not None else \
+                    _aim(value(pre + "direction", f, None)).to_euler("XYZ")
+                prev = e
+                for a in range(3):
+                    ob_ch.setdefault(("rotation_euler", a), []).append((f, e[a]))
+            if pre + "intensity" in keys:
+                v = value(pre + "intensity", f, None)[0]
+                w = convert.intensity_to_sun_strength(v) if kind == "directional" else convert.intensity_to_point_watts(v)
+                data_ch.setdefault(("energy", 0), []).append((f, w))
+            if pre + "color" in keys:
+                c = value(pre + "color", f, None)
+                for a in range(3):
+                    data_ch.setdefault(("color", a), []).append((f, c[a]))
+        if ("rotation_euler", 0) in ob_ch and ("location", 0) not in ob_ch and kind != "directional":
+            p = l.get("position", (0, 0, 3))
+            ob.location = Vector(p)
+        ob.rotation_mode = "XYZ"
+        _fcurves(ob, ob_ch)
+        _fcurves(ob.data, data_ch)
+    return len(shaft_keys.tracks(keys))
+
+
 def import_scene(path, scene=None, clear=True, log=print):
     """Builds the shaft scene at `path` in `scene` (default: the context's). Returns the scene."""
     with open(path, encoding="utf-8") as f:
@@ -154,6 +248,7 @@ def import_scene(path, scene=None, clear=True, log=print):
     pa = float(cam_doc.get("pixel_aspect", 1.0))
     sc.render.pixel_aspect_x, sc.render.pixel_aspect_y = (pa, 1.0) if pa >= 1 else (1.0, 1.0 / pa)
 
+    light_objects = []
     for i, l in enumerate(doc.get("lights", [])):
         kind = l.get("type", "spot")
         name = "shaft_%s_%d" % (kind, i)
@@ -180,6 +275,7 @@ def import_scene(path, scene=None, clear=True, log=print):
         if kind == "directional" and "distance" in l:
             ob["shaft_distance"] = float(l["distance"])
         coll.objects.link(ob)
+        light_objects.append((ob, l))
 
     for i, g in enumerate(doc.get("geometry", [])):
         verts, faces = geometry_mesh(g, base)
@@ -205,10 +301,12 @@ def import_scene(path, scene=None, clear=True, log=print):
         vob.matrix_world = Matrix.Translation(Vector(v.get("translate", (0, 0, 0)))) @ Matrix.Diagonal((s, s, s, 1.0))
         vob.data.materials.append(_volume_material(doc.get("model", {})))
         coll.objects.link(vob)
+    tracks = _animate(doc, sc, cob, cam_doc, light_objects)
     if "model" in doc:
         sc["shaft_model"] = json.dumps(doc["model"])
     if "render" in doc:
         sc["shaft_render"] = json.dumps(doc["render"])
-    log("imported %s: camera, %d lights, %d geometry items%s" % (
-        path, len(doc.get("lights", [])), len(doc.get("geometry", [])), ", volume" if v else ""))
+    log("imported %s: camera, %d lights, %d geometry items%s%s" % (
+        path, len(doc.get("lights", [])), len(doc.get("geometry", [])), ", volume" if v else "",
+        (", %d key track(s) over frames %d-%d" % (tracks, sc.frame_start, sc.frame_end)) if tracks else ""))
     return sc

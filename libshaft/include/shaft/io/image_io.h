@@ -15,9 +15,10 @@ namespace shaft {
 /// Writes `frame` to `path`; `attributes` become string attributes of the header
 /// (e.g. "shaft:scene" → the resolved scene JSON). Throws RuntimeFailure on I/O errors.
 /// `matrices` become M44f attributes (row-major, row-vector convention as Imath), e.g.
-/// OpenEXR's standard "worldToCamera" and "worldToNDC".
+/// OpenEXR's standard "worldToCamera" and "worldToNDC". `pixel_aspect` (pixel width /
+/// height, the camera's) is the header's standard pixelAspectRatio, which compositors read.
 void write_exr(const std::string& path, const Frame& frame, const std::map<std::string, std::string>& attributes,
-               const std::map<std::string, std::array<double, 16>>& matrices = {});
+               const std::map<std::string, std::array<double, 16>>& matrices = {}, double pixel_aspect = 1.0);
 
 /// The preview's tone curve, per channel of the exposed linear value v: the identity up to
 /// the knee 0.7, then a soft shoulder 0.7 + 0.3·(1 − e^{−(v − 0.7)/0.3}) that is continuous
@@ -61,6 +62,7 @@ struct ExrImage {
   std::map<std::string, std::vector<float>> channels;
   std::map<std::string, std::string> attributes;
   std::map<std::string, std::array<double, 16>> matrices;  ///< M44f attributes, row-major
+  double pixel_aspect = 1.0;  ///< the header's pixelAspectRatio
 };
 ExrImage read_exr(const std::string& path);
 
