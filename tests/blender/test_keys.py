@@ -10,10 +10,12 @@ location eases; a static spot; a small marker cube at a known world point. Check
     its colour and location), and the reduction rule: the linear energy keys come out as
     exactly the frames 1, 4, 8, 12 and the linear colour as 1, 12;
   * export -> import -> export gives the same keys (every track at every frame, to 1e-5);
-  * `shaft-render --frames 1-12` renders the exported scene, and in every frame the marker's
-    pixels are centred where Blender projects the marker's world point
-    (bpy_extras.object_utils.world_to_camera_view) within 0.35 px, while the same point
-    projected by the first frame's camera misses by pixels (the test can fail);
+  * `shaft-render --frames 1-12` renders the exported scene, and in every frame the marker
+    covers the pixels whose rays from Blender's camera at that frame (its world matrix and
+    view frame, intersected with the cube here) hit it, at most 2 edge pixels differing and
+    the centroids within 0.05 px; its centroid is within 0.5 px of Blender's projection of
+    the marker's centre (bpy_extras.object_utils.world_to_camera_view), while frame 1's
+    camera misses later frames by pixels (the test can fail);
   * refusals: a camera whose roll changes over the range (headless: exit 2, one line,
     nothing written) and a spot whose cone is animated.
 
@@ -105,11 +107,30 @@ def blender_truth(sc):
         half_h = max(v.y for v in frame) / -frame[0].z
         uv = world_to_camera_view(sc, cam, Vector(MARKER))
         pt = bpy.data.objects["point"]
+        # Blender's camera rays through the pixel centres (its view frame at this frame).
+        tr, br, bl, tl = (np.array(v) for v in frame)
+        xs = (np.arange(RES[0]) + 0.5) / RES[0]
+        ys = (np.arange(RES[1]) + 0.5) / RES[1]
+        d = tl[None, None, :] + xs[None, :, None] * (tr - tl)[None, None, :] + ys[:, None, None] * (bl - tl)[None, None, :]
+        R = np.array(mw.to_3x3())
+        rays = d @ R.T
         out[f] = {"from": np.array(mw.translation), "axis": -np.array(mw.col[2][:3]), "up": np.array(mw.col[1][:3]),
                   "tan": half_h, "pixel": (uv.x * RES[0], (1 - uv.y) * RES[1]),
-                  "energy": pt.data.energy, "color": np.array(pt.data.color), "pos": np.array(pt.matrix_world.translation)}
+                  "energy": pt.data.energy, "color": np.array(pt.data.color), "pos": np.array(pt.matrix_world.translation),
+                  "mask": box_hits(np.array(mw.translation), rays)}
     sc.frame_set(5)
     return out
+
+
+def box_hits(origin, rays):
+    """Which rays hit the marker cube (slab test), computed here from Blender's camera."""
+    lo, hi = np.array(MARKER) - 0.05, np.array(MARKER) + 0.05
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = (lo - origin) / rays
+        t1 = (hi - origin) / rays
+    tmin = np.nanmax(np.minimum(t0, t1), axis=2)
+    tmax = np.nanmin(np.maximum(t0, t1), axis=2)
+    return (tmax >= tmin) & (tmax > 0)
 
 
 def keys_equal(ka, kb, tol=1e-5):
@@ -196,7 +217,7 @@ seq = os.path.join(OUT, "frames")
 os.makedirs(seq, exist_ok=True)
 fx.run([os.path.join(A["build"], "shaft-render"), pa, "-o", os.path.join(seq, "f.####.exr"), "--frames",
         "%d-%d" % (F0, F1), "--quiet", "--set", "model.is_gain=0", "--set", "render.preset=draft"])
-worst_px, first_miss = 0.0, 0.0
+worst_px, first_miss, worst_c, worst_mask = 0.0, 0.0, 0.0, 0
 for f, t in truth.items():
     img = fx.read_exr(os.path.join(seq, "f.%04d.exr" % f))
     d = img["depth.Z"]
@@ -206,12 +227,20 @@ for f, t in truth.items():
         check(False, "frame %d: the marker is not in the image" % f)
         continue
     cx, cy = xs.mean() + 0.5, ys.mean() + 0.5
+    ms = t["mask"]
+    my, mx = np.nonzero(ms)
+    worst_c = max(worst_c, math.hypot(cx - mx.mean() - 0.5, cy - my.mean() - 0.5))
+    worst_mask = max(worst_mask, int((ms != hit).sum()))
     err = math.hypot(cx - t["pixel"][0], cy - t["pixel"][1])
     worst_px = max(worst_px, err)
     first_miss = max(first_miss, math.hypot(cx - truth[F0]["pixel"][0], cy - truth[F0]["pixel"][1]))
-check(worst_px < 0.35, "shaft-render --frames 1-12: marker centroid at Blender's projection, worst %.3f px" % worst_px)
+check(worst_mask <= 2 and worst_c < 0.05, "shaft-render --frames 1-12: the marker covers the pixels whose rays from "
+      "Blender's camera hit it (worst %d pixels differ, centroids %.3f px apart)" % (worst_mask, worst_c))
+check(worst_px < 0.5, "... and its centroid is at Blender's projection of its centre within %.3f px "
+      "(the silhouette's centroid is not the centre's projection exactly)" % worst_px)
 check(first_miss > 3, "... and the camera moves: frame 1's projection misses later frames by up to %.1f px" % first_miss)
-print("KEYS ALIGNMENT worst %.3f px over %d frames" % (worst_px, len(truth)), file=sys.stderr)
+print("KEYS ALIGNMENT over %d frames: silhouettes differ by at most %d px, centroids by %.3f px; centre projection %.3f px"
+      % (len(truth), worst_mask, worst_c, worst_px), file=sys.stderr)
 
 # ---- refusals -------------------------------------------------------------------------------
 sc = build()

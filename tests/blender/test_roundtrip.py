@@ -204,6 +204,11 @@ check(abs(a["model"]["density_scale"] - 3.0) < 1e-9 and abs(a["model"]["g"] - 0.
 # shaft-render reads it.
 ea = fx.shaft_render(A["build"], pa, os.path.join(OUT, "a.exr"), "--set", "camera.resolution=[16,12]")
 check(ea["R"].shape == (12, 16) and np.isfinite(ea["R"]).all(), "shaft-render renders the exported scene")
+spec = fx.oiio.ImageInput.open(os.path.join(OUT, "a.exr"))
+par = spec.spec().getattribute("PixelAspectRatio")
+spec.close()
+check(par is not None and abs(par - 1 / 1.5) < 1e-6,
+      "the EXR's pixelAspectRatio is the camera's pixel aspect 1/1.5, as OpenImageIO reads it (%s)" % par)
 
 # ---- export -> import -> export --------------------------------------------------------
 fx.empty_scene()

@@ -19,6 +19,7 @@ Anything shaft cannot represent is refused with a message naming the object and 
 change, unless `skip_unsupported` is set (then it is skipped with a warning).
 """
 
+import hashlib
 import json
 import math
 import os
@@ -36,9 +37,24 @@ class ExportError(Exception):
     """A scene shaft cannot represent; the message names the object and what to do."""
 
 
+NAME_MAX = 255
+
+
+def _fit_name(stem, suffix):
+    """stem + suffix within NAME_MAX bytes: a long stem is cut and made unique by a hash."""
+    if len(os.fsencode(stem + suffix)) <= NAME_MAX:
+        return stem + suffix
+    digest = hashlib.sha256(os.fsencode(stem)).hexdigest()[:16]
+    cut = os.fsencode(stem)[:NAME_MAX - len(os.fsencode(suffix)) - len(digest) - 1].decode("utf-8", "ignore")
+    return "%s~%s%s" % (cut, digest, suffix)
+
+
 def _atomic_write(path, text):
     d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=d)
+    # The temporary's name: the file's (cut to leave room for mkstemp's part) so that a
+    # leftover is recognisable, never over NAME_MAX.
+    prefix = "." + os.fsencode(os.path.basename(path))[:NAME_MAX - 40].decode("utf-8", "ignore") + "."
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=d)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
@@ -160,12 +176,12 @@ class _Exporter:
 
     def obj_path(self, name):
         base = "%s_%s" % (self.stem, _safe_name(name))
-        cand, k = base, 1
+        cand, k = _fit_name(base, ".obj"), 1
         while cand in self.used_names:
             k += 1
-            cand = "%s_%d" % (base, k)
+            cand = _fit_name(base, "_%d.obj" % k)
         self.used_names.add(cand)
-        return cand + ".obj"
+        return cand
 
     def mesh(self, ob):
         ev = ob.evaluated_get(self.depsgraph)

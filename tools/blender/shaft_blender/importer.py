@@ -293,7 +293,7 @@ def import_scene(path, scene=None, clear=True, log=print):
 
     v = doc.get("volume")
     if v:
-        vpath = v["path"] if os.path.isabs(v["path"]) else os.path.join(base, v["path"])
+        vpath = os.path.normpath(v["path"] if os.path.isabs(v["path"]) else os.path.join(base, v["path"]))
         vol = bpy.data.volumes.new("shaft_volume")
         vol.filepath = vpath
         vob = bpy.data.objects.new("shaft_volume", vol)
