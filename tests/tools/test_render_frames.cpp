@@ -10,6 +10,7 @@
 #include "shaft/core/error.h"
 #include "shaft/io/image_io.h"
 #include "shaft/render/keys.h"
+#include "shaft/render/scene.h"
 
 namespace {
 
@@ -67,6 +68,30 @@ TEST(Keys, BadKeysAreRefusedWithTheirPath) {
             std::string::npos);
   EXPECT_NE(keys_error(Json::parse(R"({"camera.fov": [{"frame": 1, "value": 3, "interpolation": "cubic"}]})"))
                 .find("interpolation"), std::string::npos);
+}
+
+// Finite keys whose interpolation overflows (or leaves ±1e15, where the scene's own
+// positions must lie) are refused at the frame that reaches them (fuzz_specs finding: a
+// camera keyed from [1e308, ...] to [-1e308, ...] was accepted with an infinite position).
+TEST(Keys, OverflowingInterpolationIsRefused) {
+  auto at = [](const char* keys, int64_t frame) -> std::string {
+    Json doc = scene_doc("dust.vdb");
+    doc["keys"] = Json::parse(keys);
+    shaft::Scene s = shaft::parse_scene(doc, "/tmp/s.json", "/tmp");
+    try {
+      shaft::apply_keys(s, frame);
+    } catch (const shaft::InputError& e) {
+      return e.what();
+    }
+    return "(accepted)";
+  };
+  const char* from = R"({"camera.from": [{"frame": 1, "value": [1e308, -3, 1]}, {"frame": 3, "value": [-1e308, -3, 1]}]})";
+  EXPECT_NE(at(from, 2).find("keys.camera.from at frame 2: the keyed value"), std::string::npos) << at(from, 2);
+  EXPECT_NE(at(from, 1).find("not within [-1e15, 1e15]"), std::string::npos);
+  const char* power = R"({"lights.0.intensity": [{"frame": 1, "value": -1.7e308}, {"frame": 3, "value": 1.7e308}]})";
+  EXPECT_NE(at(power, 2).find("keys.lights.0.intensity"), std::string::npos) << at(power, 2);
+  const char* fine = R"({"camera.from": [{"frame": 1, "value": [1e14, -3, 1]}, {"frame": 3, "value": [-1e14, -3, 1]}]})";
+  EXPECT_EQ(at(fine, 2), "(accepted)");
 }
 
 TEST(RenderFrames, SequenceRendersEachFrameFileWithKeyedLight) {

@@ -133,6 +133,11 @@ void apply_keys(Scene& s, int64_t frame) {
     const std::vector<double> v = k.at(t);
     const dvec3 v3 = v.size() == 3 ? dvec3(v[0], v[1], v[2]) : dvec3(0.0);
     const std::string where = s.file + ": keys." + k.target + " at frame " + std::to_string(frame);
+    // Interpolating finite keys can overflow (keys of ±1e308); positions must lie where the
+    // scene's own do (±1e15: Embree and the shadow maps work in float). Fuzz finding.
+    for (double x : v)
+      if (!std::isfinite(x) || std::fabs(x) > 1e15)
+        throw InputError(where + ": the keyed value " + std::to_string(x) + " is not within [-1e15, 1e15]");
     if (k.target == "camera.from") s.camera.from = v3;
     else if (k.target == "camera.to") s.camera.to = v3;
     else if (k.target == "camera.fov") {
