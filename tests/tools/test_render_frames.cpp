@@ -6,7 +6,9 @@
 #include <filesystem>
 #include <fstream>
 
+#include "fuzz/specs_input.h"
 #include "render_fixtures.h"
+#include "tool_runner.h"
 #include "shaft/core/error.h"
 #include "shaft/io/image_io.h"
 #include "shaft/render/keys.h"
@@ -92,6 +94,19 @@ TEST(Keys, OverflowingInterpolationIsRefused) {
   EXPECT_NE(at(power, 2).find("keys.lights.0.intensity"), std::string::npos) << at(power, 2);
   const char* fine = R"({"camera.from": [{"frame": 1, "value": [1e14, -3, 1]}, {"frame": 3, "value": [-1e14, -3, 1]}]})";
   EXPECT_EQ(at(fine, 2), "(accepted)");
+}
+
+// The corpus of tests/fuzz/fuzz_specs.cpp replayed (frame lists, regions, tiles, keys;
+// deep and wide inputs, and the overflowing keys it found): each input parses and passes
+// the target's oracles, or is refused with an InputError.
+TEST(Keys, FuzzSpecsCorpusParsesOrFailsCleanly) {
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(std::string(SHAFT_SOURCE_DIR) + "/tests/fuzz/corpus/specs")) {
+    SCOPED_TRACE(e.path().string());
+    ++files;
+    EXPECT_NO_THROW(shaft_fuzz::run_specs(slurp(e.path().string())));
+  }
+  EXPECT_GE(files, 15);
 }
 
 TEST(RenderFrames, SequenceRendersEachFrameFileWithKeyedLight) {
