@@ -153,4 +153,36 @@ note "3 merged frames bit-identical to single-process renders"
 # A rerun of a finished task renders nothing: its tiles already hold this render.
 "$farm" task "$shot/out/farm/plan.json" --index 5 2>"$work/rerun.log" || fail "rerun of task 5 failed"
 grep -q 'is already this render' "$work/rerun.log" || fail "rerun rendered again: $(cat "$work/rerun.log")"
+# ---- names that bite, through Slurm itself: '%' (Slurm's log-name patterns), quotes,
+# $(...), non-ASCII, '#' in a directory, a leading '-'. The logs must land in that directory
+# under their expanded names, the frame where asked, and no shell may evaluate a name.
+cd "$work"
+weird="$work/sp ace 'q' ; \$(touch PWNED) ü 50% #7/-lead"
+mkdir -p "$weird/out"
+cp "$shot/dust.vdb" "$weird/-dust \$(touch PWNED2).vdb"
+python3 - "$shot/shot.0001.json" "$weird/-shot ;\$(x).0001.json" <<'PY'
+import json, sys
+doc = json.load(open(sys.argv[1]))
+doc["volume"]["path"] = "-dust $(touch PWNED2).vdb"
+json.dump(doc, open(sys.argv[2], "w"))
+PY
+unset SHAFT_FARM_FAIL_ONCE
+sub=$("$farm" submit "$weird/-shot ;\$(x).####.json" -o "$weird/out/-f 50%.####.exr" --frames 1 --tiles 2 \
+  --bin "$build" --sbatch-args "-c 1")
+array=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["array"])' "$sub")
+deadline=$(( $(date +%s) + 40 ))
+while [ "$(squeue -h | wc -l)" != 0 ]; do
+  [ "$(date +%s)" -lt "$deadline" ] || fail "hostile-name jobs still queued after 40 s: $(squeue -o '%i %T %r')"
+  sleep 0.3
+done
+[ -s "$weird/out/-f 50%.0001.exr" ] || fail "hostile names: the frame is not where asked: $(ls "$weird/out")"
+for i in 0 1; do
+  [ -s "$weird/out/farm/logs/render-${array}_$i.out" ] ||
+    fail "hostile names: task $i's log is not where asked: $(ls "$weird/out/farm/logs")"
+done
+"$build/shaft-render" "$weird/-shot ;\$(x).0001.json" -o "$weird/single.exr" --quiet
+"$build/shaft-diff" --exact "$weird/out/-f 50%.0001.exr" "$weird/single.exr" >/dev/null || fail "hostile names: merged frame differs"
+found=$(find "$work" / -maxdepth 1 -name 'PWNED*' 2>/dev/null; find "$work" -name 'PWNED*')
+[ -z "$found" ] || fail "a shell evaluated a name: $found"
+note "hostile names through Slurm: logs and frame where asked"
 note "PASS"
