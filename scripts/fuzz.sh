@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Bounded fuzz run of every libFuzzer target (tests/fuzz/fuzz_*.cpp), clang + ASan/UBSan.
 # Usage: scripts/fuzz.sh [SECONDS_PER_TARGET=60] [TARGET...]
-# Crashing inputs land in build-fuzz/findings/<target>/; the exit code is non-zero if any.
+# Crashing inputs land in build-fuzz/findings/<target>/; the exit code is non-zero if any, or
+# if a target does not build (the others still run). Targets: fuzz_recipe, fuzz_scene,
+# fuzz_vdb, fuzz_specs (frame lists, regions, tiles, keys).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 seconds=${1:-60}
@@ -12,9 +14,14 @@ targets=("$@")
 if [ ${#targets[@]} -eq 0 ]; then
   for f in tests/fuzz/fuzz_*.cpp; do targets+=("$(basename "$f" .cpp)"); done
 fi
-cmake --build build-fuzz -j "$(nproc)" --target "${targets[@]}"
 status=0
 for t in "${targets[@]}"; do
+  # A target that does not build is a finding too, and must not stop the others running.
+  if ! cmake --build build-fuzz -j "$(nproc)" --target "$t" >build-fuzz/"$t".build.log 2>&1; then
+    echo "fuzz: $t DOES NOT BUILD, see build-fuzz/$t.build.log" >&2
+    status=1
+    continue
+  fi
   name=${t#fuzz_}
   corpus=build-fuzz/corpus/$name findings=build-fuzz/findings/$name
   mkdir -p "$corpus" "$findings"
