@@ -95,15 +95,16 @@ expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/io.####.exr" --f
 SLURM_RESTART_COUNT=1 expect_rc 75 "$farm" task "$work/io/plan.json" --index 0
 SLURM_RESTART_COUNT=2 expect_rc 3 "$farm" task "$work/io/plan.json" --index 0
 
-# ---- names that bite (issue 17): spaces, quotes, ';', $(...), backticks, non-ASCII, '%'
-# (Slurm's log-name patterns), '#' in a directory, a leading '-', and an output name so long
-# that its tile names pass NAME_MAX. The sbatch --wrap commands of a dry run are run through
+# ---- names that bite (issue 17), bake -> render -> tiles -> merge: spaces, quotes, ';',
+# $(...), backticks, non-ASCII, '%' (Slurm's log-name patterns), '#' in a directory, a
+# leading '-', and an output name so long that its tile names pass NAME_MAX. The sbatch --wrap commands of a dry run are run through
 # sh -c, as Slurm runs them: every output lands where asked and no shell evaluates a name.
 cd "$work"
 weird="$work/sp ace 'q' \"dq\" ; \$(touch PWNED) \`touch PWNED2\` ü日本 50% #7/-lead"
 mkdir -p "$weird/out"
 vdb='-dust $(touch PWNED3).vdb'
-cp "$shot/dust.vdb" "$weird/$vdb"
+cp "$shot/dust.recipe.json" "$weird/-recipe \$(touch PWNED4).json"
+(cd "$weird" && "$build/shaft-bake" -q -o "$vdb" -- "-recipe \$(touch PWNED4).json") || fail "bake in the hostile directory"
 long=$(printf 'o%.0s' $(seq 240))
 /usr/bin/python3 - "$shot" "$weird" "$vdb" <<'PY'
 import json, sys
