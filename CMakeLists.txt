@@ -139,7 +139,7 @@ if(SHAFT_BUILD_TESTS)
   # Faults of the real tools (issue 17): full disk, read-only and vanishing output
   # directories, SIGKILL mid-write, concurrent writers, hostile names; and grids written by
   # pyopenvdb. Scripts, so they run once (not again in the sanitizer pass); 77 = skipped.
-  foreach(fault full readonly vanished killed concurrent names longrun)
+  foreach(fault full readonly vanished killed concurrent names longrun renderlong)
     add_test(NAME faults.${fault} COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/faults.sh ${fault}
              $<TARGET_FILE_DIR:shaft-bake>)
     set_tests_properties(faults.${fault} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
@@ -183,7 +183,8 @@ if(SHAFT_FUZZ)
   # A target compiles only the modules it drives (instrumenting the whole library under
   # ASan takes long, and coverage outside them only dilutes the fuzzer's feedback); a
   # target without a list links the whole library.
-  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene core/params)
+  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene render/keys core/params)
+  set(SHAFT_FUZZ_MODULES_fuzz_specs render/scene render/keys render/region core/frames core/params)
   set(SHAFT_FUZZ_MODULES_fuzz_recipe bake/recipe core/params)
   set(SHAFT_FUZZ_MODULES_fuzz_vdb io/vdb_io core/output_file core/progress)
   file(GLOB SHAFT_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
