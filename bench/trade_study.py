@@ -11,6 +11,8 @@ in both time and error (with --check that is an exit code of 1).
 
     /usr/bin/python3 bench/trade_study.py                 # the study of docs/trade.md
     /usr/bin/python3 bench/trade_study.py --quick         # smoke test: tiny images, 1 run, few values
+    /usr/bin/python3 bench/trade_study.py --scenes fig5_mu2_thick --series preset,bake.voxel_size
+                                                          # one knob (and the presets) against the reference
 """
 
 import argparse
@@ -166,6 +168,11 @@ class Study:
     def configurations(self, sc):
         """(series, value, preset, sets) for every point of the study of scene `sc`."""
         yield ("preset", "reference", "reference", self.reference_sets())
+        for c in self.all_configurations(sc):
+            if not self.args.series or c[0] in self.args.series:
+                yield c
+
+    def all_configurations(self, sc):
         for p in PRESETS:
             yield ("preset", p, p, [])
         if self.args.only_presets:
@@ -362,6 +369,9 @@ def main():
     ap.add_argument("--err-margin", type=float, default=0.0, help="allowance in error for the check")
     ap.add_argument("--exact-sun05", action="store_true", help="reference with render.sun05=exact (hours)")
     ap.add_argument("--only-presets", action="store_true", help="render the presets and the reference only")
+    ap.add_argument("--series", default="",
+                    help="comma-separated series to render besides the reference (e.g. preset,bake.voxel_size); "
+                         "writes the CSV and plots to --work unless --csv / --img-dir are given")
     ap.add_argument("--reuse-reference", action="store_true",
                     help="keep the reference and convergence_step EXRs already in --work "
                          "(only while the reference preset is unchanged)")
@@ -370,8 +380,10 @@ def main():
     ap.add_argument("--work", default=os.path.join(ROOT, "build/trade"), help="folder for the EXRs")
     ap.add_argument("--from-csv", default="", help="render nothing: plot and check the rows of this CSV")
     args = ap.parse_args()
-    if args.quick:
-        args.runs, args.resolution = 1, "64x36"
+    args.series = [s for s in args.series.split(",") if s]
+    if args.quick or args.series:
+        if args.quick:
+            args.runs, args.resolution = 1, "64x36"
         if args.csv == ap.get_default("csv"):
             args.csv = os.path.join(args.work, "trade.csv")
         if args.img_dir == ap.get_default("img_dir"):

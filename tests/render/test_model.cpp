@@ -8,6 +8,7 @@
 #include <cstdio>
 
 #include <glm/geometric.hpp>
+#include <glm/vector_relational.hpp>
 #include <openvdb/openvdb.h>
 
 #include "render_fixtures.h"
@@ -393,6 +394,109 @@ TEST(Specular, KsZeroIsThePaperBitForBitAndGlintsFollowTheCamera) {
   const shaft::Frame glint = render_doc(s, dir);
   EXPECT_GT(layer_sum(glint.is), layer_sum(paper.is));
   for (float v : glint.is) ASSERT_TRUE(std::isfinite(v));
+}
+
+// Glints move with the camera. Uniform d̄ and one direction field value everywhere, a
+// directional light: every sample of a ray has the same d̄, facing n, θ_s and D_sp, so its
+// I_s depends on the ray's direction only, and the ratio of the specular render (k_d = 0) to
+// the diffuse one (k_s = 0) is a function of θ_r alone (the sample counts cancel). It peaks
+// where the mirror condition holds: the view direction v = −ray mirrored about n is the
+// direction l to the light, i.e. ray = −(2(n·l)n − l). The pixel whose centre ray (computed
+// here independently from the pinhole camera) comes closest to that direction is the
+// brightest, for two camera poses that put the glint in different pixels; the diffuse I_s of
+// one world point is the same seen from either eye, the specular one peaks where the view
+// meets the mirror condition there.
+TEST(Specular, TheGlintFollowsTheMirrorConditionAsTheCameraMoves) {
+  const std::string dir = test_dir();
+  const glm::dvec3 n = glm::normalize(glm::dvec3(0.1, -1.0, 1.0));  // facing = −dir
+  const glm::dvec3 l = glm::normalize(glm::dvec3(0.25, 0.0, 1.0));  // toward the light
+  const glm::dvec3 glint = -(2 * glm::dot(n, l) * n - l);          // the ray that sees the glint
+  GridSpec g;
+  g.density = 0.5f;
+  g.direction_field = [&](const openvdb::Coord&) { return openvdb::Vec3s(float(-n.x), float(-n.y), float(-n.z)); };
+  write_grid(dir + "/box.vdb", g);
+  const int W = 48, H = 36;
+  const double fov = 40;
+  auto doc = [&](const glm::dvec3& from, const glm::dvec3& to, double k_d, double k_s) {
+    return Json{{"version", 1},
+                {"camera", {{"from", {from.x, from.y, from.z}}, {"to", {to.x, to.y, to.z}}, {"fov", fov},
+                            {"resolution", {W, H}}}},
+                {"lights", Json::array({{{"type", "directional"}, {"direction", {-l.x, -l.y, -l.z}}, {"intensity", 2.0}}})},
+                {"volume", {{"path", "box.vdb"}}},
+                {"model", {{"k_d", k_d}, {"k_s", k_s}, {"phong_n", 1000.0}}},
+                {"render", {{"density_filter", "nearest"}, {"step", 1.0}, {"spp", 1}}}};
+  };
+  struct Pose {
+    glm::dvec3 from, to;
+  };
+  const Pose poses[2] = {{{1.6, -4.0, 1.6}, {1.6, 1.6, 1.6}}, {{0.9, -4.2, 1.3}, {2.6, 1.6, 2.3}}};
+  int predicted[2], found[2];
+  for (int k = 0; k < 2; ++k) {
+    SCOPED_TRACE(k);
+    const Pose& c = poses[k];
+    // The pinhole camera: vertical fov, square pixels, centre rays (spp = 1).
+    const glm::dvec3 fwd = glm::normalize(c.to - c.from), right = glm::normalize(glm::cross(fwd, glm::dvec3(0, 0, 1)));
+    const glm::dvec3 up = glm::cross(right, fwd);
+    const double tan_half = std::tan(fov / 2 * M_PI / 180), aspect = double(W) / H;
+    double best = -2;
+    for (int y = 0; y < H; ++y)
+      for (int x = 0; x < W; ++x) {
+        const double u = (2.0 * (x + 0.5) / W - 1) * tan_half * aspect, v = (1 - 2.0 * (y + 0.5) / H) * tan_half;
+        const double cos = glm::dot(glm::normalize(fwd + u * right + v * up), glint);
+        if (cos > best) best = cos, predicted[k] = y * W + x;
+      }
+    ASSERT_GT(best, std::cos(1.0 * M_PI / 180));  // the glint direction is in the frame
+    const shaft::Frame spec = render_doc(doc(c.from, c.to, 0.0, 1.0), dir);
+    const shaft::Frame diff = render_doc(doc(c.from, c.to, 1.0, 0.0), dir);
+    double peak = -1;
+    for (int p = 0; p < W * H; ++p) {
+      if (!(diff.is[size_t(p) * 3] > 0)) continue;
+      const double ratio = double(spec.is[size_t(p) * 3]) / diff.is[size_t(p) * 3];
+      if (ratio > peak) peak = ratio, found[k] = p;
+    }
+    EXPECT_EQ(found[k], predicted[k]) << "glint at pixel (" << found[k] % W << ", " << found[k] / W
+                                      << "), the mirror condition predicts (" << predicted[k] % W << ", "
+                                      << predicted[k] / W << ")";
+  }
+  EXPECT_NE(predicted[0], predicted[1]);  // the poses move the glint across the image
+
+  // One world point on the first pose's glint ray, seen from both eyes.
+  const glm::dvec3 P = poses[0].from + (4.0 + 1.6) / glint.y * glint;
+  ASSERT_TRUE(glm::all(glm::greaterThan(P, glm::dvec3(0.0))) && glm::all(glm::lessThan(P, glm::dvec3(3.1))));
+  const glm::dvec3 d0 = glm::normalize(P - poses[0].from), d1 = glm::normalize(P - poses[1].from);
+  auto is_at = [&](double k_d, double k_s, const glm::dvec3& ray) {
+    const shaft::Scene scene = shaft::parse_scene(doc(poses[0].from, poses[0].to, k_d, k_s), dir + "/s.json", dir);
+    const shaft::Medium medium(scene.volume, true);
+    const shaft::LightModel light(scene.lights[0], 0.05);
+    const shaft::Geometry none(std::vector<shaft::GeometryItem>{});
+    auto vis = shaft::make_visibility(none, light, {}, shaft::null_progress());
+    const shaft::Integrator integ(scene.model, scene.render, medium, {{&light, vis.get()}});
+    auto st = integ.make_state();
+    glm::dvec3 io, is;
+    integ.sample(st, P, 0.5f, io, is, ray);
+    return is.x;
+  };
+  EXPECT_GT(is_at(1.0, 0.0, d0), 0);
+  EXPECT_EQ(is_at(1.0, 0.0, d0), is_at(1.0, 0.0, d1));
+  // Seen along the glint ray the mirror condition holds at P: the specular I_s is larger
+  // than from eye 1 (θ_r ≈ 7°: the direct lobe cos⁴θ_r^1000 is gone, the scattered G_n part
+  // is broad) and than from any view turned 1°, 3° or 7° away from it, falling with the angle.
+  const double at_glint = is_at(0.0, 1.0, d0);
+  EXPECT_GT(at_glint, 3 * is_at(0.0, 1.0, d1));
+  const glm::dvec3 e1 = glm::normalize(glm::cross(d0, glm::dvec3(0, 0, 1))), e2 = glm::cross(e1, d0);
+  double last = at_glint;
+  for (double deg : {1.0, 3.0, 7.0}) {
+    double sum = 0;
+    for (int k = 0; k < 4; ++k) {
+      const double a = deg * M_PI / 180, phi = k * M_PI / 2;
+      const glm::dvec3 v = std::cos(a) * d0 + std::sin(a) * (std::cos(phi) * e1 + std::sin(phi) * e2);
+      const double got = is_at(0.0, 1.0, v);
+      EXPECT_LT(got, at_glint) << deg << " deg, azimuth " << k;
+      sum += got;
+    }
+    EXPECT_LT(sum / 4, last) << deg << " deg";
+    last = sum / 4;
+  }
 }
 
 // ---- coloured β and the density-weighted I_o --------------------------------------------

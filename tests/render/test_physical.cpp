@@ -167,12 +167,12 @@ TEST_F(PhysicalBox, TransmittanceIsExactExponential) {
       for (double D : {0.01, 0.8, 2.5}) {
         shaft::RayResult r;
         integ.march(st, {1.6, 0.4, 1.6}, {0, 1, 0}, D, jitter, r);
-        EXPECT_NEAR(r.transmittance, std::exp(-sigma_t * D), 1e-12) << step << " " << jitter << " " << D;
+        EXPECT_NEAR(r.transmittance.x, std::exp(-sigma_t * D), 1e-12) << step << " " << jitter << " " << D;
       }
       // Toward the light (marched, segments of h = 1 voxel from the point): to the top face
       // 2.1 = 21 h away, e^{−σ_t·2.1}: exact when jitter = ½ puts a segment edge on the face,
       // else within σ_t·h/2 in optical depth (one straddling segment).
-      const double tau = -std::log(integ.light_transmittance(st, 0, {1.6, 1.6, 1.05}, jitter));
+      const double tau = -std::log(integ.light_transmittance(st, 0, {1.6, 1.6, 1.05}, jitter).x);
       EXPECT_NEAR(tau, sigma_t * (z_top - 1.05), jitter == 0.5 ? 1e-12 : sigma_t * 0.1 / 2 + 1e-12) << jitter;
     }
   }
@@ -313,6 +313,91 @@ TEST(PhysicalExtremes, FiniteNonNegativeAndBounded) {
       if (c.scale == 0) {
         EXPECT_EQ(peak, 0.0) << c.name;
       }
+    }
+  }
+}
+
+}  // namespace
+
+namespace {
+
+// ---- coloured scattering: σ_s and σ_a per channel (docs/physical.md "Coloured scattering") ----
+
+// A nonuniform 32³ box under a tilted spot, a directional light and a sky, with a wall
+// behind it (surfaces seen through the medium and lit through it): every physical path.
+Json colour_scene(const Json& scale, const Json& absorb, const std::string& mode, double min_t) {
+  return {{"version", 1},
+          {"camera", {{"from", {1.6, -4.0, 1.9}}, {"to", {1.6, 1.6, 1.4}}, {"fov", 45}, {"resolution", {24, 18}}}},
+          {"lights", Json::array({{{"type", "spot"}, {"position", {1.2, 1.0, 5.0}}, {"direction", {0.1, 0.1, -1}},
+                                   {"cone_angle", 25}, {"intensity", 20.0}},
+                                  {{"type", "directional"}, {"direction", {0.4, 0.3, -1}}, {"intensity", 1.5}},
+                                  {{"type", "ambient"}, {"intensity", 0.2}}})},
+          {"geometry", Json::array({{{"type", "box"}, {"min", {-2, 3.4, -1}}, {"max", {5, 3.8, 4}}}})},
+          {"volume", {{"path", "box.vdb"}}},
+          {"model", {{"name", "physical"}, {"density_scale", scale}, {"absorption", absorb}, {"g", 0.3}}},
+          {"render", {{"step", 0.5}, {"transmittance", mode}, {"light_volume_cell", 1.0},
+                      {"density_filter", "trilinear"}, {"min_transmittance", min_t}}}};
+}
+
+void write_colour_grid(const std::string& path) {
+  GridSpec g;
+  g.with_direction = false;
+  g.field = [](const openvdb::Coord& c) { return 0.15f + 0.1f * float((c.x() * 7 + c.y() * 3 + c.z() * 5) % 8); };
+  write_grid(path, g);
+}
+
+// An RGB medium is three grey media, one per channel. Marched, channel c of the RGB render
+// is the grey render with channel c's coefficients bit for bit, even where one channel's ray
+// stops early (blue: τ ≈ 5 across the box, beyond −ln 1e-2) and the others go on. With the
+// light volume, τ is stored (float) for the densest channel and scaled: 1e-5 relative
+// covers float rounding of τ (6e-8 relative, τ ≲ 10) and its propagation through e^{−τ}.
+TEST(PhysicalColour, RgbCoefficientsAreThreeGreyRenders) {
+  const std::string dir = test_dir();
+  write_colour_grid(dir + "/box.vdb");
+  const double s[3] = {0.3, 1.0, 3.0}, a[3] = {0.5, 0.2, 0.0};
+  for (const auto& [mode, min_t] : {std::pair{std::string("march"), 1e-2}, {std::string("volume"), 0.0}}) {
+    SCOPED_TRACE(mode);
+    const shaft::Frame rgb =
+        render_doc(colour_scene(Json::array({s[0], s[1], s[2]}), Json::array({a[0], a[1], a[2]}), mode, min_t), dir);
+    ASSERT_TRUE(all_finite(rgb));
+    double coloured = 0;  // pixels whose blue and red differ by more than 10% (the test sees colour)
+    for (int ch = 0; ch < 3; ++ch) {
+      const shaft::Frame grey = render_doc(colour_scene(s[ch], a[ch], mode, min_t), dir);
+      double lit = 0;
+      for (size_t p = 0; p < size_t(grey.width) * grey.height; ++p) {
+        const float want = grey.rgba[p * 4 + size_t(ch)], got = rgb.rgba[p * 4 + size_t(ch)];
+        const float want_io = grey.io[p * 3 + size_t(ch)], got_io = rgb.io[p * 3 + size_t(ch)];
+        if (mode == "march") {
+          ASSERT_EQ(got, want) << "pixel " << p << " channel " << ch;
+          ASSERT_EQ(got_io, want_io) << "pixel " << p << " channel " << ch;
+        } else {
+          ASSERT_NEAR(got, want, 1e-5 * std::fabs(want) + 1e-12) << "pixel " << p << " channel " << ch;
+          ASSERT_NEAR(got_io, want_io, 1e-5 * std::fabs(want_io) + 1e-12) << "pixel " << p << " channel " << ch;
+        }
+        lit += want_io > 0;
+      }
+      EXPECT_GT(lit, 0.5 * grey.width * grey.height) << ch;
+    }
+    for (size_t p = 0; p < size_t(rgb.width) * rgb.height; ++p)
+      coloured += std::fabs(rgb.rgba[p * 4 + 2] - rgb.rgba[p * 4]) > 0.1 * std::max(rgb.rgba[p * 4 + 2], rgb.rgba[p * 4]);
+    EXPECT_GT(coloured, 0.5 * rgb.width * rgb.height);
+  }
+}
+
+// A scalar is [c, c, c] bit for bit (one grey path for both), in every transmittance mode;
+// the image is that of the closed-form tests above (PhysicalBox), which use scalars.
+TEST(PhysicalColour, ScalarIsTheGreyTriple) {
+  const std::string dir = test_dir();
+  write_colour_grid(dir + "/box.vdb");
+  for (const std::string mode : {"march", "volume"}) {
+    const shaft::Frame scalar = render_doc(colour_scene(0.8, 0.3, mode, 1e-3), dir);
+    const shaft::Frame triple = render_doc(colour_scene({0.8, 0.8, 0.8}, {0.3, 0.3, 0.3}, mode, 1e-3), dir);
+    ASSERT_EQ(scalar.rgba.size(), triple.rgba.size());
+    for (size_t i = 0; i < scalar.rgba.size(); ++i) ASSERT_EQ(scalar.rgba[i], triple.rgba[i]) << mode << " " << i;
+    // Grey stays grey: the lights are white.
+    for (size_t p = 0; p < size_t(scalar.width) * scalar.height; ++p) {
+      ASSERT_EQ(scalar.rgba[p * 4], scalar.rgba[p * 4 + 1]);
+      ASSERT_EQ(scalar.rgba[p * 4], scalar.rgba[p * 4 + 2]);
     }
   }
 }

@@ -433,6 +433,16 @@ TEST_F(Tool, WarningsForBlackAndOpaqueRenders) {
   // Light crosses the 1.6-unit box of d̄ = 0.5 (σ_t·d̄·ℓ up to 160) from above: thick.
   EXPECT_NE(err.find("the medium is optically thick toward lights[0]: optical depth"), std::string::npos) << err;
   EXPECT_NE(err.find("lower model.density_scale (now 200)"), std::string::npos) << err;
+  // A coloured medium: the densest channel's depth (red here: 200 as above), all channels
+  // of density_scale scaled alike.
+  j["model"]["density_scale"] = {200, 20, 2};
+  err = render(j, "thick_rgb", "--quiet");
+  EXPECT_NE(err.find("the medium is optically thick toward lights[0]: optical depth"), std::string::npos) << err;
+  EXPECT_NE(err.find("median, the densest channel"), std::string::npos) << err;
+  EXPECT_NE(err.find("lower model.density_scale (now [200, 20, 2]) to about ["), std::string::npos) << err;
+  j["model"]["density_scale"] = {0.5, 5, 0.5};  // thin in every channel (green: 10× the 0.5 below)
+  err = render(j, "thin_rgb", "--quiet");
+  EXPECT_EQ(err.find("optically thick"), std::string::npos) << err;
   j["model"]["density_scale"] = 0.5;
   err = render(j, "thin", "--quiet");
   EXPECT_EQ(err.find("optically thick"), std::string::npos) << err;

@@ -105,13 +105,25 @@ void warn_before_render(const shaft::Scene& scene, const shaft::Medium& medium) 
                    l.type == shaft::LightType::kPoint ? "position" : "direction",
                    l.type == shaft::LightType::kSpot ? " or widen its cone_angle" : "");
     } else if (physical && reach.median_optical_depth > kThickOpticalDepth) {
-      const double target = scene.model.density_scale * 2.0 / reach.median_optical_depth;
+      // Scaling σ_s (all channels alike) by 2/τ brings the median depth of the most
+      // extinguished channel (light_reach's) to 2 when σ_a is small beside it.
+      const double f = 2.0 / reach.median_optical_depth;
+      const shaft::dvec3 ds = scene.model.density_scale;
+      const auto rgb = [](const shaft::dvec3& v) {
+        char buf[96];
+        if (v.x == v.y && v.y == v.z) std::snprintf(buf, sizeof buf, "%g", v.x);
+        else std::snprintf(buf, sizeof buf, "[%g, %g, %g]", v.x, v.y, v.z);
+        return std::string(buf);
+      };
+      const shaft::dvec3 st = ds + scene.model.absorption;
+      const bool grey = st.x == st.y && st.y == st.z;
       std::fprintf(stderr,
                    "shaft-render: warning: %s: the medium is optically thick toward %s: optical depth %.3g across "
-                   "the dust along its rays (median; transmittance e^-%.3g = %.2g), so little light gets in; lower "
-                   "model.density_scale (now %g) to about %.3g for an optical depth of 2\n",
-                   scene.file.c_str(), key.c_str(), reach.median_optical_depth, reach.median_optical_depth,
-                   std::exp(-reach.median_optical_depth), scene.model.density_scale, target);
+                   "the dust along its rays (median%s; transmittance e^-%.3g = %.2g), so little light gets in; lower "
+                   "model.density_scale (now %s) to about %s for an optical depth of 2\n",
+                   scene.file.c_str(), key.c_str(), reach.median_optical_depth, grey ? "" : ", the densest channel",
+                   reach.median_optical_depth, std::exp(-reach.median_optical_depth), rgb(ds).c_str(),
+                   rgb(ds * f).c_str());
     }
   }
 }

@@ -42,7 +42,9 @@ LightReach light_reach(const Light& light, const Medium& medium, const ModelPara
   const LightModel lm(light, 0.5 * mi.voxel_size);
   auto sampler = medium.make_sampler(std::numeric_limits<float>::max());
   const double step = 0.5 * mi.voxel_size;
-  const double sigma_t = model.density_scale + model.absorption;
+  // Coloured media: the most extinguished channel (the one that goes dark first).
+  const dvec3 sigma_rgb = model.density_scale + model.absorption;
+  const double sigma_t = std::max({sigma_rgb.x, sigma_rgb.y, sigma_rgb.z});
 
   LightReach out;
   std::vector<double> depths;

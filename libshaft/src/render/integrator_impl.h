@@ -35,7 +35,12 @@ struct Integrator::Impl {
   std::optional<sun05::Evaluator> sun;
   // Physical model, transmittance "volume": one light volume per light (null: no medium shadow work).
   std::vector<std::unique_ptr<LightVolume>> light_volumes;
-  double sigma_s = 0, sigma_t = 0;  // per unit d̄
+  dvec3 sigma_s{0}, sigma_t{0};     // per unit d̄, per channel
+  bool grey = true;                 // equal channels: one exp serves all three (bit-identical)
+  // The light volumes hold τ for sigma_ref = the largest channel of σ_t; channel c is
+  // τ · tau_ratio[c] (exactly τ for a grey medium).
+  double sigma_ref = 0;
+  dvec3 tau_ratio{1};
   double max_tau = 0;               // −ln(min_transmittance): rays and shadow rays stop beyond it
   // The paper's model: where the neighbour segment R → C needs an occlusion test (null: nowhere).
   std::unique_ptr<OccluderGrid> walls;

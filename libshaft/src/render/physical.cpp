@@ -24,6 +24,26 @@ double segment_weight(double sigma_t, double delta) {
   return -std::expm1(-x) / sigma_t;
 }
 
+// Per channel. A grey medium (all channels equal) computes one channel and copies it:
+// the same bits as three evaluations, for a third of the work.
+dvec3 segment_weight(const dvec3& sigma_t, double delta, bool grey) {
+  if (grey) return dvec3(segment_weight(sigma_t.x, delta));
+  return {segment_weight(sigma_t.x, delta), segment_weight(sigma_t.y, delta), segment_weight(sigma_t.z, delta)};
+}
+dvec3 exp_neg(const dvec3& tau, bool grey) {
+  if (grey) return dvec3(std::exp(-tau.x));
+  return {std::exp(-tau.x), std::exp(-tau.y), std::exp(-tau.z)};
+}
+// T = e^{−τ}, 0 in a channel whose τ passed max_tau (the ray stopped there).
+dvec3 transmittance(const dvec3& tau, double max_tau, bool grey) {
+  dvec3 T = exp_neg(tau, grey);
+  for (int c = 0; c < 3; ++c)
+    if (tau[c] > max_tau) T[c] = 0.0;
+  return T;
+}
+// True while some channel still carries light (τ ≤ max_tau).
+bool live(const dvec3& tau, double max_tau) { return tau.x <= max_tau || tau.y <= max_tau || tau.z <= max_tau; }
+
 }  // namespace
 
 double Integrator::hg_phase(double g, double cos_theta) {
@@ -35,13 +55,17 @@ void build_physical(Integrator::Impl& impl, const ModelParams& model, const Rend
                     const Medium& medium, const std::vector<LitLight>& lights, Progress* progress) {
   impl.sigma_s = model.density_scale;
   impl.sigma_t = model.density_scale + model.absorption;
+  impl.grey = impl.sigma_s.x == impl.sigma_s.y && impl.sigma_s.y == impl.sigma_s.z &&
+              impl.sigma_t.x == impl.sigma_t.y && impl.sigma_t.y == impl.sigma_t.z;
+  impl.sigma_ref = std::max({impl.sigma_t.x, impl.sigma_t.y, impl.sigma_t.z});
+  if (impl.sigma_ref > 0) impl.tau_ratio = impl.grey ? dvec3(1) : impl.sigma_t / impl.sigma_ref;
   // Rays stop where what lies behind can add at most min_transmittance of its radiance.
   impl.max_tau = render.min_transmittance > 0 ? -std::log(render.min_transmittance)
                                               : std::numeric_limits<double>::infinity();
-  if (render.transmittance != LightTransmittance::kVolume || !(impl.sigma_t > 0)) return;
+  if (render.transmittance != LightTransmittance::kVolume || !(impl.sigma_ref > 0)) return;
   Progress& p = progress ? *progress : null_progress();
   LightVolumeOptions vo = light_volume_options(render, medium.info());
-  vo.sigma_t = impl.sigma_t;
+  vo.sigma_t = impl.sigma_ref;
   for (const auto& l : lights) impl.light_volumes.push_back(std::make_unique<LightVolume>(*l.model, medium, vo, p));
 }
 
@@ -49,7 +73,7 @@ std::vector<std::string> Integrator::describe_transmittance() const {
   std::vector<std::string> out;
   if (model_.kind != ModelKind::kPhysical) return out;
   for (size_t i = 0; i < lights_.size(); ++i) {
-    if (!(impl_->sigma_t > 0)) out.push_back("no extinction: no medium shadow");
+    if (!(impl_->sigma_ref > 0)) out.push_back("no extinction: no medium shadow");
     else if (i < impl_->light_volumes.size()) out.push_back(impl_->light_volumes[i]->describe());
     else {
       char buf[96];
@@ -80,9 +104,11 @@ void for_segments(const std::vector<Span>& spans, double h, double jitter, doubl
   }
 }
 
-double Integrator::light_transmittance(State& st, size_t index, const dvec3& p, double jitter) const {
-  if (model_.kind != ModelKind::kPhysical || !(impl_->sigma_t > 0)) return 1.0;
-  if (index < impl_->light_volumes.size()) return std::exp(-impl_->light_volumes[index]->optical_depth(p));
+dvec3 Integrator::light_transmittance(State& st, size_t index, const dvec3& p, double jitter) const {
+  if (model_.kind != ModelKind::kPhysical || !(impl_->sigma_ref > 0)) return dvec3(1.0);
+  const bool grey = impl_->grey;
+  if (index < impl_->light_volumes.size())
+    return exp_neg(impl_->light_volumes[index]->optical_depth(p) * impl_->tau_ratio, grey);
   // March toward the light: the same exact segments as the view ray, every light_volume_cell voxels.
   const LightModel& l = *lights_[index].model;
   double dist = 0;
@@ -93,15 +119,16 @@ double Integrator::light_transmittance(State& st, size_t index, const dvec3& p, 
   }
   st.sampler->spans(p, to, 0.0, dist, st.shadow_spans);
   const bool trilinear = render_.filter == DensityFilter::kTrilinear;
-  const double sigma_t = impl_->sigma_t, max_tau = impl_->max_tau;
-  double tau = 0;
+  const dvec3 sigma_t = impl_->sigma_t;
+  const double max_tau = impl_->max_tau;
+  dvec3 tau(0);
   for_segments(st.shadow_spans, render_.light_volume_cell * voxel_size_, jitter, dist, [&](double t, double seg) {
     bool active = false;
     const float dv = st.sampler->density(p + t * to, trilinear, active);
-    if (active) tau += sigma_t * dv * seg;
-    return tau <= max_tau;
+    if (active) tau += sigma_t * double(dv) * seg;
+    return live(tau, max_tau);
   });
-  return tau > max_tau ? 0.0 : std::exp(-tau);
+  return transmittance(tau, max_tau, grey);
 }
 
 void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, double t_end, double jitter,
@@ -109,8 +136,11 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
   out = RayResult{};
   st.sampler->spans(o, d, 0.0, t_end, st.spans);
   const bool trilinear = render_.filter == DensityFilter::kTrilinear;
-  const double sigma_s = impl_->sigma_s, sigma_t = impl_->sigma_t, max_tau = impl_->max_tau;
-  double tau = 0;  // optical depth from the eye to the current segment's start
+  const dvec3 sigma_s = impl_->sigma_s, sigma_t = impl_->sigma_t;
+  const double max_tau = impl_->max_tau;
+  const bool grey = impl_->grey;
+  const bool scatters = sigma_s.x > 0 || sigma_s.y > 0 || sigma_s.z > 0;
+  dvec3 tau(0);  // optical depth from the eye to the current segment's start, per channel
   dvec3 L(0);
   for_segments(st.spans, step_, jitter, t_end, [&](double t, double seg) {
     const dvec3 R = o + t * d;
@@ -119,8 +149,8 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
     if (!active) return true;
     ++out.steps;
     if (!(dbar > 0)) return true;
-    const double st_local = sigma_t * dbar;
-    if (sigma_s > 0) {
+    const dvec3 st_local = sigma_t * dbar;
+    if (scatters) {
       dvec3 Ls(0);
       for (size_t i = 0; i < lights_.size(); ++i) {
         const LitLight& l = lights_[i];
@@ -128,20 +158,24 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
         if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;  // outside the cone: no shadow work
         const double v = l.visibility->visible(R, st.stats.shadow_queries);
         if (!(v > 0)) continue;
-        const double tl = light_transmittance(st, i, R, jitter);
-        if (!(tl > 0)) continue;
+        const dvec3 tl = light_transmittance(st, i, R, jitter);
+        if (!(tl.x > 0 || tl.y > 0 || tl.z > 0)) continue;
         double dist = 0;
         const dvec3 to = l.model->to_light(R, dist);
         Ls += a * (v * tl * hg_phase(model_.g, glm::dot(to, d)));
       }
-      // The segment's own attenuation integrated exactly: T(start)·(1 − e^{−σ_t seg})/σ_t.
-      L += Ls * (std::exp(-tau) * sigma_s * dbar * segment_weight(st_local, seg));
+      // The segment's own attenuation integrated exactly: T(start)·(1 − e^{−σ_t seg})/σ_t,
+      // per channel; a channel whose ray has stopped (τ > max_tau) adds nothing more.
+      dvec3 f = exp_neg(tau, grey) * sigma_s * dbar * segment_weight(st_local, seg, grey);
+      for (int c = 0; c < 3; ++c)
+        if (tau[c] > max_tau) f[c] = 0.0;
+      L += Ls * f;
     }
     tau += st_local * seg;
-    return tau <= max_tau;
+    return live(tau, max_tau);
   });
   out.io = L;
-  out.transmittance = tau > max_tau ? 0.0 : std::exp(-tau);
+  out.transmittance = transmittance(tau, max_tau, grey);
   st.stats.steps += out.steps;
 }
 

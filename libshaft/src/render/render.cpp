@@ -194,7 +194,7 @@ struct PixelContext {
   int spp;
   uint64_t seed;
   dvec3 sky;             ///< Σ ambient colour · intensity: the uniform sky's radiance
-  double sky_medium;     ///< physical: σ_s/σ_t, the medium's ambient in-scatter per unit (1 − T); else 0
+  dvec3 sky_medium;      ///< physical: σ_s/σ_t per channel, the medium's ambient in-scatter per unit (1 − T); else 0
 };
 
 // One pixel, all its samples: a pure function of (pixel, scene, seed).
@@ -228,7 +228,8 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     // Physical model, ambient light in the medium: σ_s/σ_t is the same at every point (both
     // scale with d̄) and the unshadowed sky's in-scatter integrates the phase to 1, so
     // ∫ T σ_s L dt = L·(σ_s/σ_t)·(1 − T(t_end)) exactly.
-    if (c.sky_medium > 0) io += c.sky * (c.sky_medium * (1.0 - r.transmittance));
+    if (c.sky_medium.x > 0 || c.sky_medium.y > 0 || c.sky_medium.z > 0)
+      io += c.sky * (c.sky_medium * (1.0 - r.transmittance));
     is += r.is;
     steps += r.steps;
   }
@@ -342,9 +343,10 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   dvec3 sky(0);
   for (const Light& l : scene.lights)
     if (l.type == LightType::kAmbient) sky += l.color * l.intensity;
-  const double sigma_t = scene.model.density_scale + scene.model.absorption;
-  const double sky_medium =
-      scene.model.kind == ModelKind::kPhysical && sigma_t > 0 ? scene.model.density_scale / sigma_t : 0.0;
+  const dvec3 sigma_t = scene.model.density_scale + scene.model.absorption;
+  dvec3 sky_medium(0);
+  if (scene.model.kind == ModelKind::kPhysical)
+    for (int k = 0; k < 3; ++k) sky_medium[k] = sigma_t[k] > 0 ? scene.model.density_scale[k] / sigma_t[k] : 0.0;
   const PixelContext ctx{cam, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed, sky, sky_medium};
   tbb::enumerable_thread_specific<ThreadData> tls([&] { return ThreadData{integrator.make_state()}; });
   progress.begin("rendering", uint64_t(tiles));

@@ -186,10 +186,12 @@ ModelParams read_model(ParamReader r, const Json& raw) {
   m.neighbours = int(r.integer("neighbours", 1, "", "neighbour particles per step (paper §5: first and second closest)", 1, 8));
   // Both models' keys are read whatever the name, so that one scene renders with either
   // (`--set model.name=physical`); each model uses its own.
-  m.density_scale = r.number("density_scale", 1.0, "1/world unit",
-                             "physical: scattering coefficient σ_s = density_scale · d̄", Range::non_negative());
-  m.absorption = r.number("absorption", 0.0, "1/world unit",
-                          "physical: absorption coefficient σ_a = absorption · d̄", Range::non_negative());
+  m.density_scale = number_or_rgb(r, raw, "density_scale", 1.0, "1/world unit",
+                                  "physical: scattering coefficient σ_s = density_scale · d̄; a number or [r, g, b]",
+                                  Range::non_negative());
+  m.absorption = number_or_rgb(r, raw, "absorption", 0.0, "1/world unit",
+                               "physical: absorption coefficient σ_a = absorption · d̄; a number or [r, g, b]",
+                               Range::non_negative());
   m.g = r.number("g", 0.0, "", "physical: Henyey–Greenstein anisotropy (0 isotropic, > 0 forward)",
                  Range::open(-1.0, 1.0));
   m.unit = r.number("unit", 0.0, "world units",
@@ -493,7 +495,7 @@ Json scene_to_json(const Scene& s) {
                 {"neighbour_occlusion", m.neighbour_occlusion},
                 {"t_sp", m.t_sp == TspForm::kPaper ? "paper" : "sun05"}, {"t_sp_min", m.t_sp_min},
                 {"t_sp_max", m.t_sp_max}, {"neighbours", m.neighbours},
-                {"density_scale", m.density_scale}, {"absorption", m.absorption}, {"g", m.g}};
+                {"density_scale", rgb_json(m.density_scale)}, {"absorption", rgb_json(m.absorption)}, {"g", m.g}};
   const RenderParams& r = s.render;
   const char* shadow = r.shadow == ShadowMode::kAuto ? "auto"
                        : r.shadow == ShadowMode::kShadowMap ? "shadow_map"

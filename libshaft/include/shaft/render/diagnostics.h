@@ -16,7 +16,8 @@ struct LightReach {
   int rays = 0;           ///< rays traced
   int rays_in_dust = 0;   ///< rays that met an active voxel of positive density
   /// Median over those rays of the optical depth ∫ σ_t ds across the whole dust along the
-  /// ray, σ_t = (density_scale + absorption)·d̄ (the physical model's medium; d̄ unclamped).
+  /// ray, σ_t = (density_scale + absorption)·d̄ (the physical model's medium; d̄ unclamped;
+  /// the largest channel of a coloured medium).
   double median_optical_depth = 0;
 };
 LightReach light_reach(const Light& light, const Medium& medium, const ModelParams& model);

@@ -34,7 +34,7 @@ struct MarchStats {
 struct RayResult {
   dvec3 io{0};       ///< Σ I_o·Δ (physical: Σ T·σ_s·p·E·T_light·(1 − e^{−σ_t Δ})/σ_t)
   dvec3 is{0};       ///< Σ (1 − (1 − d̄)^0.4)·I_s·Δ
-  double transmittance = 1;  ///< physical: of the medium up to t_end (what a surface behind is seen through)
+  dvec3 transmittance{1};    ///< physical: of the medium up to t_end, per channel (what a surface behind is seen through)
   uint32_t steps = 0;
 };
 
@@ -94,9 +94,9 @@ class Integrator {
   /// caster lies within the neighbour reach of p; conservative). Exposed for tests.
   bool walls_near(const dvec3& p) const;
 
-  /// Physical model: the medium's transmittance from p toward light `index` (1 in the
-  /// paper's model, which has no medium shadow). Surfaces use it for their lighting.
-  double light_transmittance(State& state, size_t index, const dvec3& p, double jitter) const;
+  /// Physical model: the medium's transmittance from p toward light `index`, per channel (1
+  /// in the paper's model, which has no medium shadow). Surfaces use it for their lighting.
+  dvec3 light_transmittance(State& state, size_t index, const dvec3& p, double jitter) const;
 
   /// Henyey–Greenstein phase function (1/sr) for the cosine between the light's direction of
   /// travel and the direction toward the viewer; g = 0 gives 1/4π.

@@ -98,9 +98,10 @@ struct ModelParams {
   TspForm t_sp = TspForm::kPaper;
   double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (docs/model.md: the paper form diverges)
   int neighbours = 1;
-  // The physical model: σ_s = density_scale·d̄, σ_a = absorption·d̄ (1/world unit).
-  double density_scale = 1.0;
-  double absorption = 0.0;
+  // The physical model: σ_s = density_scale·d̄, σ_a = absorption·d̄ (1/world unit), per
+  // channel (equal channels: a grey medium; docs/physical.md "Coloured scattering").
+  dvec3 density_scale{1.0};
+  dvec3 absorption{0.0};
   double g = 0.0;            ///< Henyey–Greenstein anisotropy, (−1, 1)
 };
 
