@@ -47,6 +47,12 @@ COMMANDS = [
                        "--preview docs/img/render_fig5_mu0_thin.png"),
     ("docs/render.md", "build/shaft-render grids/fig5_mu0_thick.json -o out/fig5_mu0_thick_physical.exr "
                        "--preview docs/img/render_fig5_mu0_thick_physical.png --set model=physical"),
+    ("docs/physical.md", "build/shaft-render grids/default_scene.json -o out/physical_rayleigh_thin.exr "
+                         "--preview docs/img/render_physical_rayleigh_thin.png --set model.name=physical "
+                         "--set model.density_scale=[0.065,0.1,0.194]"),
+    ("docs/physical.md", "build/shaft-render grids/default_scene.json -o out/physical_rayleigh.exr "
+                         "--preview docs/img/render_physical_rayleigh.png --set model.name=physical "
+                         "--set model.density_scale=[0.65,1,1.94]"),
 ]
 
 # --check: how much coarser each bake is, and the render size.

@@ -8,7 +8,8 @@ Layouts: density held in active *tiles* instead of leaf voxels, a *mirrored*
 10^5 voxels apart), and half-float storage. Oracles, per layout, against a plain twin
 (the same world written as ordinary leaf voxels at the origin):
   tiles     render identical to the voxel twin (the same values everywhere)
-  mirrored  render matches the twin (the same world through a negative-scale map)
+  mirrored  render matches the twin (the same world through a negative-scale map); with
+            4 neighbour particles only where every neighbour cell holds a direction
   offset    scene moved by the same offset: render matches the twin (float tolerance)
   half      render matches the twin within half precision
   sparse    renders finite or is refused naming the size and what to lower
@@ -75,26 +76,29 @@ def voxel_grid(xform, half=False):
     return g
 
 
-def direction_grid(xform, tiles=False, mirror=1):
-    # One voxel wider than the density: the paper model reads the direction of a random
-    # neighbour cell (chosen by a hash of the *index* coordinate, so a mirrored file picks
-    # other neighbours); with every neighbour holding the same direction the pick cannot
-    # change the image, and the twins must agree.
+def direction_grid(xform, tiles=False, mirror=1, pad=1):
+    # `pad` voxels wider than the density. The paper model's k-th neighbour particle
+    # (k >= 1, model.neighbours >= 2) reads the direction of a neighbour cell chosen by a
+    # hash of the cell's *index* coordinate and offset in *index* axes, so a mirrored file
+    # picks other neighbours. With every cell holding the same direction the pick changes
+    # nothing, except where the picked cell has no direction (no particle): beyond a
+    # one-voxel pad, reached from the samples in the half-voxel shell of the trilinear
+    # support. Hence pad 3 for the neighbours-4 pair below.
     d = vdb.Vec3SGrid()
     d.name = "direction"
     if tiles:
-        d.fill((-1, -1, -1), (N, N, N), (0.0, 0.0, 1.0), active=True)
+        d.fill((-pad, -pad, -pad), (N - 1 + pad, N - 1 + pad, N - 1 + pad), (0.0, 0.0, 1.0), active=True)
     else:
         acc = d.getAccessor()
-        for i in range(-1, N + 1):
-            for j in range(-1, N + 1):
-                for k in range(-1, N + 1):
+        for i in range(-pad, N + pad):
+            for j in range(-pad, N + pad):
+                for k in range(-pad, N + pad):
                     acc.setValueOn((mirror * i, j, k), (0.0, 0.0, 1.0))
     d.transform = xform
     return d
 
 
-def scene(path, vdb_path, model, shift=(0.0, 0.0, 0.0), lo=(0.0, 0.0, 0.0), hi=None):
+def scene(path, vdb_path, model, shift=(0.0, 0.0, 0.0), lo=(0.0, 0.0, 0.0), hi=None, neighbours=None):
     hi = hi or (N * VOXEL,) * 3
     c = [(a + b) / 2 + s for a, b, s in zip(lo, hi, shift)]
     ext = max(b - a for a, b in zip(lo, hi))
@@ -104,7 +108,7 @@ def scene(path, vdb_path, model, shift=(0.0, 0.0, 0.0), lo=(0.0, 0.0, 0.0), hi=N
         "lights": [{"type": "spot", "position": [c[0], c[1], c[2] + 3 * ext], "direction": [0, 0, -1],
                     "cone_angle": 25, "intensity": 10}],
         "volume": {"path": vdb_path},
-        "model": {"name": model} if model == "physical" else {},
+        "model": {"name": model} if model == "physical" else ({"neighbours": neighbours} if neighbours else {}),
         "render": {"preset": "draft"},
     }
     with open(path, "w") as f:
@@ -159,6 +163,9 @@ def main():
     m.transform = transform(scale=(-VOXEL, VOXEL, VOXEL))
     md2 = direction_grid(transform(scale=(-VOXEL, VOXEL, VOXEL)), mirror=-1)
     write("mirrored.vdb", m, md2)
+    # The same pair with directions 3 voxels beyond the density (see direction_grid).
+    write("twin_pad3.vdb", voxel_grid(transform()), direction_grid(transform(), pad=3))
+    write("mirrored_pad3.vdb", m, direction_grid(transform(scale=(-VOXEL, VOXEL, VOXEL)), mirror=-1, pad=3))
     # Offset origin: far from 0 (a set's real coordinates).
     off = (1000.25, -500.5, 3.125)
     write("offset.vdb", voxel_grid(transform(offset=off)), direction_grid(transform(offset=off)))
@@ -193,17 +200,27 @@ def main():
             if code != 0:
                 continue
             d = diff(out, ref)
-            if name == "mirrored" and model == "paper":
-                # Not explained yet (issue 17 report): the paper model's image of a
-                # mirrored file differs from its twin's pixel by pixel (rel_rmse 0.022, in
-                # I_o as well as I_s) while the physical model matches to 1e-8. Held to
-                # the same world on average until that is understood.
-                check(d is not None and d["nonfinite"] == 0 and abs(d["rel_bias"]) <= 0.01,
-                      "%s, %s model: same mean as its twin, rel_bias %s (rel_rmse %s)" %
-                      (name, model, d and d["rel_bias"], d and d["rel_rmse"]))
-                continue
             check(d is not None and d["nonfinite"] == 0 and d["rel_rmse"] <= tol,
                   "%s, %s model: matches its twin, rel_rmse %s <= %g" % (name, model, d and d["rel_rmse"], tol))
+        if model == "paper":
+            # Four neighbour particles: the k >= 1 picks are index-space hashes (see
+            # direction_grid). With directions everywhere a pick can reach, the mirrored file
+            # is its twin's image; with the one-voxel pad some picks of the shell samples find
+            # no particle, and which ones differs between the two files.
+            runs = {}
+            for tag, path in (("twin4", "twin_pad3.vdb"), ("mirrored4", "mirrored_pad3.vdb"),
+                              ("twin4_pad1", "twin.vdb"), ("mirrored4_pad1", "mirrored.vdb")):
+                code, err, runs[tag] = render(tag, scene(tag + ".json", path, model, neighbours=4))
+                check(code == 0, "%s: renders (exit %d: %s)" % (tag, code, err))
+            d = diff(runs["mirrored4"], runs["twin4"])
+            check(d is not None and d["rel_rmse"] <= 1e-4,
+                  "mirrored, paper model, 4 neighbours, directions padded by 3 voxels: matches its twin, "
+                  "rel_rmse %s <= 1e-4" % (d and d["rel_rmse"]))
+            d = diff(runs["mirrored4_pad1"], runs["twin4_pad1"])
+            check(d is not None and d["rel_rmse"] > 1e-3 and abs(d["rel_bias"]) <= 0.01,
+                  "mirrored, paper model, 4 neighbours, directions padded by 1 voxel: differs from its twin "
+                  "(other neighbour picks find no particle), rel_rmse %s > 1e-3, same mean (rel_bias %s)" %
+                  (d and d["rel_rmse"], d and d["rel_bias"]))
         code, err, out = render("sparse", scene("sparse_%s.json" % model, "sparse.vdb", model,
                                                 hi=(100001 * VOXEL, VOXEL, VOXEL)))
         if code == 0:
