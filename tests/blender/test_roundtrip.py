@@ -200,6 +200,14 @@ check(close(vol["translate"], (0.1, -0.2, 0.3)) and abs(vol["scale"] - 1.5) < 1e
 check(abs(a["model"]["density_scale"] - 3.0) < 1e-9 and abs(a["model"]["g"] - 0.3) < 1e-6
       and abs(a["model"]["absorption"]) < 1e-12,
       "volume material: Principled Volume density 3, white -> density_scale 3, absorption 0, g 0.3")
+# Coloured media (docs/physical.md "Coloured scattering"): shaft's [r, g, b] coefficients
+# to a Principled Volume's Density, Color and Absorption Color and back, per channel.
+from shaft_blender import convert  # noqa: E402
+for ds, ab in (([0.65, 1.0, 1.94], 0.0), ([0.3, 1.0, 3.0], [0.5, 0.2, 0.0]), (2.0, 0.5)):
+    back = convert.principled_volume_to_shaft(*convert.shaft_to_principled_volume(ds, ab))
+    check(close(back[0] if isinstance(back[0], list) else [back[0]] * 3, ds if isinstance(ds, list) else [ds] * 3)
+          and close(back[1] if isinstance(back[1], list) else [back[1]] * 3, ab if isinstance(ab, list) else [ab] * 3),
+          "volume material: density_scale %s, absorption %s -> Principled Volume -> %s" % (ds, ab, back))
 
 # shaft-render reads it.
 ea = fx.shaft_render(A["build"], pa, os.path.join(OUT, "a.exr"), "--set", "camera.resolution=[16,12]")

@@ -100,23 +100,41 @@ def effective_resolution(res_x, res_y, percentage):
 # grid value d as its density attribute, has sigma_s = c D d and
 # sigma_a = (1 - c)(1 - sqrt(a)) D d per Blender unit (its extinction is (c + (1 - c)(1 - sqrt a)) D d).
 # shaft's physical model: sigma_s = density_scale d, sigma_a = absorption d.  So
-# density_scale = c D and absorption = (1 - c)(1 - sqrt a) D; the anisotropy is g.
+# density_scale = c D and absorption = (1 - c)(1 - sqrt a) D, per channel (a coloured Color
+# or Absorption Color gives [r, g, b], grey ones a number); the anisotropy is g.
 # tests/blender/test_volume_units.py renders a box of dust both ways (c = 1).
 
 
+def _rgb(v):
+    return [float(x) for x in v[:3]] if isinstance(v, (list, tuple)) else [float(v)] * 3
+
+
+def _number_or_rgb(v):
+    return v[0] if v[0] == v[1] == v[2] else v
+
+
 def principled_volume_to_shaft(density, color, absorption_color):
-    c = sum(color[:3]) / 3.0
-    a = sum(absorption_color[:3]) / 3.0
-    return c * density, max(0.0, 1.0 - c) * max(0.0, 1.0 - math.sqrt(max(0.0, a))) * density
+    """Per channel: (density_scale, absorption), each a number when the channels agree
+    (grey), else [r, g, b] (shaft's physical model takes both, docs/physical.md)."""
+    c, a = _rgb(color), _rgb(absorption_color)
+    ds = [ci * density for ci in c]
+    ab = [max(0.0, 1.0 - ci) * max(0.0, 1.0 - math.sqrt(max(0.0, ai))) * density for ci, ai in zip(c, a)]
+    return _number_or_rgb(ds), _number_or_rgb(ab)
 
 
 def shaft_to_principled_volume(density_scale, absorption):
-    """(density_scale, absorption) -> (Density, grey Color, grey Absorption Color)."""
-    total = density_scale + absorption
+    """(density_scale, absorption), numbers or [r, g, b] -> (Density, Color (r, g, b),
+    Absorption Color (r, g, b)), exact per channel: D = the largest sigma_t, Color = sigma_s / D,
+    sqrt(Absorption Color) = 1 - sigma_a / (D - sigma_s)."""
+    s, a = _rgb(density_scale), _rgb(absorption)
+    total = max(si + ai for si, ai in zip(s, a))
     if total <= 0:
-        return 0.0, 1.0, 0.0
-    # Absorption Color 0 (sqrt 0 = 0): sigma_a = (1 - c) D, sigma_s = c D.
-    return total, density_scale / total, 0.0
+        return 0.0, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0)
+    color = tuple(si / total for si in s)
+    # Where sigma_s is all of D there is no absorption, whatever the Absorption Color: 0.
+    absorb = tuple((1.0 - ai / (total - si)) ** 2 if total - si > 0 and ai < total - si else 0.0
+                   for si, ai in zip(s, a))
+    return total, color, absorb
 
 
 # ---- OBJ axes ----------------------------------------------------------------------------

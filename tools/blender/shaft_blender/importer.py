@@ -122,8 +122,8 @@ def _volume_material(model):
     pv = nt.nodes.new("ShaderNodeVolumePrincipled")
     d, c, a = convert.shaft_to_principled_volume(model.get("density_scale", 10.0), model.get("absorption", 0.0))
     pv.inputs["Density"].default_value = d
-    pv.inputs["Color"].default_value = (c, c, c, 1.0)
-    pv.inputs["Absorption Color"].default_value = (a, a, a, 1.0)
+    pv.inputs["Color"].default_value = (c[0], c[1], c[2], 1.0)
+    pv.inputs["Absorption Color"].default_value = (a[0], a[1], a[2], 1.0)
     pv.inputs["Anisotropy"].default_value = model.get("g", 0.0)
     nt.links.new(pv.outputs["Volume"], out.inputs["Volume"])
     return mat
