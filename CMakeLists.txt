@@ -153,14 +153,15 @@ if(SHAFT_BUILD_TESTS)
            $<TARGET_FILE_DIR:shaft-bake>)
   set_tests_properties(foreign_grids PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
   # Blender tests (docs/blender.md): scripts run headless by Blender 3.4, each its own CTest
-  # test, outside the gtest binary (so the ASan pass does not run them again).
+  # test, outside the gtest binary (so the ASan pass does not run them again). An uncaught
+  # exception in a script fails its test (--python-exit-code; without it Blender exits 0).
   find_program(SHAFT_BLENDER blender)
   file(GLOB SHAFT_BLENDER_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/blender/test_*.py)
   foreach(script ${SHAFT_BLENDER_TESTS})
     get_filename_component(name ${script} NAME_WE)
     string(REPLACE "test_" "blender_" name ${name})
     if(SHAFT_BLENDER)
-      add_test(NAME ${name} COMMAND ${SHAFT_BLENDER} -b --factory-startup -noaudio --python ${script} --
+      add_test(NAME ${name} COMMAND ${SHAFT_BLENDER} -b --factory-startup -noaudio --python-exit-code 1 --python ${script} --
                --build ${CMAKE_CURRENT_BINARY_DIR} --out ${CMAKE_CURRENT_BINARY_DIR}/test_output/${name})
     else()
       add_test(NAME ${name} COMMAND ${CMAKE_COMMAND} -E echo

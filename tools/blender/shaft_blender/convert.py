@@ -106,7 +106,10 @@ def effective_resolution(res_x, res_y, percentage):
 
 
 def _rgb(v):
-    return [float(x) for x in v[:3]] if isinstance(v, (list, tuple)) else [float(v)] * 3
+    """A number, or any sequence of at least 3 (a list, or bpy's RGBA property array)."""
+    if isinstance(v, (int, float)):
+        return [float(v)] * 3
+    return [float(v[0]), float(v[1]), float(v[2])]
 
 
 def _number_or_rgb(v):
