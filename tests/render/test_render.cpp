@@ -184,8 +184,10 @@ TEST_F(RenderFull, SkippingProvablyDarkSamplesChangesNoPixel) {
     doc["render"]["skip_dark"] = true;
     const shaft::Frame b = render_doc(doc, dir_);
     EXPECT_EQ(0, std::memcmp(a.rgba.data(), b.rgba.data(), a.rgba.size() * sizeof(float))) << light;
+    EXPECT_EQ(0, std::memcmp(a.io.data(), b.io.data(), a.io.size() * sizeof(float))) << light;
     EXPECT_EQ(0, std::memcmp(a.is.data(), b.is.data(), a.is.size() * sizeof(float))) << light;
-    EXPECT_EQ(a.stats.steps, b.stats.steps) << light;
+    // steps counts the samples evaluated: the dark ones are skipped before their lookups.
+    EXPECT_LT(b.stats.steps, a.stats.steps) << light << ": nothing was skipped";
     EXPECT_LT(b.stats.neighbours, a.stats.neighbours) << light << ": nothing was skipped";
   }
 }

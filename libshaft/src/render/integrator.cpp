@@ -164,13 +164,6 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
   const double dbar = dbar_f;
   io = dvec3(0);
   is = dvec3(0);
-  // Model only what the scene requires: where every light is shadowed within the
-  // neighbour reach, neither I_o nor any I_s can be non-zero (exactly: same image).
-  if (render_.skip_dark) {
-    bool all_dark = true;
-    for (const auto& l : lights_) all_dark = all_dark && l.visibility->dark_within(R, reach_);
-    if (all_dark) return;
-  }
   // Step 2: I_o, the light arriving at R_i with its visibility.
   for (const auto& l : lights_) {
     if (!(model_.io_gain > 0)) break;  // I_o is off: no light or shadow work for it
@@ -276,6 +269,15 @@ void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, 
   }
   st.sampler->spans(o, d, lit0, lit1, st.spans);
   const bool trilinear = render_.filter == DensityFilter::kTrilinear;
+  // Model only what the scene requires: where every light is shadowed within the neighbour
+  // reach, neither I_o nor any I_s can be non-zero, so the step is skipped before its density
+  // lookup (exactly: same image; docs/render.md "Shadow modes"). No light: nothing to test.
+  const bool skip_dark = render_.skip_dark && !lights_.empty();
+  auto dark = [&](const dvec3& R) {
+    for (const auto& l : lights_)
+      if (!l.visibility->dark_within(R, reach_)) return false;
+    return true;
+  };
   const double inv = 1.0 / step_;
   for (const Span& s : st.spans) {
     // Lattice points t_k = (k + jitter)·Δ inside [t0, t1).
@@ -283,10 +285,11 @@ void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, 
     for (double k = std::max(0.0, k0); k < k1; k += 1.0) {
       const double t = (k + jitter) * step_;
       const dvec3 R = o + t * d;
+      if (skip_dark && dark(R)) continue;
       bool active = false;
       const float dbar = st.sampler->density(R, trilinear, active);
       if (!active) continue;
-      ++out.steps;
+      ++out.steps;  // the samples evaluated: active and not provably dark
       dvec3 io, is;
       sample(st, R, dbar, io, is, d);
       out.io += io * step_;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0

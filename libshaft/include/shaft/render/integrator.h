@@ -17,7 +17,7 @@ namespace shaft {
 
 /// Counters of one thread's work (summed after the render; never part of the image).
 struct MarchStats {
-  uint64_t steps = 0;           ///< march samples inside active voxels
+  uint64_t steps = 0;           ///< march samples evaluated: active, and not provably dark when render.skip_dark
   uint64_t shadow_queries = 0;  ///< Embree rays cast for visibility
   uint64_t neighbours = 0;      ///< neighbour particles evaluated (I_s)
   uint64_t segment_queries = 0; ///< Embree rays R_i → C_i (neighbour occlusion by walls)
