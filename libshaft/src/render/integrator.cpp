@@ -278,13 +278,29 @@ void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, 
       if (!l.visibility->dark_within(R, reach_)) return false;
     return true;
   };
+  // Runs of kDarkRun lattice points are first tested as one segment (dark_along): a dark
+  // run is skipped whole, so unlit space costs a test per run, not per step.
+  constexpr double kDarkRun = 16;  // measured: 8 and 24 save less of the dark steps' cost
+  auto dark_run = [&](const dvec3& A, const dvec3& B) {
+    for (const auto& l : lights_)
+      if (!l.visibility->dark_along(A, B, reach_)) return false;
+    return true;
+  };
   const double inv = 1.0 / step_;
   for (const Span& s : st.spans) {
     // Lattice points t_k = (k + jitter)·Δ inside [t0, t1).
     const double k0 = std::ceil(s.t0 * inv - jitter), k1 = std::ceil(s.t1 * inv - jitter);
+    double run_end = -1;  // the lattice points before this one are in a run that was tested
     for (double k = std::max(0.0, k0); k < k1; k += 1.0) {
       const double t = (k + jitter) * step_;
       const dvec3 R = o + t * d;
+      if (skip_dark && k >= run_end) {
+        run_end = std::min(k + kDarkRun, k1);
+        if (run_end - k >= 2 && dark_run(R, o + ((run_end - 1 + jitter) * step_) * d)) {
+          k = run_end - 1;
+          continue;
+        }
+      }
       if (skip_dark && dark(R)) continue;
       bool active = false;
       const float dbar = st.sampler->density(R, trilinear, active);

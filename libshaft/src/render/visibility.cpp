@@ -293,6 +293,45 @@ class PerspectiveShadowMap final : public Visibility {
     return dist - radius - bias_max > m;
   }
 
+  // The segment's points project inside the bounding box of its ends' projections (z > 0
+  // along it: z is linear), their footprints are at most that of the nearest end (rq falls
+  // with z), and their distance to the light is at least the segment's: the rectangle's
+  // max-pyramid reading proves every dark_within() along it (a coarser level only reads more).
+  bool dark_along(const dvec3& a, const dvec3& b, double radius) const override {
+    if (!(radius <= reach_) || !(reach_ > 0)) return false;
+    const dvec3 L = light_.light().position, va = a - L, vb = b - L;
+    const Face* face = &faces_[0];
+    double za = glm::dot(va, face->f);
+    for (size_t k = 1; k < faces_.size(); ++k) {
+      const double zk = glm::dot(va, faces_[k].f);
+      if (zk > za) {
+        za = zk;
+        face = &faces_[k];
+      }
+    }
+    const double zb = glm::dot(vb, face->f), zmin = std::min(za, zb);
+    if (!(zmin - radius > 0)) return false;
+    const int n = face->image.n;
+    const double rq = radius * n / ((zmin - radius) * tan_half_) + pcf_ + 2;
+    if (rq > n) return false;
+    auto st = [&](const dvec3& v, double z, double& s, double& t) {
+      s = (glm::dot(v, face->r) / z / tan_half_ + 1) * 0.5 * n;
+      t = (glm::dot(v, face->u) / z / tan_half_ + 1) * 0.5 * n;
+    };
+    double sa, ta, sb, tb;
+    st(va, za, sa, ta);
+    st(vb, zb, sb, tb);
+    const double m = face->image.max_over(int(std::floor(std::min(sa, sb) - rq)), int(std::floor(std::max(sa, sb) + rq)),
+                                          int(std::floor(std::min(ta, tb) - rq)), int(std::floor(std::max(ta, tb) + rq)));
+    // Distance of the light to the segment (nearest point) and to its farther end.
+    const dvec3 ab = b - a;
+    const double len2 = glm::dot(ab, ab);
+    const double u = len2 > 0 ? std::clamp(-glm::dot(va, ab) / len2, 0.0, 1.0) : 0.0;
+    const double dmin = glm::length(va + u * ab), dmax = std::max(glm::length(va), glm::length(vb));
+    const double bias_max = 2.0 * (dmax + radius) * texel_angle_ * 3.0 + eps_;
+    return dmin - radius - bias_max - 1e-9 * (dmax + radius) > m;
+  }
+
   std::string describe() const override {
     return "shadow map " + std::to_string(faces_[0].image.n) + "² × " + std::to_string(faces_.size()) +
            (faces_.size() == 1 ? " perspective face" : " cube faces") + ", PCF radius " + std::to_string(pcf_);
@@ -353,7 +392,12 @@ class OrthoShadowMap final : public Visibility {
     reach_ = o.reach;
     // A fixed footprint in texels: the exact max filter of that radius is the tightest test.
     dark_radius_ = int(std::ceil(reach_ / texel_)) + pcf_ + 2;
-    if (reach_ > 0 && dark_radius_ < n / 4) max_depth_ = image_.max_filtered(dark_radius_);
+    if (reach_ > 0 && dark_radius_ < n / 4) {
+      max_depth_ = image_.max_filtered(dark_radius_);
+      dark_.n = n;  // the max pyramid of the filtered depth, for dark_along()
+      dark_.depth = max_depth_;
+      dark_.build_pyramid();
+    }
   }
 
   double visible(const dvec3& p, uint64_t& queries) const override {
@@ -375,6 +419,23 @@ class OrthoShadowMap final : public Visibility {
     return d - radius - bias > double(max_depth_[size_t(t) * n + size_t(s)]);
   }
 
+  // Along a segment s, t and d are linear: its points' texels lie in the bounding box of its
+  // ends' texels and their depth is at least the nearer end's, so the box's max over the
+  // filtered depth proves every dark_within() along it.
+  bool dark_along(const dvec3& a, const dvec3& b, double radius) const override {
+    if (!(radius <= reach_) || !(reach_ > 0) || dark_.levels.empty()) return false;
+    const double sa = (glm::dot(a, r_) - x0_) / texel_, ta = (glm::dot(a, u_) - y0_) / texel_;
+    const double sb = (glm::dot(b, r_) - x0_) / texel_, tb = (glm::dot(b, u_) - y0_) / texel_;
+    const double dmin = std::min(glm::dot(a, f_), glm::dot(b, f_)) - z0_;
+    const int n = image_.n;
+    const double m = radius / texel_ + pcf_ + 2;
+    const double s0 = std::min(sa, sb), s1 = std::max(sa, sb), t0 = std::min(ta, tb), t1 = std::max(ta, tb);
+    if (!(s0 >= m && t0 >= m && s1 <= n - m && t1 <= n - m)) return false;
+    const double mx = dark_.max_over(int(s0), int(s1), int(t0), int(t1));
+    const double bias = 2.0 * texel_ + eps_;
+    return dmin - radius - bias - 1e-9 * (std::fabs(dmin) + texel_) > mx;
+  }
+
   std::string describe() const override {
     return "shadow map " + std::to_string(image_.n) + "² orthographic, PCF radius " + std::to_string(pcf_);
   }
@@ -385,6 +446,7 @@ class OrthoShadowMap final : public Visibility {
   double x0_ = 0, y0_ = 0, z0_ = 0, extent_ = 1, texel_ = 1;
   DepthImage image_;
   std::vector<float> max_depth_;  // max filter of the depth, radius dark_radius_ texels
+  DepthImage dark_;               // max_depth_ and its max pyramid (dark_along)
   double reach_ = 0;
   int dark_radius_ = 0;
   int pcf_;

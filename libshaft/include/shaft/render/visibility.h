@@ -22,6 +22,9 @@ class Visibility {
   /// neither I_o at R_i nor I_s at any neighbour C_i can be non-zero). Shadow maps answer
   /// from a max-filtered depth image; other modes say false.
   virtual bool dark_within(const dvec3& /*p*/, double /*radius*/) const { return false; }
+  /// Conservative, for a whole segment a–b: true only when dark_within(p, radius) would hold
+  /// for every point p of it (so a march may skip its samples without testing each).
+  virtual bool dark_along(const dvec3& /*a*/, const dvec3& /*b*/, double /*radius*/) const { return false; }
   /// True when this visibility does no work (always 1).
   virtual bool trivial() const { return false; }
   /// A short description for the log ("shadow map 1024² perspective", "exact", "none").
