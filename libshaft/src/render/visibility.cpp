@@ -72,8 +72,14 @@ struct DepthImage {
     if (r == tap_r && i0 + r >= -1 && i0 + r < n && j0 + r >= -1 && j0 + r < n) {
       const size_t k = size_t(j0 + r + 1) * (n + 1) + size_t(i0 + r + 1);
       const double dd = d - bias;
-      if (dd > double(tap_max[k])) return 0.0;  // every tap dark
-      all_lit = dd <= double(tap_min[k]);
+      if (dd > double(tap_bounds[2 * k + 1])) return 0.0;  // every tap dark
+      all_lit = dd <= double(tap_bounds[2 * k]);
+    }
+    if (all_lit) {  // every row sums the same weights: one row, then the rows, in the loop's order
+      double row = 0, sum = 0;
+      for (int a = 0; a < m; ++a) row += a == 0 ? 1 - wx : a == m - 1 ? wx : 1.0;
+      for (int b = 0; b < m; ++b) sum += (b == 0 ? 1 - wy : b == m - 1 ? wy : 1.0) * row;
+      return sum / double((2 * r + 1) * (2 * r + 1));
     }
     double sum = 0;
     for (int b = 0; b < m; ++b) {
@@ -81,7 +87,7 @@ struct DepthImage {
       double row = 0;
       for (int a = 0; a < m; ++a) {
         const double wxa = a == 0 ? 1 - wx : a == m - 1 ? wx : 1.0;
-        row += wxa * (all_lit ? 1.0 : lit(i0 + a, j0 + b, d, bias));
+        row += wxa * lit(i0 + a, j0 + b, d, bias);
       }
       sum += wyb * row;
     }
@@ -91,7 +97,7 @@ struct DepthImage {
   // Min and max depth over the (2r+2)² PCF taps of every anchor texel (floor(s − ½),
   // floor(t − ½)) ∈ [−1, n−1]², with the taps' clamping to the image: separable, O(n² r).
   int tap_r = -1;
-  std::vector<float> tap_min, tap_max;
+  std::vector<float> tap_bounds;  // min, max interleaved (one cache line per lookup)
   void build_tap_bounds(int r) {
     const int m = 2 * r + 2, na = n + 1;
     std::vector<float> row_min(size_t(n) * na), row_max(size_t(n) * na);
@@ -108,8 +114,7 @@ struct DepthImage {
         row_max[size_t(j) * na + size_t(a + 1)] = hi;
       }
     });
-    tap_min.assign(size_t(na) * na, 0.f);
-    tap_max.assign(size_t(na) * na, 0.f);
+    tap_bounds.assign(2 * size_t(na) * na, 0.f);
     tbb::parallel_for(-1, n, [&](int b) {
       for (int a = 0; a < na; ++a) {
         float lo = std::numeric_limits<float>::infinity(), hi = -lo;
@@ -118,8 +123,8 @@ struct DepthImage {
           lo = std::min(lo, row_min[k]);
           hi = std::max(hi, row_max[k]);
         }
-        tap_min[size_t(b + 1) * na + size_t(a)] = lo;
-        tap_max[size_t(b + 1) * na + size_t(a)] = hi;
+        tap_bounds[2 * (size_t(b + 1) * na + size_t(a))] = lo;
+        tap_bounds[2 * (size_t(b + 1) * na + size_t(a)) + 1] = hi;
       }
     });
     tap_r = r;
