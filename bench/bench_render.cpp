@@ -70,10 +70,11 @@ double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 // same points: OpenVDB's bare BoxSampler on a ValueAccessor; the previous shaft lookup (the
 // nearest voxel's active state probed, then BoxSampler); and shaft's Sampler::density. The
 // sums must agree (the same field), which also keeps the loops from being optimised away.
-void bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, int runs) {
+// Returns the number of lattice points read (0 when skipped).
+double bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, int runs) {
   if (scene.volume.scale != 1.0 || glm::length(scene.volume.translate) != 0.0) {
     std::printf("(sampling bench skipped: the scene moves its volume)\n");
-    return;
+    return 0;
   }
   openvdb::io::File file(scene.volume.path);
   file.open();
@@ -151,6 +152,7 @@ void bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, int 
   std::printf("%-52s %8.1f %14.6g\n", "shaft before: probe nearest + BoxSampler", median(t_before) / n * 1e9, s_before);
   std::printf("%-52s %8.1f %14.6g\n", "shaft now: Sampler::density (leaf-local stencil)", median(t_now) / n * 1e9, s_now);
   std::printf("speed-up of the lookup, before/now: %.2fx\n", median(t_before) / median(t_now));
+  return n;
 }
 
 // The cost follows the lit, active voxels, not the bounding box: the same dust plus one
@@ -230,7 +232,7 @@ int main(int argc, char** argv) {
     double step;
   };
   const Config configs[] = {{320, 180, 1.0}, {640, 360, 1.0}, {640, 360, 0.5}, {1280, 720, 1.0}};
-  double step_ns_640 = 0;
+  double step_ns_640 = 0, march_s_640 = 0;
   for (const Config& c : configs) {
     if (lookups_only && !(c.w == 640 && c.step == 1.0)) continue;
     double t1 = 0;
@@ -254,7 +256,10 @@ int main(int argc, char** argv) {
       }
       const double t = median(times), tm = median(march);
       if (threads == 1) t1 = t;
-      if (threads == 1 && c.w == 640 && c.step == 1.0) step_ns_640 = tm / double(steps) * 1e9;
+      if (threads == 1 && c.w == 640 && c.step == 1.0) {
+        step_ns_640 = tm / double(steps) * 1e9;
+        march_s_640 = tm;
+      }
       std::printf("%4dx%-5d %-6.2f %-7d %8.3f %10.2f %12.2f %10.1f %9.2f\n", c.w, c.h, c.step, threads, t,
                   steps * 1e-6, steps / tm * 1e-6, tm / double(steps) * 1e9 * threads, t1 / t);
     }
@@ -265,9 +270,15 @@ int main(int argc, char** argv) {
     so.overrides = overrides;
     const shaft::Scene scene = shaft::load_scene(scene_path, so);
     const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
-    bench_sampling(scene, medium, runs);
+    const double points = bench_sampling(scene, medium, runs);
     bench_bounding_box(scene, overrides, scene_path, runs);
-    std::printf("shaft march step (640x360, step 1, 1 thread, everything per step): %.1f ns\n", step_ns_640);
+    // steps counts the samples evaluated (dark ones are skipped before their lookup), so the
+    // comparable figure is the march time over the lattice points the bare lookups read.
+    std::printf("shaft march per evaluated step (640x360, step 1, 1 thread, everything per step): %.1f ns\n",
+                step_ns_640);
+    if (points > 0)
+      std::printf("shaft march per lattice point of the same rays (march time / the %.1f M points above): %.1f ns\n",
+                  points * 1e-6, march_s_640 / points * 1e9);
   }
   return 0;
 }
