@@ -252,6 +252,16 @@ def shaft_render(build, scene, out, *extra):
     return read_exr(out)
 
 
+# The checks of a test script: each prints ok/FAIL; finish(failures) turns them into the exit status.
+failures = []
+
+
+def check(cond, msg):
+    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
+    if not cond:
+        failures.append(msg)
+
+
 def finish(failures):
     """Exit status for CTest (Blender itself would exit 0)."""
     sys.stdout.flush()

@@ -33,13 +33,7 @@ from shaft_blender import exporter  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
-failures = []
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
+failures, check = fx.failures, fx.check
 
 
 MARKERS = [(-0.9, 1.4, 1.3), (0.7, 1.2, 1.0), (1.35, 1.45, 1.7), (-0.3, 1.0, 1.6)]  # >= 0.45 in front of the wall

@@ -41,16 +41,10 @@ from shaft_blender import keys as K  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
-failures = []
+failures, check = fx.failures, fx.check
 MARKER = (0.2, 0.3, 0.6)
 RES = (64, 48)
 F0, F1 = 1, 12
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
 
 
 def set_linear(idb):

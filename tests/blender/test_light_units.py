@@ -29,13 +29,7 @@ from shaft_blender import exporter  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
-failures = []
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
+failures, check = fx.failures, fx.check
 
 
 def case(tag, kind, location, target, energy, **kw):

@@ -23,13 +23,7 @@ from shaft_blender import importer  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
-failures = []
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
+failures, check = fx.failures, fx.check
 
 
 HOSTILE = "sp ace 'q' \"dq\" ; $(touch PWNED) `touch PWNED2` \u00fc\u65e5\u672c 50% #7"

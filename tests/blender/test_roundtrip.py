@@ -30,14 +30,8 @@ from shaft_blender import exporter, importer  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
-failures = []
+failures, check = fx.failures, fx.check
 TOL = 1e-5
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
 
 
 def build():

@@ -34,14 +34,8 @@ from shaft_blender import exporter  # noqa: E402
 A = fx.args()
 OUT = A["out"]
 BUILD = A["build"]
-failures = []
+failures, check = fx.failures, fx.check
 FRAMES = 12
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
 
 
 def run(cmd):

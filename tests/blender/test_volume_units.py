@@ -26,14 +26,8 @@ from shaft_blender import exporter  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
-failures = []
+failures, check = fx.failures, fx.check
 D = 0.6
-
-
-def check(cond, msg):
-    print(("ok   " if cond else "FAIL ") + msg, file=sys.stderr)
-    if not cond:
-        failures.append(msg)
 
 
 dust = fx.bake_box_dust(A["build"], os.path.join(OUT, "box.vdb"), (-0.5, -0.5, -0.5), (0.5, 0.5, 0.5), voxel=0.05)
