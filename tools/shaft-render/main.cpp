@@ -150,6 +150,23 @@ bool already_done(const std::string& path, const std::string& fingerprint, const
   }
 }
 
+// Wall time of a frame's phases, for the report: where a frame's seconds go.
+class PhaseClock {
+ public:
+  void lap(const char* name) {
+    const auto now = std::chrono::steady_clock::now();
+    char buf[32];
+    std::snprintf(buf, sizeof buf, " %.3f s", std::chrono::duration<double>(now - last_).count());
+    text_ += (text_.empty() ? "" : ", ") + std::string(name) + buf;
+    last_ = now;
+  }
+  const std::string& text() const { return text_; }
+
+ private:
+  std::chrono::steady_clock::time_point last_ = std::chrono::steady_clock::now();
+  std::string text_;
+};
+
 // One frame: the scene (its volume.path already the frame's file) → the EXR at `output`.
 // The geometry is shared by every frame of a sequence (it does not move).
 struct FrameResult {
@@ -181,7 +198,9 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                           shaft::format_bytes(frame_bytes) + ", grids " + shaft::format_bytes(grid_bytes) + ")",
                       "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
   const auto t0 = std::chrono::steady_clock::now();
+  PhaseClock clock;
   const shaft::Medium medium(scene.volume, need_direction);
+  clock.lap("load");
   const shaft::MediumInfo& mi = medium.info();
   if (report) {
     std::fprintf(stderr,
@@ -209,6 +228,7 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                  scene.render.step_voxels, scene.render.spp);
   // After the loads: they name a missing or broken input better than the digest would.
   const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
+  clock.lap("fingerprint");
   if (o.resume && already_done(output, fp.id, out_region)) {
     if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
                                output.c_str(), fp.id.c_str());
@@ -231,6 +251,7 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   }
   shaft::StreamProgress progress(stderr, o.quiet);
   const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region, &cache);
+  clock.lap("render");
   const auto& st = frame.stats;
 
   std::map<std::string, std::string> attrs;
@@ -253,12 +274,14 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
     for (const auto& in : inputs) hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
     attrs["shaft:input_hashes"] = hashes.dump();
   }
+  clock.lap("input hashes");
   const std::map<std::string, std::array<double, 16>> matrices{
       {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
   attrs["shaft:fingerprint"] = fp.id;
   attrs["shaft:inputs"] = fp.inputs;
   if (region) attrs["shaft:region"] = out_region.text();
   shaft::write_exr(output, frame, attrs, matrices, scene.camera.pixel_aspect);
+  clock.lap("write exr");
   double exposure = scene.render.exposure;
   if (scene.render.exposure_auto) {
     if (held && held->held) {
@@ -268,7 +291,10 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
       if (held) *held = {true, exposure};
     }
   }
-  if (!preview.empty()) shaft::write_preview(preview, frame, exposure);
+  if (!preview.empty()) {
+    shaft::write_preview(preview, frame, exposure);
+    clock.lap("write preview");
+  }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
   const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
@@ -301,6 +327,7 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                           : " (auto: the 99th percentile at the tone curve's knee; pin it with --exposure for a "
                             "sequence rendered frame by frame)",
                    100.0 * shaft::preview_saturated_fraction(frame, exposure));
+    std::fprintf(stderr, "shaft-render: time: %s\n", clock.text().c_str());
     std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", output.c_str(), preview.empty() ? "" : " and ",
                  preview.c_str());
   }
