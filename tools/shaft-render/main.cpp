@@ -327,6 +327,9 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                           : " (auto: the 99th percentile at the tone curve's knee; pin it with --exposure for a "
                             "sequence rendered frame by frame)",
                    100.0 * shaft::preview_saturated_fraction(frame, exposure));
+    if (st.cached_voxels > 0)
+      std::fprintf(stderr, "shaft-render: light cache: %llu voxels lit once, each shared by %.3g samples\n",
+                   (unsigned long long)st.cached_voxels, double(st.steps) / double(st.cached_voxels));
     std::fprintf(stderr, "shaft-render: time: %s\n", clock.text().c_str());
     std::fprintf(stderr, "shaft-render: wrote %s%s%s\n", output.c_str(), preview.empty() ? "" : " and ",
                  preview.c_str());

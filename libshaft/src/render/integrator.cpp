@@ -133,6 +133,7 @@ Integrator::Integrator(const ModelParams& model, const RenderParams& render, con
                      std::to_string(voxel_size_) + ", found " + std::to_string(unit_));
   reach_ = neighbour_reach(model_, voxel_size_, unit_);
   if (model_.kind == ModelKind::kPhysical) build_physical(*impl_, model_, render_, medium_, lights_, progress);
+  if (model_.kind != ModelKind::kPhysical && render_.light_cache) impl_->light_cache = std::make_unique<LightCache>();
   // No light through walls: the segment R → C is tested where a caster lies within the
   // neighbour distance (k_c units) of R; the grid of such places makes the test free elsewhere.
   if (needs_direction(model_) && model_.neighbour_occlusion && occluders && occluders->has_casters() &&
@@ -160,13 +161,17 @@ Integrator::State Integrator::make_state() const {
   return s;
 }
 
-void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec3& is, const dvec3& ray_dir) const {
-  const double dbar = dbar_f;
+void Integrator::sample(State& st, const dvec3& R, float dbar, dvec3& io, dvec3& is, const dvec3& ray_dir) const {
+  gather(st, R, dbar, io, is, ray_dir, kAll);
+}
+
+void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3& is, const dvec3& ray_dir,
+                        unsigned terms) const {
   io = dvec3(0);
   is = dvec3(0);
   // Step 2: I_o, the light arriving at R_i with its visibility.
   for (const auto& l : lights_) {
-    if (!(model_.io_gain > 0)) break;  // I_o is off: no light or shadow work for it
+    if (!(model_.io_gain > 0) || !(terms & kIo)) break;  // I_o is off: no light or shadow work for it
     const dvec3 a = l.model->arriving(R);
     if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;  // outside the cone: no shadow work
     const double v = l.visibility->visible(R, st.stats.shadow_queries);
@@ -175,11 +180,16 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
   io *= model_.io_gain;
   // Paper §7: I_o weighted by the local dust's single-scattering coefficient σ_s ∝ d̄,
   // relative to that of d̄ = io_reference (docs/render.md).
-  if (model_.io_weight == IoWeight::kDensity) io *= dbar / model_.io_reference;
+  if (model_.io_weight == IoWeight::kDensity && (terms & kIoWeight)) io *= dbar / model_.io_reference;
 
   // Eq. 1 weight first: with d̄ = 0 it is exactly 0 and I_s is never evaluated.
   const double w = 1.0 - std::pow(1.0 - dbar, model_.exponent);
   if (!(w > 0) || !(model_.is_gain > 0)) return;
+  // The specular term mirrors the view direction (toward the eye) about the facing.
+  const bool specular =
+      (terms & kSpecular) && model_.k_s > 0 && (ray_dir.x != 0 || ray_dir.y != 0 || ray_dir.z != 0);
+  const bool diffuse = terms & kDiffuse;
+  if (!specular && !diffuse) return;
 
   // Step 3: the neighbour particle C_i = R_i + D_i·dir(R_i), D_i = k_c (1 − d̄) units (Eq. 3–4).
   const double D_units = model_.k_c * (1.0 - dbar);
@@ -192,8 +202,6 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
   const glm::ivec3 cell = per_voxel ? st.sampler->voxel(R) : st.sampler->cell(R, unit_voxels_);
   // No light through walls: only near a caster is the segment R → C_i tested.
   const bool test_walls = occluders_ && impl_->walls->near(R) && D_i > 0;
-  // The specular term mirrors the view direction (toward the eye) about the facing.
-  const bool specular = model_.k_s > 0 && (ray_dir.x != 0 || ray_dir.y != 0 || ray_dir.z != 0);
   const int n = model_.neighbours;
   for (int k = 0; k < n; ++k) {
     const glm::ivec3 off = neighbour_cell(cell, k);
@@ -228,7 +236,7 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
         double T_sp = model_.t_sp == TspForm::kPaper ? (D_units > 0 ? dbar / D_units : model_.t_sp_max) : b * D_sp;
         T_sp = std::clamp(T_sp, model_.t_sp_min, model_.t_sp_max);
         // Eq. 9 with I0 = cone profile × V(C_i) (no distance falloff: Eq. 9 has its own 1/D_sp²).
-        double Lp = impl_->Lp(model_.k_d, b, T_sp, D_sp, cos_s);
+        double Lp = diffuse ? impl_->Lp(model_.k_d, b, T_sp, D_sp, cos_s) : 0.0;
         if (specular)  // Eq. 8's second line, which the paper dropped
           Lp += impl_->sun->specular_radiance(1.0, model_.k_s, model_.phong_n, b, T_sp, D_sp, cos_r).total();
         return Lp;
@@ -245,6 +253,90 @@ void Integrator::sample(State& st, const dvec3& R, float dbar_f, dvec3& io, dvec
     }
   }
   is *= model_.is_gain * w / double(n);
+}
+
+void Integrator::cached_light(State& st, const glm::ivec3& v, int e, float* out) const {
+  const glm::ivec3 key(v.x >> 3, v.y >> 3, v.z >> 3);
+  State::CacheSlot& slot = st.cache_slots[(key.x ^ (key.y << 1) ^ (key.z << 2)) & 7];
+  if (!slot.block || slot.key != key) {
+    slot.key = key;
+    slot.block = impl_->light_cache->block(key);
+  }
+  auto* block = static_cast<LightCache::Block*>(slot.block);
+  const int i = ((v.x & 7) << 6) | ((v.y & 7) << 3) | (v.z & 7);
+  std::atomic<uint8_t>& state = block->state[i][e];
+  float* value = block->value[i][e];
+  if (state.load(std::memory_order_acquire) == 2) {
+    out[0] = value[0];
+    out[1] = value[1];
+    out[2] = value[2];
+    return;
+  }
+  // Counted only by the thread that stores the entry, so the counters do not depend on the
+  // schedule.
+  const MarchStats saved = st.stats;
+  const dvec3 x = st.sampler->voxel_centre(v);
+  dvec3 io, is;
+  if (e == 0) {
+    gather(st, x, 0.0, io, is, dvec3(0), kIo);
+  } else {
+    const double wj = double(e) / LightCache::kNodes;  // node j's Eq. 1 weight
+    const double dj = 1.0 - std::pow(1.0 - wj, 1.0 / model_.exponent);
+    gather(st, x, dj, io, is, dvec3(0), kDiffuse);
+    io = is;
+  }
+  for (int c = 0; c < 3; ++c) out[c] = float(io[c]);
+  uint8_t expected = 0;
+  if (state.compare_exchange_strong(expected, 1, std::memory_order_acq_rel)) {
+    for (int c = 0; c < 3; ++c) value[c] = out[c];
+    state.store(2, std::memory_order_release);
+    ++st.stats.cached_voxels;
+  } else {
+    st.stats = saved;
+  }
+}
+
+void Integrator::shade(State& st, const dvec3& R, float dbar, dvec3& io, dvec3& is, const dvec3& ray_dir) const {
+  if (!impl_->light_cache) return sample(st, R, dbar, io, is, ray_dir);
+  float e[3];
+  // I_o: trilinear over the 8 voxel centres around R (index space: centres on integers).
+  const dvec3 x = st.sampler->index_point(R);
+  const dvec3 b = glm::floor(x);
+  const dvec3 f = x - b;
+  const glm::ivec3 v0(int(b.x), int(b.y), int(b.z));
+  io = dvec3(0);
+  if (model_.io_gain > 0) {
+    for (int c = 0; c < 8; ++c) {
+      const int i = c >> 2 & 1, j = c >> 1 & 1, k = c & 1;
+      const double wgt = (i ? f.x : 1 - f.x) * (j ? f.y : 1 - f.y) * (k ? f.z : 1 - f.z);
+      if (!(wgt > 0)) continue;
+      cached_light(st, v0 + glm::ivec3(i, j, k), 0, e);
+      io += wgt * dvec3(e[0], e[1], e[2]);
+    }
+    if (model_.io_weight == IoWeight::kDensity) io *= double(dbar) / model_.io_reference;
+  }
+  // The diffuse I_s: R's own voxel (whose directions the exact term uses), linear in Eq. 1's
+  // weight w(d̄) between the two d̄ nodes around R's d̄.
+  is = dvec3(0);
+  const double w = 1.0 - std::pow(1.0 - double(dbar), model_.exponent);
+  if (w > 0 && model_.is_gain > 0) {
+    const glm::ivec3 v = st.sampler->voxel(R);
+    const double s = std::min(w, 1.0) * LightCache::kNodes;
+    const int j = std::min(int(s), LightCache::kNodes - 1);
+    const double t = s - j;
+    dvec3 lo(0);
+    if (j > 0) {
+      cached_light(st, v, j, e);
+      lo = dvec3(e[0], e[1], e[2]);
+    }
+    cached_light(st, v, j + 1, e);
+    is = lo + t * (dvec3(e[0], e[1], e[2]) - lo);
+  }
+  if (model_.k_s > 0) {  // the view-dependent term, at R itself
+    dvec3 io_s, is_s;
+    gather(st, R, dbar, io_s, is_s, ray_dir, kSpecular);
+    is += is_s;
+  }
 }
 
 void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, double jitter,
@@ -307,7 +399,7 @@ void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, 
       if (!active) continue;
       ++out.steps;  // the samples evaluated: active and not provably dark
       dvec3 io, is;
-      sample(st, R, dbar, io, is, d);
+      shade(st, R, dbar, io, is, d);
       out.io += io * step_;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0
       out.is += is * step_;
     }

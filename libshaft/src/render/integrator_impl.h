@@ -2,10 +2,14 @@
 // (physical.cpp). Not installed; include only from those two files.
 #pragma once
 
+#include <atomic>
 #include <memory>
 #include <optional>
 #include <vector>
 
+#include <tbb/concurrent_unordered_map.h>
+
+#include "shaft/core/hash.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/light_volume.h"
 #include "shaft/sun05/sun05.h"
@@ -30,7 +34,50 @@ class OccluderGrid {
   size_t marked_ = 0;
 };
 
+/// render.light_cache: per-voxel light of the paper's model, in blocks of 8³ voxels made on
+/// first use. Entry 0 of a voxel is I_o at its centre (io_weight not applied); entry j ≥ 1
+/// is the diffuse I_s at its centre for the d̄ of node j, the nodes equally spaced in
+/// w = 1 − (1 − d̄)^exponent (Eq. 1's weight; node 0, w = 0, is I_s = 0 and not stored).
+/// Any thread may fill an entry: the first to claim it stores it, the others use their own
+/// (identical) result, so no entry is read before it is written and none is written twice.
+class LightCache {
+ public:
+  static constexpr int kNodes = 8;  // d̄ nodes above w = 0: I_s is linear in w between them
+  static constexpr int kEntries = 1 + kNodes;
+  struct Block {
+    std::atomic<uint8_t> state[512][kEntries];  // 0 empty, 1 being written, 2 ready
+    float value[512][kEntries][3];
+    Block() {
+      for (auto& v : state)
+        for (auto& s : v) s.store(0, std::memory_order_relaxed);
+    }
+  };
+  struct KeyHash {
+    size_t operator()(const glm::ivec3& k) const {
+      return size_t(hash_words(uint64_t(uint32_t(k.x)), uint64_t(uint32_t(k.y)), uint64_t(uint32_t(k.z))));
+    }
+  };
+  ~LightCache() {
+    for (auto& kv : blocks_) delete kv.second;
+  }
+  /// The block holding voxels key·8 … key·8 + 7 (made if missing).
+  Block* block(const glm::ivec3& key) {
+    auto it = blocks_.find(key);
+    if (it != blocks_.end()) return it->second;
+    auto* b = new Block;
+    auto res = blocks_.insert({key, b});
+    if (!res.second) delete b;  // another thread made it first
+    return res.first->second;
+  }
+  size_t blocks() const { return blocks_.size(); }
+
+ private:
+  tbb::concurrent_unordered_map<glm::ivec3, Block*, KeyHash> blocks_;
+};
+
 struct Integrator::Impl {
+  /// render.light_cache "voxels" (paper's model): null when off.
+  std::unique_ptr<LightCache> light_cache;
   // Built only when the I_s term is on (table mode builds its tables on first use).
   std::optional<sun05::Evaluator> sun;
   // Physical model, transmittance "volume": one light volume per light (null: no medium shadow work).

@@ -225,7 +225,8 @@ class VdbSampler final : public Medium::Sampler {
         inter_(master),
         voxel_size_(voxel_size) {
     if (direction_) vacc_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(direction_->getConstAccessor());
-    inv_ = density.transform().baseMap()->getAffineMap()->getMat4().inverse();
+    fwd_ = density.transform().baseMap()->getAffineMap()->getMat4();
+    inv_ = fwd_.inverse();
     if (direction_) dinv_ = direction_->transform().baseMap()->getAffineMap()->getMat4().inverse();
   }
 
@@ -341,6 +342,16 @@ class VdbSampler final : public Medium::Sampler {
     return dvec3(v[0], v[1], v[2]) / len;
   }
 
+  dvec3 index_point(const dvec3& p) const override {
+    const openvdb::Vec3d x = to_index(p);
+    return {x[0], x[1], x[2]};
+  }
+
+  dvec3 voxel_centre(const glm::ivec3& c) const override {
+    const openvdb::Vec3d w = fwd_.transform(openvdb::Vec3d(c.x, c.y, c.z));
+    return {w[0], w[1], w[2]};
+  }
+
   void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) override {
     out.clear();
     if (!(tmax > tmin)) return;
@@ -368,7 +379,7 @@ class VdbSampler final : public Medium::Sampler {
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
   Intersector inter_;
   double voxel_size_;
-  openvdb::Mat4d inv_, dinv_;
+  openvdb::Mat4d fwd_, inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
   // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear
   // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.

@@ -375,6 +375,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     st.shadow_queries += td.state.stats.shadow_queries;
     st.neighbours += td.state.stats.neighbours;
     st.segment_queries += td.state.stats.segment_queries;
+    st.cached_voxels += td.state.stats.cached_voxels;
   }
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   st.peak_memory = peak_memory_bytes();

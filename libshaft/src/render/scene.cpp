@@ -266,6 +266,9 @@ RenderParams read_render(ParamReader r, const Json& raw, ParamDocs* docs) {
                      "curve's knee (0.7)"});
   p.skip_dark = r.boolean("skip_dark", true,
                           "skip march samples that a shadow map proves dark within the neighbour reach (same image, faster)");
+  p.light_cache = r.choice("light_cache", "off", {"off", "voxels"},
+                           "paper model: I_o and diffuse I_s per voxel, computed once where needed and interpolated "
+                           "(faster, slightly blurred; docs/render.md)") == "voxels";
   p.transmittance = r.choice("transmittance", "volume", {"volume", "march"},
                              "physical: medium transmittance toward the lights from a light-space volume, or marched") ==
                             "march"
@@ -307,19 +310,19 @@ Json preset_values(const std::string& name) {
   if (name == "draft")
     return {{"step", 2.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 256}, {"shadow_pcf", 1},
             {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 1}, {"neighbours", 1},
-            {"transmittance", "volume"}, {"light_volume_cell", 4.0}, {"min_transmittance", 1e-2}};
+            {"light_cache", "off"}, {"transmittance", "volume"}, {"light_volume_cell", 4.0}, {"min_transmittance", 1e-2}};
   if (name == "preview")
     return {{"step", 1.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 512}, {"shadow_pcf", 1},
             {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 1}, {"neighbours", 2},
-            {"transmittance", "volume"}, {"light_volume_cell", 2.0}, {"min_transmittance", 1e-3}};
+            {"light_cache", "off"}, {"transmittance", "volume"}, {"light_volume_cell", 2.0}, {"min_transmittance", 1e-3}};
   if (name == "final")
     return {{"step", 1.0}, {"shadow", "shadow_map"}, {"shadow_map_size", 1024}, {"shadow_pcf", 1},
             {"sun05", "table"}, {"density_filter", "trilinear"}, {"spp", 8}, {"neighbours", 4},
-            {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-4}};
+            {"light_cache", "off"}, {"transmittance", "volume"}, {"light_volume_cell", 1.0}, {"min_transmittance", 1e-4}};
   if (name == "reference")
     return {{"step", 0.25}, {"shadow", "exact"}, {"shadow_map_size", 4096}, {"shadow_pcf", 2},
             {"sun05", "fine"}, {"density_filter", "trilinear"}, {"spp", 64}, {"neighbours", 4},
-            {"transmittance", "volume"}, {"light_volume_cell", 0.25}, {"min_transmittance", 1e-6}};
+            {"light_cache", "off"}, {"transmittance", "volume"}, {"light_volume_cell", 0.25}, {"min_transmittance", 1e-6}};
   const std::string near = nearest_word(name, preset_names());
   throw InputError("preset \"" + name + "\": expected one of draft, preview, final, reference" +
                    (near.empty() ? "" : " (did you mean \"" + near + "\"?)"));
@@ -506,7 +509,7 @@ Json scene_to_json(const Scene& s) {
                  {"seed", r.seed}, {"sun05", r.sun05 == Sun05Mode::kExact ? "exact" : r.sun05 == Sun05Mode::kFine ? "fine" : "table"},
                  {"density_filter", r.filter == DensityFilter::kTrilinear ? "trilinear" : "nearest"},
                  {"tile_size", r.tile_size}, {"exposure", r.exposure_auto ? Json("auto") : Json(r.exposure)},
-                 {"skip_dark", r.skip_dark},
+                 {"skip_dark", r.skip_dark}, {"light_cache", r.light_cache ? "voxels" : "off"},
                  {"transmittance", r.transmittance == LightTransmittance::kMarch ? "march" : "volume"},
                  {"light_volume_cell", r.light_volume_cell}, {"min_transmittance", r.min_transmittance}};
   return j;

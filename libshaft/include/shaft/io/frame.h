@@ -12,6 +12,7 @@ struct RenderStats {
   uint64_t pixels = 0, camera_rays = 0, surface_hits = 0;
   uint64_t steps = 0, shadow_queries = 0, neighbours = 0;
   uint64_t segment_queries = 0;  ///< Embree rays R_i → C_i testing neighbour particles for walls
+  uint64_t cached_voxels = 0;    ///< render.light_cache: voxels whose light was computed
   uint64_t nonfinite = 0;  ///< samples that were not finite and were replaced by 0 (should stay 0)
   double seconds = 0, setup_seconds = 0;
   double peak_memory = 0;  ///< bytes

@@ -21,7 +21,9 @@ struct MarchStats {
   uint64_t shadow_queries = 0;  ///< Embree rays cast for visibility
   uint64_t neighbours = 0;      ///< neighbour particles evaluated (I_s)
   uint64_t segment_queries = 0; ///< Embree rays R_i → C_i (neighbour occlusion by walls)
+  uint64_t cached_voxels = 0;   ///< render.light_cache: voxels whose light was computed (once each)
   void add(const MarchStats& o) {
+    cached_voxels += o.cached_voxels;
     steps += o.steps;
     shadow_queries += o.shadow_queries;
     neighbours += o.neighbours;
@@ -67,6 +69,13 @@ class Integrator {
     std::unique_ptr<Medium::Sampler> sampler;
     std::vector<Span> spans, shadow_spans;
     MarchStats stats;
+    /// render.light_cache: the blocks of the cache this thread used last (direct-mapped by
+    /// block coordinate; the cache itself is shared by all threads).
+    struct CacheSlot {
+      glm::ivec3 key{0};
+      void* block = nullptr;
+    };
+    CacheSlot cache_slots[8];
   };
   State make_state() const;
 
@@ -85,6 +94,12 @@ class Integrator {
   /// about the particle's facing; (0,0,0) leaves the specular term out.
   void sample(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is,
               const dvec3& ray_dir = dvec3(0)) const;
+  /// What the march adds for a sample at R with density d̄: sample(), or with
+  /// render.light_cache the trilinear interpolation of the per-voxel I_o and diffuse I_s of
+  /// the 8 voxel centres around R (each computed once, on first use, by any thread: a pure
+  /// function of the voxel, so the image does not depend on the order) plus R's own
+  /// specular term. Exposed for tests.
+  void shade(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is, const dvec3& ray_dir) const;
 
   /// Step Δ in world units.
   double step() const { return step_; }
@@ -108,6 +123,15 @@ class Integrator {
   struct Impl;
 
  private:
+  /// Which of a sample's terms to gather (bit flags): I_o, its io_weight factor, the
+  /// diffuse and the specular I_s.
+  enum Terms : unsigned { kIo = 1, kIoWeight = 2, kDiffuse = 4, kSpecular = 8, kAll = 15 };
+  void gather(State& state, const dvec3& R, double dbar, dvec3& io, dvec3& is, const dvec3& ray_dir,
+              unsigned terms) const;
+  /// render.light_cache: entry `e` of voxel v (0: I_o without io_weight; j ≥ 1: the diffuse
+  /// I_s for d̄ node j), computed on first use.
+  void cached_light(State& state, const glm::ivec3& v, int e, float* out) const;
+
   ModelParams model_;
   RenderParams render_;
   const Medium& medium_;

@@ -130,6 +130,10 @@ struct RenderParams {
   double exposure = 0.0;     ///< preview exposure, stops (when not exposure_auto)
   bool exposure_auto = true; ///< render.exposure "auto" (default): chosen from the image (io auto_exposure)
   bool skip_dark = true;     ///< skip samples shadowed within the neighbour reach (same image)
+  /// The paper's model: I_o and the diffuse I_s per voxel, computed once where a sample
+  /// needs them and interpolated trilinearly (render.light_cache "voxels"; changes the answer
+  /// slightly, docs/render.md "Light cache"); false: evaluated at every sample.
+  bool light_cache = false;
   // The physical model.
   LightTransmittance transmittance = LightTransmittance::kVolume;
   double light_volume_cell = 1.0;  ///< voxels: light-volume cell, or the shadow-ray step when marching
