@@ -40,7 +40,12 @@ SWEEPS_SHADOW = [                                         # only where something
     ("render.shadow_pcf", [0, 1, 2, 3]),                  # texels
     ("render.shadow", ["shadow_map", "exact"]),
 ]
-SWEEPS_SHAFT = [("model.neighbours", [1, 2, 4])]          # the paper's model only
+SWEEPS_SHAFT = [("model.neighbours", [1, 2, 4]),         # the paper's model only
+                ("render.light_cache", ["off", "voxels"])]
+# The light cache pays where many samples share a voxel (more pixels per voxel, more spp):
+# the presets and the spp series again with it on.
+LIGHT_CACHE_SETS = ["render.light_cache=voxels"]
+LIGHT_CACHE_SPP = [1, 4, 8, 16]
 SWEEPS_PHYSICAL = [
     ("render.transmittance", ["volume", "march"]),
     ("render.light_volume_cell", [4, 2, 1, 0.5]),         # voxels
@@ -193,6 +198,11 @@ class Study:
                 values = QUICK_SWEEPS.get(key, values)
             for v in values:
                 yield (key, v, "preview", [f"{key}={fmt_value(v)}"])
+        if sc["model"] == "shaft":
+            for p in PRESETS:
+                yield ("light_cache.preset", p, p, LIGHT_CACHE_SETS)
+            for v in ([1, 4] if self.args.quick else LIGHT_CACHE_SPP):
+                yield ("light_cache.spp", v, "preview", LIGHT_CACHE_SETS + [f"render.spp={v}"])
 
     def reference_sets(self):
         # Its own seed: with the renders' seed 0 an 8-spp render would trace exactly the
