@@ -50,11 +50,11 @@ class LightCacheTest : public ::testing::Test {
   std::string dir_;
 };
 
-// shade() with the cache is, by definition (docs/render.md), the trilinear blend of exact
-// I_o at the 8 voxel centres around R, plus the exact diffuse I_s at R's voxel centre
-// interpolated linearly in w = 1 − (1 − d̄)^0.4 between the two d̄ nodes around w(d̄), plus
-// R's own specular term. Built here from Integrator::sample alone; the cache stores floats,
-// so they agree to float rounding (1e-6 relative, against values of order 1).
+// shade() with the cache is, by definition (docs/render.md), the exact I_o and specular
+// term at R plus the exact diffuse I_s at the centre of R's voxel, interpolated linearly in
+// w = 1 − (1 − d̄)^0.4 between the two d̄ nodes around w(d̄). Built here from
+// Integrator::sample alone; the cache stores floats and sample() takes the node's d̄ as a
+// float, so they agree to float rounding.
 TEST_F(LightCacheTest, ShadeIsTheInterpolationOfExactSamples) {
   for (const double k_s : {0.0, 0.4})
     for (const char* weight : {"constant", "density"}) {
@@ -84,18 +84,10 @@ TEST_F(LightCacheTest, ShadeIsTheInterpolationOfExactSamples) {
         glm::dvec3 io, is;
         ci.shade(cs, R, d, io, is, ray);
 
-        // I_o: exact at the 8 centres (index space: voxel v centred on v).
-        const glm::dvec3 x = R / 0.1, b = glm::floor(x), f = x - b;
-        glm::dvec3 io_ref(0);
-        for (int c = 0; c < 8; ++c) {
-          const int i = c >> 2 & 1, j = c >> 1 & 1, k = c & 1;
-          const double wgt = (i ? f.x : 1 - f.x) * (j ? f.y : 1 - f.y) * (k ? f.z : 1 - f.z);
-          glm::dvec3 o, s;
-          ei.sample(es, (b + glm::dvec3(i, j, k)) * 0.1, 0.5f, o, s);  // constant weight: d̄ plays no part
-          // (with io_weight density, sample() scales I_o by d̄ / io_reference = 0.5 / 0.5 = 1 here)
-          io_ref += wgt * o;
-        }
-        if (std::string(weight) == "density") io_ref *= double(d) / 0.5;
+        // I_o: exact at R, as without the cache.
+        const glm::dvec3 x = R / 0.1;
+        glm::dvec3 io_ref, unused;
+        ei.sample(es, R, d, io_ref, unused);
         // I_s: R's voxel centre, the two nodes around w(d̄) (8 nodes above w = 0).
         const glm::dvec3 centre = glm::floor(x + 0.5) * 0.1;
         const double w = 1 - std::pow(1 - double(d), 0.4), s8 = w * 8;
@@ -118,7 +110,7 @@ TEST_F(LightCacheTest, ShadeIsTheInterpolationOfExactSamples) {
         // Float storage of the entries, and the node's d̄ passed to sample() as a float
         // (a relative change of ≤ 6e-8 in d̄, ≤ 1e-5 in I_s through T_sp and β).
         for (int c = 0; c < 3; ++c) {
-          EXPECT_NEAR(io[c], io_ref[c], 1e-6 * std::max(1.0, std::fabs(io_ref[c]))) << n;
+          EXPECT_EQ(io[c], io_ref[c]) << n;
           EXPECT_NEAR(is[c], is_ref[c], 2e-5 * std::max(1e-3, std::fabs(is_ref[c]))) << n;
         }
         ++checked;

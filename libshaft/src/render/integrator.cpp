@@ -264,8 +264,8 @@ void Integrator::cached_light(State& st, const glm::ivec3& v, int e, float* out)
   }
   auto* block = static_cast<LightCache::Block*>(slot.block);
   const int i = ((v.x & 7) << 6) | ((v.y & 7) << 3) | (v.z & 7);
-  std::atomic<uint8_t>& state = block->state[i][e];
-  float* value = block->value[i][e];
+  std::atomic<uint8_t>& state = block->state[i][e - 1];
+  float* value = block->value[i][e - 1];
   if (state.load(std::memory_order_acquire) == 2) {
     out[0] = value[0];
     out[1] = value[1];
@@ -277,15 +277,10 @@ void Integrator::cached_light(State& st, const glm::ivec3& v, int e, float* out)
   const MarchStats saved = st.stats;
   const dvec3 x = st.sampler->voxel_centre(v);
   dvec3 io, is;
-  if (e == 0) {
-    gather(st, x, 0.0, io, is, dvec3(0), kIo);
-  } else {
-    const double wj = double(e) / LightCache::kNodes;  // node j's Eq. 1 weight
-    const double dj = 1.0 - std::pow(1.0 - wj, 1.0 / model_.exponent);
-    gather(st, x, dj, io, is, dvec3(0), kDiffuse);
-    io = is;
-  }
-  for (int c = 0; c < 3; ++c) out[c] = float(io[c]);
+  const double wj = double(e) / LightCache::kNodes;  // node e's Eq. 1 weight
+  const double dj = 1.0 - std::pow(1.0 - wj, 1.0 / model_.exponent);
+  gather(st, x, dj, io, is, dvec3(0), kDiffuse);
+  for (int c = 0; c < 3; ++c) out[c] = float(is[c]);
   uint8_t expected = 0;
   if (state.compare_exchange_strong(expected, 1, std::memory_order_acq_rel)) {
     for (int c = 0; c < 3; ++c) value[c] = out[c];
@@ -298,45 +293,25 @@ void Integrator::cached_light(State& st, const glm::ivec3& v, int e, float* out)
 
 void Integrator::shade(State& st, const dvec3& R, float dbar, dvec3& io, dvec3& is, const dvec3& ray_dir) const {
   if (!impl_->light_cache) return sample(st, R, dbar, io, is, ray_dir);
-  float e[3];
-  // I_o: trilinear over the 8 voxel centres around R (index space: centres on integers).
-  const dvec3 x = st.sampler->index_point(R);
-  const dvec3 b = glm::floor(x);
-  const dvec3 f = x - b;
-  const glm::ivec3 v0(int(b.x), int(b.y), int(b.z));
-  io = dvec3(0);
-  if (model_.io_gain > 0) {
-    for (int c = 0; c < 8; ++c) {
-      const int i = c >> 2 & 1, j = c >> 1 & 1, k = c & 1;
-      const double wgt = (i ? f.x : 1 - f.x) * (j ? f.y : 1 - f.y) * (k ? f.z : 1 - f.z);
-      if (!(wgt > 0)) continue;
-      cached_light(st, v0 + glm::ivec3(i, j, k), 0, e);
-      io += wgt * dvec3(e[0], e[1], e[2]);
-    }
-    if (model_.io_weight == IoWeight::kDensity) io *= double(dbar) / model_.io_reference;
-  }
+  // I_o (one shadow lookup) and the view-dependent specular I_s at R itself, as without
+  // the cache: caching I_o would cost 8 entries per sample for a term this cheap.
+  gather(st, R, dbar, io, is, ray_dir, kIo | kIoWeight | kSpecular);
   // The diffuse I_s: R's own voxel (whose directions the exact term uses), linear in Eq. 1's
   // weight w(d̄) between the two d̄ nodes around R's d̄.
-  is = dvec3(0);
   const double w = 1.0 - std::pow(1.0 - double(dbar), model_.exponent);
-  if (w > 0 && model_.is_gain > 0) {
-    const glm::ivec3 v = st.sampler->voxel(R);
-    const double s = std::min(w, 1.0) * LightCache::kNodes;
-    const int j = std::min(int(s), LightCache::kNodes - 1);
-    const double t = s - j;
-    dvec3 lo(0);
-    if (j > 0) {
-      cached_light(st, v, j, e);
-      lo = dvec3(e[0], e[1], e[2]);
-    }
-    cached_light(st, v, j + 1, e);
-    is = lo + t * (dvec3(e[0], e[1], e[2]) - lo);
+  if (!(w > 0) || !(model_.is_gain > 0)) return;
+  const glm::ivec3 v = st.sampler->voxel(R);
+  const double s = std::min(w, 1.0) * LightCache::kNodes;
+  const int j = std::min(int(s), LightCache::kNodes - 1);
+  const double t = s - j;
+  float e[3];
+  dvec3 lo(0);
+  if (j > 0) {
+    cached_light(st, v, j, e);
+    lo = dvec3(e[0], e[1], e[2]);
   }
-  if (model_.k_s > 0) {  // the view-dependent term, at R itself
-    dvec3 io_s, is_s;
-    gather(st, R, dbar, io_s, is_s, ray_dir, kSpecular);
-    is += is_s;
-  }
+  cached_light(st, v, j + 1, e);
+  is += lo + t * (dvec3(e[0], e[1], e[2]) - lo);
 }
 
 void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, double jitter,

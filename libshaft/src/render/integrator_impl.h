@@ -34,19 +34,18 @@ class OccluderGrid {
   size_t marked_ = 0;
 };
 
-/// render.light_cache: per-voxel light of the paper's model, in blocks of 8³ voxels made on
-/// first use. Entry 0 of a voxel is I_o at its centre (io_weight not applied); entry j ≥ 1
-/// is the diffuse I_s at its centre for the d̄ of node j, the nodes equally spaced in
-/// w = 1 − (1 − d̄)^exponent (Eq. 1's weight; node 0, w = 0, is I_s = 0 and not stored).
-/// Any thread may fill an entry: the first to claim it stores it, the others use their own
-/// (identical) result, so no entry is read before it is written and none is written twice.
+/// render.light_cache: the paper's diffuse I_s per voxel, in blocks of 8³ voxels made on
+/// first use. Entry j = 1 … kNodes of a voxel is the diffuse I_s at its centre for the d̄ of
+/// node j, the nodes equally spaced in w = 1 − (1 − d̄)^exponent (Eq. 1's weight; w = 0 is
+/// I_s = 0 and not stored). Any thread may fill an entry: the first to claim it stores it,
+/// the others use their own (identical) result, so no entry is read before it is written
+/// and none is written twice.
 class LightCache {
  public:
   static constexpr int kNodes = 8;  // d̄ nodes above w = 0: I_s is linear in w between them
-  static constexpr int kEntries = 1 + kNodes;
   struct Block {
-    std::atomic<uint8_t> state[512][kEntries];  // 0 empty, 1 being written, 2 ready
-    float value[512][kEntries][3];
+    std::atomic<uint8_t> state[512][kNodes];  // 0 empty, 1 being written, 2 ready
+    float value[512][kNodes][3];
     Block() {
       for (auto& v : state)
         for (auto& s : v) s.store(0, std::memory_order_relaxed);

@@ -95,10 +95,10 @@ class Integrator {
   void sample(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is,
               const dvec3& ray_dir = dvec3(0)) const;
   /// What the march adds for a sample at R with density d̄: sample(), or with
-  /// render.light_cache the trilinear interpolation of the per-voxel I_o and diffuse I_s of
-  /// the 8 voxel centres around R (each computed once, on first use, by any thread: a pure
-  /// function of the voxel, so the image does not depend on the order) plus R's own
-  /// specular term. Exposed for tests.
+  /// render.light_cache R's I_o and specular term plus the diffuse I_s of R's voxel,
+  /// interpolated between d̄ nodes computed once per voxel on first use by any thread (a
+  /// pure function of the voxel, so the image does not depend on the order). Exposed for
+  /// tests.
   void shade(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is, const dvec3& ray_dir) const;
 
   /// Step Δ in world units.
@@ -128,8 +128,8 @@ class Integrator {
   enum Terms : unsigned { kIo = 1, kIoWeight = 2, kDiffuse = 4, kSpecular = 8, kAll = 15 };
   void gather(State& state, const dvec3& R, double dbar, dvec3& io, dvec3& is, const dvec3& ray_dir,
               unsigned terms) const;
-  /// render.light_cache: entry `e` of voxel v (0: I_o without io_weight; j ≥ 1: the diffuse
-  /// I_s for d̄ node j), computed on first use.
+  /// render.light_cache: the diffuse I_s of voxel v for d̄ node e (1 … 8), computed on
+  /// first use.
   void cached_light(State& state, const glm::ivec3& v, int e, float* out) const;
 
   ModelParams model_;
