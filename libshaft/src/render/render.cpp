@@ -120,17 +120,49 @@ struct LightRig {
   std::vector<LitLight> lit;
 };
 
-LightRig build_lights(const Scene& scene, const MediumInfo& info, const Geometry& geometry, double eps,
-                      Progress& progress, std::vector<std::string>& descriptions) {
+// The options every light's visibility is built with. The probe reads the medium's active
+// leaves (Sampler::spans) so that a directional light's map fits the active clusters.
+VisibilityOptions visibility_options(const Scene& scene, const Medium& medium, double eps) {
+  const MediumInfo& info = medium.info();
   const double vs = info.voxel_size;
   VisibilityOptions vo;
   vo.mode = scene.render.shadow == ShadowMode::kAuto ? ShadowMode::kShadowMap : scene.render.shadow;
   vo.map_size = scene.render.shadow_map_size;
   vo.pcf = scene.render.shadow_pcf;
   vo.reach = neighbour_reach(scene.model, vs, particle_unit(scene.model, info));
-  vo.region_min = info.world_min - dvec3(vo.reach + vs);
-  vo.region_max = info.world_max + dvec3(vo.reach + vs);
+  vo.dilate = vo.reach + vs;
+  vo.region_min = info.world_min - dvec3(vo.dilate);
+  vo.region_max = info.world_max + dvec3(vo.dilate);
+  vo.voxel_size = vs;
   vo.epsilon = eps;
+  // The probe: the first and last active voxel along the ray, sampled every half voxel
+  // inside the active leaves' spans (the leaves' empty padding would widen the fit).
+  std::shared_ptr<Medium::Sampler> sampler = medium.make_sampler();
+  auto spans = std::make_shared<std::vector<Span>>();
+  vo.probe = [sampler, spans, vs](const dvec3& o, const dvec3& d, double tmax, double& t0, double& t1) {
+    sampler->spans(o, d, 0.0, tmax, *spans);
+    bool active = false, found = false;
+    for (auto it = spans->begin(); it != spans->end() && !found; ++it)
+      for (double t = it->t0; t <= it->t1 && !found; t += 0.5 * vs) {
+        sampler->density(o + t * d, false, active);
+        if (active) t0 = t, found = true;
+      }
+    if (!found) return false;
+    found = false;
+    for (auto it = spans->rbegin(); it != spans->rend() && !found; ++it)
+      for (double t = it->t1; t >= it->t0 && !found; t -= 0.5 * vs) {
+        sampler->density(o + t * d, false, active);
+        if (active) t1 = t, found = true;
+      }
+    return true;
+  };
+  return vo;
+}
+
+LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
+                      Progress& progress, std::vector<std::string>& descriptions) {
+  const double vs = medium.info().voxel_size;
+  const VisibilityOptions vo = visibility_options(scene, medium, eps);
   LightRig rig;
   for (const Light& l : scene.lights) {
     if (l.type == LightType::kAmbient) continue;  // no position, no shadow: added in render_pixel
@@ -142,10 +174,13 @@ LightRig build_lights(const Scene& scene, const MediumInfo& info, const Geometry
   return rig;
 }
 
-// What the shadowing of the lights depends on, as text: every light field (the rig's
-// LightModels are built from them), the visibility options and the voxel size.
-std::string rig_key(const Scene& scene, const MediumInfo& info, double eps) {
-  std::string k;
+// What the shadowing of the lights depends on, as text: the lights as scene_to_json resolves
+// them (every field a LightModel is built from; a field missing there is missing from the
+// scene's replay too, and RenderCacheKey tests catch it), the visibility options, the voxel
+// size and the active clusters each map is fitted to (fit_key).
+std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps) {
+  const MediumInfo& info = medium.info();
+  std::string k = scene_to_json(scene)["lights"].dump() + ";";
   char buf[64];
   auto num = [&](double v) {
     std::snprintf(buf, sizeof buf, "%.17g,", v);
@@ -156,18 +191,6 @@ std::string rig_key(const Scene& scene, const MediumInfo& info, double eps) {
     num(v.y);
     num(v.z);
   };
-  for (const Light& l : scene.lights) {
-    num(double(int(l.type)));
-    vec(l.position);
-    vec(l.direction);
-    vec(l.color);
-    num(l.intensity);
-    num(l.cone_angle_deg);
-    num(l.soft_edge_deg);
-    num(l.distance);
-    num(double(l.axis_cosine));
-    k += ";";
-  }
   num(double(int(scene.render.shadow)));
   num(scene.render.shadow_map_size);
   num(scene.render.shadow_pcf);
@@ -176,6 +199,9 @@ std::string rig_key(const Scene& scene, const MediumInfo& info, double eps) {
   vec(info.world_max);
   num(info.voxel_size);
   num(eps);
+  const VisibilityOptions vo = visibility_options(scene, medium, eps);
+  for (const Light& l : scene.lights)
+    if (l.type != LightType::kAmbient) k += ";" + fit_key(geometry, LightModel(l, 0.5 * info.voxel_size), vo);
   return k;
 }
 
@@ -298,7 +324,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   LightRig own;
   const LightRig* rig_ptr = &own;
   if (cache) {
-    const std::string key = rig_key(scene, info, eps);
+    const std::string key = rig_key(scene, medium, geometry, eps);
     if (cache->impl && cache->impl->key == key) {
       ++cache->reused;
       frame.stats.shadow = cache->impl->descriptions;
@@ -308,13 +334,13 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
       cache->impl.reset();  // free the old maps before building the new ones
       auto impl = std::make_unique<RenderCache::Impl>();
       impl->key = key;
-      impl->rig = build_lights(scene, info, geometry, eps, progress, impl->descriptions);
+      impl->rig = build_lights(scene, medium, geometry, eps, progress, impl->descriptions);
       frame.stats.shadow = impl->descriptions;
       cache->impl = std::move(impl);
     }
     rig_ptr = &cache->impl->rig;
   } else {
-    own = build_lights(scene, info, geometry, eps, progress, frame.stats.shadow);
+    own = build_lights(scene, medium, geometry, eps, progress, frame.stats.shadow);
   }
   const LightRig& rig = *rig_ptr;
   const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);

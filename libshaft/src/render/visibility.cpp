@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <vector>
 
@@ -351,114 +352,295 @@ class PerspectiveShadowMap final : public Visibility {
   double eps_;
 };
 
-// An orthographic map over the region for a directional light.
+// The rectangles (light-plane coordinates along r and u) an orthographic map must cover: the
+// active clusters, as the probe finds them. Rays along f through a lattice of spacing h over
+// the region's rectangle ask the probe whether they cross an active voxel: a lattice point
+// that answers yes is the projection of a point of an active voxel. Those points, dilated
+// by M = h + (voxel + reach)·|axis|₁ per light-plane axis (the lattice's gaps; how far a
+// voxel, and the reach's box around it, extend in projection; D = ⌈M/h⌉ cells), form 8-connected components: the clusters. A
+// cluster's rectangle is its points' bounding box grown by M, clipped to the region's own
+// rectangle (the projection of the bounds dilated by the reach): a volume whose active
+// voxels fill its bounds gets exactly the region's rectangle. Overlapping rectangles merge.
+// Empty when there is no probe.
+struct Rect {
+  double x0, x1, y0, y1;
+};
+bool overlap(const Rect& A, const Rect& B) { return A.x0 <= B.x1 && B.x0 <= A.x1 && A.y0 <= B.y1 && B.y0 <= A.y1; }
+
+std::vector<Rect> active_rects(const VisibilityOptions& o, const dvec3& f, const dvec3& r, const dvec3& u,
+                               const Rect& region, double z0, double z1) {
+  if (!o.probe || !(o.voxel_size > 0)) return {};
+  const double vs = o.voxel_size;
+  // h = 2 voxels, coarser only past 1024 lattice rays per axis (then an isolated voxel may be
+  // missed: its lookups fall outside every tile and use exact queries, never a wrong map).
+  const double h = std::max(2 * vs, std::max(region.x1 - region.x0, region.y1 - region.y0) / 1024);
+  auto l1 = [](const dvec3& v) { return std::fabs(v.x) + std::fabs(v.y) + std::fabs(v.z); };
+  const double Mx = h + (vs + o.dilate) * l1(r), My = h + (vs + o.dilate) * l1(u);
+  const int D = int(std::ceil(std::max(Mx, My) / h));
+  const int nx = int(std::ceil((region.x1 - region.x0) / h)) + 1, ny = int(std::ceil((region.y1 - region.y0) / h)) + 1;
+  const int W = nx + 2 * D, H = ny + 2 * D;
+  std::vector<uint8_t> hit(size_t(W) * H, 0);
+  for (int j = 0; j < ny; ++j)
+    for (int i = 0; i < nx; ++i) {
+      const dvec3 org = (region.x0 + i * h) * r + (region.y0 + j * h) * u + z0 * f;
+      double t0 = 0, t1 = 0;
+      if (o.probe(org, f, z1 - z0, t0, t1)) hit[size_t(j + D) * W + size_t(i + D)] = 1;
+    }
+  // Dilate by D cells (separable max), then label 8-connected components by flood fill.
+  std::vector<uint8_t> a(hit.size(), 0), b(hit.size(), 0);
+  for (int j = 0; j < H; ++j)
+    for (int i = 0; i < W; ++i)
+      for (int k = std::max(0, i - D); k <= std::min(W - 1, i + D) && !a[size_t(j) * W + i]; ++k)
+        a[size_t(j) * W + i] = hit[size_t(j) * W + k];
+  for (int j = 0; j < H; ++j)
+    for (int i = 0; i < W; ++i)
+      for (int k = std::max(0, j - D); k <= std::min(H - 1, j + D) && !b[size_t(j) * W + i]; ++k)
+        b[size_t(j) * W + i] = a[size_t(k) * W + i];
+  std::vector<Rect> rects;
+  std::vector<int> stack;
+  for (int start = 0; start < W * H; ++start) {
+    if (!b[size_t(start)]) continue;
+    int i0 = W, i1 = -1, j0 = H, j1 = -1;
+    b[size_t(start)] = 0;
+    stack = {start};
+    while (!stack.empty()) {
+      const int c = stack.back();
+      stack.pop_back();
+      const int ci = c % W, cj = c / W;
+      if (hit[size_t(c)]) i0 = std::min(i0, ci), i1 = std::max(i1, ci), j0 = std::min(j0, cj), j1 = std::max(j1, cj);
+      for (int dj = -1; dj <= 1; ++dj)
+        for (int di = -1; di <= 1; ++di) {
+          const int ni = ci + di, nj = cj + dj;
+          if (ni < 0 || nj < 0 || ni >= W || nj >= H || !b[size_t(nj) * W + ni]) continue;
+          b[size_t(nj) * W + ni] = 0;
+          stack.push_back(nj * W + ni);
+        }
+    }
+    // Cell (i, j) is the lattice point region.x0 + (i − D)·h, region.y0 + (j − D)·h.
+    rects.push_back({std::max(region.x0, region.x0 + (i0 - D) * h - Mx), std::min(region.x1, region.x0 + (i1 - D) * h + Mx),
+                     std::max(region.y0, region.y0 + (j0 - D) * h - My), std::min(region.y1, region.y0 + (j1 - D) * h + My)});
+  }
+  for (bool merged = true; merged;) {
+    merged = false;
+    for (size_t p = 0; p < rects.size() && !merged; ++p)
+      for (size_t q = p + 1; q < rects.size() && !merged; ++q)
+        if (overlap(rects[p], rects[q])) {
+          Rect& A = rects[p];
+          const Rect& B = rects[q];
+          A = {std::min(A.x0, B.x0), std::max(A.x1, B.x1), std::min(A.y0, B.y0), std::max(A.y1, B.y1)};
+          rects.erase(rects.begin() + std::ptrdiff_t(q));
+          merged = true;
+        }
+  }
+  return rects;
+}
+
+// The light frame of a directional light's map: axes, the region's rectangle on the light
+// plane ([x0, x1] × [y0, y1]), its depth range (z0 also covers the casters) and the active
+// clusters' rectangles.
+struct OrthoFrame {
+  dvec3 f, r, u;
+  double x0 = kInf, x1 = -kInf, y0 = kInf, y1 = -kInf, z0 = kInf, z1 = -kInf;
+  std::vector<Rect> rects;
+};
+OrthoFrame ortho_frame(const Geometry& g, const LightModel& l, const VisibilityOptions& o) {
+  OrthoFrame fr;
+  fr.f = l.light().direction;
+  fr.r = perpendicular(fr.f);
+  fr.u = glm::cross(fr.f, fr.r);
+  auto corners = [](const dvec3& a, const dvec3& b, auto fn) {
+    for (int i = 0; i < 8; ++i) fn(dvec3((i & 1) ? b.x : a.x, (i & 2) ? b.y : a.y, (i & 4) ? b.z : a.z));
+  };
+  corners(o.region_min, o.region_max, [&](const dvec3& c) {
+    fr.x0 = std::min(fr.x0, glm::dot(c, fr.r));
+    fr.x1 = std::max(fr.x1, glm::dot(c, fr.r));
+    fr.y0 = std::min(fr.y0, glm::dot(c, fr.u));
+    fr.y1 = std::max(fr.y1, glm::dot(c, fr.u));
+    fr.z0 = std::min(fr.z0, glm::dot(c, fr.f));
+    fr.z1 = std::max(fr.z1, glm::dot(c, fr.f));
+  });
+  fr.rects = active_rects(o, fr.f, fr.r, fr.u, {fr.x0, fr.x1, fr.y0, fr.y1}, fr.z0, fr.z1);
+  corners(g.caster_min(), g.caster_max(), [&](const dvec3& c) { fr.z0 = std::min(fr.z0, glm::dot(c, fr.f)); });
+  return fr;
+}
+
+// An orthographic map for a directional light: one square tile over the region (the volume
+// bounds dilated by the reach), or, when the active voxels form clusters whose rectangles
+// allow a texel at least 1.25× finer, one tile per cluster at that common texel (a far,
+// isolated voxel then gets a small tile of its own instead of coarsening the whole map).
+// A lookup outside every tile uses an exact query; dark tests there say "not dark".
 class OrthoShadowMap final : public Visibility {
  public:
   OrthoShadowMap(const Geometry& g, const LightModel& l, const VisibilityOptions& o, Progress& progress)
       : exact_(g, l, o.epsilon), pcf_(o.pcf), eps_(o.epsilon) {
-    f_ = l.light().direction;
-    r_ = perpendicular(f_);
-    u_ = glm::cross(f_, r_);
-    double x0 = kInf, x1 = -kInf, y0 = kInf, y1 = -kInf, z0 = kInf;
-    auto corners = [](const dvec3& a, const dvec3& b, auto fn) {
-      for (int i = 0; i < 8; ++i) fn(dvec3((i & 1) ? b.x : a.x, (i & 2) ? b.y : a.y, (i & 4) ? b.z : a.z));
-    };
-    corners(o.region_min, o.region_max, [&](const dvec3& c) {
-      x0 = std::min(x0, glm::dot(c, r_));
-      x1 = std::max(x1, glm::dot(c, r_));
-      y0 = std::min(y0, glm::dot(c, u_));
-      y1 = std::max(y1, glm::dot(c, u_));
-      z0 = std::min(z0, glm::dot(c, f_));
-    });
-    corners(g.caster_min(), g.caster_max(), [&](const dvec3& c) { z0 = std::min(z0, glm::dot(c, f_)); });
-    const double pad = 1e-3 * std::max(x1 - x0, y1 - y0);
-    x0_ = x0 - pad;
-    y0_ = y0 - pad;
-    z0_ = z0 - pad - eps_;
-    extent_ = std::max(x1 - x0, y1 - y0) + 2 * pad;
+    const OrthoFrame fr = ortho_frame(g, l, o);
+    f_ = fr.f;
+    r_ = fr.r;
+    u_ = fr.u;
+    const double x0 = fr.x0, x1 = fr.x1, y0 = fr.y0, y1 = fr.y1, z0 = fr.z0;
     const int n = o.map_size;
-    image_.n = n;
-    image_.depth.assign(size_t(n) * n, 0.f);
-    progress.begin("shadow map", uint64_t(n));
-    tbb::parallel_for(tbb::blocked_range<int>(0, n), [&](const tbb::blocked_range<int>& rows) {
-      for (int j = rows.begin(); j < rows.end(); ++j) {
-        progress.check_cancel();
-        for (int i = 0; i < n; ++i) {
-          const dvec3 org = (x0_ + (i + 0.5) / n * extent_) * r_ + (y0_ + (j + 0.5) / n * extent_) * u_ + z0_ * f_;
-          const double t = g.first_caster(org, f_, 0.0, kInf);
-          image_.depth[size_t(j) * n + i] = std::isfinite(t) ? float(t) : std::numeric_limits<float>::max();
-        }
-        progress.advance(1);
-      }
-    });
-    progress.end();
-    image_.build_tap_bounds(pcf_);
-    texel_ = extent_ / n;
+    const double box_pad = 1e-3 * std::max(x1 - x0, y1 - y0);
+    const double box_extent = std::max(x1 - x0, y1 - y0) + 2 * box_pad;
+    z0_ = z0 - box_pad - eps_;
+    const std::vector<Rect>& rects = fr.rects;
+    double big = 0;
+    for (const Rect& q : rects) big = std::max(big, std::max(q.x1 - q.x0, q.y1 - q.y0));
+    const double pad = 1e-3 * big, texel = (big + 2 * pad) / n;
     reach_ = o.reach;
-    // A fixed footprint in texels: the exact max filter of that radius is the tightest test.
-    dark_radius_ = int(std::ceil(reach_ / texel_)) + pcf_ + 2;
-    if (reach_ > 0 && dark_radius_ < n / 4) {
-      max_depth_ = image_.max_filtered(dark_radius_);
-      dark_.n = n;  // the max pyramid of the filtered depth, for dark_along()
-      dark_.depth = max_depth_;
-      dark_.build_pyramid();
+    const int dark_r = int(std::ceil(reach_ / texel)) + pcf_ + 2;
+    std::vector<Tile> plan;
+    double texels = 0;
+    for (const Rect& q : rects) {
+      // A tile of at least 4 dark radii a side (else it could prove nothing dark), centred.
+      const double w = std::max(q.x1 - q.x0, q.y1 - q.y0) + 2 * pad;
+      const int nt = std::min(n, std::max(int(std::ceil(w / texel)), 4 * dark_r + 4));
+      const double cx = 0.5 * (q.x0 + q.x1), cy = 0.5 * (q.y0 + q.y1);
+      plan.push_back({cx - 0.5 * nt * texel, cy - 0.5 * nt * texel, {}, {}, {}, 0});
+      plan.back().image.n = nt;
+      texels += double(nt) * nt;
     }
+    // The tiles pay when the texel is ≥ 1.25× finer than the box's, within the memory of six
+    // full maps (estimate_frame_memory's cube) and a short tile list (lookups scan it).
+    const bool tiled = !rects.empty() && texel * 1.25 <= box_extent / n && texels <= 6.0 * n * n && plan.size() <= 16;
+    tiled_ = tiled;
+    if (tiled) {
+      texel_ = texel;
+      tiles_ = std::move(plan);
+    } else {
+      texel_ = box_extent / n;
+      tiles_.resize(1);
+      tiles_[0].x0 = x0 - box_pad;
+      tiles_[0].y0 = y0 - box_pad;
+      tiles_[0].image.n = n;
+    }
+    uint64_t rows_total = 0;
+    for (const Tile& t : tiles_) rows_total += uint64_t(t.image.n);
+    progress.begin("shadow map", rows_total);
+    for (Tile& tile : tiles_) {
+      const int nt = tile.image.n;
+      tile.image.depth.assign(size_t(nt) * nt, 0.f);
+      // The box tile keeps the historical texel-centre formula (bit-identical maps).
+      const double ext = tiled ? texel_ * nt : box_extent;
+      tbb::parallel_for(tbb::blocked_range<int>(0, nt), [&](const tbb::blocked_range<int>& rows) {
+        for (int j = rows.begin(); j < rows.end(); ++j) {
+          progress.check_cancel();
+          for (int i = 0; i < nt; ++i) {
+            const dvec3 org =
+                (tile.x0 + (i + 0.5) / nt * ext) * r_ + (tile.y0 + (j + 0.5) / nt * ext) * u_ + z0_ * f_;
+            const double t = g.first_caster(org, f_, 0.0, kInf);
+            tile.image.depth[size_t(j) * nt + i] = std::isfinite(t) ? float(t) : std::numeric_limits<float>::max();
+          }
+          progress.advance(1);
+        }
+      });
+      tile.image.build_tap_bounds(pcf_);
+      // A fixed footprint in texels: the exact max filter of that radius is the tightest test.
+      tile.dark_radius = int(std::ceil(reach_ / texel_)) + pcf_ + 2;
+      if (reach_ > 0 && tile.dark_radius < nt / 4) {
+        tile.max_depth = tile.image.max_filtered(tile.dark_radius);
+        tile.dark.n = nt;  // the max pyramid of the filtered depth, for dark_along()
+        tile.dark.depth = tile.max_depth;
+        tile.dark.build_pyramid();
+      }
+    }
+    progress.end();
   }
 
   double visible(const dvec3& p, uint64_t& queries) const override {
-    const double s = (glm::dot(p, r_) - x0_) / texel_, t = (glm::dot(p, u_) - y0_) / texel_;
+    const double pr = glm::dot(p, r_), pu = glm::dot(p, u_);
     const double d = glm::dot(p, f_) - z0_;
-    const int n = image_.n;
-    if (s < 0 || t < 0 || s > n || t > n || d < 0) return exact_.visible(p, queries);
-    return image_.pcf(s, t, d, 2.0 * texel_ + eps_, pcf_);
+    if (d >= 0)
+      for (const Tile& tile : tiles_) {
+        const double s = (pr - tile.x0) / texel_, t = (pu - tile.y0) / texel_;
+        const int n = tile.image.n;
+        if (s < 0 || t < 0 || s > n || t > n) continue;
+        return tile.image.pcf(s, t, d, 2.0 * texel_ + eps_, pcf_);
+      }
+    return exact_.visible(p, queries);
   }
 
   bool dark_within(const dvec3& p, double radius) const override {
     if (!(radius <= reach_) || !(reach_ > 0)) return false;
-    const double s = (glm::dot(p, r_) - x0_) / texel_, t = (glm::dot(p, u_) - y0_) / texel_;
+    const double pr = glm::dot(p, r_), pu = glm::dot(p, u_);
     const double d = glm::dot(p, f_) - z0_;
-    const int n = image_.n;
+    if (d - radius < 0) return false;
     const double m = radius / texel_ + pcf_ + 2;
-    if (max_depth_.empty() || s < m || t < m || s > n - m || t > n - m || d - radius < 0) return false;
-    const double bias = 2.0 * texel_ + eps_;
-    return d - radius - bias > double(max_depth_[size_t(t) * n + size_t(s)]);
+    for (const Tile& tile : tiles_) {
+      const double s = (pr - tile.x0) / texel_, t = (pu - tile.y0) / texel_;
+      const int n = tile.image.n;
+      if (tile.max_depth.empty() || s < m || t < m || s > n - m || t > n - m) continue;
+      const double bias = 2.0 * texel_ + eps_;
+      return d - radius - bias > double(tile.max_depth[size_t(t) * n + size_t(s)]);
+    }
+    return false;
   }
 
   // Along a segment s, t and d are linear: its points' texels lie in the bounding box of its
   // ends' texels and their depth is at least the nearer end's, so the box's max over the
-  // filtered depth proves every dark_within() along it.
+  // filtered depth proves every dark_within() along it (in the first tile holding the box).
   bool dark_along(const dvec3& a, const dvec3& b, double radius) const override {
-    if (!(radius <= reach_) || !(reach_ > 0) || dark_.levels.empty()) return false;
-    const double sa = (glm::dot(a, r_) - x0_) / texel_, ta = (glm::dot(a, u_) - y0_) / texel_;
-    const double sb = (glm::dot(b, r_) - x0_) / texel_, tb = (glm::dot(b, u_) - y0_) / texel_;
+    if (!(radius <= reach_) || !(reach_ > 0)) return false;
+    const double ar = glm::dot(a, r_), au = glm::dot(a, u_), br = glm::dot(b, r_), bu = glm::dot(b, u_);
     const double dmin = std::min(glm::dot(a, f_), glm::dot(b, f_)) - z0_;
-    const int n = image_.n;
     const double m = radius / texel_ + pcf_ + 2;
-    const double s0 = std::min(sa, sb), s1 = std::max(sa, sb), t0 = std::min(ta, tb), t1 = std::max(ta, tb);
-    if (!(s0 >= m && t0 >= m && s1 <= n - m && t1 <= n - m)) return false;
-    const double mx = dark_.max_over(int(s0), int(s1), int(t0), int(t1));
-    const double bias = 2.0 * texel_ + eps_;
-    return dmin - radius - bias - 1e-9 * (std::fabs(dmin) + texel_) > mx;
+    for (const Tile& tile : tiles_) {
+      if (tile.dark.levels.empty()) continue;
+      const double sa = (ar - tile.x0) / texel_, ta = (au - tile.y0) / texel_;
+      const double sb = (br - tile.x0) / texel_, tb = (bu - tile.y0) / texel_;
+      const int n = tile.image.n;
+      const double s0 = std::min(sa, sb), s1 = std::max(sa, sb), t0 = std::min(ta, tb), t1 = std::max(ta, tb);
+      if (!(s0 >= m && t0 >= m && s1 <= n - m && t1 <= n - m)) continue;
+      const double mx = tile.dark.max_over(int(s0), int(s1), int(t0), int(t1));
+      const double bias = 2.0 * texel_ + eps_;
+      return dmin - radius - bias - 1e-9 * (std::fabs(dmin) + texel_) > mx;
+    }
+    return false;
   }
 
+  double texel_size() const override { return texel_; }
+
   std::string describe() const override {
-    return "shadow map " + std::to_string(image_.n) + "² orthographic, PCF radius " + std::to_string(pcf_);
+    if (!tiled_)
+      return "shadow map " + std::to_string(tiles_[0].image.n) + "² orthographic, PCF radius " + std::to_string(pcf_);
+    std::string sizes;
+    for (const Tile& t : tiles_) sizes += (sizes.empty() ? "" : ", ") + std::to_string(t.image.n) + "²";
+    char texel[32];
+    std::snprintf(texel, sizeof texel, "%.4g", texel_);
+    return "shadow map orthographic, " + std::to_string(tiles_.size()) + " tile(s) fitted to the active voxels (" +
+           sizes + "), texel " + texel + ", PCF radius " + std::to_string(pcf_);
   }
 
  private:
+  struct Tile {
+    double x0, y0;  // light-plane corner (along r_, u_) of texel (0, 0)
+    DepthImage image;
+    std::vector<float> max_depth;  // max filter of the depth, radius dark_radius texels
+    DepthImage dark;               // max_depth and its max pyramid (dark_along)
+    int dark_radius;
+  };
   ExactShadow exact_;
   dvec3 f_, r_, u_;
-  double x0_ = 0, y0_ = 0, z0_ = 0, extent_ = 1, texel_ = 1;
-  DepthImage image_;
-  std::vector<float> max_depth_;  // max filter of the depth, radius dark_radius_ texels
-  DepthImage dark_;               // max_depth_ and its max pyramid (dark_along)
+  double z0_ = 0, texel_ = 1;
+  std::vector<Tile> tiles_;
+  bool tiled_ = false;
   double reach_ = 0;
-  int dark_radius_ = 0;
   int pcf_;
   double eps_;
 };
 
 }  // namespace
+
+std::string fit_key(const Geometry& geometry, const LightModel& light, const VisibilityOptions& o) {
+  if (!geometry.has_casters() || o.mode != ShadowMode::kShadowMap || !light.at_infinity() || !o.probe) return "";
+  std::string k;
+  char buf[32];
+  for (const Rect& q : ortho_frame(geometry, light, o).rects)
+    for (double v : {q.x0, q.x1, q.y0, q.y1}) {
+      std::snprintf(buf, sizeof buf, "%.17g,", v);
+      k += buf;
+    }
+  return k;
+}
 
 std::unique_ptr<Visibility> make_visibility(const Geometry& geometry, const LightModel& light,
                                             const VisibilityOptions& o, Progress& progress) {

@@ -29,7 +29,8 @@ double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion
 
 /// What the frames of a sequence share, kept by the caller across render() calls: the
 /// lights and their visibility (the shadow maps of the static geometry), reused while the
-/// lights, the shadow options, the volume's bounds and the ray offset stay the same (a
+/// lights, the shadow options, the volume's bounds, the active clusters a directional
+/// light's map is fitted to and the ray offset stay the same (a
 /// keyed light or camera rebuilds them). One per sequence and geometry; not thread-safe.
 class RenderCache {
  public:

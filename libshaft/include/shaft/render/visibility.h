@@ -4,7 +4,9 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
+#include <string>
 
 #include "shaft/core/progress.h"
 #include "shaft/render/geometry.h"
@@ -25,6 +27,8 @@ class Visibility {
   /// Conservative, for a whole segment a–b: true only when dark_within(p, radius) would hold
   /// for every point p of it (so a march may skip its samples without testing each).
   virtual bool dark_along(const dvec3& /*a*/, const dvec3& /*b*/, double /*radius*/) const { return false; }
+  /// World size of a shadow-map texel (orthographic maps); 0 for the others.
+  virtual double texel_size() const { return 0; }
   /// True when this visibility does no work (always 1).
   virtual bool trivial() const { return false; }
   /// A short description for the log ("shadow map 1024² perspective", "exact", "none").
@@ -38,6 +42,13 @@ struct VisibilityOptions {
   /// Region the lookups fall in (the volume bounds dilated by the neighbour radius):
   /// a directional light's orthographic map covers it.
   dvec3 region_min{-1}, region_max{1};
+  /// Where the active voxels are: true when the ray o + t·d, t ∈ [0, tmax] (|d| = 1), meets
+  /// an active leaf (Medium::Sampler::spans), with [t0, t1] the first span's start and the
+  /// last one's end. When set, a directional light's map is fitted to the clusters it finds
+  /// (docs/render.md "Shadow modes"); called from one thread.
+  std::function<bool(const dvec3& o, const dvec3& d, double tmax, double& t0, double& t1)> probe;
+  /// The grid's voxel size (world units) and how far region_min/max dilate the bounds.
+  double voxel_size = 0, dilate = 0;
   /// Largest radius dark_within() is asked about (world units): the neighbour reach.
   double reach = 0;
   /// Ray offset (world units) that avoids self-intersection.
@@ -48,5 +59,10 @@ struct VisibilityOptions {
 /// rendered here (in parallel, deterministic), reporting through `progress`.
 std::unique_ptr<Visibility> make_visibility(const Geometry& geometry, const LightModel& light,
                                             const VisibilityOptions& options, Progress& progress);
+
+/// What the map of `light` is fitted to beyond `options`' numbers (the active clusters a
+/// directional light's map tiles), as text: part of RenderCache's key, so that a sequence
+/// whose dust moves inside fixed bounds never reuses a map fitted to another frame.
+std::string fit_key(const Geometry& geometry, const LightModel& light, const VisibilityOptions& options);
 
 }  // namespace shaft
