@@ -36,6 +36,10 @@ void write_grid(const std::string& path, const GridSpec& s) {
           va.setValue(c, s.direction_field ? s.direction_field(c) : hashed_direction(x, y, z));
         }
       }
+  for (const openvdb::Coord& c : s.extra) {
+    da.setValue(c, s.density);
+    if (s.with_direction) va.setValue(c, openvdb::Vec3s(0.f, 0.f, 1.f));
+  }
   openvdb::GridPtrVec grids{density};
   if (s.with_direction) grids.push_back(dir);
   openvdb::io::File(path).write(grids);

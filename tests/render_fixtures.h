@@ -7,6 +7,7 @@
 #include <fstream>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -43,6 +44,8 @@ struct GridSpec {
   std::function<float(const openvdb::Coord&)> field;
   /// The direction per voxel; when set, overrides the hashed unit vectors.
   std::function<openvdb::Vec3s(const openvdb::Coord&)> direction_field;
+  /// Further active voxels outside the box (d̄ = `density`, direction +z).
+  std::vector<openvdb::Coord> extra;
 };
 
 /// A unit vector uniform on the sphere from the hash of the voxel (z = 2u − 1, φ = 2πv).

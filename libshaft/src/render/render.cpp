@@ -135,26 +135,20 @@ VisibilityOptions visibility_options(const Scene& scene, const Medium& medium, d
   vo.region_max = info.world_max + dvec3(vo.dilate);
   vo.voxel_size = vs;
   vo.epsilon = eps;
-  // The probe: the first and last active voxel along the ray, sampled every half voxel
-  // inside the active leaves' spans (the leaves' empty padding would widen the fit).
+  // The probe: does the ray cross an active leaf, and an active voxel (sampled every half
+  // voxel inside the leaves' spans)?
   std::shared_ptr<Medium::Sampler> sampler = medium.make_sampler();
   auto spans = std::make_shared<std::vector<Span>>();
-  vo.probe = [sampler, spans, vs](const dvec3& o, const dvec3& d, double tmax, double& t0, double& t1) {
+  vo.probe = [sampler, spans, vs](const dvec3& o, const dvec3& d, double tmax, bool& active_voxel) {
     sampler->spans(o, d, 0.0, tmax, *spans);
-    bool active = false, found = false;
-    for (auto it = spans->begin(); it != spans->end() && !found; ++it)
-      for (double t = it->t0; t <= it->t1 && !found; t += 0.5 * vs) {
+    bool active = false;
+    active_voxel = false;
+    for (auto it = spans->begin(); it != spans->end() && !active_voxel; ++it)
+      for (double t = it->t0; t <= it->t1 && !active_voxel; t += 0.5 * vs) {
         sampler->density(o + t * d, false, active);
-        if (active) t0 = t, found = true;
+        active_voxel = active;
       }
-    if (!found) return false;
-    found = false;
-    for (auto it = spans->rbegin(); it != spans->rend() && !found; ++it)
-      for (double t = it->t1; t >= it->t0 && !found; t -= 0.5 * vs) {
-        sampler->density(o + t * d, false, active);
-        if (active) t1 = t, found = true;
-      }
-    return true;
+    return !spans->empty();
   };
   return vo;
 }

@@ -355,7 +355,8 @@ class PerspectiveShadowMap final : public Visibility {
 // The rectangles (light-plane coordinates along r and u) an orthographic map must cover: the
 // active clusters, as the probe finds them. Rays along f through a lattice of spacing h over
 // the region's rectangle ask the probe whether they cross an active voxel: a lattice point
-// that answers yes is the projection of a point of an active voxel. Those points, dilated
+// that answers yes is the projection of a point of an active voxel (one that crosses only an
+// active leaf, e.g. of an isolated voxel the lattice steps over, stands for the leaf). Those points, dilated
 // by M = h + (voxel + reach)·|axis|₁ per light-plane axis (the lattice's gaps; how far a
 // voxel, and the reach's box around it, extend in projection; D = ⌈M/h⌉ cells), form 8-connected components: the clusters. A
 // cluster's rectangle is its points' bounding box grown by M, clipped to the region's own
@@ -376,15 +377,18 @@ std::vector<Rect> active_rects(const VisibilityOptions& o, const dvec3& f, const
   const double h = std::max(2 * vs, std::max(region.x1 - region.x0, region.y1 - region.y0) / 1024);
   auto l1 = [](const dvec3& v) { return std::fabs(v.x) + std::fabs(v.y) + std::fabs(v.z); };
   const double Mx = h + (vs + o.dilate) * l1(r), My = h + (vs + o.dilate) * l1(u);
-  const int D = int(std::ceil(std::max(Mx, My) / h));
+  // A ray through an active leaf that samples none of its active voxels (an isolated voxel
+  // between the lattice's rays) stands for the whole leaf: 8 voxels, dilated by one.
+  const double Lx = Mx + 9 * vs * l1(r), Ly = My + 9 * vs * l1(u);
+  const int D = int(std::ceil(std::max(Lx, Ly) / h));
   const int nx = int(std::ceil((region.x1 - region.x0) / h)) + 1, ny = int(std::ceil((region.y1 - region.y0) / h)) + 1;
   const int W = nx + 2 * D, H = ny + 2 * D;
   std::vector<uint8_t> hit(size_t(W) * H, 0);
   for (int j = 0; j < ny; ++j)
     for (int i = 0; i < nx; ++i) {
       const dvec3 org = (region.x0 + i * h) * r + (region.y0 + j * h) * u + z0 * f;
-      double t0 = 0, t1 = 0;
-      if (o.probe(org, f, z1 - z0, t0, t1)) hit[size_t(j + D) * W + size_t(i + D)] = 1;
+      bool voxel = false;
+      if (o.probe(org, f, z1 - z0, voxel)) hit[size_t(j + D) * W + size_t(i + D)] = voxel ? 2 : 1;
     }
   // Dilate by D cells (separable max), then label 8-connected components by flood fill.
   std::vector<uint8_t> a(hit.size(), 0), b(hit.size(), 0);
@@ -400,14 +404,15 @@ std::vector<Rect> active_rects(const VisibilityOptions& o, const dvec3& f, const
   std::vector<int> stack;
   for (int start = 0; start < W * H; ++start) {
     if (!b[size_t(start)]) continue;
-    int i0 = W, i1 = -1, j0 = H, j1 = -1;
+    int i0 = W, i1 = -1, j0 = H, j1 = -1, l0 = W, l1c = -1, k0 = H, k1 = -1;
     b[size_t(start)] = 0;
     stack = {start};
     while (!stack.empty()) {
       const int c = stack.back();
       stack.pop_back();
       const int ci = c % W, cj = c / W;
-      if (hit[size_t(c)]) i0 = std::min(i0, ci), i1 = std::max(i1, ci), j0 = std::min(j0, cj), j1 = std::max(j1, cj);
+      if (hit[size_t(c)] == 2) i0 = std::min(i0, ci), i1 = std::max(i1, ci), j0 = std::min(j0, cj), j1 = std::max(j1, cj);
+      if (hit[size_t(c)] == 1) l0 = std::min(l0, ci), l1c = std::max(l1c, ci), k0 = std::min(k0, cj), k1 = std::max(k1, cj);
       for (int dj = -1; dj <= 1; ++dj)
         for (int di = -1; di <= 1; ++di) {
           const int ni = ci + di, nj = cj + dj;
@@ -416,7 +421,14 @@ std::vector<Rect> active_rects(const VisibilityOptions& o, const dvec3& f, const
           stack.push_back(nj * W + ni);
         }
     }
-    // Cell (i, j) is the lattice point region.x0 + (i − D)·h, region.y0 + (j − D)·h.
+    // Cell (i, j) is the lattice point region.x0 + (i − D)·h, region.y0 + (j − D)·h. A
+    // cluster with sampled active voxels is fitted to them (its leaves' padding is empty);
+    // one of leaf hits alone, to the leaves.
+    if (i1 < 0) {
+      rects.push_back({std::max(region.x0, region.x0 + (l0 - D) * h - Lx), std::min(region.x1, region.x0 + (l1c - D) * h + Lx),
+                       std::max(region.y0, region.y0 + (k0 - D) * h - Ly), std::min(region.y1, region.y0 + (k1 - D) * h + Ly)});
+      continue;
+    }
     rects.push_back({std::max(region.x0, region.x0 + (i0 - D) * h - Mx), std::min(region.x1, region.x0 + (i1 - D) * h + Mx),
                      std::max(region.y0, region.y0 + (j0 - D) * h - My), std::min(region.y1, region.y0 + (j1 - D) * h + My)});
   }

@@ -43,10 +43,10 @@ struct VisibilityOptions {
   /// a directional light's orthographic map covers it.
   dvec3 region_min{-1}, region_max{1};
   /// Where the active voxels are: true when the ray o + t·d, t ∈ [0, tmax] (|d| = 1), meets
-  /// an active leaf (Medium::Sampler::spans), with [t0, t1] the first span's start and the
-  /// last one's end. When set, a directional light's map is fitted to the clusters it finds
+  /// an active leaf (Medium::Sampler::spans); `active_voxel`: a point of the ray found inside
+  /// an active voxel. When set, a directional light's map is fitted to the clusters it finds
   /// (docs/render.md "Shadow modes"); called from one thread.
-  std::function<bool(const dvec3& o, const dvec3& d, double tmax, double& t0, double& t1)> probe;
+  std::function<bool(const dvec3& o, const dvec3& d, double tmax, bool& active_voxel)> probe;
   /// The grid's voxel size (world units) and how far region_min/max dilate the bounds.
   double voxel_size = 0, dilate = 0;
   /// Largest radius dark_within() is asked about (world units): the neighbour reach.
