@@ -6,7 +6,7 @@
 
 Renders the default scene (grids/default_scene.json; bake grids/default.recipe.json first)
 three ways: the default dust; the same dust plus ONE far active voxel (d̄ = 0.5, 6 world units
-beyond the room, outside the view, so it adds no lit sample on screen); plus FOUR far voxels
+beyond the dust, behind the camera, so it adds no sample on screen); plus FOUR far voxels
 in different directions. A far voxel stretches the volume's bounding box. Before the fit, a
 directional light's shadow map spanned that box, so its texels coarsened and the march proved
 less darkness (more evaluated steps); with the map fitted to the active clusters, the steps
@@ -35,8 +35,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "bench"))
 import exrio  # noqa: E402
 
-# Far voxels (world coordinates): beyond the room's walls, outside the camera's view.
-FAR = [(8.0, 0.0, 1.0), (-8.0, 5.0, 2.0), (0.0, -8.0, 0.5), (3.0, 6.0, 7.0)]
+# Far voxels (world coordinates): behind the camera (so never on screen), 4-6 units beyond
+# the dust's bounds.
+FAR = [(-8.0, 0.0, 1.0), (-8.0, 5.0, 2.0), (-6.0, -6.0, 0.5), (-5.0, 3.0, 7.0)]
 
 
 def write_variant(src, dst, points):
