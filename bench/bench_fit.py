@@ -57,10 +57,10 @@ def write_variant(src, dst, points):
     vdb.write(dst, grids=out, metadata=fm)
 
 
-def run(exe, scene, out, preset):
+def run(exe, scene, out, preset, extra=()):
     t0 = time.perf_counter()
-    r = subprocess.run([exe, scene, "-o", out, "--preset", preset], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                       text=True)
+    r = subprocess.run([exe, scene, "-o", out, "--preset", preset, *extra], stdout=subprocess.PIPE,
+                       stderr=subprocess.STDOUT, text=True)
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         sys.exit(f"{exe} {scene}: exit {r.returncode}: {r.stdout.strip()}")
@@ -86,6 +86,9 @@ def main():
     ap.add_argument("--before", help="another shaft-render (e.g. a copy of main's) to run interleaved")
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--preset", default="preview")
+    ap.add_argument("--reference", action="store_true",
+                    help="also render each variant with render.shadow=exact (the shadow map's limit at zero "
+                         "texel size, all else equal) and print each image's rel. RMSE against it")
     a = ap.parse_args()
     src = os.path.join(ROOT, "grids", "default_dust.vdb")
     if not os.path.exists(src):
@@ -114,14 +117,23 @@ def main():
         load = os.getloadavg()
         print(f"bench_fit: default scene, --preset {a.preset}, medians of {a.runs} interleaved runs; "
               f"load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
-        print(f"{'variant':<16}{'binary':<8}{'steps':>11}{'render s':>10}{'wall s':>8}{'rel RMSE':>10}  shadow map")
+        if a.reference:
+            for name, pts in variants:
+                run(exes[0][1], scenes[name], os.path.join(tmp, f"exact_{len(pts)}.exr"), a.preset,
+                    ("--set", "render.shadow=exact"))
+        print("rel RMSE: against the default dust's image of the same binary"
+              + ("; vs exact: against the variant rendered with render.shadow=exact" if a.reference else ""))
+        print(f"{'variant':<16}{'binary':<8}{'steps':>11}{'render s':>10}{'wall s':>8}{'rel RMSE':>10}"
+              + (f"{'vs exact':>10}" if a.reference else "") + "  shadow map")
         for name, pts in variants:
             for tag, _exe in exes:
                 r = res[(name, tag)]
                 steps = r[0][0]
                 rmse = rel_rmse(os.path.join(tmp, f"{tag}_{len(pts)}.exr"), os.path.join(tmp, f"{tag}_0.exr"))
+                ref = (f"{rel_rmse(os.path.join(tmp, f'{tag}_{len(pts)}.exr'), os.path.join(tmp, f'exact_{len(pts)}.exr')):>10.2e}"
+                       if a.reference else "")
                 print(f"{name:<16}{tag:<8}{steps:>11}{statistics.median(x[1] for x in r):>10.3f}"
-                      f"{statistics.median(x[2] for x in r):>8.3f}{rmse:>10.2e}  {r[0][3]}")
+                      f"{statistics.median(x[2] for x in r):>8.3f}{rmse:>10.2e}{ref}  {r[0][3]}")
 
 
 if __name__ == "__main__":
