@@ -7,7 +7,8 @@
 Renders the default scene (grids/default_scene.json; bake grids/default.recipe.json first)
 three ways: the default dust; the same dust plus ONE far active voxel (d̄ = 0.5, 6 world units
 beyond the dust, behind the camera, so it adds no sample on screen); plus FOUR far voxels
-in different directions. A far voxel stretches the volume's bounding box. Before the fit, a
+in different directions; plus one voxel 100 units away (bounding box ~50× the dust's
+along one axis). A far voxel stretches the volume's bounding box. Before the fit, a
 directional light's shadow map spanned that box, so its texels coarsened and the march proved
 less darkness (more evaluated steps); with the map fitted to the active clusters, the steps
 and the time stay those of the default dust.
@@ -97,29 +98,31 @@ def main():
     with open(os.path.join(ROOT, "grids", "default_scene.json")) as f:
         base_doc = json.load(f)
     with tempfile.TemporaryDirectory(prefix="bench_fit_") as tmp:
-        variants = [("default dust", []), ("+1 far voxel", FAR[:1]), ("+4 far voxels", FAR)]
+        variants = [("default dust", []), ("+1 far voxel", FAR[:1]), ("+4 far voxels", FAR),
+                    ("+1 at 100 units", [(-100.0, 0.0, 1.0)])]
         scenes = {}
+        vi = {name: i for i, (name, _pts) in enumerate(variants)}  # file names: the variant's index
         for name, pts in variants:
-            vpath = src if not pts else os.path.join(tmp, f"far{len(pts)}.vdb")
+            vpath = src if not pts else os.path.join(tmp, f"far{vi[name]}.vdb")
             if pts:
                 write_variant(src, vpath, pts)
             doc = json.loads(json.dumps(base_doc))
             doc["volume"]["path"] = vpath
-            scenes[name] = os.path.join(tmp, f"scene{len(pts)}.json")
+            scenes[name] = os.path.join(tmp, f"scene{vi[name]}.json")
             with open(scenes[name], "w") as f:
                 json.dump(doc, f)
         res = {}
         for _ in range(a.runs):
             for name, _pts in variants:
                 for tag, exe in exes:
-                    out = os.path.join(tmp, f"{tag}_{len(_pts)}.exr")
+                    out = os.path.join(tmp, f"{tag}_{vi[name]}.exr")
                     res.setdefault((name, tag), []).append(run(exe, scenes[name], out, a.preset))
         load = os.getloadavg()
         print(f"bench_fit: default scene, --preset {a.preset}, medians of {a.runs} interleaved runs; "
               f"load {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
         if a.reference:
             for name, pts in variants:
-                run(exes[0][1], scenes[name], os.path.join(tmp, f"exact_{len(pts)}.exr"), a.preset,
+                run(exes[0][1], scenes[name], os.path.join(tmp, f"exact_{vi[name]}.exr"), a.preset,
                     ("--set", "render.shadow=exact"))
         print("rel RMSE: against the default dust's image of the same binary"
               + ("; vs exact: against the variant rendered with render.shadow=exact" if a.reference else ""))
@@ -129,8 +132,8 @@ def main():
             for tag, _exe in exes:
                 r = res[(name, tag)]
                 steps = r[0][0]
-                rmse = rel_rmse(os.path.join(tmp, f"{tag}_{len(pts)}.exr"), os.path.join(tmp, f"{tag}_0.exr"))
-                ref = (f"{rel_rmse(os.path.join(tmp, f'{tag}_{len(pts)}.exr'), os.path.join(tmp, f'exact_{len(pts)}.exr')):>10.2e}"
+                rmse = rel_rmse(os.path.join(tmp, f"{tag}_{vi[name]}.exr"), os.path.join(tmp, f"{tag}_0.exr"))
+                ref = (f"{rel_rmse(os.path.join(tmp, f'{tag}_{vi[name]}.exr'), os.path.join(tmp, f'exact_{vi[name]}.exr')):>10.2e}"
                        if a.reference else "")
                 print(f"{name:<16}{tag:<8}{steps:>11}{statistics.median(x[1] for x in r):>10.3f}"
                       f"{statistics.median(x[2] for x in r):>8.3f}{rmse:>10.2e}{ref}  {r[0][3]}")
