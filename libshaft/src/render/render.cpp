@@ -170,8 +170,9 @@ LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& 
 
 // What the shadowing of the lights depends on, as text: the lights as scene_to_json resolves
 // them (every field a LightModel is built from; a field missing there is missing from the
-// scene's replay too, and RenderCacheKey tests catch it), the visibility options, the voxel
-// size and the active clusters each map is fitted to (fit_key).
+// scene's replay too; ShadowFit.CacheKeyCoversEveryLightField changes each resolved field in
+// turn), the visibility options, the voxel size and the active clusters each map is fitted
+// to (fit_key).
 std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps) {
   const MediumInfo& info = medium.info();
   std::string k = scene_to_json(scene)["lights"].dump() + ";";

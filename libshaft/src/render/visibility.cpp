@@ -356,10 +356,11 @@ class PerspectiveShadowMap final : public Visibility {
 // active clusters, as the probe finds them. Rays along f through a lattice of spacing h over
 // the region's rectangle ask the probe whether they cross an active voxel: a lattice point
 // that answers yes is the projection of a point of an active voxel (one that crosses only an
-// active leaf, e.g. of an isolated voxel the lattice steps over, stands for the leaf). Those points, dilated
-// by M = h + (voxel + reach)·|axis|₁ per light-plane axis (the lattice's gaps; how far a
-// voxel, and the reach's box around it, extend in projection; D = ⌈M/h⌉ cells), form 8-connected components: the clusters. A
-// cluster's rectangle is its points' bounding box grown by M, clipped to the region's own
+// active leaf, e.g. of an isolated voxel the lattice steps over, stands for the leaf). Those
+// points, dilated by M = h + (voxel + reach)·|axis|₁ per light-plane axis (the lattice's
+// gaps; how far a voxel, and the reach's box around it, extend in projection; a leaf's hit
+// by 9 voxels more; D cells), form 8-connected components: the clusters. A cluster's
+// rectangle is its points' bounding box grown by M, clipped to the region's own
 // rectangle (the projection of the bounds dilated by the reach): a volume whose active
 // voxels fill its bounds gets exactly the region's rectangle. Overlapping rectangles merge.
 // Empty when there is no probe.
