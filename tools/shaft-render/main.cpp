@@ -8,12 +8,15 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <exception>
 #include <filesystem>
 #include <ctime>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <tbb/task_group.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/file_hash.h"
@@ -167,6 +170,58 @@ class PhaseClock {
   std::string text_;
 };
 
+// The fingerprint (render/fingerprint.h) and the SHA-256 of every input (shaft:input_hashes)
+// read each input file once more, the .vdb included: they need nothing of the load, so they
+// run as TBB tasks while the grids load, on a second core when --threads allows one (with one
+// thread the tasks run in turn when waited for). Errors are kept and rethrown in a fixed
+// order after the load: the load's first, since it names a missing or broken input better.
+class InputDigests {
+ public:
+  InputDigests(const shaft::Scene& scene, const std::vector<std::string>& inputs) {
+    group_.run([this, &scene] { capture(fp_error_, [&] { fp_ = shaft::fingerprint(scene); }); });
+    group_.run([this, &inputs] {
+      capture(hash_error_, [&] {
+        shaft::Json hashes = shaft::Json::object();
+        for (const auto& in : inputs)
+          hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
+        hashes_ = hashes.dump();
+      });
+    });
+  }
+  InputDigests(const InputDigests&) = delete;
+  InputDigests& operator=(const InputDigests&) = delete;
+  ~InputDigests() { wait(); }  // never leave a task reading after the frame is gone
+  void wait() {
+    if (!waited_) group_.wait();
+    waited_ = true;
+  }
+  const shaft::RenderFingerprint& fingerprint() {
+    wait();
+    if (fp_error_) std::rethrow_exception(fp_error_);
+    return fp_;
+  }
+  const std::string& hashes() {
+    wait();
+    if (hash_error_) std::rethrow_exception(hash_error_);
+    return hashes_;
+  }
+
+ private:
+  template <class F>
+  static void capture(std::exception_ptr& error, F&& f) {
+    try {
+      f();
+    } catch (...) {
+      error = std::current_exception();
+    }
+  }
+  tbb::task_group group_;
+  bool waited_ = false;
+  shaft::RenderFingerprint fp_;
+  std::string hashes_;
+  std::exception_ptr fp_error_, hash_error_;
+};
+
 // One frame: the scene (its volume.path already the frame's file) → the EXR at `output`.
 // The geometry is shared by every frame of a sequence (it does not move).
 struct FrameResult {
@@ -199,7 +254,15 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                       "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
   const auto t0 = std::chrono::steady_clock::now();
   PhaseClock clock;
-  const shaft::Medium medium(scene.volume, need_direction);
+  InputDigests digests(scene, inputs);
+  std::optional<shaft::Medium> loaded;
+  try {
+    loaded.emplace(scene.volume, need_direction);
+  } catch (...) {
+    digests.wait();  // the load's error wins; the digests' (if any) are dropped
+    throw;
+  }
+  const shaft::Medium& medium = *loaded;
   clock.lap("load");
   const shaft::MediumInfo& mi = medium.info();
   if (report) {
@@ -227,8 +290,9 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
   // After the loads: they name a missing or broken input better than the digest would.
-  const shaft::RenderFingerprint fp = shaft::fingerprint(scene);
-  clock.lap("fingerprint");
+  const shaft::RenderFingerprint fp = digests.fingerprint();
+  const std::string input_hashes = digests.hashes();
+  clock.lap("digests");
   if (o.resume && already_done(output, fp.id, out_region)) {
     if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
                                output.c_str(), fp.id.c_str());
@@ -269,12 +333,7 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   attrs["shaft:volume"] = mi.path;
   attrs["shaft:scene_file"] = std::filesystem::absolute(o.scene).lexically_normal().string();
   attrs["shaft:command_line"] = o.command_line;
-  {
-    shaft::Json hashes = shaft::Json::object();
-    for (const auto& in : inputs) hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
-    attrs["shaft:input_hashes"] = hashes.dump();
-  }
-  clock.lap("input hashes");
+  attrs["shaft:input_hashes"] = input_hashes;
   const std::map<std::string, std::array<double, 16>> matrices{
       {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
   attrs["shaft:fingerprint"] = fp.id;

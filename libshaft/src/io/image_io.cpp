@@ -19,9 +19,11 @@
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfMatrixAttribute.h>
 #include <OpenEXR/ImfStringAttribute.h>
+#include <OpenEXR/ImfThreading.h>
 #include <png.h>
 // jpeglib.h needs FILE and size_t declared before it (cstdio, cstddef above).
 #include <jpeglib.h>
+#include <tbb/global_control.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
@@ -219,9 +221,14 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
+    // ZIP compresses blocks of 16 lines independently: OpenEXR's pool compresses them on the
+    // cores TBB may use (--threads), and writes them in order, so the bytes do not depend on
+    // the thread count. One thread: no pool, the blocks compressed in turn.
+    const int threads = int(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+    if (Imf::globalThreadCount() != (threads > 1 ? threads : 0)) Imf::setGlobalThreadCount(threads > 1 ? threads : 0);
     ExrOutStream stream(out.stream(), path);
     {
-      Imf::OutputFile file(stream, header);
+      Imf::OutputFile file(stream, header, Imf::globalThreadCount());
       file.setFrameBuffer(fb);
       file.writePixels(f.height);
     }  // the destructor writes the line offset table
