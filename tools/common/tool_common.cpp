@@ -5,7 +5,14 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstdint>
 #include <new>
+
+#if defined(__GLIBC__)
+#include <malloc.h>
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
 
 #include <tbb/global_control.h>
 
@@ -68,6 +75,27 @@ ThreadLimit::ThreadLimit(int threads) {
 }
 
 ThreadLimit::~ThreadLimit() = default;
+
+void prefer_huge_pages() {
+#if defined(__GLIBC__) && defined(MADV_HUGEPAGE) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+  constexpr size_t kPad = size_t(512) << 20, kMmapThreshold = size_t(32) << 20;
+  // glibc's sysmalloc grows the brk heap by the request plus M_TOP_PAD: with mmap off for one
+  // allocation, that reserves the pad now, and the heap's VMA (one mapping, extended in
+  // place) gets MADV_HUGEPAGE; later blocks are carved from it. Virtual memory only: pages
+  // are backed as they are touched. free() trims the top back to the pad, no further.
+  if (mallopt(M_TOP_PAD, int(kPad)) != 1 || mallopt(M_MMAP_MAX, 0) != 1) return;
+  void* probe = std::malloc(size_t(1) << 20);
+  mallopt(M_MMAP_MAX, 65536);  // glibc's default
+  mallopt(M_MMAP_THRESHOLD, int(kMmapThreshold));
+  if (!probe) return;
+  const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
+  const uintptr_t lo = (uintptr_t(probe) + page - 1) & ~(page - 1);
+  const uintptr_t hi = uintptr_t(sbrk(0));
+  // Only when the block came from the brk heap (not a fallback mapping elsewhere).
+  if (hi > lo && hi - lo <= 2 * kPad) madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+  std::free(probe);
+#endif
+}
 
 double parse_memory_size(const std::string& text, const std::string& option) {
   char* end = nullptr;

@@ -508,6 +508,7 @@ int render_main(const Options& o) {
 
 int main(int argc, char** argv) {
   return shaft::tool::run("shaft-render", [&]() -> int {
+    shaft::tool::prefer_huge_pages();  // the grids' leaf buffers: tens of thousands of page faults fewer
     Options o;
     o.command_line = quote_command_line(argc, argv);
     CLI::App app{"shaft-render " + shaft::version() +
