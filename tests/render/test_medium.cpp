@@ -4,9 +4,12 @@
 
 #include <functional>
 #include <limits>
+#include <memory>
+#include <sstream>
 
 #include <glm/geometric.hpp>
 #include <openvdb/openvdb.h>
+#include <tbb/global_control.h>
 
 #include "render_fixtures.h"
 #include "shaft/core/error.h"
@@ -405,5 +408,85 @@ TEST(Medium, SpansCoverTheWholeSupportAlongEdgesAndCorners) {
       }
       EXPECT_EQ(in_spans, all);
     }
+  }
+}
+
+namespace {
+
+// One load's observable result: its info and lookups at points inside and around the grid.
+std::string medium_probe(const shaft::Medium& m) {
+  const auto& i = m.info();
+  std::ostringstream os;
+  os.precision(17);
+  os << i.active_voxels << " " << i.voxel_size << " " << i.value_min << " " << i.value_max << " " << i.out_of_range
+     << " " << i.has_direction << " " << i.unit_voxels << " " << i.world_min.x << " " << i.world_max.z << "\n";
+  auto s = m.make_sampler();
+  std::vector<shaft::Span> spans;
+  for (int k = 0; k < 400; ++k) {
+    const glm::dvec3 p(-0.3 + 0.011 * k, 0.05 + 0.007 * (k % 37), 0.02 + 0.013 * (k % 23));
+    bool a1 = false, a2 = false;
+    const float tri = s->density(p, true, a1);
+    const float near = s->density(p, false, a2);
+    const glm::dvec3 d = s->direction(p, {0, 0, 0});
+    os << tri << " " << a1 << " " << near << " " << a2 << " " << d.x << " " << d.y << " " << d.z << "\n";
+    s->spans(p, glm::normalize(glm::dvec3(1, 0.3, 0.2)), 0, 10, spans);
+    for (const auto& sp : spans) os << sp.t0 << "," << sp.t1 << " ";
+  }
+  return os.str();
+}
+
+}  // namespace
+
+// The density and direction grids are read (and scanned) concurrently: the Medium at any
+// thread count is the one a serial load gives, and of several faults the one a serial load
+// meets first is reported, every time.
+TEST(Medium, ConcurrentLoadIsTheSerialLoad) {
+  const std::string dir = test_dir();
+  ForeignGrids f;
+  f.lo = 0;
+  f.hi = 21;  // several leaf nodes per axis
+  f.density = [](const openvdb::Coord& c) { return float((c.x() * 7 + c.y() * 3 + c.z()) % 11) / 10.f; };
+  f.direction = [](const openvdb::Coord& c) { return openvdb::Vec3s(float(c.x() + 1), float(c.y() % 3), -1.f); };
+  f.write(dir + "/mix.vdb");
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/mix.vdb";
+  std::string serial;
+  {
+    const tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    serial = medium_probe(shaft::Medium(vd, true));
+  }
+  for (int run = 0; run < 4; ++run) EXPECT_EQ(medium_probe(shaft::Medium(vd, true)), serial) << "run " << run;
+
+  // A NaN density and an infinite direction: the density's scan comes first.
+  f.density = [](const openvdb::Coord& c) {
+    return c == openvdb::Coord(9, 4, 5) ? std::numeric_limits<float>::quiet_NaN() : 0.5f;
+  };
+  f.direction = [](const openvdb::Coord& c) {
+    return c.x() == 2 ? openvdb::Vec3s(0, std::numeric_limits<float>::infinity(), 0) : openvdb::Vec3s(1, 0, 0);
+  };
+  f.write(dir + "/both.vdb");
+  for (int threads : {1, 2, 0}) {
+    std::unique_ptr<tbb::global_control> limit;
+    if (threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
+    for (int run = 0; run < 3; ++run) {
+      const std::string e = medium_error(dir + "/both.vdb");
+      EXPECT_NE(e.find("grid \"density\": non-finite value (nan) at voxel (9, 4, 5)"), std::string::npos)
+          << threads << " threads: " << e;
+    }
+  }
+  // A direction grid of the wrong type and a NaN density: the direction's type is checked on
+  // reading, before any scan (the serial order), so that is the error.
+  openvdb::initialize();
+  auto d = openvdb::FloatGrid::create(0.f);
+  d->setName("density");
+  auto v = openvdb::FloatGrid::create(0.f);
+  v->setName("direction");
+  d->tree().setValue(openvdb::Coord(1, 2, 3), std::numeric_limits<float>::quiet_NaN());
+  d->tree().setValue(openvdb::Coord(1, 2, 4), 0.5f);
+  v->tree().setValue(openvdb::Coord(1, 2, 3), 1.f);
+  openvdb::io::File(dir + "/wrongtype.vdb").write({d, v});
+  for (int run = 0; run < 3; ++run) {
+    const std::string e = medium_error(dir + "/wrongtype.vdb");
+    EXPECT_NE(e.find("grid \"direction\": expected a Vec3SGrid, found float grid"), std::string::npos) << e;
   }
 }

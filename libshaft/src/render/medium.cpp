@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <filesystem>
 #include <limits>
 #include <sstream>
@@ -12,6 +13,7 @@
 #include <openvdb/tools/Interpolation.h>
 #include <openvdb/tools/Morphology.h>
 #include <openvdb/tools/RayIntersector.h>
+#include <tbb/task_group.h>
 
 #include "shaft/core/error.h"
 #include "shaft/io/vdb_io.h"
@@ -132,14 +134,38 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
   // missing, truncated or corrupted file is an InputError, never a crash or a hang).
   openvdb::io::File file = open_vdb(desc.path);
+  // The two grids are read concurrently: the direction grid (three times the density's
+  // bytes) through a second handle of the file, as a TBB task (a second core when --threads
+  // allows one; with one thread it runs in turn at the wait). Every error is kept and
+  // rethrown after both reads in the order of a serial load: the density's first.
+  tbb::task_group group;
   try {
-    auto dbase = read_grid(file, desc.path, desc.density_grid);
+    const bool has_direction = file.hasGrid(desc.direction_grid);
+    openvdb::GridBase::Ptr dbase, vbase;
+    std::exception_ptr derr, verr;
+    if (has_direction)
+      group.run([&] {
+        try {
+          openvdb::io::File second = open_vdb(desc.path);
+          vbase = second.readGrid(desc.direction_grid);
+          second.close();
+        } catch (...) {
+          verr = std::current_exception();
+        }
+      });
+    try {
+      dbase = read_grid(file, desc.path, desc.density_grid);
+    } catch (...) {
+      derr = std::current_exception();
+    }
+    group.wait();
+    if (derr) std::rethrow_exception(derr);
     impl_->density = openvdb::gridPtrCast<openvdb::FloatGrid>(dbase);
     if (!impl_->density)
       throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": expected a FloatGrid, found " +
                        dbase->valueType() + " grid");
-    if (file.hasGrid(desc.direction_grid)) {
-      auto vbase = file.readGrid(desc.direction_grid);
+    if (has_direction) {
+      if (verr) std::rethrow_exception(verr);
       impl_->direction = openvdb::gridPtrCast<openvdb::Vec3SGrid>(vbase);
       if (!impl_->direction)
         throw InputError(desc.path + ": grid \"" + desc.direction_grid + "\": expected a Vec3SGrid, found " +
@@ -149,7 +175,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
                        "\" (needed by the I_s term; set model.is_gain=0 to render without it); the file holds " +
                        type_list(file));
     }
-    const openvdb::MetaMap::Ptr file_meta = file.getMetadata();
+  const openvdb::MetaMap::Ptr file_meta = file.getMetadata();
     const double unit = recorded_unit(*impl_->density, file_meta.get());
     // In voxels of the file's own transform, so that volume.scale scales both alike.
     if (unit > 0) info_.unit_voxels = unit / impl_->density->voxelSize()[0];
@@ -179,8 +205,22 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   info_.active_voxels = dg.activeVoxelCount();
   if (info_.active_voxels == 0)
     throw InputError(desc.path + ": grid \"" + desc.density_grid + "\" has no active voxels; nothing to render");
+  // The direction scan runs beside the density's scan and the span dilation below; its error,
+  // if any, after theirs (the serial order).
+  std::exception_ptr direction_error;
+  if (impl_->direction)
+    group.run([&] {
+      try {
+        scan_direction(*impl_->direction, desc);
+      } catch (...) {
+        direction_error = std::current_exception();
+      }
+    });
+  struct Join {  // no task outlives this frame, whatever throws
+    tbb::task_group& g;
+    ~Join() { g.wait(); }
+  } join{group};
   scan_density(dg, desc, info_);
-  if (impl_->direction) scan_direction(*impl_->direction, desc);
   const openvdb::CoordBBox box = dg.evalActiveVoxelBoundingBox();
   const openvdb::Vec3d lo = dg.indexToWorld(box.min().asVec3d() - openvdb::Vec3d(0.5));
   const openvdb::Vec3d hi = dg.indexToWorld(box.max().asVec3d() + openvdb::Vec3d(0.5));
@@ -206,6 +246,8 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
                                      openvdb::tools::PRESERVE_TILES);
   impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
+  group.wait();
+  if (direction_error) std::rethrow_exception(direction_error);
 }
 
 Medium::~Medium() = default;
