@@ -382,6 +382,37 @@ def splice(page, text):
         f.write(head + a + "\n" + text + b + rest.split(b, 1)[1])
 
 
+def coarse_end(a, b):
+    """--coarse: the cheap end of the front only, in whole-process wall time on 1 thread:
+    vdb_render at its coarse settings against shaft's cheapest setting (step 4 / cell 8, whose
+    error is already below theirs: docs/peer.md), and with --before another shaft-render,
+    interleaved, so that the ratio before and after is measured in one run."""
+    shafts = [("now", b.bin("shaft-render"))] + ([("before", a.before)] if a.before else [])
+    cfg = dict(step=4, light_volume_cell=8, transmittance="volume", spp=1)
+    vdbs = [(4, 4), (4, 2), (2, 4)]
+    walls, phases = {}, {}
+    out = os.path.join(b.work, "coarse.exr")
+    for _ in range(a.runs):
+        for v in vdbs:
+            walls.setdefault(("vdb", v), []).append(b.run_vdb(v, 1, os.path.join(b.work, "coarse_vdb.exr"))[0])
+        for label, exe in shafts:
+            b.bin = (lambda e: lambda name: e if name == "shaft-render" else os.path.join(a.build, name))(exe)
+            walls.setdefault(("shaft", label), []).append(b.run_shaft(cfg, 1, out)[0])
+            m = re.search(r"shaft-render: time: (.*)", b.last_shaft_report)
+            if m:
+                phases.setdefault(label, []).append(m.group(1))
+    b.bin = lambda name: os.path.join(a.build, name)
+    print(f"coarse end, {a.res[0]}x{a.res[1]}, 1 thread, median wall of {a.runs} interleaved runs "
+          f"(load average {os.getloadavg()[0]:.2f}):")
+    for label, _ in shafts:
+        w = statistics.median(walls[("shaft", label)])
+        print(f"  shaft-render [{label}] step 4 / cell 8: {w:.3f} s; e.g. time: {phases.get(label, ['?'])[-1]}")
+        for v in vdbs:
+            vw = statistics.median(walls[("vdb", v)])
+            print(f"    vdb_render step {v[0]:g} / shadowstep {v[1]:g}: {vw:.3f} s -> {vw / w:.1f}x")
+    return 0
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--build", default=os.path.join(ROOT, "build"), help="folder with the shaft tools")
@@ -392,6 +423,9 @@ def main():
     p.add_argument("--quick", action="store_true", help="smoke run: 48x36, 1 run, fewer settings, no docs")
     p.add_argument("--skip-facts", action="store_true", help="skip the vdb_render closed-form checks")
     p.add_argument("--keep", help="keep the images in this folder")
+    p.add_argument("--coarse", action="store_true",
+                   help="only the coarse end in wall time (1 thread), see coarse_end(); with --before")
+    p.add_argument("--before", help="with --coarse: another shaft-render, its runs interleaved")
     a = p.parse_args()
     if a.quick:
         a.res, a.runs, a.ref_step = "48x36", 1, 0.5
@@ -407,6 +441,8 @@ def main():
     b = Bench(a, work)
     b.bake()
     print("vdb_render " + " ".join(b.vdb_base))
+    if a.coarse:
+        return coarse_end(a, b)
     ref_info = b.reference()
     agree = b.agreement()
     for k in ("shaft_vs_ref", "shaft_vs_vdb_fine", "shaft_march_vs_ref"):
