@@ -5,6 +5,8 @@
 
 #include <array>
 #include <cstdlib>
+#include <limits>
+#include <map>
 #include <vector>
 #include <fstream>
 #include <sstream>
@@ -483,6 +485,48 @@ TEST_F(Tool, AmbientLightLightsSurfacesAndThePhysicalMedium) {
   // Segments straddling the box's faces: at most ±½ step of 0.05 voxels of optical depth.
   EXPECT_NEAR(img.channels.at("Io.R")[centre], expected, 2e-3 * expected + 1e-4) << expected;
   EXPECT_EQ(img.channels.at("Is.R")[centre], 0.f);
+}
+
+// The digests (fingerprint, input hashes) read the inputs as tasks beside the grid load: a
+// grid the load refuses still gives one error line, the load's, exit 2 and no output, at one
+// thread and at two; a good render's header holds the same hashes and fingerprint at either
+// thread count, and its report names the phases.
+TEST_F(Tool, ConcurrentDigestsKeepOneErrorAndTheHeader) {
+  GridSpec g;
+  g.hi = openvdb::Coord(15);
+  g.field = [](const openvdb::Coord& c) {
+    return c == openvdb::Coord(3, 4, 5) ? std::numeric_limits<float>::quiet_NaN() : 0.5f;
+  };
+  write_grid(dir_ + "/nan.vdb", g);
+  Json j = good_scene();
+  j["volume"]["path"] = "nan.vdb";
+  for (const char* t : {"1", "2"})
+    for (int run = 0; run < 2; ++run)
+      expect_failure(std::string("nan_") + t + "_" + std::to_string(run), j.dump(),
+                     "nan.vdb: grid \"density\": non-finite value (nan) at voxel (3, 4, 5)",
+                     std::string("--threads ") + t);
+  write_text(dir_ + "/good.json", good_scene().dump());
+  std::map<std::string, std::string> first;
+  for (const char* t : {"1", "2"}) {
+    SCOPED_TRACE(t);
+    const std::string out = dir_ + "/good_" + t + ".exr";
+    const ToolRun r = run(dir_, dir_ + "/good.json -o " + out + " --threads " + t);
+    ASSERT_EQ(r.code, 0) << r.err;
+    EXPECT_NE(r.err.find("shaft-render: time: load "), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(", digests "), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find(", write exr "), std::string::npos) << r.err;
+    const shaft::ExrImage img = shaft::read_exr(out);
+    const std::string hashes = img.attributes.at("shaft:input_hashes");
+    EXPECT_NE(hashes.find(dir_ + "/dust.vdb\":\"sha256:"), std::string::npos) << hashes;
+    EXPECT_NE(hashes.find(dir_ + "/good.json\":\"sha256:"), std::string::npos) << hashes;
+    if (first.empty()) {
+      first = {{"h", hashes}, {"f", img.attributes.at("shaft:fingerprint")}, {"i", img.attributes.at("shaft:inputs")}};
+    } else {
+      EXPECT_EQ(hashes, first["h"]);
+      EXPECT_EQ(img.attributes.at("shaft:fingerprint"), first["f"]);
+      EXPECT_EQ(img.attributes.at("shaft:inputs"), first["i"]);
+    }
+  }
 }
 
 }  // namespace
