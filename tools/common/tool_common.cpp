@@ -11,6 +11,7 @@
 #if defined(__GLIBC__)
 #include <malloc.h>
 #include <sys/mman.h>
+#include <sys/resource.h>
 #include <unistd.h>
 #endif
 
@@ -83,6 +84,10 @@ void prefer_huge_pages() {
   // allocation, that reserves the pad now, and the heap's VMA (one mapping, extended in
   // place) gets MADV_HUGEPAGE; later blocks are carved from it. Virtual memory only: pages
   // are backed as they are touched. free() trims the top back to the pad, no further.
+  // Under an address-space limit (ulimit -v, set by some schedulers) the pad would count
+  // against it: leave malloc as it is.
+  struct rlimit as {};
+  if (getrlimit(RLIMIT_AS, &as) != 0 || as.rlim_cur != RLIM_INFINITY) return;
   if (mallopt(M_TOP_PAD, int(kPad)) != 1 || mallopt(M_MMAP_MAX, 0) != 1) return;
   void* probe = std::malloc(size_t(1) << 20);
   mallopt(M_MMAP_MAX, 65536);  // glibc's default

@@ -35,7 +35,8 @@ class ThreadLimit {
 /// malloc arena (glibc's brk heap) take huge pages (madvise MADV_HUGEPAGE over a 512 MiB
 /// top pad reserved now) and serves blocks up to 32 MiB from it, as glibc's
 /// glibc.malloc.hugetlb=1 tunable does for the whole process. No effect on other C
-/// libraries, under sanitizers, or where the kernel gives no huge pages.
+/// libraries, under sanitizers, under an address-space limit (ulimit -v), or where the
+/// kernel gives no huge pages.
 void prefer_huge_pages();
 
 /// Parses a size such as "512M", "2G", "1.5GiB" or a plain byte count; throws InputError.
