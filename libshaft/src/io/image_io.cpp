@@ -205,8 +205,8 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
     const Imath::Box2i data(Imath::V2i(f.x0, f.y0), Imath::V2i(f.x0 + f.width - 1, f.y0 + f.height - 1));
     Imf::Header header(display, data, float(pixel_aspect));
     header.compression() = Imf::ZIP_COMPRESSION;
-    // zlib's fastest level: 40 % less compression time than OpenEXR's default 4 for files
-    // ~2 % larger (the default scene's preview); the pixels are the same either way.
+    // zlib's fastest level: the write ~30 % shorter than at OpenEXR's default level 4, for
+    // files ~2 % larger (the default scene's preview); the pixels are the same either way.
     header.zipCompressionLevel() = 1;
     // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
     const ptrdiff_t origin = ptrdiff_t(f.x0) + ptrdiff_t(f.y0) * f.width;
