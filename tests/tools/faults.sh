@@ -83,6 +83,34 @@ check_previous() { # $1 = dir
   no_temporaries "$1"
 }
 
+# A long run (PID) sampled every 50 ms until it ends: peak RSS after 20 frames (PROGRESS_CMD
+# prints how many are done) and at the end, and the most open descriptors seen up to frame 20
+# and over the whole run. One sample may catch a frame's files, the digests and the two grid
+# reads open at once and another none of them, so the most seen may rise by a couple after
+# frame 20 without a leak; a descriptor leaked per frame (or per ten) adds 18-180.
+watch_long_run() {
+  pid=$1
+  hwm20='' hwm='' fd20='' fd_max=0 progress=0
+  while kill -0 "$pid" 2>/dev/null; do
+    h=$(awk '/^VmHWM:/ {print $2}' /proc/$pid/status 2>/dev/null)
+    n=$(ls /proc/$pid/fd 2>/dev/null | wc -l)
+    progress=$(eval "$2" 2>/dev/null)
+    progress=${progress:-0}
+    if [ -n "$h" ] && [ "$n" -gt 0 ]; then
+      hwm=$h fd_max=$((n > fd_max ? n : fd_max))
+      if [ -z "$hwm20" ] && [ "$progress" -ge 20 ]; then hwm20=$h fd20=$fd_max; fi
+    fi
+    sleep 0.05
+  done
+}
+
+check_long_run() {
+  [ -n "$hwm20" ] || fail "the run finished before frame 20 could be sampled"
+  note "figures: after 20 frames peak RSS ${hwm20} KiB, at most ${fd20} fds; at ${progress} frames peak RSS ${hwm} KiB, at most ${fd_max} fds"
+  [ "$hwm" -le $((hwm20 + hwm20 * 3 / 100 + 1024)) ] || fail "peak RSS grew from $hwm20 to $hwm KiB"
+  [ "$fd_max" -le $((fd20 + 2)) ] || fail "file descriptors grew from $fd20 to $fd_max"
+}
+
 case $case_name in
 full)
   mkdir full roomy
@@ -277,26 +305,10 @@ longrun)
   # frames stays within 3%, and the open file descriptors do not grow.
   mkdir seq
   "$BAKE" recipe.json -o 'seq/f.####.vdb' --frames 1-200 --set domain.voxel_size=0.03 2>bake.err &
-  pid=$!
-  hwm20='' fd20='' hwm='' fd=0 frame=0
-  while kill -0 $pid 2>/dev/null; do
-    h=$(awk '/^VmHWM:/ {print $2}' /proc/$pid/status 2>/dev/null)
-    n=$(ls /proc/$pid/fd 2>/dev/null | wc -l)
-    frame=$(grep -o 'frame [0-9]* (' bake.err | tail -1 | tr -dc 0-9)
-    if [ -n "$h" ] && [ "$n" -gt 0 ]; then
-      # The most descriptors seen so far: one sample may catch a frame's file open, another
-      # not, so a leak shows as a later maximum above the early one.
-      hwm=$h fd=$((n > fd ? n : fd))
-      if [ -z "$hwm20" ] && [ "${frame:-0}" -ge 21 ]; then hwm20=$h fd20=$fd; fi
-    fi
-    sleep 0.05
-  done
+  watch_long_run $! "grep -o 'frame [0-9]* (' bake.err | tail -1 | tr -dc 0-9"
   wait $pid || fail "the sequence bake failed: $(tail -2 bake.err)"
   [ "$(ls seq | wc -l)" = 200 ] || fail "expected 200 frames, found $(ls seq | wc -l)"
-  [ -n "$hwm20" ] || fail "the bake finished before frame 21 could be sampled"
-  note "figures: after frame 20 peak RSS ${hwm20} KiB, at most ${fd20} fds; at frame ${frame}: peak RSS ${hwm} KiB, at most ${fd} fds"
-  [ "$hwm" -le $((hwm20 + hwm20 * 3 / 100 + 1024)) ] || fail "peak RSS grew from $hwm20 to $hwm KiB"
-  [ "$fd" -le "$fd20" ] || fail "file descriptors grew from $fd20 to $fd"
+  check_long_run
   ;;
 
 renderlong)
@@ -314,25 +326,10 @@ renderlong)
           "lights.0.intensity": [{"frame": 1, "value": 10}, {"frame": 200, "value": 2}]}}
 EOF
   "$RENDER" long.json -o 'rseq/f.####.exr' --frames 1-200 --quiet 2>render.err &
-  pid=$!
-  hwm20='' fd20='' rss20='' hwm='' fd=0 rss='' done_frames=0
-  while kill -0 $pid 2>/dev/null; do
-    h=$(awk '/^VmHWM:/ {print $2}' /proc/$pid/status 2>/dev/null)
-    r=$(awk '/^VmRSS:/ {print $2}' /proc/$pid/status 2>/dev/null)
-    n=$(ls /proc/$pid/fd 2>/dev/null | wc -l)
-    done_frames=$(ls rseq | grep -c '\.exr$')
-    if [ -n "$h" ] && [ "$n" -gt 0 ]; then
-      hwm=$h fd=$((n > fd ? n : fd)) rss=$r  # fds: the most seen so far (as in longrun)
-      if [ -z "$hwm20" ] && [ "$done_frames" -ge 20 ]; then hwm20=$h fd20=$fd rss20=$r; fi
-    fi
-    sleep 0.05
-  done
+  watch_long_run $! "ls rseq | grep -c 'exr\$'"
   wait $pid || fail "the sequence render failed: $(tail -2 render.err)"
   [ "$(ls rseq | grep -c '\.exr$')" = 200 ] || fail "expected 200 frames, found $(ls rseq | wc -l)"
-  [ -n "$hwm20" ] || fail "the render finished before frame 20 could be sampled"
-  note "figures: after 20 frames peak RSS ${hwm20} KiB (RSS ${rss20}), at most ${fd20} fds; at ${done_frames} frames: peak RSS ${hwm} KiB (RSS ${rss}), at most ${fd} fds"
-  [ "$hwm" -le $((hwm20 + hwm20 * 3 / 100 + 1024)) ] || fail "peak RSS grew from $hwm20 to $hwm KiB"
-  [ "$fd" -le "$fd20" ] || fail "file descriptors grew from $fd20 to $fd"
+  check_long_run
   ;;
 
 *)
