@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include <algorithm>
+#include <vector>
 
 #include <glm/common.hpp>
 #include <glm/geometric.hpp>
@@ -88,19 +89,30 @@ TEST_F(LightCacheTest, ShadeIsTheInterpolationOfExactSamples) {
         const glm::dvec3 x = R / 0.1;
         glm::dvec3 io_ref, unused;
         ei.sample(es, R, d, io_ref, unused);
-        // I_s: R's voxel centre, the two nodes around w(d̄) (8 nodes above w = 0).
+        // I_s: R's voxel centre, the two nodes around w(d̄). The nodes as docs/render.md
+        // states them: d̄ = 0, 8 equally spaced in w, 8 at T_sp = 0.01·5000^(i/7) (the paper's
+        // T_sp = d̄ / (7 (1 − d̄)) between its clamps 0.01 and 50), ascending.
         const glm::dvec3 centre = glm::floor(x + 0.5) * 0.1;
-        const double w = 1 - std::pow(1 - double(d), 0.4), s8 = w * 8;
-        const int j = std::min(int(s8), 7);
+        std::vector<double> nodes{0.0};
+        for (int i = 1; i <= 8; ++i) nodes.push_back(1 - std::pow(1 - i / 8.0, 1 / 0.4));
+        for (int i = 0; i < 8; ++i) {
+          const double T = 0.01 * std::pow(5000.0, i / 7.0);
+          nodes.push_back(7 * T / (1 + 7 * T));
+        }
+        std::sort(nodes.begin(), nodes.end());
+        auto w_of = [](double dd) { return 1 - std::pow(1 - dd, 0.4); };
+        const double w = w_of(double(d));
+        int j = 0;
+        while (j < 15 && w_of(nodes[j + 1]) <= w) ++j;
+        const double t = (w - w_of(nodes[j])) / (w_of(nodes[j + 1]) - w_of(nodes[j]));
         auto node_is = [&](int m) {
           if (m == 0) return glm::dvec3(0);
-          const double dm = 1 - std::pow(1 - m / 8.0, 1 / 0.4);
           glm::dvec3 o, s;
-          ei.sample(es, centre, float(dm), o, s);  // no ray direction: no specular term
+          ei.sample(es, centre, float(nodes[m]), o, s);  // no ray direction: no specular term
           return s;
         };
         const glm::dvec3 lo = node_is(j), hi = node_is(j + 1);
-        glm::dvec3 is_ref = lo + (s8 - j) * (hi - lo);
+        glm::dvec3 is_ref = lo + t * (hi - lo);
         if (k_s > 0) {  // the specular term at R: sample with the ray minus sample without it
           glm::dvec3 o1, s1, o0, s0;
           ei.sample(es, R, d, o1, s1, ray);

@@ -133,7 +133,7 @@ Integrator::Integrator(const ModelParams& model, const RenderParams& render, con
                      std::to_string(voxel_size_) + ", found " + std::to_string(unit_));
   reach_ = neighbour_reach(model_, voxel_size_, unit_);
   if (model_.kind == ModelKind::kPhysical) build_physical(*impl_, model_, render_, medium_, lights_, progress);
-  if (model_.kind != ModelKind::kPhysical && render_.light_cache) impl_->light_cache = std::make_unique<LightCache>();
+  if (model_.kind != ModelKind::kPhysical && render_.light_cache) impl_->light_cache = std::make_unique<LightCache>(model_.exponent, model_.k_c, model_.t_sp_min, model_.t_sp_max);
   // No light through walls: the segment R → C is tested where a caster lies within the
   // neighbour distance (k_c units) of R; the grid of such places makes the test free elsewhere.
   if (needs_direction(model_) && model_.neighbour_occlusion && occluders && occluders->has_casters() &&
@@ -277,9 +277,7 @@ void Integrator::cached_light(State& st, const glm::ivec3& v, int e, float* out)
   const MarchStats saved = st.stats;
   const dvec3 x = st.sampler->voxel_centre(v);
   dvec3 io, is;
-  const double wj = double(e) / LightCache::kNodes;  // node e's Eq. 1 weight
-  const double dj = 1.0 - std::pow(1.0 - wj, 1.0 / model_.exponent);
-  gather(st, x, dj, io, is, dvec3(0), kDiffuse);
+  gather(st, x, impl_->light_cache->node_dbar[e], io, is, dvec3(0), kDiffuse);
   for (int c = 0; c < 3; ++c) out[c] = float(is[c]);
   uint8_t expected = 0;
   if (state.compare_exchange_strong(expected, 1, std::memory_order_acq_rel)) {
@@ -301,9 +299,12 @@ void Integrator::shade(State& st, const dvec3& R, float dbar, dvec3& io, dvec3& 
   const double w = 1.0 - std::pow(1.0 - double(dbar), model_.exponent);
   if (!(w > 0) || !(model_.is_gain > 0)) return;
   const glm::ivec3 v = st.sampler->voxel(R);
-  const double s = std::min(w, 1.0) * LightCache::kNodes;
-  const int j = std::min(int(s), LightCache::kNodes - 1);
-  const double t = s - j;
+  const std::vector<double>& nw = impl_->light_cache->node_w;
+  // The interval [node j, node j + 1] holding w (nodes ascending in w).
+  const int j = std::clamp(int(std::upper_bound(nw.begin() + 1, nw.end(), w) - nw.begin()) - 1, 0,
+                           LightCache::kNodes - 1);
+  const double span = nw[j + 1] - nw[j];
+  const double t = span > 0 ? std::clamp((w - nw[j]) / span, 0.0, 1.0) : 1.0;
   float e[3];
   dvec3 lo(0);
   if (j > 0) {

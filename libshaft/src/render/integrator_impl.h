@@ -2,7 +2,9 @@
 // (physical.cpp). Not installed; include only from those two files.
 #pragma once
 
+#include <algorithm>
 #include <atomic>
+#include <cmath>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -35,14 +37,17 @@ class OccluderGrid {
 };
 
 /// render.light_cache: the paper's diffuse I_s per voxel, in blocks of 8³ voxels made on
-/// first use. Entry j = 1 … kNodes of a voxel is the diffuse I_s at its centre for the d̄ of
-/// node j, the nodes equally spaced in w = 1 − (1 − d̄)^exponent (Eq. 1's weight; w = 0 is
-/// I_s = 0 and not stored). Any thread may fill an entry: the first to claim it stores it,
-/// the others use their own (identical) result, so no entry is read before it is written
-/// and none is written twice.
+/// first use. Entry e = 1 … kNodes of a voxel is the diffuse I_s at its centre for the d̄ of
+/// node e (node 0 is d̄ = 0, I_s = 0, not stored); between nodes I_s is linear in Eq. 1's
+/// weight w. The nodes (node_dbar, node_w, ascending) are half equally spaced in w and half
+/// equally spaced in log T_sp between the clamps (the paper's T_sp = d̄ / (k_c (1 − d̄))),
+/// where sparse dust's I_s turns from ∝ w to flat. Any thread may fill an entry: the first
+/// to claim it stores it, the others use their own (identical) result, so no entry is read
+/// before it is written and none is written twice.
 class LightCache {
  public:
-  static constexpr int kNodes = 8;  // d̄ nodes above w = 0: I_s is linear in w between them
+  static constexpr int kNodes = 16;
+  std::vector<double> node_dbar, node_w;  // kNodes + 1 nodes, node 0 = (0, 0)
   struct Block {
     std::atomic<uint8_t> state[512][kNodes];  // 0 empty, 1 being written, 2 ready
     float value[512][kNodes][3];
@@ -56,6 +61,26 @@ class LightCache {
       return size_t(hash_words(uint64_t(uint32_t(k.x)), uint64_t(uint32_t(k.y)), uint64_t(uint32_t(k.z))));
     }
   };
+  LightCache(double exponent, double k_c, double t_min, double t_max) {
+    std::vector<double> d{0.0};
+    const int half = kNodes / 2;
+    for (int j = 1; j <= half; ++j) d.push_back(1.0 - std::pow(1.0 - double(j) / half, 1.0 / exponent));
+    if (k_c > 0 && t_max > t_min && t_min > 0)
+      for (int j = 0; j < kNodes - half; ++j) {
+        const double T = t_min * std::pow(t_max / t_min, double(j) / (kNodes - half - 1));
+        d.push_back(k_c * T / (1.0 + k_c * T));
+      }
+    std::sort(d.begin(), d.end());
+    // Equal or too close nodes (k_c = 0, clamps that coincide): evenly spaced in w instead.
+    for (size_t i = 1; i < d.size(); ++i)
+      if (!(d[i] > d[i - 1] + 1e-9)) d[i] = std::nextafter(d[i - 1] + 1e-9, 2.0);
+    for (double& x : d) x = std::min(x, 1.0);
+    d.resize(kNodes + 1, 1.0);
+    for (size_t i = 1; i < d.size(); ++i)
+      if (!(d[i] > d[i - 1])) d[i] = d[i - 1];
+    node_dbar = d;
+    for (double x : d) node_w.push_back(1.0 - std::pow(1.0 - x, exponent));
+  }
   ~LightCache() {
     for (auto& kv : blocks_) delete kv.second;
   }
