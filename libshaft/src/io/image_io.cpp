@@ -19,11 +19,9 @@
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfMatrixAttribute.h>
 #include <OpenEXR/ImfStringAttribute.h>
-#include <OpenEXR/ImfThreading.h>
 #include <png.h>
 // jpeglib.h needs FILE and size_t declared before it (cstdio, cstddef above).
 #include <jpeglib.h>
-#include <tbb/global_control.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
@@ -224,14 +222,12 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
-    // ZIP compresses blocks of 16 lines independently: OpenEXR's pool compresses them on the
-    // cores TBB may use (--threads), and writes them in order, so the bytes do not depend on
-    // the thread count. One thread: no pool, the blocks compressed in turn.
-    const int threads = int(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
-    if (Imf::globalThreadCount() != (threads > 1 ? threads : 0)) Imf::setGlobalThreadCount(threads > 1 ? threads : 0);
+    // The blocks are compressed on the calling thread. OpenEXR's global thread pool is not
+    // used: its worker threads do not survive a fork(), so a process that forks after a write
+    // (the writer's file-size-limit test does) would wait on them forever in its next write.
     ExrOutStream stream(out.stream(), path);
     {
-      Imf::OutputFile file(stream, header, Imf::globalThreadCount());
+      Imf::OutputFile file(stream, header, 0);
       file.setFrameBuffer(fb);
       file.writePixels(f.height);
     }  // the destructor writes the line offset table
