@@ -257,7 +257,7 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
 
 void Integrator::cached_light(State& st, const glm::ivec3& v, int e, float* out) const {
   const glm::ivec3 key(v.x >> 3, v.y >> 3, v.z >> 3);
-  State::CacheSlot& slot = st.cache_slots[(key.x ^ (key.y << 1) ^ (key.z << 2)) & 7];
+  State::CacheSlot& slot = st.cache_slots[(uint32_t(key.x) ^ (uint32_t(key.y) << 1) ^ (uint32_t(key.z) << 2)) & 7u];
   if (!slot.block || slot.key != key) {
     slot.key = key;
     slot.block = impl_->light_cache->block(key);
