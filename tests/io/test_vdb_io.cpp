@@ -91,6 +91,92 @@ TEST(VdbIo, EveryTruncationIsAnInputError) {
   EXPECT_GT(cuts, 90);
 }
 
+// The memory-mapped path (MappedVdb, what shaft-render loads through) against OpenVDB's
+// io::File on the same files: the same grids, voxel for voxel.
+template <typename GridT>
+void expect_same_grid(const openvdb::GridBase::Ptr& a_base, const openvdb::GridBase::Ptr& b_base) {
+  auto a = openvdb::gridPtrCast<GridT>(a_base);
+  auto b = openvdb::gridPtrCast<GridT>(b_base);
+  ASSERT_TRUE(a && b);
+  EXPECT_EQ(a->getName(), b->getName());
+  EXPECT_EQ(a->transform(), b->transform());
+  EXPECT_EQ(a->metaCount(), b->metaCount());
+  EXPECT_EQ(a->background(), b->background());
+  EXPECT_EQ(a->tree().leafCount(), b->tree().leafCount());
+  EXPECT_EQ(a->activeVoxelCount(), b->activeVoxelCount());
+  EXPECT_TRUE(a->tree().hasSameTopology(b->tree()));
+  auto acc = b->getConstAccessor();
+  size_t differ = 0;
+  for (auto it = a->cbeginValueAll(); it; ++it)
+    if (!(acc.getValue(it.getCoord()) == *it) || acc.isValueOn(it.getCoord()) != it.isValueOn()) ++differ;
+  EXPECT_EQ(differ, 0u);
+}
+
+TEST(VdbIo, MappedReadsAreFileReads) {
+  const std::string dir = shaft_test::scratch_dir("vdbio-mapped");
+  auto density = openvdb::FloatGrid::create(0.0f);
+  density->setName("density");
+  density->setTransform(openvdb::math::Transform::createLinearTransform(0.05));
+  density->fill(openvdb::CoordBBox(openvdb::Coord(-40), openvdb::Coord(40)), 0.25f, true);  // tiles and leaves
+  for (int i = 0; i < 5000; ++i) {
+    const openvdb::Coord c((i * 37) % 101 - 50, (i * 53) % 97 - 48, (i * 71) % 89 - 44);
+    density->tree().setValueOn(c, float(i % 113) / 113.f);
+  }
+  density->tree().setValueOff(openvdb::Coord(3, 3, 3), 0.75f);
+  density->insertMeta("shaft:note", openvdb::StringMetadata("kept"));
+  auto direction = openvdb::Vec3SGrid::create();
+  direction->setName("direction");
+  for (int i = 0; i < 3000; ++i)
+    direction->tree().setValueOn(openvdb::Coord(i % 31, (i / 31) % 29, i / 899), openvdb::Vec3s(0.6f, -0.8f, float(i) * 1e-3f));
+  auto half = density->deepCopy();
+  half->setName("half");
+  half->setSaveFloatAsHalf(true);
+  const std::pair<const char*, shaft::VdbCompression> kinds[] = {
+      {"none", shaft::VdbCompression::kNone}, {"zip", shaft::VdbCompression::kZip}, {"blosc", shaft::VdbCompression::kBlosc}};
+  for (const auto& [label, compression] : kinds) {
+    SCOPED_TRACE(label);
+    const std::string path = dir + "/" + label + ".vdb";
+    shaft::write_vdb(path, {density, direction, half}, openvdb::MetaMap(), compression);
+    openvdb::io::File file = shaft::open_vdb(path);
+    const shaft::MappedVdb mapped(path);
+    expect_same_grid<openvdb::FloatGrid>(mapped.read_grid("density"), file.readGrid("density"));
+    expect_same_grid<openvdb::Vec3SGrid>(mapped.read_grid("direction"), file.readGrid("direction"));
+    expect_same_grid<openvdb::FloatGrid>(mapped.read_grid("half"), file.readGrid("half"));
+    EXPECT_EQ(mapped.read_grid("smoke"), nullptr);
+  }
+  // Left to io::File: a name that two grids share, and an instance (a grid sharing another's tree).
+  auto twin = density->deepCopy();
+  const std::string twins = write_grids(dir, "twins.vdb", {density, twin});
+  EXPECT_EQ(shaft::MappedVdb(twins).read_grid("density"), nullptr);
+  auto instance = density->copyGrid();  // shallow: the same tree, written as an instance
+  instance->setName("instance");
+  const std::string inst = write_grids(dir, "instance.vdb", {density, instance});
+  const shaft::MappedVdb m(inst);
+  EXPECT_NE(m.read_grid("density"), nullptr);
+  EXPECT_EQ(m.read_grid("instance"), nullptr);
+}
+
+// Every cut of a file that open_vdb() lets through reads to a grid or an InputError naming
+// the file through the mapped path too: never a crash, a hang or another exception.
+TEST(VdbIo, MappedReadsOfCutFilesAreInputErrors) {
+  const std::string dir = shaft_test::scratch_dir("vdbio-mapped-cut");
+  const std::string full = shaft_test::slurp(write_grids(dir, "full.vdb", {small_density()}));
+  int refused = 0;
+  for (size_t len = 0; len < full.size(); len += std::max<size_t>(1, full.size() / 97)) {
+    const std::string path = dir + "/cut.vdb";
+    shaft_test::write_text(path, full.substr(0, len));
+    try {
+      shaft::open_vdb(path);
+      const shaft::MappedVdb mapped(path);
+      mapped.read_grid("density");
+    } catch (const shaft::InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("cut.vdb"), std::string::npos) << "length " << len << ": " << e.what();
+      ++refused;
+    }
+  }
+  EXPECT_GT(refused, 90);
+}
+
 TEST(VdbIo, CorruptedHeadersAndNewerFormatsAreInputErrors) {
   const std::string dir = shaft_test::scratch_dir("vdbio-corrupt");
   const std::string full = shaft_test::slurp(write_grids(dir, "full.vdb", {small_density()}));

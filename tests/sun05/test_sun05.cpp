@@ -364,6 +364,36 @@ TEST(Sun05, SurfaceRadianceHasTheTwoPiecesOfEq9) {
   EXPECT_NEAR(s.G, exact().Gn_cos(8, T, c), 2e-3 * s.G);
 }
 
+// SurfaceRow does the T_sp-only work once; its radiance must be surface_radiance's, bit for
+// bit, on and between table nodes, at the table's ends and beyond, and for NaN and clamped
+// arguments, in the default, fine and exact modes (exact at fewer points: quadrature).
+TEST(Sun05, SurfaceRowIsSurfaceRadianceBitForBit) {
+  shaft::sun05::TableResolution fine;
+  fine.surface_t = 1024;
+  fine.surface_angle = 513;
+  const Evaluator fine_ev(fine);
+  const double nan = std::nan("");
+  std::vector<double> Ts{0, 1e-300, 1e-12, 1e-4, 0.013, 0.5, 1, 2.7, 40, 9999.99, 10000, 10001, 3e5, -1, nan};
+  std::vector<double> cs{-2, -1, -0.999, -0.3, -1e-9, 0, 1e-9, 0.2, 0.5, 0.77, 0.999999, 1, 1.5, nan};
+  for (int k = 0; k < 40; ++k) cs.push_back(-1 + 2 * std::fmod(0.6180339887 * (k + 1), 1.0));
+  auto same = [](double a, double b) { return (std::isnan(a) && std::isnan(b)) || a == b; };
+  for (const Evaluator* ev : {&table(), &fine_ev, &exact()}) {
+    for (double T : Ts) {
+      const shaft::sun05::SurfaceRow row = ev->surface_row(T);
+      for (size_t i = 0; i < cs.size(); i += ev == &exact() ? 7 : 1) {
+        for (double D : {0.0, 1e-3, 2.5}) {
+          const double beta = 0.35, c = cs[i];
+          const auto a = row.radiance(1.3, 0.6, beta, D, c);
+          const auto b = ev->surface_radiance(1.3, 0.6, beta, T, D, c);
+          ASSERT_TRUE(same(a.direct, b.direct) && same(a.scattered, b.scattered) && same(a.G, b.G))
+              << "T " << T << " cos " << c << " D " << D << ": " << a.direct << " " << a.scattered << " " << a.G
+              << " vs " << b.direct << " " << b.scattered << " " << b.G;
+        }
+      }
+    }
+  }
+}
+
 TEST(Sun05, InvalidExponentsAreInputErrors) {
   EXPECT_THROW(Evaluator(Mode::table, {0.5}), shaft::InputError);
   EXPECT_THROW(table().Gn(2000, 1, 0), shaft::InputError);

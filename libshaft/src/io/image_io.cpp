@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <mutex>
 #include <ostream>
 #include <stdexcept>
 
@@ -19,7 +20,10 @@
 #include <OpenEXR/ImfOutputFile.h>
 #include <OpenEXR/ImfMatrixAttribute.h>
 #include <OpenEXR/ImfStringAttribute.h>
+#include <OpenEXR/ImfThreading.h>
 #include <png.h>
+#include <pthread.h>
+#include <tbb/global_control.h>
 // jpeglib.h needs FILE and size_t declared before it (cstdio, cstddef above).
 #include <jpeglib.h>
 
@@ -186,6 +190,25 @@ void ExrOutStream::seekp(uint64_t pos) {
   if (!os_) throw std::runtime_error("seek failed");
 }
 
+namespace {
+
+// OpenEXR's global pool, sized to TBB's thread limit (0: compress on the calling thread).
+// Its workers do not survive a fork(): a child would wait on them forever in its first
+// write (the writer's file-size-limit test forks). So before any fork() the pool is
+// emptied, its workers joined; the parent's next write starts them again.
+int exr_threads() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    pthread_atfork([] { if (Imf::globalThreadCount() != 0) Imf::setGlobalThreadCount(0); }, nullptr, nullptr);
+  });
+  const int limit = int(tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism));
+  const int want = limit > 1 ? std::min(limit, 8) : 0;
+  if (Imf::globalThreadCount() != want) Imf::setGlobalThreadCount(want);
+  return want;
+}
+
+}  // namespace
+
 void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes,
                const std::map<std::string, std::array<double, 16>>& matrices, double pixel_aspect) {
   if (!(pixel_aspect > 0 && std::isfinite(pixel_aspect)))
@@ -222,12 +245,12 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
-    // The blocks are compressed on the calling thread. OpenEXR's global thread pool is not
-    // used: its worker threads do not survive a fork(), so a process that forks after a write
-    // (the writer's file-size-limit test does) would wait on them forever in its next write.
+    // ZIP compresses blocks of 16 lines independently: OpenEXR's pool compresses them on the
+    // cores TBB may use (--threads) and writes them in order, so the bytes do not depend on
+    // the thread count.
     ExrOutStream stream(out.stream(), path);
     {
-      Imf::OutputFile file(stream, header, 0);
+      Imf::OutputFile file(stream, header, exr_threads());
       file.setFrameBuffer(fb);
       file.writePixels(f.height);
     }  // the destructor writes the line offset table

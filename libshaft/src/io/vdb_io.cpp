@@ -6,7 +6,18 @@
 #include <fstream>
 #include <mutex>
 
+#include <fcntl.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <istream>
+
 #include <openvdb/io/File.h>
+#include <openvdb/io/GridDescriptor.h>
+#include <openvdb/io/io.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
@@ -182,6 +193,136 @@ openvdb::io::File open_vdb(const std::string& path) {
     throw InputError(path + ": not a readable OpenVDB file (" + std::string(e.what()) + ")");
   }
   return file;
+}
+
+namespace {
+
+// A read-only stream buffer over memory: reads copy, seeks move a pointer (no system calls).
+class MemoryBuffer final : public std::streambuf {
+ public:
+  MemoryBuffer(const char* data, size_t size) {
+    char* p = const_cast<char*>(data);  // never written: no put area, no putback
+    setg(p, p, p + size);
+  }
+
+ protected:
+  pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode which) override {
+    if (!(which & std::ios_base::in)) return pos_type(off_type(-1));
+    const off_type end = egptr() - eback();
+    const off_type base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? gptr() - eback() : end;
+    if (off < -base || off > end - base) return pos_type(off_type(-1));
+    setg(eback(), eback() + (base + off), egptr());
+    return pos_type(base + off);
+  }
+  pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
+    return seekoff(off_type(pos), std::ios_base::beg, which);
+  }
+  std::streamsize xsgetn(char* s, std::streamsize n) override {
+    const std::streamsize k = std::min<std::streamsize>(n, egptr() - gptr());
+    if (k > 0) std::memcpy(s, gptr(), size_t(k));
+    gbump(int(k));  // k ≤ n, one read's size (a leaf buffer): within int
+    return k;
+  }
+};
+
+// Archive's header parsing and per-grid reading are protected: this exposes them.
+class MemoryArchive final : public openvdb::io::Archive {
+ public:
+  using openvdb::io::Archive::readGrid;
+  using openvdb::io::Archive::readGridCount;
+  using openvdb::io::Archive::inputHasGridOffsets;
+  using openvdb::io::Archive::readHeader;
+  // Tags a stream with this file's versions and compression, as File::open does. OpenVDB
+  // keeps the address of `meta` (the shared pointer itself): it must outlive the stream.
+  void tag(std::istream& is, openvdb::io::StreamMetadata::Ptr& meta) const {
+    meta = std::make_shared<openvdb::io::StreamMetadata>();
+    meta->setSeekable(true);
+    openvdb::io::setStreamMetadataPtr(is, meta, /*transfer=*/false);
+    openvdb::io::setVersion(is, libraryVersion(), fileVersion());
+    openvdb::io::setDataCompression(is, compression());
+  }
+};
+
+}  // namespace
+
+struct MappedVdb::Impl {
+  std::string path;
+  const char* data = nullptr;
+  size_t size = 0;
+  MemoryArchive archive;
+  std::vector<openvdb::io::GridDescriptor> grids;
+  bool offsets = true;
+};
+
+MappedVdb::MappedVdb(const std::string& path) : impl_(std::make_unique<Impl>()) {
+  init_openvdb();
+  impl_->path = path;
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw InputError(path + ": cannot open for reading (" + std::strerror(errno) + ")");
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size <= 0) {
+    ::close(fd);
+    throw InputError(path + ": expected a non-empty regular .vdb file");
+  }
+  impl_->size = size_t(st.st_size);
+  // MAP_POPULATE maps the file's cached pages at once: one system call, no fault per page.
+  void* p = ::mmap(nullptr, impl_->size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
+  ::close(fd);
+  if (p == MAP_FAILED) throw InputError(path + ": cannot map for reading (" + std::strerror(errno) + ")");
+  impl_->data = static_cast<const char*>(p);
+  try {
+    MemoryBuffer buf(impl_->data, impl_->size);
+    openvdb::io::StreamMetadata::Ptr meta_ptr;
+    std::istream is(&buf);
+    impl_->archive.readHeader(is);
+    impl_->archive.tag(is, meta_ptr);
+    impl_->offsets = impl_->archive.inputHasGridOffsets();
+    if (!impl_->offsets) return;
+    openvdb::MetaMap meta;
+    meta.readMeta(is);
+    const int32_t count = MemoryArchive::readGridCount(is);
+    for (int32_t i = 0; i < count && is; ++i) {
+      openvdb::io::GridDescriptor gd;
+      gd.read(is);
+      gd.seekToEnd(is);
+      impl_->grids.push_back(gd);
+    }
+    if (!is) throw InputError(path + ": truncated or corrupted .vdb file (grid descriptors)");
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw InputError(path + ": not a readable OpenVDB file (" + std::string(e.what()) + ")");
+  }
+}
+
+MappedVdb::~MappedVdb() {
+  if (impl_->data) ::munmap(const_cast<char*>(impl_->data), impl_->size);
+}
+
+openvdb::GridBase::Ptr MappedVdb::read_grid(const std::string& name) const {
+  if (!impl_->offsets) return nullptr;
+  const openvdb::io::GridDescriptor* found = nullptr;
+  for (const auto& gd : impl_->grids) {
+    if (gd.gridName() != name) continue;
+    if (found) return nullptr;  // several grids of this name: File's rules pick one
+    found = &gd;
+  }
+  if (!found || found->isInstance()) return nullptr;
+  MemoryBuffer buf(impl_->data, impl_->size);
+  openvdb::io::StreamMetadata::Ptr meta_ptr;
+  std::istream is(&buf);
+  impl_->archive.tag(is, meta_ptr);
+  openvdb::GridBase::Ptr grid;
+  try {
+    grid = openvdb::GridBase::createGrid(found->gridType());
+    grid->setSaveFloatAsHalf(found->saveFloatAsHalf());
+    found->seekToGrid(is);
+    MemoryArchive::readGrid(grid, *found, is);
+  } catch (const std::exception& e) {
+    throw InputError(impl_->path + ": grid \"" + name + "\": cannot read (" + e.what() + "); truncated or corrupted file?");
+  }
+  if (!is) throw InputError(impl_->path + ": grid \"" + name + "\": the data ends early; truncated or corrupted file?");
+  return grid;
 }
 
 openvdb::FloatGrid::Ptr read_float_grid(const std::string& path, const std::string& name) {

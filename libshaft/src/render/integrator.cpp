@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include <glm/geometric.hpp>
 
@@ -202,6 +203,12 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
   const glm::ivec3 cell = per_voxel ? st.sampler->voxel(R) : st.sampler->cell(R, unit_voxels_);
   // No light through walls: only near a caster is the segment R → C_i tested.
   const bool test_walls = occluders_ && impl_->walls->near(R) && D_i > 0;
+  // The paper's T_sp depends on d̄ alone: one value, and one Sun05 table row, for every
+  // neighbour and light of this sample (made on first use: dark neighbours need none).
+  const bool paper_tsp = model_.t_sp == TspForm::kPaper;
+  const double paper_T_sp =
+      std::clamp(D_units > 0 ? dbar / D_units : model_.t_sp_max, model_.t_sp_min, model_.t_sp_max);
+  std::optional<sun05::SurfaceRow> row;
   const int n = model_.neighbours;
   for (int k = 0; k < n; ++k) {
     const glm::ivec3 off = neighbour_cell(cell, k);
@@ -233,10 +240,15 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
       // T_sp: the paper's App. A form d̄ / |C_i − R_i| (in units, the paper's unit space),
       // or Sun's physical β·D_sp; clamped because the paper form diverges (docs/render.md).
       auto radiance = [&](double b) {
-        double T_sp = model_.t_sp == TspForm::kPaper ? (D_units > 0 ? dbar / D_units : model_.t_sp_max) : b * D_sp;
-        T_sp = std::clamp(T_sp, model_.t_sp_min, model_.t_sp_max);
+        const double T_sp = paper_tsp ? paper_T_sp : std::clamp(b * D_sp, model_.t_sp_min, model_.t_sp_max);
         // Eq. 9 with I0 = cone profile × V(C_i) (no distance falloff: Eq. 9 has its own 1/D_sp²).
-        double Lp = diffuse ? impl_->Lp(model_.k_d, b, T_sp, D_sp, cos_s) : 0.0;
+        double Lp = 0.0;
+        if (diffuse && paper_tsp) {
+          if (!row) row = impl_->sun->surface_row(T_sp);
+          Lp = row->radiance(1.0, model_.k_d, b, D_sp, cos_s).total();
+        } else if (diffuse) {
+          Lp = impl_->Lp(model_.k_d, b, T_sp, D_sp, cos_s);
+        }
         if (specular)  // Eq. 8's second line, which the paper dropped
           Lp += impl_->sun->specular_radiance(1.0, model_.k_s, model_.phong_n, b, T_sp, D_sp, cos_r).total();
         return Lp;

@@ -10,6 +10,12 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#ifdef SHAFT_PCF_STATS
+#include <atomic>
+#define PCF_STAT(i) (++c.n[i])
+#else
+#define PCF_STAT(i) ((void)0)
+#endif
 namespace shaft {
 namespace {
 
@@ -65,6 +71,13 @@ struct DepthImage {
   // Where the min/max of the taps (build_tap_bounds) prove every tap lit or every tap dark,
   // no tap is read; the lit case sums the same weights in the same order (bit-identical).
   double pcf(double s, double t, double d, double bias, int r) const {
+    // The presets' radii get loops of a fixed trip count (unrolled); the sums are the same.
+    switch (r) {
+      case 0: return pcf_r<0>(s, t, d, bias);
+      case 1: return pcf_r<1>(s, t, d, bias);
+      case 2: return pcf_r<2>(s, t, d, bias);
+      default: break;
+    }
     const double fs = s - 0.5, ft = t - 0.5;  // texel centres at integer + ½
     const int i0 = int(std::floor(fs)) - r, j0 = int(std::floor(ft)) - r;
     const double wx = fs - std::floor(fs), wy = ft - std::floor(ft);
@@ -93,6 +106,56 @@ struct DepthImage {
       sum += wyb * row;
     }
     return sum / double((2 * r + 1) * (2 * r + 1));
+  }
+
+  // pcf() for a radius known at compile time: the same weights summed in the same order
+  // (bit-identical), and away from the image's edge the taps read straight from the rows.
+  template <int R>
+  double pcf_r(double s, double t, double d, double bias) const {
+    constexpr int m = 2 * R + 2;
+#ifdef SHAFT_PCF_STATS
+    struct C { std::atomic<long> n[4]; ~C() { std::fprintf(stderr, "pcf: calls %ld dark %ld lit %ld mixed %ld\n", n[0].load(), n[1].load(), n[2].load(), n[3].load()); } };
+    static C c; ++c.n[0];
+#endif
+    const double fs = s - 0.5, ft = t - 0.5;
+    const double ffs = std::floor(fs), fft = std::floor(ft);
+    const int i0 = int(ffs) - R, j0 = int(fft) - R;
+    const double wx = fs - ffs, wy = ft - fft;
+    const double dd = d - bias;
+    double wxa[m], wyb[m];
+    for (int a = 0; a < m; ++a) {
+      wxa[a] = a == 0 ? 1 - wx : a == m - 1 ? wx : 1.0;
+      wyb[a] = a == 0 ? 1 - wy : a == m - 1 ? wy : 1.0;
+    }
+    constexpr double norm = double((2 * R + 1) * (2 * R + 1));
+    if (R == tap_r && i0 + R >= -1 && i0 + R < n && j0 + R >= -1 && j0 + R < n) {
+      const size_t k = size_t(j0 + R + 1) * (n + 1) + size_t(i0 + R + 1);
+      if (dd > double(tap_bounds[2 * k + 1])) { PCF_STAT(1); return 0.0; }  // every tap dark
+      if (dd <= double(tap_bounds[2 * k])) {                // every tap lit
+        PCF_STAT(2);
+        double row = 0, sum = 0;
+        for (int a = 0; a < m; ++a) row += wxa[a];
+        for (int b = 0; b < m; ++b) sum += wyb[b] * row;
+        return sum / norm;
+      }
+    }
+    PCF_STAT(3);
+    double sum = 0;
+    if (i0 >= 0 && j0 >= 0 && i0 + m <= n && j0 + m <= n) {
+      const float* p = &depth[size_t(j0) * n + size_t(i0)];
+      for (int b = 0; b < m; ++b, p += n) {
+        double row = 0;
+        for (int a = 0; a < m; ++a) row += wxa[a] * (dd <= double(p[a]) ? 1.0 : 0.0);
+        sum += wyb[b] * row;
+      }
+      return sum / norm;
+    }
+    for (int b = 0; b < m; ++b) {
+      double row = 0;
+      for (int a = 0; a < m; ++a) row += wxa[a] * lit(i0 + a, j0 + b, d, bias);
+      sum += wyb[b] * row;
+    }
+    return sum / norm;
   }
 
   // Min and max depth over the (2r+2)² PCF taps of every anchor texel (floor(s − ½),

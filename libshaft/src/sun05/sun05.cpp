@@ -143,16 +143,21 @@ double Evaluator::airlight(double beta, double I0, double T_sv, double T_vp, dou
 }
 
 namespace {
-SurfaceRadiance radiance(double I0, double k, double lobe_cos_n, double beta, double T_sp,
-                         double D_sp, double G) {
+// Eq. 9's two pieces from G, with e^{−T_sp} given (SurfaceRow computes it once per row).
+SurfaceRadiance radiance_with(double I0, double k, double lobe_cos_n, double beta, double T_sp, double D_sp,
+                              double G, double exp_neg_T) {
   SurfaceRadiance r;
   r.G = G;
   const double D2 = std::max(D_sp * D_sp, 1e-300);  // D_sp → 0 diverges: capped, never Inf
-  r.direct = lobe_cos_n > 0 ? finite_cap(I0 * k * std::exp(-T_sp) * lobe_cos_n / D2) : 0.0;
+  r.direct = lobe_cos_n > 0 ? finite_cap(I0 * k * exp_neg_T * lobe_cos_n / D2) : 0.0;
   r.scattered = beta != 0 && G > 0
                     ? finite_cap(I0 * k * beta * beta * G / (2 * kPi * std::max(T_sp, 1e-300)))
                     : 0.0;
   return r;
+}
+SurfaceRadiance radiance(double I0, double k, double lobe_cos_n, double beta, double T_sp,
+                         double D_sp, double G) {
+  return radiance_with(I0, k, lobe_cos_n, beta, T_sp, D_sp, G, std::exp(-T_sp));
 }
 }  // namespace
 
@@ -161,6 +166,43 @@ SurfaceRadiance Evaluator::surface_radiance(double I0, double k_d, double beta, 
   T_sp = std::max(T_sp, 0.0);
   cos_theta_s = clamp_cos(cos_theta_s);
   return radiance(I0, k_d, std::max(cos_theta_s, 0.0), beta, T_sp, D_sp, G0_cos(T_sp, cos_theta_s));
+}
+
+SurfaceRow Evaluator::surface_row(double T_sp) const {
+  SurfaceRow r;
+  r.ev_ = this;
+  r.T_ = std::max(T_sp, 0.0);
+  // The table path of G0_scaled_cos and SurfaceTable::scaled, with T fixed; anything else
+  // (exact mode, NaN, T beyond the table) goes through surface_radiance on each call.
+  if (mode_ == Mode::exact || std::isnan(T_sp) || !(r.T_ < kTableTMax)) return r;
+  r.table_ = tables_->g0.get();
+  const Grid& e = r.table_->e;
+  const double fx = std::max(0.0, compress(std::sqrt(r.T_)) * e.inv_dx);
+  const int i = std::min(int(fx), e.nx - 2);
+  r.wx_ = std::min(fx - i, 1.0);
+  r.r0_ = &e.v[size_t(i) * e.ny];
+  r.row_ = e.ny;
+  r.ny_ = e.ny;
+  r.inv_dy_ = e.inv_dy;
+  r.one_plus_T_ = 1 + r.T_;
+  r.exp_T_ = std::exp(-r.T_);
+  return r;
+}
+
+SurfaceRadiance SurfaceRow::radiance(double I0, double k_d, double beta, double D_sp, double cos_theta_s) const {
+  if (!r0_ || std::isnan(cos_theta_s)) return ev_->surface_radiance(I0, k_d, beta, T_, D_sp, cos_theta_s);
+  cos_theta_s = clamp_cos(cos_theta_s);
+  const double mu = std::min(1.0, std::max(-1.0, cos_theta_s));
+  const double y = table_->angle_coord(mu);
+  const double fy = std::max(0.0, y * inv_dy_);
+  const int j = std::min(int(fy), ny_ - 2);
+  const double wy = std::min(fy - j, 1.0);
+  const float* a0 = r0_ + j;
+  const float* a1 = a0 + row_;
+  const double a = a0[0] + wy * (a0[1] - a0[0]);
+  const double b = a1[0] + wy * (a1[1] - a1[0]);
+  const double G = (a + wx_ * (b - a)) / one_plus_T_ * exp_T_;
+  return radiance_with(I0, k_d, std::max(cos_theta_s, 0.0), beta, T_, D_sp, G, exp_T_);
 }
 
 SurfaceRadiance Evaluator::specular_radiance(double I0, double k_s, double n, double beta,

@@ -1,6 +1,7 @@
 // Reading and writing .vdb files, and validating what is read (docs/model.md grid conventions).
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,28 @@ void write_vdb(const std::string& path, const openvdb::GridPtrVec& grids, const 
 /// grid descriptors are sound (every length and offset within the file): OpenVDB itself
 /// trusts them. Every failure is an InputError naming the file.
 openvdb::io::File open_vdb(const std::string& path);
+
+/// Reads grids from a read-only memory map of a .vdb file, which open_vdb() has checked:
+/// OpenVDB's own parser then runs on memory, not through std::ifstream, whose tellg/seekg
+/// cost the kernel two or three system calls per leaf node (55 k for the default dust).
+/// Thread-safe: each read_grid() parses from its own stream over the one mapping.
+class MappedVdb {
+ public:
+  /// Maps `path`; throws InputError when it cannot be opened or mapped.
+  explicit MappedVdb(const std::string& path);
+  ~MappedVdb();
+  MappedVdb(const MappedVdb&) = delete;
+  MappedVdb& operator=(const MappedVdb&) = delete;
+  /// The grid named `name` as openvdb::io::File::readGrid(name) reads it, or null when the
+  /// file has no such grid or the grid is one the memory path leaves to File (an instance of
+  /// another grid, a name held by several grids, a file without grid offsets). An InputError
+  /// names the file and the grid when the data is cut short.
+  openvdb::GridBase::Ptr read_grid(const std::string& name) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 /// Opens `path` and reads the grid named `name`, which must be a FloatGrid. Any other
 /// type, a missing grid, an unreadable, truncated or newer-version file, or non-finite

@@ -79,6 +79,27 @@ struct SurfaceRadiance {
 
 struct Tables;        // opaque: the precomputed tables (libshaft/src/sun05_table.cpp)
 struct SurfaceTable;  // opaque: one G0 or Gn table
+class Evaluator;
+
+/// Eq. 9 at one optical distance T_sp for many surface orientations: what depends on T_sp
+/// alone (e^{−T_sp}, the G0 table's row and weight along T) is computed once, by
+/// Evaluator::surface_row; each radiance() is then one interpolation along the angle.
+/// radiance(I0, k_d, β, D_sp, cos θs) returns exactly the bits of
+/// surface_radiance(I0, k_d, β, T_sp, D_sp, cos θs), in every mode (tested).
+class SurfaceRow {
+ public:
+  SurfaceRadiance radiance(double I0, double k_d, double beta, double D_sp, double cos_theta_s) const;
+
+ private:
+  friend class Evaluator;
+  const Evaluator* ev_ = nullptr;
+  const SurfaceTable* table_ = nullptr;
+  double T_ = 0, exp_T_ = 1, one_plus_T_ = 1, wx_ = 0;
+  const float* r0_ = nullptr;  // the table row below T (null: the full evaluation per call)
+  int row_ = 0;                // floats from a row to the next
+  double inv_dy_ = 0;
+  int ny_ = 0;
+};
 
 /// Cheap to copy and thread-safe: all methods are const and share immutable tables.
 /// Table mode takes the process-wide tables of the default resolution, built once (in
@@ -124,6 +145,8 @@ class Evaluator {
   /// Sun's specular term with Phong exponent n: cos θr = dot(mirror(view), to_light).
   SurfaceRadiance specular_radiance(double I0, double k_s, double n, double beta, double T_sp,
                                     double D_sp, double cos_theta_r) const;
+  /// The T_sp-only part of surface_radiance, for many angles at one T_sp (see SurfaceRow).
+  SurfaceRow surface_row(double T_sp) const;
 
   /// The tables in use (null in exact mode), for diagnostics.
   const Tables* tables() const { return tables_.get(); }
