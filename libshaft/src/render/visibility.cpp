@@ -10,12 +10,6 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
-#ifdef SHAFT_PCF_STATS
-#include <atomic>
-#define PCF_STAT(i) (++c.n[i])
-#else
-#define PCF_STAT(i) ((void)0)
-#endif
 namespace shaft {
 namespace {
 
@@ -113,10 +107,6 @@ struct DepthImage {
   template <int R>
   double pcf_r(double s, double t, double d, double bias) const {
     constexpr int m = 2 * R + 2;
-#ifdef SHAFT_PCF_STATS
-    struct C { std::atomic<long> n[4]; ~C() { std::fprintf(stderr, "pcf: calls %ld dark %ld lit %ld mixed %ld\n", n[0].load(), n[1].load(), n[2].load(), n[3].load()); } };
-    static C c; ++c.n[0];
-#endif
     const double fs = s - 0.5, ft = t - 0.5;
     const double ffs = std::floor(fs), fft = std::floor(ft);
     const int i0 = int(ffs) - R, j0 = int(fft) - R;
@@ -130,16 +120,14 @@ struct DepthImage {
     constexpr double norm = double((2 * R + 1) * (2 * R + 1));
     if (R == tap_r && i0 + R >= -1 && i0 + R < n && j0 + R >= -1 && j0 + R < n) {
       const size_t k = size_t(j0 + R + 1) * (n + 1) + size_t(i0 + R + 1);
-      if (dd > double(tap_bounds[2 * k + 1])) { PCF_STAT(1); return 0.0; }  // every tap dark
+      if (dd > double(tap_bounds[2 * k + 1])) return 0.0;  // every tap dark
       if (dd <= double(tap_bounds[2 * k])) {                // every tap lit
-        PCF_STAT(2);
         double row = 0, sum = 0;
         for (int a = 0; a < m; ++a) row += wxa[a];
         for (int b = 0; b < m; ++b) sum += wyb[b] * row;
         return sum / norm;
       }
     }
-    PCF_STAT(3);
     double sum = 0;
     if (i0 >= 0 && j0 >= 0 && i0 + m <= n && j0 + m <= n) {
       const float* p = &depth[size_t(j0) * n + size_t(i0)];
