@@ -36,7 +36,9 @@ class ThreadLimit {
 /// top pad reserved now) and serves blocks up to 32 MiB from it, as glibc's
 /// glibc.malloc.hugetlb=1 tunable does for the whole process. No effect on other C
 /// libraries, under sanitizers, under an address-space limit (ulimit -v), or where the
-/// kernel gives no huge pages.
+/// kernel gives no huge pages. Every thread allocates from that one arena (M_ARENA_MAX 1):
+/// the direction grid, read on a TBB worker, lands on huge pages too, and a long --frames
+/// run does not leave a freed grid's worth of memory behind in each thread's own arena.
 void prefer_huge_pages();
 
 /// Parses a size such as "512M", "2G", "1.5GiB" or a plain byte count; throws InputError.

@@ -167,7 +167,7 @@ void Integrator::sample(State& st, const dvec3& R, float dbar, dvec3& io, dvec3&
 }
 
 void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3& is, const dvec3& ray_dir,
-                        unsigned terms) const {
+                        unsigned terms, double* weight) const {
   io = dvec3(0);
   is = dvec3(0);
   // Step 2: I_o, the light arriving at R_i with its visibility.
@@ -185,6 +185,7 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
 
   // Eq. 1 weight first: with d̄ = 0 it is exactly 0 and I_s is never evaluated.
   const double w = 1.0 - std::pow(1.0 - dbar, model_.exponent);
+  if (weight) *weight = w;
   if (!(w > 0) || !(model_.is_gain > 0)) return;
   // The specular term mirrors the view direction (toward the eye) about the facing.
   const bool specular =
@@ -305,10 +306,10 @@ void Integrator::shade(State& st, const dvec3& R, float dbar, dvec3& io, dvec3& 
   if (!impl_->light_cache) return sample(st, R, dbar, io, is, ray_dir);
   // I_o (one shadow lookup) and the view-dependent specular I_s at R itself, as without
   // the cache: caching I_o would cost 8 entries per sample for a term this cheap.
-  gather(st, R, dbar, io, is, ray_dir, kIo | kIoWeight | kSpecular);
+  double w = 0;
+  gather(st, R, dbar, io, is, ray_dir, kIo | kIoWeight | kSpecular, &w);
   // The diffuse I_s: R's own voxel (whose directions the exact term uses), linear in Eq. 1's
   // weight w(d̄) between the two d̄ nodes around R's d̄.
-  const double w = 1.0 - std::pow(1.0 - double(dbar), model_.exponent);
   if (!(w > 0) || !(model_.is_gain > 0)) return;
   const glm::ivec3 v = st.sampler->voxel(R);
   const std::vector<double>& nw = impl_->light_cache->node_w;

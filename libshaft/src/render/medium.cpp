@@ -391,11 +391,6 @@ class VdbSampler final : public Medium::Sampler {
     return dvec3(v[0], v[1], v[2]) / len;
   }
 
-  dvec3 index_point(const dvec3& p) const override {
-    const openvdb::Vec3d x = to_index(p);
-    return {x[0], x[1], x[2]};
-  }
-
   dvec3 voxel_centre(const glm::ivec3& c) const override {
     const openvdb::Vec3d w = fwd_.transform(openvdb::Vec3d(c.x, c.y, c.z));
     return {w[0], w[1], w[2]};

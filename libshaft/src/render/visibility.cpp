@@ -661,8 +661,6 @@ class OrthoShadowMap final : public Visibility {
     return false;
   }
 
-  double texel_size() const override { return texel_; }
-
   std::string describe() const override {
     if (!tiled_)
       return "shadow map " + std::to_string(tiles_[0].image.n) + "² orthographic, PCF radius " + std::to_string(pcf_);

@@ -124,10 +124,10 @@ class Integrator {
 
  private:
   /// Which of a sample's terms to gather (bit flags): I_o, its io_weight factor, the
-  /// diffuse and the specular I_s.
+  /// diffuse and the specular I_s. `weight`, when given, receives Eq. 1's w(d̄).
   enum Terms : unsigned { kIo = 1, kIoWeight = 2, kDiffuse = 4, kSpecular = 8, kAll = 15 };
   void gather(State& state, const dvec3& R, double dbar, dvec3& io, dvec3& is, const dvec3& ray_dir,
-              unsigned terms) const;
+              unsigned terms, double* weight = nullptr) const;
   /// render.light_cache: the diffuse I_s of voxel v for d̄ node e (1 … 8), computed on
   /// first use.
   void cached_light(State& state, const glm::ivec3& v, int e, float* out) const;

@@ -68,8 +68,6 @@ class Medium {
     /// The stored direction of particle cell `c` (read at the voxel nearest the cell's
     /// centre); (0,0,0) where there is none.
     virtual dvec3 cell_direction(const glm::ivec3& c, double unit_voxels) = 0;
-    /// p in the grid's continuous index space (voxel (i, j, k) is centred on (i, j, k)).
-    virtual dvec3 index_point(const dvec3& p) const = 0;
     /// The world position of the centre of voxel c.
     virtual dvec3 voxel_centre(const glm::ivec3& c) const = 0;
   };

@@ -27,8 +27,6 @@ class Visibility {
   /// Conservative, for a whole segment a–b: true only when dark_within(p, radius) would hold
   /// for every point p of it (so a march may skip its samples without testing each).
   virtual bool dark_along(const dvec3& /*a*/, const dvec3& /*b*/, double /*radius*/) const { return false; }
-  /// World size of a shadow-map texel (orthographic maps); 0 for the others.
-  virtual double texel_size() const { return 0; }
   /// True when this visibility does no work (always 1).
   virtual bool trivial() const { return false; }
   /// A short description for the log ("shadow map 1024² perspective", "exact", "none").
