@@ -170,6 +170,44 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
                         unsigned terms, double* weight) const {
   io = dvec3(0);
   is = dvec3(0);
+  // Eq. 1 weight: with d̄ = 0 it is exactly 0 and I_s is never evaluated.
+  const double w = 1.0 - std::pow(1.0 - dbar, model_.exponent);
+  if (weight) *weight = w;
+  // The specular term mirrors the view direction (toward the eye) about the facing.
+  const bool specular =
+      (terms & kSpecular) && model_.k_s > 0 && (ray_dir.x != 0 || ray_dir.y != 0 || ray_dir.z != 0);
+  const bool diffuse = terms & kDiffuse;
+  const bool scatter = w > 0 && model_.is_gain > 0 && (specular || diffuse);
+
+  // Step 3, first half: the neighbour particles C_i = R_i + D_i·dir(R_i), D_i = k_c (1 − d̄)
+  // units (Eq. 3–4). Their shadow lookups are prefetched here, so that the memory is on its
+  // way while I_o is computed; the radiance follows below.
+  const double D_units = model_.k_c * (1.0 - dbar);
+  const double D_i = D_units * unit_;
+  const int n = model_.neighbours;
+  dvec3 dirs[8];
+  int particles = 0;
+  if (scatter) {
+    // The particle cell of R (its voxel when unit = voxel size: the grids of old, unchanged).
+    const bool per_voxel = unit_voxels_ == 1.0;
+    const glm::ivec3 cell = per_voxel ? st.sampler->voxel(R) : st.sampler->cell(R, unit_voxels_);
+    // No light through walls: only near a caster is the segment R → C_i tested.
+    const bool test_walls = occluders_ && impl_->walls->near(R) && D_i > 0;
+    for (int k = 0; k < n && k < 8; ++k) {
+      const glm::ivec3 off = neighbour_cell(cell, k);
+      const dvec3 dir = per_voxel || k == 0 ? st.sampler->direction(R, off)
+                                            : st.sampler->cell_direction(cell + off, unit_voxels_);
+      if (dir.x == 0 && dir.y == 0 && dir.z == 0) continue;  // "no direction": no particle
+      ++st.stats.neighbours;
+      if (test_walls) {
+        ++st.stats.segment_queries;
+        if (occluders_->occluded(R, dir, 0.0, D_i)) continue;  // C_i lies behind a wall
+      }
+      dirs[particles++] = dir;
+      for (const auto& l : lights_) l.visibility->prefetch(R + D_i * dir);
+    }
+  }
+
   // Step 2: I_o, the light arriving at R_i with its visibility.
   for (const auto& l : lights_) {
     if (!(model_.io_gain > 0) || !(terms & kIo)) break;  // I_o is off: no light or shadow work for it
@@ -182,45 +220,20 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
   // Paper §7: I_o weighted by the local dust's single-scattering coefficient σ_s ∝ d̄,
   // relative to that of d̄ = io_reference (docs/render.md).
   if (model_.io_weight == IoWeight::kDensity && (terms & kIoWeight)) io *= dbar / model_.io_reference;
+  if (!scatter) return;
 
-  // Eq. 1 weight first: with d̄ = 0 it is exactly 0 and I_s is never evaluated.
-  const double w = 1.0 - std::pow(1.0 - dbar, model_.exponent);
-  if (weight) *weight = w;
-  if (!(w > 0) || !(model_.is_gain > 0)) return;
-  // The specular term mirrors the view direction (toward the eye) about the facing.
-  const bool specular =
-      (terms & kSpecular) && model_.k_s > 0 && (ray_dir.x != 0 || ray_dir.y != 0 || ray_dir.z != 0);
-  const bool diffuse = terms & kDiffuse;
-  if (!specular && !diffuse) return;
-
-  // Step 3: the neighbour particle C_i = R_i + D_i·dir(R_i), D_i = k_c (1 − d̄) units (Eq. 3–4).
-  const double D_units = model_.k_c * (1.0 - dbar);
-  const double D_i = D_units * unit_;
+  // Step 3, second half: what each particle reflects toward R.
   // β = ((1 − d̄) + c1)·c2 per unit (Eq. 5), in 1/world unit for Sun's formulas; per channel.
   const dvec3 beta = ((1.0 - dbar) + model_.c1) * model_.c2 / unit_;
   const bool grey = beta.x == beta.y && beta.y == beta.z;
-  // The particle cell of R (its voxel when unit = voxel size: the grids of old, unchanged).
-  const bool per_voxel = unit_voxels_ == 1.0;
-  const glm::ivec3 cell = per_voxel ? st.sampler->voxel(R) : st.sampler->cell(R, unit_voxels_);
-  // No light through walls: only near a caster is the segment R → C_i tested.
-  const bool test_walls = occluders_ && impl_->walls->near(R) && D_i > 0;
   // The paper's T_sp depends on d̄ alone: one value, and one Sun05 table row, for every
   // neighbour and light of this sample (made on first use: dark neighbours need none).
   const bool paper_tsp = model_.t_sp == TspForm::kPaper;
   const double paper_T_sp =
       std::clamp(D_units > 0 ? dbar / D_units : model_.t_sp_max, model_.t_sp_min, model_.t_sp_max);
   std::optional<sun05::SurfaceRow> row;
-  const int n = model_.neighbours;
-  for (int k = 0; k < n; ++k) {
-    const glm::ivec3 off = neighbour_cell(cell, k);
-    const dvec3 dir = per_voxel || k == 0 ? st.sampler->direction(R, off)
-                                          : st.sampler->cell_direction(cell + off, unit_voxels_);
-    if (dir.x == 0 && dir.y == 0 && dir.z == 0) continue;  // "no direction": no particle
-    ++st.stats.neighbours;
-    if (test_walls) {
-      ++st.stats.segment_queries;
-      if (occluders_->occluded(R, dir, 0.0, D_i)) continue;  // C_i lies behind a wall
-    }
+  for (int p = 0; p < particles; ++p) {
+    const dvec3& dir = dirs[p];
     const dvec3 C = R + D_i * dir;
     const dvec3 facing = -dir;  // n = normalize(R_i − C_i), well defined also as D_i → 0
     dvec3 mirror(0);

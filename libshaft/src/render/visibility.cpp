@@ -146,6 +146,14 @@ struct DepthImage {
     return sum / norm;
   }
 
+  // Starts loading what pcf(s, t, …) reads first: the anchor's tap bounds.
+  void prefetch(double s, double t) const {
+    if (tap_r < 0) return;
+    const int i = int(std::floor(s - 0.5)), j = int(std::floor(t - 0.5));
+    if (i < -1 || i >= n || j < -1 || j >= n) return;
+    __builtin_prefetch(&tap_bounds[2 * (size_t(j + 1) * (n + 1) + size_t(i + 1))]);
+  }
+
   // Min and max depth over the (2r+2)² PCF taps of every anchor texel (floor(s − ½),
   // floor(t − ½)) ∈ [−1, n−1]², with the taps' clamping to the image: separable, O(n² r).
   int tap_r = -1;
@@ -621,6 +629,17 @@ class OrthoShadowMap final : public Visibility {
         return tile.image.pcf(s, t, d, 2.0 * texel_ + eps_, pcf_);
       }
     return exact_.visible(p, queries);
+  }
+
+  void prefetch(const dvec3& p) const override {
+    const double pr = glm::dot(p, r_), pu = glm::dot(p, u_);
+    for (const Tile& tile : tiles_) {
+      const double s = (pr - tile.x0) / texel_, t = (pu - tile.y0) / texel_;
+      const int n = tile.image.n;
+      if (s < 0 || t < 0 || s > n || t > n) continue;
+      tile.image.prefetch(s, t);
+      return;
+    }
   }
 
   bool dark_within(const dvec3& p, double radius) const override {

@@ -27,6 +27,8 @@ class Visibility {
   /// Conservative, for a whole segment a–b: true only when dark_within(p, radius) would hold
   /// for every point p of it (so a march may skip its samples without testing each).
   virtual bool dark_along(const dvec3& /*a*/, const dvec3& /*b*/, double /*radius*/) const { return false; }
+  /// A hint that visible(p) follows soon: shadow maps start loading its texels.
+  virtual void prefetch(const dvec3& /*p*/) const {}
   /// True when this visibility does no work (always 1).
   virtual bool trivial() const { return false; }
   /// A short description for the log ("shadow map 1024² perspective", "exact", "none").
