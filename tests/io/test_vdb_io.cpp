@@ -91,7 +91,7 @@ TEST(VdbIo, EveryTruncationIsAnInputError) {
   EXPECT_GT(cuts, 90);
 }
 
-// The memory-mapped path (MappedVdb, what shaft-render loads through) against OpenVDB's
+// The buffered path (BufferedVdb, what shaft-render loads through) against OpenVDB's
 // io::File on the same files: the same grids, voxel for voxel.
 template <typename GridT>
 void expect_same_grid(const openvdb::GridBase::Ptr& a_base, const openvdb::GridBase::Ptr& b_base) {
@@ -112,8 +112,8 @@ void expect_same_grid(const openvdb::GridBase::Ptr& a_base, const openvdb::GridB
   EXPECT_EQ(differ, 0u);
 }
 
-TEST(VdbIo, MappedReadsAreFileReads) {
-  const std::string dir = shaft_test::scratch_dir("vdbio-mapped");
+TEST(VdbIo, BufferedReadsAreFileReads) {
+  const std::string dir = shaft_test::scratch_dir("vdbio-buffered");
   auto density = openvdb::FloatGrid::create(0.0f);
   density->setName("density");
   density->setTransform(openvdb::math::Transform::createLinearTransform(0.05));
@@ -138,28 +138,28 @@ TEST(VdbIo, MappedReadsAreFileReads) {
     const std::string path = dir + "/" + label + ".vdb";
     shaft::write_vdb(path, {density, direction, half}, openvdb::MetaMap(), compression);
     openvdb::io::File file = shaft::open_vdb(path);
-    const shaft::MappedVdb mapped(path);
-    expect_same_grid<openvdb::FloatGrid>(mapped.read_grid("density"), file.readGrid("density"));
-    expect_same_grid<openvdb::Vec3SGrid>(mapped.read_grid("direction"), file.readGrid("direction"));
-    expect_same_grid<openvdb::FloatGrid>(mapped.read_grid("half"), file.readGrid("half"));
-    EXPECT_EQ(mapped.read_grid("smoke"), nullptr);
+    const shaft::BufferedVdb buffered(path);
+    expect_same_grid<openvdb::FloatGrid>(buffered.read_grid("density"), file.readGrid("density"));
+    expect_same_grid<openvdb::Vec3SGrid>(buffered.read_grid("direction"), file.readGrid("direction"));
+    expect_same_grid<openvdb::FloatGrid>(buffered.read_grid("half"), file.readGrid("half"));
+    EXPECT_EQ(buffered.read_grid("smoke"), nullptr);
   }
   // Left to io::File: a name that two grids share, and an instance (a grid sharing another's tree).
   auto twin = density->deepCopy();
   const std::string twins = write_grids(dir, "twins.vdb", {density, twin});
-  EXPECT_EQ(shaft::MappedVdb(twins).read_grid("density"), nullptr);
+  EXPECT_EQ(shaft::BufferedVdb(twins).read_grid("density"), nullptr);
   auto instance = density->copyGrid();  // shallow: the same tree, written as an instance
   instance->setName("instance");
   const std::string inst = write_grids(dir, "instance.vdb", {density, instance});
-  const shaft::MappedVdb m(inst);
+  const shaft::BufferedVdb m(inst);
   EXPECT_NE(m.read_grid("density"), nullptr);
   EXPECT_EQ(m.read_grid("instance"), nullptr);
 }
 
 // Every cut of a file that open_vdb() lets through reads to a grid or an InputError naming
-// the file through the mapped path too: never a crash, a hang or another exception.
-TEST(VdbIo, MappedReadsOfCutFilesAreInputErrors) {
-  const std::string dir = shaft_test::scratch_dir("vdbio-mapped-cut");
+// the file through the buffered path too: never a crash, a hang or another exception.
+TEST(VdbIo, BufferedReadsOfCutFilesAreInputErrors) {
+  const std::string dir = shaft_test::scratch_dir("vdbio-buffered-cut");
   const std::string full = shaft_test::slurp(write_grids(dir, "full.vdb", {small_density()}));
   int refused = 0;
   for (size_t len = 0; len < full.size(); len += std::max<size_t>(1, full.size() / 97)) {
@@ -167,8 +167,8 @@ TEST(VdbIo, MappedReadsOfCutFilesAreInputErrors) {
     shaft_test::write_text(path, full.substr(0, len));
     try {
       shaft::open_vdb(path);
-      const shaft::MappedVdb mapped(path);
-      mapped.read_grid("density");
+      const shaft::BufferedVdb buffered(path);
+      buffered.read_grid("density");
     } catch (const shaft::InputError& e) {
       EXPECT_NE(std::string(e.what()).find("cut.vdb"), std::string::npos) << "length " << len << ": " << e.what();
       ++refused;

@@ -7,7 +7,6 @@
 #include <mutex>
 
 #include <fcntl.h>
-#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -197,36 +196,77 @@ openvdb::io::File open_vdb(const std::string& path) {
 
 namespace {
 
-// A read-only stream buffer over memory: reads copy, seeks move a pointer (no system calls).
-class MemoryBuffer final : public std::streambuf {
+// A read-only stream buffer over a window of a file, refilled by pread(): a seek inside the
+// window moves a pointer and tellg() is arithmetic, where std::filebuf makes a system call of
+// each and drops its buffer on every seek (OpenVDB seeks and tells once or twice a leaf).
+class WindowBuffer final : public std::streambuf {
  public:
-  MemoryBuffer(const char* data, size_t size) {
-    char* p = const_cast<char*>(data);  // never written: no put area, no putback
-    setg(p, p, p + size);
-  }
+  static constexpr size_t kWindow = size_t(1) << 20;
+  WindowBuffer(int fd, uint64_t size) : fd_(fd), size_(size), window_(kWindow) { setg(nullptr, nullptr, nullptr); }
+  bool failed() const { return failed_; }
 
  protected:
+  int_type underflow() override {
+    if (gptr() < egptr()) return traits_type::to_int_type(*gptr());
+    start_ += uint64_t(egptr() - eback());
+    return fill() ? traits_type::to_int_type(*gptr()) : traits_type::eof();
+  }
+  std::streamsize xsgetn(char* s, std::streamsize n) override {
+    std::streamsize done = 0;
+    while (done < n) {
+      if (gptr() == egptr() && traits_type::eq_int_type(underflow(), traits_type::eof())) break;
+      const std::streamsize k = std::min<std::streamsize>(n - done, egptr() - gptr());
+      std::memcpy(s + done, gptr(), size_t(k));
+      gbump(int(k));  // k ≤ the window (1 MiB): within int
+      done += k;
+    }
+    return done;
+  }
   pos_type seekoff(off_type off, std::ios_base::seekdir dir, std::ios_base::openmode which) override {
     if (!(which & std::ios_base::in)) return pos_type(off_type(-1));
-    const off_type end = egptr() - eback();
-    const off_type base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? gptr() - eback() : end;
-    if (off < -base || off > end - base) return pos_type(off_type(-1));
-    setg(eback(), eback() + (base + off), egptr());
-    return pos_type(base + off);
+    const uint64_t here = start_ + uint64_t(gptr() - eback());
+    const int64_t base = dir == std::ios_base::beg ? 0 : dir == std::ios_base::cur ? int64_t(here) : int64_t(size_);
+    const int64_t to = base + int64_t(off);
+    if (to < 0 || uint64_t(to) > size_) return pos_type(off_type(-1));
+    const uint64_t target = uint64_t(to);
+    if (eback() && target >= start_ && target <= start_ + uint64_t(egptr() - eback())) {
+      setg(eback(), eback() + (target - start_), egptr());  // inside the window: no read
+    } else {
+      start_ = target;
+      setg(window_.data(), window_.data(), window_.data());  // empty: the next read fills it
+    }
+    return pos_type(off_type(target));
   }
   pos_type seekpos(pos_type pos, std::ios_base::openmode which) override {
     return seekoff(off_type(pos), std::ios_base::beg, which);
   }
-  std::streamsize xsgetn(char* s, std::streamsize n) override {
-    const std::streamsize k = std::min<std::streamsize>(n, egptr() - gptr());
-    if (k > 0) std::memcpy(s, gptr(), size_t(k));
-    gbump(int(k));  // k ≤ n, one read's size (a leaf buffer): within int
-    return k;
+
+ private:
+  // Reads the window at start_; false at the end of the file or on a read error.
+  bool fill() {
+    if (start_ >= size_) return false;
+    const size_t want = size_t(std::min<uint64_t>(window_.size(), size_ - start_));
+    size_t got = 0;
+    while (got < want) {
+      const ssize_t r = ::pread(fd_, window_.data() + got, want - got, off_t(start_ + got));
+      if (r < 0 && errno == EINTR) continue;
+      if (r <= 0) {
+        failed_ = r < 0;
+        break;
+      }
+      got += size_t(r);
+    }
+    setg(window_.data(), window_.data(), window_.data() + got);
+    return got > 0;
   }
+  int fd_;
+  uint64_t size_, start_ = 0;
+  std::vector<char> window_;
+  bool failed_ = false;
 };
 
 // Archive's header parsing and per-grid reading are protected: this exposes them.
-class MemoryArchive final : public openvdb::io::Archive {
+class VdbArchive final : public openvdb::io::Archive {
  public:
   using openvdb::io::Archive::readGrid;
   using openvdb::io::Archive::readGridCount;
@@ -245,33 +285,26 @@ class MemoryArchive final : public openvdb::io::Archive {
 
 }  // namespace
 
-struct MappedVdb::Impl {
+struct BufferedVdb::Impl {
   std::string path;
-  const char* data = nullptr;
-  size_t size = 0;
-  MemoryArchive archive;
+  int fd = -1;
+  uint64_t size = 0;
+  VdbArchive archive;
   std::vector<openvdb::io::GridDescriptor> grids;
   bool offsets = true;
 };
 
-MappedVdb::MappedVdb(const std::string& path) : impl_(std::make_unique<Impl>()) {
+BufferedVdb::BufferedVdb(const std::string& path) : impl_(std::make_unique<Impl>()) {
   init_openvdb();
   impl_->path = path;
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
-  if (fd < 0) throw InputError(path + ": cannot open for reading (" + std::strerror(errno) + ")");
+  impl_->fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (impl_->fd < 0) throw InputError(path + ": cannot open for reading (" + std::strerror(errno) + ")");
   struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size <= 0) {
-    ::close(fd);
+  if (::fstat(impl_->fd, &st) != 0 || !S_ISREG(st.st_mode) || st.st_size <= 0)
     throw InputError(path + ": expected a non-empty regular .vdb file");
-  }
-  impl_->size = size_t(st.st_size);
-  // MAP_POPULATE maps the file's cached pages at once: one system call, no fault per page.
-  void* p = ::mmap(nullptr, impl_->size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
-  ::close(fd);
-  if (p == MAP_FAILED) throw InputError(path + ": cannot map for reading (" + std::strerror(errno) + ")");
-  impl_->data = static_cast<const char*>(p);
+  impl_->size = uint64_t(st.st_size);
   try {
-    MemoryBuffer buf(impl_->data, impl_->size);
+    WindowBuffer buf(impl_->fd, impl_->size);
     openvdb::io::StreamMetadata::Ptr meta_ptr;
     std::istream is(&buf);
     impl_->archive.readHeader(is);
@@ -280,14 +313,14 @@ MappedVdb::MappedVdb(const std::string& path) : impl_(std::make_unique<Impl>()) 
     if (!impl_->offsets) return;
     openvdb::MetaMap meta;
     meta.readMeta(is);
-    const int32_t count = MemoryArchive::readGridCount(is);
+    const int32_t count = VdbArchive::readGridCount(is);
     for (int32_t i = 0; i < count && is; ++i) {
       openvdb::io::GridDescriptor gd;
       gd.read(is);
       gd.seekToEnd(is);
       impl_->grids.push_back(gd);
     }
-    if (!is) throw InputError(path + ": truncated or corrupted .vdb file (grid descriptors)");
+    if (!is || buf.failed()) throw InputError(path + ": truncated or corrupted .vdb file (grid descriptors)");
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
@@ -295,11 +328,11 @@ MappedVdb::MappedVdb(const std::string& path) : impl_(std::make_unique<Impl>()) 
   }
 }
 
-MappedVdb::~MappedVdb() {
-  if (impl_->data) ::munmap(const_cast<char*>(impl_->data), impl_->size);
+BufferedVdb::~BufferedVdb() {
+  if (impl_->fd >= 0) ::close(impl_->fd);
 }
 
-openvdb::GridBase::Ptr MappedVdb::read_grid(const std::string& name) const {
+openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name) const {
   if (!impl_->offsets) return nullptr;
   const openvdb::io::GridDescriptor* found = nullptr;
   for (const auto& gd : impl_->grids) {
@@ -308,7 +341,7 @@ openvdb::GridBase::Ptr MappedVdb::read_grid(const std::string& name) const {
     found = &gd;
   }
   if (!found || found->isInstance()) return nullptr;
-  MemoryBuffer buf(impl_->data, impl_->size);
+  WindowBuffer buf(impl_->fd, impl_->size);  // pread: one descriptor serves every thread
   openvdb::io::StreamMetadata::Ptr meta_ptr;
   std::istream is(&buf);
   impl_->archive.tag(is, meta_ptr);
@@ -317,10 +350,11 @@ openvdb::GridBase::Ptr MappedVdb::read_grid(const std::string& name) const {
     grid = openvdb::GridBase::createGrid(found->gridType());
     grid->setSaveFloatAsHalf(found->saveFloatAsHalf());
     found->seekToGrid(is);
-    MemoryArchive::readGrid(grid, *found, is);
+    VdbArchive::readGrid(grid, *found, is);
   } catch (const std::exception& e) {
     throw InputError(impl_->path + ": grid \"" + name + "\": cannot read (" + e.what() + "); truncated or corrupted file?");
   }
+  if (buf.failed()) throw InputError(impl_->path + ": grid \"" + name + "\": read error (" + std::strerror(EIO) + ")");
   if (!is) throw InputError(impl_->path + ": grid \"" + name + "\": the data ends early; truncated or corrupted file?");
   return grid;
 }

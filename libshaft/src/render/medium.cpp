@@ -134,9 +134,9 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
   // missing, truncated or corrupted file is an InputError, never a crash or a hang).
   openvdb::io::File file = open_vdb(desc.path);
-  // The grids are parsed from a memory map of the file (MappedVdb: no system calls per
-  // leaf); a grid the map leaves to File (an instance, a shared name) goes through `file`.
-  const MappedVdb mapped(desc.path);
+  // The grids are parsed through BufferedVdb (no system calls per leaf node); a grid it
+  // leaves to File (an instance, a shared name) goes through `file`.
+  const BufferedVdb buffered(desc.path);
   // The two grids are read concurrently: the direction grid (three times the density's
   // bytes) as a TBB task (a second core when --threads allows one; with one thread it runs
   // in turn at the wait). Every error is kept and rethrown after both reads in the order of
@@ -149,7 +149,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
     if (has_direction)
       group.run([&] {
         try {
-          vbase = mapped.read_grid(desc.direction_grid);
+          vbase = buffered.read_grid(desc.direction_grid);
           if (!vbase) {
             openvdb::io::File second = open_vdb(desc.path);
             vbase = second.readGrid(desc.direction_grid);
@@ -160,7 +160,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
         }
       });
     try {
-      if (file.hasGrid(desc.density_grid)) dbase = mapped.read_grid(desc.density_grid);
+      if (file.hasGrid(desc.density_grid)) dbase = buffered.read_grid(desc.density_grid);
       if (!dbase) dbase = read_grid(file, desc.path, desc.density_grid);
     } catch (...) {
       derr = std::current_exception();

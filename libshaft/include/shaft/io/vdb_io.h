@@ -24,21 +24,21 @@ void write_vdb(const std::string& path, const openvdb::GridPtrVec& grids, const 
 /// trusts them. Every failure is an InputError naming the file.
 openvdb::io::File open_vdb(const std::string& path);
 
-/// Reads grids from a read-only memory map of a .vdb file, which open_vdb() has checked:
-/// OpenVDB's own parser then runs on memory, not through std::ifstream, whose tellg/seekg
-/// cost the kernel two or three system calls per leaf node (55 k for the default dust).
-/// Thread-safe: each read_grid() parses from its own stream over the one mapping.
-class MappedVdb {
+/// Reads grids of a .vdb file that open_vdb() has checked, with OpenVDB's own parser over
+/// a stream buffer of 1 MiB windows filled by pread(): std::ifstream makes a system call of
+/// every tellg and seekg and drops its buffer on each seek, two or three calls per leaf node
+/// (55 k for the default dust). Thread-safe: each read_grid() has its own window.
+class BufferedVdb {
  public:
-  /// Maps `path`; throws InputError when it cannot be opened or mapped.
-  explicit MappedVdb(const std::string& path);
-  ~MappedVdb();
-  MappedVdb(const MappedVdb&) = delete;
-  MappedVdb& operator=(const MappedVdb&) = delete;
+  /// Opens `path`; throws InputError when it cannot be opened or its descriptors not read.
+  explicit BufferedVdb(const std::string& path);
+  ~BufferedVdb();
+  BufferedVdb(const BufferedVdb&) = delete;
+  BufferedVdb& operator=(const BufferedVdb&) = delete;
   /// The grid named `name` as openvdb::io::File::readGrid(name) reads it, or null when the
   /// file has no such grid or the grid is one the memory path leaves to File (an instance of
   /// another grid, a name held by several grids, a file without grid offsets). An InputError
-  /// names the file and the grid when the data is cut short.
+  /// names the file and the grid when the data is cut short or cannot be read.
   openvdb::GridBase::Ptr read_grid(const std::string& name) const;
 
  private:
