@@ -268,12 +268,26 @@ std::string table_cache_dir() {
   return "";
 }
 
+namespace {
+// The build in a file name (8 hex digits of the key's sources hash and compiler): two
+// builds on one machine (two releases on a farm node, a benchmark's before and after) keep
+// a file each instead of rebuilding and overwriting each other's on every start.
+std::string build_tag() {
+  const std::string k = std::string(SHAFT_SUN05_SOURCE_HASH) + " " + __VERSION__;
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : k) h = (h ^ c) * 1099511628211ull;
+  char buf[17];
+  std::snprintf(buf, sizeof buf, "%08x", unsigned((h ^ (h >> 32)) & 0xffffffffu));
+  return buf;
+}
+}  // namespace
+
 std::string tables_cache_path(const std::string& dir, const TableResolution& res) {
-  return (fs::path(dir) / ("tables-" + res_tag(res) + ".bin")).string();
+  return (fs::path(dir) / ("tables-" + res_tag(res) + "-" + build_tag() + ".bin")).string();
 }
 
 std::string surface_cache_path(const std::string& dir, const TableResolution& res, double n) {
-  return (fs::path(dir) / ("gn-" + res_tag(res) + "-" + n_tag(n) + ".bin")).string();
+  return (fs::path(dir) / ("gn-" + res_tag(res) + "-" + n_tag(n) + "-" + build_tag() + ".bin")).string();
 }
 
 std::shared_ptr<Tables> load_tables(const std::string& dir, const TableResolution& res, std::string& why) {
