@@ -122,12 +122,27 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
 
 }  // namespace
 
+namespace {
+void build_leaf_table(Medium::Impl& impl);
+}  // namespace
+
 struct Medium::Impl {
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
   openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans)
   std::unique_ptr<Intersector> intersector;  // the master; samplers hold shallow copies
   double voxel_size = 1;
+  // The density's leaf nodes in a dense table over their bounding box, indexed by leaf
+  // coordinate (origin / 8): a sampler's leaf lookup is index arithmetic instead of a tree
+  // walk. Empty (samplers walk the tree) when the box would hold more than kMaxLeafTable cells.
+  static constexpr size_t kMaxLeafTable = size_t(1) << 21;  // 16 MiB of pointers
+  struct LeafEntry {
+    const openvdb::FloatTree::LeafNodeType* leaf;
+    const float* values;  // leaf->buffer().data(), loaded (no delayed loading)
+  };
+  std::vector<LeafEntry> leaf_table;
+  openvdb::Coord leaf_lo;    // leaf coordinate of the table's first cell
+  int leaf_dim[3] = {0, 0, 0};
 };
 
 Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_unique<Impl>()) {
@@ -246,6 +261,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
                                      openvdb::tools::PRESERVE_TILES);
   impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
+  build_leaf_table(*impl_);
   group.wait();
   if (direction_error) std::rethrow_exception(direction_error);
 }
@@ -254,10 +270,43 @@ Medium::~Medium() = default;
 
 namespace {
 
+void build_leaf_table(Medium::Impl& impl) {
+  const auto& tree = impl.density->tree();
+  if (tree.leafCount() == 0) return;
+  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = it->origin() >> 3;
+    lo.minComponent(c);
+    hi.maxComponent(c);
+  }
+  size_t cells = 1;
+  for (int i = 0; i < 3; ++i) {
+    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
+    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return;
+    cells *= size_t(n);
+    if (cells > Medium::Impl::kMaxLeafTable) return;
+    impl.leaf_dim[i] = int(n);
+  }
+  impl.leaf_lo = lo;
+  impl.leaf_table.assign(cells, {nullptr, nullptr});
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = (it->origin() >> 3) - lo;
+    impl.leaf_table[(size_t(c.x()) * impl.leaf_dim[1] + size_t(c.y())) * impl.leaf_dim[2] + size_t(c.z())] = {&*it, it->buffer().data()};
+  }
+}
+
 class VdbSampler final : public Medium::Sampler {
   using Leaf = openvdb::FloatTree::LeafNodeType;
 
  public:
+  VdbSampler(const Medium::Impl& m, float max_value)
+      : VdbSampler(*m.density, m.direction.get(), *m.intersector, m.voxel_size, max_value) {
+    if (!m.leaf_table.empty()) {
+      table_ = m.leaf_table.data();
+      table_lo_ = m.leaf_lo;
+      for (int i = 0; i < 3; ++i) table_dim_[i] = unsigned(m.leaf_dim[i]);
+    }
+  }
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
              double voxel_size, float max_value)
       : max_value_(max_value),
@@ -302,6 +351,8 @@ class VdbSampler final : public Medium::Sampler {
     // Leaf-local: the stencil's values and active bits come straight from the leaf nodes'
     // buffers, and consecutive steps of a ray mostly reuse the previous step's leaves
     // without a tree walk. The arithmetic is BoxSampler's, term for term (bit-identical).
+    if (table_) prefetch(x + (x - prev_x_));
+    prev_x_ = x;
     const openvdb::Coord b(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
     const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
     if (origin != block_origin_ || !block_valid_) {
@@ -319,9 +370,9 @@ class VdbSampler final : public Medium::Sampler {
         active = mask.isOn(o) || mask.isOn(o + 1) || mask.isOn(o + 8) || mask.isOn(o + 9) || mask.isOn(o + 64) ||
                  mask.isOn(o + 65) || mask.isOn(o + 72) || mask.isOn(o + 73);
         if (!active) return 0.f;
-        const float d000 = leaf->getValue(o), d001 = leaf->getValue(o + 1), d010 = leaf->getValue(o + 8),
-                    d011 = leaf->getValue(o + 9), d100 = leaf->getValue(o + 64), d101 = leaf->getValue(o + 65),
-                    d110 = leaf->getValue(o + 72), d111 = leaf->getValue(o + 73);
+        const float* val = block_values_[0];
+        const float d000 = val[o], d001 = val[o + 1], d010 = val[o + 8], d011 = val[o + 9], d100 = val[o + 64],
+                    d101 = val[o + 65], d110 = val[o + 72], d111 = val[o + 73];
         v = lerp(lerp(lerp(d000, d001, w2), lerp(d010, d011, w2), w1),
                  lerp(lerp(d100, d101, w2), lerp(d110, d111, w2), w1), u);
         return clamp(v);
@@ -340,10 +391,11 @@ class VdbSampler final : public Medium::Sampler {
           const Leaf* leaf = block_leaf(which);
           if (leaf) {
             const openvdb::Index o = Leaf::coordToOffset(c);
-            d[i][j][k] = leaf->getValue(o);
+            d[i][j][k] = block_values_[which][o];
             active = active || leaf->isValueOn(o);
           } else {
-            active = dacc_.probeValue(c, d[i][j][k]) || active;
+            d[i][j][k] = block_tile_[which];
+            active = active || block_tile_on_[which];
           }
         }
     if (!active) return 0.f;
@@ -427,12 +479,53 @@ class VdbSampler final : public Medium::Sampler {
   // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.
   const Leaf* block_leaf(int k) {
     if (!(block_fetched_ >> k & 1)) {
-      block_[k] = dacc_.probeConstLeaf(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0));
+      block_[k] = probe_leaf(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0));
+      block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
+      // No leaf: one value and one active state over the whole 8³ block (a tile or the
+      // background), read once.
+      if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0), block_tile_[k]);
       block_fetched_ |= 1u << k;
     }
     return block_[k];
   }
+  // The leaf node at `origin` (a multiple of 8), null where there is none: from the medium's
+  // dense leaf table when it has one (unsigned wrap-around rejects both sides of its box).
+  const Leaf* probe_leaf(const openvdb::Coord& origin) {
+    if (!table_) return dacc_.probeConstLeaf(origin);
+    const Medium::Impl::LeafEntry* e = table_entry(origin);
+    return e ? e->leaf : nullptr;
+  }
+  const Medium::Impl::LeafEntry* table_entry(const openvdb::Coord& origin) const {
+    const unsigned i = unsigned((origin.x() >> 3) - table_lo_.x()), j = unsigned((origin.y() >> 3) - table_lo_.y()),
+                   k = unsigned((origin.z() >> 3) - table_lo_.z());
+    if (i >= table_dim_[0] || j >= table_dim_[1] || k >= table_dim_[2]) return nullptr;
+    return &table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
+  }
+  // Starts loading the stencil of index point n into the cache (no effect on any value): the
+  // march's next lookup, predicted from the last two, so that its memory latency overlaps
+  // this step's work (the lookups of a coarse step miss the cache every time otherwise).
+  void prefetch(const openvdb::Vec3d& n) const {
+    if (!(std::fabs(n[0]) < 1e9 && std::fabs(n[1]) < 1e9 && std::fabs(n[2]) < 1e9)) return;
+    const openvdb::Coord b(int(std::floor(n[0])), int(std::floor(n[1])), int(std::floor(n[2])));
+    const Medium::Impl::LeafEntry* e = table_entry(openvdb::Coord(b.x() & ~7, b.y() & ~7, b.z() & ~7));
+    if (!e || !e->leaf) return;
+    const openvdb::Index o = Leaf::coordToOffset(b);
+    __builtin_prefetch(&e->leaf->getValueMask());
+    __builtin_prefetch(e->values + o);
+    __builtin_prefetch(e->values + std::min<openvdb::Index>(o + 9, Leaf::SIZE - 1));
+    if (o + 64 < Leaf::SIZE) {
+      __builtin_prefetch(e->values + o + 64);
+      __builtin_prefetch(e->values + std::min<openvdb::Index>(o + 73, Leaf::SIZE - 1));
+    }
+  }
+  openvdb::Vec3d prev_x_{std::numeric_limits<double>::quiet_NaN()};
+  const Medium::Impl::LeafEntry* table_ = nullptr;
+  openvdb::Coord table_lo_;
+  unsigned table_dim_[3] = {0, 0, 0};
   const Leaf* block_[8] = {};
+  const float* block_values_[8] = {};
+  float block_tile_[8] = {};      // where block_[k] is null: the tile's (or background) value
+  bool block_tile_on_[8] = {};    // and whether that tile is active  // block_[k]'s voxel values (loaded: no delayed loading)
   unsigned block_fetched_ = 0;
   openvdb::Coord block_origin_;
   bool block_valid_ = false;
@@ -443,8 +536,7 @@ class VdbSampler final : public Medium::Sampler {
 }  // namespace
 
 std::unique_ptr<Medium::Sampler> Medium::make_sampler(float max_value) const {
-  return std::make_unique<VdbSampler>(*impl_->density, impl_->direction.get(), *impl_->intersector,
-                                      impl_->voxel_size, max_value);
+  return std::make_unique<VdbSampler>(*impl_, max_value);
 }
 
 double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
