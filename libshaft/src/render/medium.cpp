@@ -351,8 +351,6 @@ class VdbSampler final : public Medium::Sampler {
     // Leaf-local: the stencil's values and active bits come straight from the leaf nodes'
     // buffers, and consecutive steps of a ray mostly reuse the previous step's leaves
     // without a tree walk. The arithmetic is BoxSampler's, term for term (bit-identical).
-    if (table_) prefetch(x + (x - prev_x_));
-    prev_x_ = x;
     const openvdb::Coord b(int(std::floor(x[0])), int(std::floor(x[1])), int(std::floor(x[2])));
     const openvdb::Coord origin(b.x() & ~7, b.y() & ~7, b.z() & ~7);
     if (origin != block_origin_ || !block_valid_) {
@@ -501,24 +499,6 @@ class VdbSampler final : public Medium::Sampler {
     if (i >= table_dim_[0] || j >= table_dim_[1] || k >= table_dim_[2]) return nullptr;
     return &table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
   }
-  // Starts loading the stencil of index point n into the cache (no effect on any value): the
-  // march's next lookup, predicted from the last two, so that its memory latency overlaps
-  // this step's work (the lookups of a coarse step miss the cache every time otherwise).
-  void prefetch(const openvdb::Vec3d& n) const {
-    if (!(std::fabs(n[0]) < 1e9 && std::fabs(n[1]) < 1e9 && std::fabs(n[2]) < 1e9)) return;
-    const openvdb::Coord b(int(std::floor(n[0])), int(std::floor(n[1])), int(std::floor(n[2])));
-    const Medium::Impl::LeafEntry* e = table_entry(openvdb::Coord(b.x() & ~7, b.y() & ~7, b.z() & ~7));
-    if (!e || !e->leaf) return;
-    const openvdb::Index o = Leaf::coordToOffset(b);
-    __builtin_prefetch(&e->leaf->getValueMask());
-    __builtin_prefetch(e->values + o);
-    __builtin_prefetch(e->values + std::min<openvdb::Index>(o + 9, Leaf::SIZE - 1));
-    if (o + 64 < Leaf::SIZE) {
-      __builtin_prefetch(e->values + o + 64);
-      __builtin_prefetch(e->values + std::min<openvdb::Index>(o + 73, Leaf::SIZE - 1));
-    }
-  }
-  openvdb::Vec3d prev_x_{std::numeric_limits<double>::quiet_NaN()};
   const Medium::Impl::LeafEntry* table_ = nullptr;
   openvdb::Coord table_lo_;
   unsigned table_dim_[3] = {0, 0, 0};

@@ -140,6 +140,34 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
   const double max_tau = impl_->max_tau;
   const bool grey = impl_->grey;
   const bool scatters = sigma_s.x > 0 || sigma_s.y > 0 || sigma_s.z > 0;
+  // What does not change along the ray, per light, worked out once (the same values and
+  // operations as per step, so the same bits): a directional light arrives with its power
+  // from one direction, so its phase is the ray's; a trivial visibility is 1; a light
+  // volume's transmittance needs only the lookup.
+  struct RayLight {
+    bool fixed = false;   // directional: `a` and `phase` hold for every point of the ray
+    bool trivial = false;  // visibility is 1 everywhere
+    const LightVolume* volume = nullptr;  // medium transmittance from this volume
+    dvec3 a{0};
+    double phase = 0;
+  };
+  constexpr size_t kRayLights = 8;  // more lights take the general path for the rest
+  RayLight rl[kRayLights];
+  const bool medium_shadow = impl_->sigma_ref > 0;
+  const size_t nfast = scatters ? std::min(lights_.size(), kRayLights) : 0;
+  for (size_t i = 0; i < nfast; ++i) {
+    const LitLight& l = lights_[i];
+    RayLight& r = rl[i];
+    r.trivial = l.visibility->trivial();
+    if (medium_shadow && i < impl_->light_volumes.size()) r.volume = impl_->light_volumes[i].get();
+    if (l.model->at_infinity() && l.model->light().type == LightType::kDirectional) {
+      r.fixed = true;
+      r.a = l.model->arriving(o);
+      double dist = 0;
+      r.phase = hg_phase(model_.g, glm::dot(l.model->to_light(o, dist), d));
+    }
+  }
+  const dvec3 tau_ratio = impl_->tau_ratio;
   dvec3 tau(0);  // optical depth from the eye to the current segment's start, per channel
   dvec3 L(0);
   for_segments(st.spans, step_, jitter, t_end, [&](double t, double seg) {
@@ -154,8 +182,26 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
       dvec3 Ls(0);
       for (size_t i = 0; i < lights_.size(); ++i) {
         const LitLight& l = lights_[i];
+        if (i < nfast) {
+          const RayLight& r = rl[i];
+          const dvec3 a = r.fixed ? r.a : l.model->arriving(R);
+          if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;  // outside the cone: no shadow work
+          const double v = r.trivial ? 1.0 : l.visibility->visible(R, st.stats.shadow_queries);
+          if (!(v > 0)) continue;
+          const dvec3 tl = !medium_shadow ? dvec3(1.0)
+                           : r.volume     ? exp_neg(r.volume->optical_depth(R) * tau_ratio, grey)
+                                          : light_transmittance(st, i, R, jitter);
+          if (!(tl.x > 0 || tl.y > 0 || tl.z > 0)) continue;
+          double phase = r.phase;
+          if (!r.fixed) {
+            double dist = 0;
+            phase = hg_phase(model_.g, glm::dot(l.model->to_light(R, dist), d));
+          }
+          Ls += a * (v * tl * phase);
+          continue;
+        }
         const dvec3 a = l.model->arriving(R);
-        if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;  // outside the cone: no shadow work
+        if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;
         const double v = l.visibility->visible(R, st.stats.shadow_queries);
         if (!(v > 0)) continue;
         const dvec3 tl = light_transmittance(st, i, R, jitter);
