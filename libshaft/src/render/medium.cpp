@@ -124,6 +124,7 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
 
 namespace {
 void build_leaf_table(Medium::Impl& impl);
+void build_span_table(Medium::Impl& impl);
 }  // namespace
 
 struct Medium::Impl {
@@ -143,6 +144,13 @@ struct Medium::Impl {
   std::vector<LeafEntry> leaf_table;
   openvdb::Coord leaf_lo;    // leaf coordinate of the table's first cell
   int leaf_dim[3] = {0, 0, 0};
+  // The span mask's leaf nodes in a dense table of flags over their bounding box (leaf
+  // coordinates): Sampler::spans walks it cell by cell (a 3D DDA) instead of the
+  // intersector's tree walk. Empty (the intersector answers) when the box is too large or
+  // the mask holds active tiles.
+  std::vector<uint8_t> span_table;
+  openvdb::Coord span_lo;
+  int span_dim[3] = {0, 0, 0};
 };
 
 Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_unique<Impl>()) {
@@ -262,6 +270,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
                                      openvdb::tools::PRESERVE_TILES);
   impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
   build_leaf_table(*impl_);
+  build_span_table(*impl_);
   group.wait();
   if (direction_error) std::rethrow_exception(direction_error);
 }
@@ -295,6 +304,44 @@ void build_leaf_table(Medium::Impl& impl) {
   }
 }
 
+void build_span_table(Medium::Impl& impl) {
+  // The leaves and the active tiles (the dilation can merge full leaves into tiles) as boxes
+  // of leaf coordinates: the intersector's DDA counts a leaf, with or without active voxels,
+  // and an active tile alike.
+  const auto& tree = impl.span_mask->tree();
+  std::vector<openvdb::CoordBBox> boxes;
+  for (auto it = tree.cbeginLeaf(); it; ++it) boxes.emplace_back(it->origin() >> 3, it->origin() >> 3);
+  for (auto it = tree.cbeginValueOn(); it; ++it) {
+    if (it.isVoxelValue()) continue;
+    openvdb::CoordBBox b;
+    it.getBoundingBox(b);
+    boxes.emplace_back(b.min() >> 3, b.max() >> 3);
+  }
+  if (boxes.empty()) return;
+  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
+  for (const auto& b : boxes) {
+    lo.minComponent(b.min());
+    hi.maxComponent(b.max());
+  }
+  size_t cells = 1;
+  int dim[3];
+  for (int i = 0; i < 3; ++i) {
+    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
+    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return;
+    cells *= size_t(n);
+    if (cells > 8 * Medium::Impl::kMaxLeafTable) return;  // 16 MiB of flags
+    dim[i] = int(n);
+  }
+  impl.span_table.assign(cells, 0);
+  for (int i = 0; i < 3; ++i) impl.span_dim[i] = dim[i];
+  impl.span_lo = lo;
+  for (const auto& b : boxes)
+    for (int x = b.min().x(); x <= b.max().x(); ++x)
+      for (int y = b.min().y(); y <= b.max().y(); ++y)
+        for (int z = b.min().z(); z <= b.max().z(); ++z)
+          impl.span_table[(size_t(x - lo.x()) * dim[1] + size_t(y - lo.y())) * dim[2] + size_t(z - lo.z())] = 1;
+}
+
 class VdbSampler final : public Medium::Sampler {
   using Leaf = openvdb::FloatTree::LeafNodeType;
 
@@ -305,6 +352,10 @@ class VdbSampler final : public Medium::Sampler {
       table_ = m.leaf_table.data();
       table_lo_ = m.leaf_lo;
       for (int i = 0; i < 3; ++i) table_dim_[i] = unsigned(m.leaf_dim[i]);
+    }
+    if (!m.span_table.empty()) {
+      span_table_ = m.span_table.data();
+      for (int i = 0; i < 3; ++i) span_dim_[i] = m.span_dim[i], span_lo_[i] = m.span_lo[i];
     }
   }
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
@@ -447,6 +498,7 @@ class VdbSampler final : public Medium::Sampler {
   void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) override {
     out.clear();
     if (!(tmax > tmin)) return;
+    if (span_table_) return table_spans(o, d, tmin, tmax, out);
     const VdbRay ray(openvdb::Vec3d(o.x, o.y, o.z), openvdb::Vec3d(d.x, d.y, d.z), tmin, tmax);
     if (!inter_.setWorldRay(ray)) return;
     hits_.clear();
@@ -462,6 +514,67 @@ class VdbSampler final : public Medium::Sampler {
       }
     }
   }
+
+  // spans() over the span table: a 3D DDA (Amanatides & Woo 1987) through the cells of
+  // 8³ voxels, [8·c, 8·c + 8) per axis in continuous index space like the intersector's
+  // leaf boxes, in world t directly (x(t) = inv(o) + t·inv₃ₓ₃(d) is the world ray in index
+  // space). Consecutive marked cells make one span. The ends agree with the intersector's
+  // up to rounding, which moves no sample: an active sample lies inside a marked cell.
+  void table_spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) const {
+    const openvdb::Vec3d e = inv_.transform(openvdb::Vec3d(o.x, o.y, o.z));
+    const openvdb::Vec3d v = inv_.transform3x3(openvdb::Vec3d(d.x, d.y, d.z));
+    // Clip [tmin, tmax] to the table's box (slabs).
+    double t0 = tmin, t1 = tmax;
+    for (int i = 0; i < 3; ++i) {
+      const double lo = 8.0 * span_lo_[i], hi = 8.0 * (double(span_lo_[i]) + span_dim_[i]);
+      if (v[i] == 0.0) {
+        if (!(e[i] >= lo && e[i] < hi)) return;
+        continue;
+      }
+      double a = (lo - e[i]) / v[i], b = (hi - e[i]) / v[i];
+      if (a > b) std::swap(a, b);
+      t0 = std::max(t0, a);
+      t1 = std::min(t1, b);
+    }
+    if (!(t1 > t0)) return;
+    // The cell just after the clipped start (a start on a face belongs to the cell ahead),
+    // then one face crossing at a time.
+    int c[3], step[3];
+    double t_next[3], t_delta[3];
+    const double tm = t0 + 1e-9 * std::min(t1 - t0, 8.0 * voxel_size_);
+    for (int i = 0; i < 3; ++i) {
+      const double x = e[i] + tm * v[i];
+      c[i] = std::clamp(int(std::floor(x / 8.0)) - span_lo_[i], 0, span_dim_[i] - 1);
+      if (v[i] > 0) {
+        step[i] = 1;
+        t_delta[i] = 8.0 / v[i];
+        t_next[i] = (8.0 * (double(span_lo_[i]) + c[i] + 1) - e[i]) / v[i];
+      } else if (v[i] < 0) {
+        step[i] = -1;
+        t_delta[i] = -8.0 / v[i];
+        t_next[i] = (8.0 * (double(span_lo_[i]) + c[i]) - e[i]) / v[i];
+      } else {
+        step[i] = 0;
+        t_delta[i] = t_next[i] = std::numeric_limits<double>::infinity();
+      }
+    }
+    const double merge = 1e-9 * voxel_size_;
+    double t = t0;
+    while (t < t1) {
+      const int k = t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
+      const double t_exit = std::min(t1, t_next[k]);
+      if (t_exit > t && span_table_[(size_t(c[0]) * span_dim_[1] + size_t(c[1])) * span_dim_[2] + size_t(c[2])]) {
+        if (!out.empty() && t <= out.back().t1 + merge) out.back().t1 = std::max(out.back().t1, t_exit);
+        else out.push_back({t, t_exit});
+      }
+      t = std::max(t, t_exit);
+      c[k] += step[k];
+      if (c[k] < 0 || c[k] >= span_dim_[k]) break;
+      t_next[k] += t_delta[k];
+    }
+  }
+  const uint8_t* span_table_ = nullptr;
+  int span_dim_[3] = {0, 0, 0}, span_lo_[3] = {0, 0, 0};
 
  private:
   float max_value_;
