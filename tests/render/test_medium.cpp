@@ -2,7 +2,10 @@
 // spans over active leaf nodes.
 #include <gtest/gtest.h>
 
+#include <array>
+#include <cmath>
 #include <functional>
+#include <set>
 #include <limits>
 #include <memory>
 #include <sstream>
@@ -78,6 +81,68 @@ TEST(Medium, SpansCoverActiveLeavesOnly) {
   EXPECT_TRUE(spans.empty());
   s->spans({-50, 3, 3}, {1, 0, 0}, 0, 20, spans);  // stops before the volume
   EXPECT_TRUE(spans.empty());
+}
+
+// Sampler::spans walks a table of leaf cells (a 3D DDA) when the grid's leaf box is small
+// enough, else OpenVDB's intersector: both must give the leaf cells of the 26-neighbour
+// dilation of the active voxels, here computed by brute force from the voxel list and
+// checked at dense points along rays in every direction. The second grid adds a voxel so
+// far away that the table would be too large (the intersector answers).
+TEST(Medium, SpansAreTheDilatedLeafCells) {
+  const std::string dir = test_dir();
+  for (int variant = 0; variant < 2; ++variant) {
+    SCOPED_TRACE(variant == 0 ? "table" : "intersector");
+    GridSpec g;
+    g.voxel_size = 0.5;
+    g.lo = openvdb::Coord(-3, 2, 0);
+    g.hi = openvdb::Coord(20, 13, 30);  // full leaves inside (the dilation makes them tiles)
+    g.extra = {openvdb::Coord(40, 40, 40), openvdb::Coord(-17, 31, 7), openvdb::Coord(47, -9, 24)};
+    if (variant == 1) g.extra.push_back(openvdb::Coord(0, 0, 8 * 3000000));
+    write_grid(dir + "/spans.vdb", g);
+    shaft::VolumeDesc vd;
+    vd.path = dir + "/spans.vdb";
+    const shaft::Medium m(vd, false);
+    auto s = m.make_sampler();
+    std::set<std::array<int, 3>> cells;  // leaf cells holding an active voxel or a neighbour of one
+    auto mark = [&](const openvdb::Coord& a) {
+      for (int dx = -1; dx <= 1; ++dx)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dz = -1; dz <= 1; ++dz)
+            cells.insert({(a.x() + dx) >> 3, (a.y() + dy) >> 3, (a.z() + dz) >> 3});
+    };
+    for (int x = g.lo.x(); x <= g.hi.x(); ++x)
+      for (int y = g.lo.y(); y <= g.hi.y(); ++y)
+        for (int z = g.lo.z(); z <= g.hi.z(); ++z) mark(openvdb::Coord(x, y, z));
+    for (const auto& a : g.extra) mark(a);
+    std::vector<shaft::Span> spans;
+    int inside = 0, checked = 0;
+    for (int r = 0; r < 60; ++r) {
+      // Directions spread over the sphere (a golden-angle spiral), through points near the box.
+      const double z = 1.0 - (r + 0.5) / 30.0, phi = 2.399963229728653 * r;
+      const glm::dvec3 d(std::sqrt(1 - z * z) * std::cos(phi), std::sqrt(1 - z * z) * std::sin(phi), z);
+      const glm::dvec3 c(4.0 + 0.37 * (r % 7), 4.0 + 0.29 * (r % 5), 8.0 + 0.23 * (r % 11));
+      const glm::dvec3 o = c - 40.0 * d;
+      const double t_end = 80;
+      s->spans(o, d, 0, t_end, spans);
+      for (size_t k = 1; k < spans.size(); ++k) EXPECT_GT(spans[k].t0, spans[k - 1].t1);  // sorted, merged
+      for (double t = 0.0005; t < t_end; t += 0.001) {
+        const glm::dvec3 x = s->index_point(o + t * d);
+        bool on_face = false;
+        for (int i = 0; i < 3; ++i) on_face = on_face || std::fabs(x[i] / 8 - std::round(x[i] / 8)) < 1e-6;
+        if (on_face) continue;
+        const bool marked = cells.count({int(std::floor(x.x / 8)), int(std::floor(x.y / 8)), int(std::floor(x.z / 8))}) > 0;
+        bool in_span = false;
+        for (const auto& sp : spans) in_span = in_span || (t >= sp.t0 && t <= sp.t1);
+        ++checked;
+        inside += marked;
+        if (marked != in_span) {
+          ADD_FAILURE() << "ray " << r << " t " << t << ": cell marked " << marked << ", in a span " << in_span;
+          break;
+        }
+      }
+    }
+    EXPECT_GT(inside, checked / 20);  // the rays do cross the grid
+  }
 }
 
 TEST(Medium, GridErrorsNameFileAndGrid) {
