@@ -7,6 +7,7 @@
 #include <exception>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include <openvdb/openvdb.h>
@@ -124,14 +125,14 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
 
 namespace {
 void build_leaf_table(Medium::Impl& impl);
-void build_span_table(Medium::Impl& impl);
+bool build_span_table(Medium::Impl& impl);
 }  // namespace
 
 struct Medium::Impl {
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
-  openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans)
-  std::unique_ptr<Intersector> intersector;  // the master; samplers hold shallow copies
+  openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans), without a span table
+  std::unique_ptr<Intersector> intersector;  // its master; samplers hold shallow copies
   double voxel_size = 1;
   // The density's leaf nodes in a dense table over their bounding box, indexed by leaf
   // coordinate (origin / 8): a sampler's leaf lookup is index arithmetic instead of a tree
@@ -140,14 +141,16 @@ struct Medium::Impl {
   struct LeafEntry {
     const openvdb::FloatTree::LeafNodeType* leaf;
     const float* values;  // leaf->buffer().data(), loaded (no delayed loading)
+    float tile = 0;       // no leaf: the value of the tile (or background) over the cell
+    bool tile_on = false;  // and its active state
   };
   std::vector<LeafEntry> leaf_table;
   openvdb::Coord leaf_lo;    // leaf coordinate of the table's first cell
   int leaf_dim[3] = {0, 0, 0};
-  // The span mask's leaf nodes in a dense table of flags over their bounding box (leaf
-  // coordinates): Sampler::spans walks it cell by cell (a 3D DDA) instead of the
-  // intersector's tree walk. Empty (the intersector answers) when the box is too large or
-  // the mask holds active tiles.
+  // The spans' leaf cells (the density's leaves and the 26-neighbour dilation of its active
+  // voxels) as a dense table of flags over their bounding box (leaf coordinates):
+  // Sampler::spans walks it cell by cell (a 3D DDA) instead of the intersector's tree walk.
+  // Empty (span_mask and the intersector answer) when the box is too large.
   std::vector<uint8_t> span_table;
   openvdb::Coord span_lo;
   int span_dim[3] = {0, 0, 0};
@@ -263,14 +266,17 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   // [origin, origin + 8), so x is inside a span iff voxel b is in the dilated topology:
   // b is one of the 26 neighbours of an active voxel. (Face neighbours alone missed the
   // strips along edges where two low faces of the active region lie on leaf boundaries.)
-  impl_->span_mask = openvdb::MaskGrid::create();
-  impl_->span_mask->setTransform(dg.transformPtr());
-  impl_->span_mask->tree().topologyUnion(dg.tree());
-  openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                     openvdb::tools::PRESERVE_TILES);
-  impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
+  // The dilation is a table of leaf cells when their box is small enough (build_span_table),
+  // else a mask grid for OpenVDB's intersector.
   build_leaf_table(*impl_);
-  build_span_table(*impl_);
+  if (!build_span_table(*impl_)) {
+    impl_->span_mask = openvdb::MaskGrid::create();
+    impl_->span_mask->setTransform(dg.transformPtr());
+    impl_->span_mask->tree().topologyUnion(dg.tree());
+    openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                       openvdb::tools::PRESERVE_TILES);
+    impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
+  }
   group.wait();
   if (direction_error) std::rethrow_exception(direction_error);
 }
@@ -288,58 +294,83 @@ void build_leaf_table(Medium::Impl& impl) {
     lo.minComponent(c);
     hi.maxComponent(c);
   }
-  size_t cells = 1;
-  for (int i = 0; i < 3; ++i) {
-    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
-    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return;
-    cells *= size_t(n);
-    if (cells > Medium::Impl::kMaxLeafTable) return;
-    impl.leaf_dim[i] = int(n);
-  }
-  impl.leaf_lo = lo;
-  impl.leaf_table.assign(cells, {nullptr, nullptr});
-  for (auto it = tree.cbeginLeaf(); it; ++it) {
-    const openvdb::Coord c = (it->origin() >> 3) - lo;
-    impl.leaf_table[(size_t(c.x()) * impl.leaf_dim[1] + size_t(c.y())) * impl.leaf_dim[2] + size_t(c.z())] = {&*it, it->buffer().data()};
-  }
-}
-
-void build_span_table(Medium::Impl& impl) {
-  // The leaves and the active tiles (the dilation can merge full leaves into tiles) as boxes
-  // of leaf coordinates: the intersector's DDA counts a leaf, with or without active voxels,
-  // and an active tile alike.
-  const auto& tree = impl.span_mask->tree();
-  std::vector<openvdb::CoordBBox> boxes;
-  for (auto it = tree.cbeginLeaf(); it; ++it) boxes.emplace_back(it->origin() >> 3, it->origin() >> 3);
-  for (auto it = tree.cbeginValueOn(); it; ++it) {
-    if (it.isVoxelValue()) continue;
-    openvdb::CoordBBox b;
-    it.getBoundingBox(b);
-    boxes.emplace_back(b.min() >> 3, b.max() >> 3);
-  }
-  if (boxes.empty()) return;
-  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
-  for (const auto& b : boxes) {
-    lo.minComponent(b.min());
-    hi.maxComponent(b.max());
-  }
+  // One cell of margin: the stencils at the spans' edges reach the cells next to the leaves.
+  lo = lo.offsetBy(-1);
+  hi = hi.offsetBy(1);
   size_t cells = 1;
   int dim[3];
   for (int i = 0; i < 3; ++i) {
     const int64_t n = int64_t(hi[i]) - lo[i] + 1;
     if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return;
     cells *= size_t(n);
-    if (cells > 8 * Medium::Impl::kMaxLeafTable) return;  // 16 MiB of flags
+    if (cells > Medium::Impl::kMaxLeafTable) return;
+    dim[i] = int(n);
+  }
+  std::vector<Medium::Impl::LeafEntry> table(cells, {nullptr, nullptr});
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = (it->origin() >> 3) - lo;
+    table[(size_t(c.x()) * dim[1] + size_t(c.y())) * dim[2] + size_t(c.z())] = {&*it, it->buffer().data()};
+  }
+  // A cell without a leaf lies in one tile (or the background): one value, one state.
+  auto acc = impl.density->getConstAccessor();
+  for (int x = 0; x < dim[0]; ++x)
+    for (int y = 0; y < dim[1]; ++y)
+      for (int z = 0; z < dim[2]; ++z) {
+        auto& e = table[(size_t(x) * dim[1] + size_t(y)) * dim[2] + size_t(z)];
+        if (!e.leaf) e.tile_on = acc.probeValue(openvdb::Coord(lo.x() + x, lo.y() + y, lo.z() + z) << 3, e.tile);
+      }
+  impl.leaf_table = std::move(table);
+  impl.leaf_lo = lo;
+  for (int i = 0; i < 3; ++i) impl.leaf_dim[i] = dim[i];
+}
+
+bool build_span_table(Medium::Impl& impl) {
+  // Every leaf node of the density's tree marks its cell (as the topology union of the
+  // intersector's mask does), and the cells of the 26-neighbour dilation of its active
+  // voxels: the neighbour cell at offset δ is reached iff an active voxel lies on the leaf's
+  // face, edge or corner toward δ. A voxel's bit in the value mask is x·64 + y·8 + z, so word
+  // x holds the (y, z) plane x of the leaf.
+  const auto& tree = impl.density->tree();
+  if (tree.leafCount() == 0) return false;
+  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = it->origin() >> 3;
+    lo.minComponent(c);
+    hi.maxComponent(c);
+  }
+  lo = lo.offsetBy(-1);
+  hi = hi.offsetBy(1);
+  size_t cells = 1;
+  int dim[3];
+  for (int i = 0; i < 3; ++i) {
+    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
+    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return false;
+    cells *= size_t(n);
+    if (cells > 8 * Medium::Impl::kMaxLeafTable) return false;  // 16 MiB of flags
     dim[i] = int(n);
   }
   impl.span_table.assign(cells, 0);
   for (int i = 0; i < 3; ++i) impl.span_dim[i] = dim[i];
   impl.span_lo = lo;
-  for (const auto& b : boxes)
-    for (int x = b.min().x(); x <= b.max().x(); ++x)
-      for (int y = b.min().y(); y <= b.max().y(); ++y)
-        for (int z = b.min().z(); z <= b.max().z(); ++z)
-          impl.span_table[(size_t(x - lo.x()) * dim[1] + size_t(y - lo.y())) * dim[2] + size_t(z - lo.z())] = 1;
+  constexpr uint64_t kAll = ~uint64_t(0), kY0 = 0xFFull, kY7 = 0xFFull << 56, kZ0 = 0x0101010101010101ull,
+                     kZ7 = 0x8080808080808080ull;
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = (it->origin() >> 3) - lo;
+    const auto& mask = it->getValueMask();
+    uint64_t any = 0;
+    for (openvdb::Index n = 0; n < 8; ++n) any |= mask.template getWord<uint64_t>(n);
+    const uint64_t wx[3] = {mask.template getWord<uint64_t>(0), any, mask.template getWord<uint64_t>(7)};
+    const uint64_t my[3] = {kY0, kAll, kY7}, mz[3] = {kZ0, kAll, kZ7};
+    for (int dx = 0; dx < 3; ++dx)
+      for (int dy = 0; dy < 3; ++dy)
+        for (int dz = 0; dz < 3; ++dz) {
+          const bool self = dx == 1 && dy == 1 && dz == 1;
+          if (!self && !(wx[dx] & my[dy] & mz[dz])) continue;
+          impl.span_table[(size_t(c.x() + dx - 1) * dim[1] + size_t(c.y() + dy - 1)) * dim[2] +
+                          size_t(c.z() + dz - 1)] = 1;
+        }
+  }
+  return true;
 }
 
 class VdbSampler final : public Medium::Sampler {
@@ -347,7 +378,7 @@ class VdbSampler final : public Medium::Sampler {
 
  public:
   VdbSampler(const Medium::Impl& m, float max_value)
-      : VdbSampler(*m.density, m.direction.get(), *m.intersector, m.voxel_size, max_value) {
+      : VdbSampler(*m.density, m.direction.get(), m.intersector.get(), m.voxel_size, max_value) {
     if (!m.leaf_table.empty()) {
       table_ = m.leaf_table.data();
       table_lo_ = m.leaf_lo;
@@ -358,14 +389,14 @@ class VdbSampler final : public Medium::Sampler {
       for (int i = 0; i < 3; ++i) span_dim_[i] = m.span_dim[i], span_lo_[i] = m.span_lo[i];
     }
   }
-  VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
+  VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector* master,
              double voxel_size, float max_value)
       : max_value_(max_value),
         density_(density),
         dacc_(density.getConstAccessor()),
         direction_(direction),
-        inter_(master),
         voxel_size_(voxel_size) {
+    if (master) inter_.emplace(*master);
     if (direction_) vacc_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(direction_->getConstAccessor());
     fwd_ = density.transform().baseMap()->getAffineMap()->getMat4();
     inv_ = fwd_.inverse();
@@ -500,9 +531,9 @@ class VdbSampler final : public Medium::Sampler {
     if (!(tmax > tmin)) return;
     if (span_table_) return table_spans(o, d, tmin, tmax, out);
     const VdbRay ray(openvdb::Vec3d(o.x, o.y, o.z), openvdb::Vec3d(d.x, d.y, d.z), tmin, tmax);
-    if (!inter_.setWorldRay(ray)) return;
+    if (!inter_ || !inter_->setWorldRay(ray)) return;
     hits_.clear();
-    inter_.hits(hits_);
+    inter_->hits(hits_);
     for (const auto& h : hits_) {
       // Index-ray times → world times: the index ray's unit is one voxel.
       const double a = std::max(tmin, h.t0 * voxel_size_), b = std::min(tmax, h.t1 * voxel_size_);
@@ -582,7 +613,7 @@ class VdbSampler final : public Medium::Sampler {
   openvdb::FloatGrid::ConstAccessor dacc_;
   const openvdb::Vec3SGrid* direction_;
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
-  Intersector inter_;
+  std::optional<Intersector> inter_;  // without a span table only
   double voxel_size_;
   openvdb::Mat4d fwd_, inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
@@ -590,22 +621,26 @@ class VdbSampler final : public Medium::Sampler {
   // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.
   const Leaf* block_leaf(int k) {
     if (!(block_fetched_ >> k & 1)) {
-      block_[k] = probe_leaf(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0));
-      block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
-      // No leaf: one value and one active state over the whole 8³ block (a tile or the
-      // background), read once.
-      if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0), block_tile_[k]);
+      const openvdb::Coord origin = block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0);
+      const Medium::Impl::LeafEntry* e = table_ ? table_entry(origin) : nullptr;
+      if (e) {
+        block_[k] = e->leaf;
+        block_values_[k] = e->values;
+        block_tile_[k] = e->tile;
+        block_tile_on_[k] = e->tile_on;
+      } else {
+        block_[k] = dacc_.probeConstLeaf(origin);
+        block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
+        // No leaf: one value and one active state over the whole 8³ block (a tile or the
+        // background), read once.
+        if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(origin, block_tile_[k]);
+      }
       block_fetched_ |= 1u << k;
     }
     return block_[k];
   }
-  // The leaf node at `origin` (a multiple of 8), null where there is none: from the medium's
-  // dense leaf table when it has one (unsigned wrap-around rejects both sides of its box).
-  const Leaf* probe_leaf(const openvdb::Coord& origin) {
-    if (!table_) return dacc_.probeConstLeaf(origin);
-    const Medium::Impl::LeafEntry* e = table_entry(origin);
-    return e ? e->leaf : nullptr;
-  }
+  // The medium's leaf-table entry of the cell at `origin` (a multiple of 8), null outside the
+  // table (unsigned wrap-around rejects both sides of its box).
   const Medium::Impl::LeafEntry* table_entry(const openvdb::Coord& origin) const {
     const unsigned i = unsigned((origin.x() >> 3) - table_lo_.x()), j = unsigned((origin.y() >> 3) - table_lo_.y()),
                    k = unsigned((origin.z() >> 3) - table_lo_.z());
@@ -616,9 +651,9 @@ class VdbSampler final : public Medium::Sampler {
   openvdb::Coord table_lo_;
   unsigned table_dim_[3] = {0, 0, 0};
   const Leaf* block_[8] = {};
-  const float* block_values_[8] = {};
-  float block_tile_[8] = {};      // where block_[k] is null: the tile's (or background) value
-  bool block_tile_on_[8] = {};    // and whether that tile is active  // block_[k]'s voxel values (loaded: no delayed loading)
+  const float* block_values_[8] = {};  // block_[k]'s voxel values (loaded: no delayed loading)
+  float block_tile_[8] = {};           // where block_[k] is null: the tile's (or background) value
+  bool block_tile_on_[8] = {};         // and whether that tile is active
   unsigned block_fetched_ = 0;
   openvdb::Coord block_origin_;
   bool block_valid_ = false;
