@@ -317,7 +317,11 @@ void build_leaf_table(Medium::Impl& impl) {
     for (int y = 0; y < dim[1]; ++y)
       for (int z = 0; z < dim[2]; ++z) {
         auto& e = table[(size_t(x) * dim[1] + size_t(y)) * dim[2] + size_t(z)];
-        if (!e.leaf) e.tile_on = acc.probeValue(openvdb::Coord(lo.x() + x, lo.y() + y, lo.z() + z) << 3, e.tile);
+        if (e.leaf) continue;
+        const int64_t o[3] = {8 * (int64_t(lo.x()) + x), 8 * (int64_t(lo.y()) + y), 8 * (int64_t(lo.z()) + z)};
+        bool inside = true;  // a margin cell past the index range keeps the default (0, off)
+        for (int64_t v : o) inside = inside && v >= std::numeric_limits<int32_t>::min() && v <= std::numeric_limits<int32_t>::max();
+        if (inside) e.tile_on = acc.probeValue(openvdb::Coord(int32_t(o[0]), int32_t(o[1]), int32_t(o[2])), e.tile);
       }
   impl.leaf_table = std::move(table);
   impl.leaf_lo = lo;
