@@ -624,24 +624,26 @@ class VdbSampler final : public Medium::Sampler {
   // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear
   // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.
   const Leaf* block_leaf(int k) {
-    if (!(block_fetched_ >> k & 1)) {
-      const openvdb::Coord origin = block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0);
-      const Medium::Impl::LeafEntry* e = table_ ? table_entry(origin) : nullptr;
-      if (e) {
-        block_[k] = e->leaf;
-        block_values_[k] = e->values;
-        block_tile_[k] = e->tile;
-        block_tile_on_[k] = e->tile_on;
-      } else {
-        block_[k] = dacc_.probeConstLeaf(origin);
-        block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
-        // No leaf: one value and one active state over the whole 8³ block (a tile or the
-        // background), read once.
-        if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(origin, block_tile_[k]);
-      }
-      block_fetched_ |= 1u << k;
-    }
+    if (!(block_fetched_ >> k & 1)) fetch_block(k);
     return block_[k];
+  }
+  // Out of line: block_leaf's check stays small enough to inline in density().
+  __attribute__((noinline)) void fetch_block(int k) {
+    const openvdb::Coord origin = block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0);
+    const Medium::Impl::LeafEntry* e = table_ ? table_entry(origin) : nullptr;
+    if (e) {
+      block_[k] = e->leaf;
+      block_values_[k] = e->values;
+      block_tile_[k] = e->tile;
+      block_tile_on_[k] = e->tile_on;
+    } else {
+      block_[k] = dacc_.probeConstLeaf(origin);
+      block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
+      // No leaf: one value and one active state over the whole 8³ block (a tile or the
+      // background), read once.
+      if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(origin, block_tile_[k]);
+    }
+    block_fetched_ |= 1u << k;
   }
   // The medium's leaf-table entry of the cell at `origin` (a multiple of 8), null outside the
   // table (unsigned wrap-around rejects both sides of its box).
