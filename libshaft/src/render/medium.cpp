@@ -7,6 +7,7 @@
 #include <exception>
 #include <filesystem>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 #include <openvdb/openvdb.h>
@@ -122,12 +123,37 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
 
 }  // namespace
 
+namespace {
+void build_leaf_table(Medium::Impl& impl);
+bool build_span_table(Medium::Impl& impl);
+}  // namespace
+
 struct Medium::Impl {
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
-  openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans)
-  std::unique_ptr<Intersector> intersector;  // the master; samplers hold shallow copies
+  openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans), without a span table
+  std::unique_ptr<Intersector> intersector;  // its master; samplers hold shallow copies
   double voxel_size = 1;
+  // The density's leaf nodes in a dense table over their bounding box, indexed by leaf
+  // coordinate (origin / 8): a sampler's leaf lookup is index arithmetic instead of a tree
+  // walk. Empty (samplers walk the tree) when the box would hold more than kMaxLeafTable cells.
+  static constexpr size_t kMaxLeafTable = size_t(1) << 21;  // 16 MiB of pointers
+  struct LeafEntry {
+    const openvdb::FloatTree::LeafNodeType* leaf;
+    const float* values;  // leaf->buffer().data(), loaded (no delayed loading)
+    float tile = 0;       // no leaf: the value of the tile (or background) over the cell
+    bool tile_on = false;  // and its active state
+  };
+  std::vector<LeafEntry> leaf_table;
+  openvdb::Coord leaf_lo;    // leaf coordinate of the table's first cell
+  int leaf_dim[3] = {0, 0, 0};
+  // The spans' leaf cells (the density's leaves and the 26-neighbour dilation of its active
+  // voxels) as a dense table of flags over their bounding box (leaf coordinates):
+  // Sampler::spans walks it cell by cell (a 3D DDA) instead of the intersector's tree walk.
+  // Empty (span_mask and the intersector answer) when the box is too large.
+  std::vector<uint8_t> span_table;
+  openvdb::Coord span_lo;
+  int span_dim[3] = {0, 0, 0};
 };
 
 Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_unique<Impl>()) {
@@ -247,12 +273,17 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   // [origin, origin + 8), so x is inside a span iff voxel b is in the dilated topology:
   // b is one of the 26 neighbours of an active voxel. (Face neighbours alone missed the
   // strips along edges where two low faces of the active region lie on leaf boundaries.)
-  impl_->span_mask = openvdb::MaskGrid::create();
-  impl_->span_mask->setTransform(dg.transformPtr());
-  impl_->span_mask->tree().topologyUnion(dg.tree());
-  openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
-                                     openvdb::tools::PRESERVE_TILES);
-  impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
+  // The dilation is a table of leaf cells when their box is small enough (build_span_table),
+  // else a mask grid for OpenVDB's intersector.
+  build_leaf_table(*impl_);
+  if (!build_span_table(*impl_)) {
+    impl_->span_mask = openvdb::MaskGrid::create();
+    impl_->span_mask->setTransform(dg.transformPtr());
+    impl_->span_mask->tree().topologyUnion(dg.tree());
+    openvdb::tools::dilateActiveValues(impl_->span_mask->tree(), 1, openvdb::tools::NN_FACE_EDGE_VERTEX,
+                                       openvdb::tools::PRESERVE_TILES);
+    impl_->intersector = std::make_unique<Intersector>(*impl_->span_mask, 0);
+  }
   group.wait();
   if (direction_error) std::rethrow_exception(direction_error);
 }
@@ -261,18 +292,122 @@ Medium::~Medium() = default;
 
 namespace {
 
+void build_leaf_table(Medium::Impl& impl) {
+  const auto& tree = impl.density->tree();
+  if (tree.leafCount() == 0) return;
+  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = it->origin() >> 3;
+    lo.minComponent(c);
+    hi.maxComponent(c);
+  }
+  // One cell of margin: the stencils at the spans' edges reach the cells next to the leaves.
+  lo = lo.offsetBy(-1);
+  hi = hi.offsetBy(1);
+  size_t cells = 1;
+  int dim[3];
+  for (int i = 0; i < 3; ++i) {
+    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
+    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return;
+    cells *= size_t(n);
+    if (cells > Medium::Impl::kMaxLeafTable) return;
+    dim[i] = int(n);
+  }
+  std::vector<Medium::Impl::LeafEntry> table(cells, {nullptr, nullptr});
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = (it->origin() >> 3) - lo;
+    table[(size_t(c.x()) * dim[1] + size_t(c.y())) * dim[2] + size_t(c.z())] = {&*it, it->buffer().data()};
+  }
+  // A cell without a leaf lies in one tile (or the background): one value, one state.
+  auto acc = impl.density->getConstAccessor();
+  for (int x = 0; x < dim[0]; ++x)
+    for (int y = 0; y < dim[1]; ++y)
+      for (int z = 0; z < dim[2]; ++z) {
+        auto& e = table[(size_t(x) * dim[1] + size_t(y)) * dim[2] + size_t(z)];
+        if (e.leaf) continue;
+        const int64_t o[3] = {8 * (int64_t(lo.x()) + x), 8 * (int64_t(lo.y()) + y), 8 * (int64_t(lo.z()) + z)};
+        bool inside = true;  // a margin cell past the index range keeps the default (0, off)
+        for (int64_t v : o) inside = inside && v >= std::numeric_limits<int32_t>::min() && v <= std::numeric_limits<int32_t>::max();
+        if (inside) e.tile_on = acc.probeValue(openvdb::Coord(int32_t(o[0]), int32_t(o[1]), int32_t(o[2])), e.tile);
+      }
+  impl.leaf_table = std::move(table);
+  impl.leaf_lo = lo;
+  for (int i = 0; i < 3; ++i) impl.leaf_dim[i] = dim[i];
+}
+
+bool build_span_table(Medium::Impl& impl) {
+  // Every leaf node of the density's tree marks its cell (as the topology union of the
+  // intersector's mask does), and the cells of the 26-neighbour dilation of its active
+  // voxels: the neighbour cell at offset δ is reached iff an active voxel lies on the leaf's
+  // face, edge or corner toward δ. A voxel's bit in the value mask is x·64 + y·8 + z, so word
+  // x holds the (y, z) plane x of the leaf.
+  const auto& tree = impl.density->tree();
+  if (tree.leafCount() == 0) return false;
+  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = it->origin() >> 3;
+    lo.minComponent(c);
+    hi.maxComponent(c);
+  }
+  lo = lo.offsetBy(-1);
+  hi = hi.offsetBy(1);
+  size_t cells = 1;
+  int dim[3];
+  for (int i = 0; i < 3; ++i) {
+    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
+    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return false;
+    cells *= size_t(n);
+    if (cells > 8 * Medium::Impl::kMaxLeafTable) return false;  // 16 MiB of flags
+    dim[i] = int(n);
+  }
+  impl.span_table.assign(cells, 0);
+  for (int i = 0; i < 3; ++i) impl.span_dim[i] = dim[i];
+  impl.span_lo = lo;
+  constexpr uint64_t kAll = ~uint64_t(0), kY0 = 0xFFull, kY7 = 0xFFull << 56, kZ0 = 0x0101010101010101ull,
+                     kZ7 = 0x8080808080808080ull;
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = (it->origin() >> 3) - lo;
+    const auto& mask = it->getValueMask();
+    uint64_t any = 0;
+    for (openvdb::Index n = 0; n < 8; ++n) any |= mask.template getWord<uint64_t>(n);
+    const uint64_t wx[3] = {mask.template getWord<uint64_t>(0), any, mask.template getWord<uint64_t>(7)};
+    const uint64_t my[3] = {kY0, kAll, kY7}, mz[3] = {kZ0, kAll, kZ7};
+    for (int dx = 0; dx < 3; ++dx)
+      for (int dy = 0; dy < 3; ++dy)
+        for (int dz = 0; dz < 3; ++dz) {
+          const bool self = dx == 1 && dy == 1 && dz == 1;
+          if (!self && !(wx[dx] & my[dy] & mz[dz])) continue;
+          impl.span_table[(size_t(c.x() + dx - 1) * dim[1] + size_t(c.y() + dy - 1)) * dim[2] +
+                          size_t(c.z() + dz - 1)] = 1;
+        }
+  }
+  return true;
+}
+
 class VdbSampler final : public Medium::Sampler {
   using Leaf = openvdb::FloatTree::LeafNodeType;
 
  public:
-  VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector& master,
+  VdbSampler(const Medium::Impl& m, float max_value)
+      : VdbSampler(*m.density, m.direction.get(), m.intersector.get(), m.voxel_size, max_value) {
+    if (!m.leaf_table.empty()) {
+      table_ = m.leaf_table.data();
+      table_lo_ = m.leaf_lo;
+      for (int i = 0; i < 3; ++i) table_dim_[i] = unsigned(m.leaf_dim[i]);
+    }
+    if (!m.span_table.empty()) {
+      span_table_ = m.span_table.data();
+      for (int i = 0; i < 3; ++i) span_dim_[i] = m.span_dim[i], span_lo_[i] = m.span_lo[i];
+    }
+  }
+  VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector* master,
              double voxel_size, float max_value)
       : max_value_(max_value),
         density_(density),
         dacc_(density.getConstAccessor()),
         direction_(direction),
-        inter_(master),
         voxel_size_(voxel_size) {
+    if (master) inter_.emplace(*master);
     if (direction_) vacc_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(direction_->getConstAccessor());
     fwd_ = density.transform().baseMap()->getAffineMap()->getMat4();
     inv_ = fwd_.inverse();
@@ -326,9 +461,9 @@ class VdbSampler final : public Medium::Sampler {
         active = mask.isOn(o) || mask.isOn(o + 1) || mask.isOn(o + 8) || mask.isOn(o + 9) || mask.isOn(o + 64) ||
                  mask.isOn(o + 65) || mask.isOn(o + 72) || mask.isOn(o + 73);
         if (!active) return 0.f;
-        const float d000 = leaf->getValue(o), d001 = leaf->getValue(o + 1), d010 = leaf->getValue(o + 8),
-                    d011 = leaf->getValue(o + 9), d100 = leaf->getValue(o + 64), d101 = leaf->getValue(o + 65),
-                    d110 = leaf->getValue(o + 72), d111 = leaf->getValue(o + 73);
+        const float* val = block_values_[0];
+        const float d000 = val[o], d001 = val[o + 1], d010 = val[o + 8], d011 = val[o + 9], d100 = val[o + 64],
+                    d101 = val[o + 65], d110 = val[o + 72], d111 = val[o + 73];
         v = lerp(lerp(lerp(d000, d001, w2), lerp(d010, d011, w2), w1),
                  lerp(lerp(d100, d101, w2), lerp(d110, d111, w2), w1), u);
         return clamp(v);
@@ -347,10 +482,11 @@ class VdbSampler final : public Medium::Sampler {
           const Leaf* leaf = block_leaf(which);
           if (leaf) {
             const openvdb::Index o = Leaf::coordToOffset(c);
-            d[i][j][k] = leaf->getValue(o);
+            d[i][j][k] = block_values_[which][o];
             active = active || leaf->isValueOn(o);
           } else {
-            active = dacc_.probeValue(c, d[i][j][k]) || active;
+            d[i][j][k] = block_tile_[which];
+            active = active || block_tile_on_[which];
           }
         }
     if (!active) return 0.f;
@@ -399,10 +535,11 @@ class VdbSampler final : public Medium::Sampler {
   void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) override {
     out.clear();
     if (!(tmax > tmin)) return;
+    if (span_table_) return table_spans(o, d, tmin, tmax, out);
     const VdbRay ray(openvdb::Vec3d(o.x, o.y, o.z), openvdb::Vec3d(d.x, d.y, d.z), tmin, tmax);
-    if (!inter_.setWorldRay(ray)) return;
+    if (!inter_ || !inter_->setWorldRay(ray)) return;
     hits_.clear();
-    inter_.hits(hits_);
+    inter_->hits(hits_);
     for (const auto& h : hits_) {
       // Index-ray times → world times: the index ray's unit is one voxel.
       const double a = std::max(tmin, h.t0 * voxel_size_), b = std::min(tmax, h.t1 * voxel_size_);
@@ -415,26 +552,116 @@ class VdbSampler final : public Medium::Sampler {
     }
   }
 
+  // spans() over the span table: a 3D DDA (Amanatides & Woo 1987) through the cells of
+  // 8³ voxels, [8·c, 8·c + 8) per axis in continuous index space like the intersector's
+  // leaf boxes, in world t directly (x(t) = inv(o) + t·inv₃ₓ₃(d) is the world ray in index
+  // space). Consecutive marked cells make one span. The ends agree with the intersector's
+  // up to rounding, which moves no sample: an active sample lies inside a marked cell.
+  void table_spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) const {
+    const openvdb::Vec3d e = inv_.transform(openvdb::Vec3d(o.x, o.y, o.z));
+    const openvdb::Vec3d v = inv_.transform3x3(openvdb::Vec3d(d.x, d.y, d.z));
+    // Clip [tmin, tmax] to the table's box (slabs).
+    double t0 = tmin, t1 = tmax;
+    for (int i = 0; i < 3; ++i) {
+      const double lo = 8.0 * span_lo_[i], hi = 8.0 * (double(span_lo_[i]) + span_dim_[i]);
+      if (v[i] == 0.0) {
+        if (!(e[i] >= lo && e[i] < hi)) return;
+        continue;
+      }
+      double a = (lo - e[i]) / v[i], b = (hi - e[i]) / v[i];
+      if (a > b) std::swap(a, b);
+      t0 = std::max(t0, a);
+      t1 = std::min(t1, b);
+    }
+    if (!(t1 > t0)) return;
+    // The cell just after the clipped start (a start on a face belongs to the cell ahead),
+    // then one face crossing at a time.
+    int c[3], step[3];
+    double t_next[3], t_delta[3];
+    const double tm = t0 + 1e-9 * std::min(t1 - t0, 8.0 * voxel_size_);
+    for (int i = 0; i < 3; ++i) {
+      const double x = e[i] + tm * v[i];
+      c[i] = std::clamp(int(std::floor(x / 8.0)) - span_lo_[i], 0, span_dim_[i] - 1);
+      if (v[i] > 0) {
+        step[i] = 1;
+        t_delta[i] = 8.0 / v[i];
+        t_next[i] = (8.0 * (double(span_lo_[i]) + c[i] + 1) - e[i]) / v[i];
+      } else if (v[i] < 0) {
+        step[i] = -1;
+        t_delta[i] = -8.0 / v[i];
+        t_next[i] = (8.0 * (double(span_lo_[i]) + c[i]) - e[i]) / v[i];
+      } else {
+        step[i] = 0;
+        t_delta[i] = t_next[i] = std::numeric_limits<double>::infinity();
+      }
+    }
+    const double merge = 1e-9 * voxel_size_;
+    double t = t0;
+    while (t < t1) {
+      const int k = t_next[0] < t_next[1] ? (t_next[0] < t_next[2] ? 0 : 2) : (t_next[1] < t_next[2] ? 1 : 2);
+      const double t_exit = std::min(t1, t_next[k]);
+      if (t_exit > t && span_table_[(size_t(c[0]) * span_dim_[1] + size_t(c[1])) * span_dim_[2] + size_t(c[2])]) {
+        if (!out.empty() && t <= out.back().t1 + merge) out.back().t1 = std::max(out.back().t1, t_exit);
+        else out.push_back({t, t_exit});
+      }
+      t = std::max(t, t_exit);
+      c[k] += step[k];
+      if (c[k] < 0 || c[k] >= span_dim_[k]) break;
+      t_next[k] += t_delta[k];
+    }
+  }
+  const uint8_t* span_table_ = nullptr;
+  int span_dim_[3] = {0, 0, 0}, span_lo_[3] = {0, 0, 0};
+
  private:
   float max_value_;
   const openvdb::FloatGrid& density_;
   openvdb::FloatGrid::ConstAccessor dacc_;
   const openvdb::Vec3SGrid* direction_;
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
-  Intersector inter_;
+  std::optional<Intersector> inter_;  // without a span table only
   double voxel_size_;
   openvdb::Mat4d fwd_, inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
   // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear
   // lookup: bit k of block_fetched_ says whether block_[k] (null: no leaf) was looked up.
   const Leaf* block_leaf(int k) {
-    if (!(block_fetched_ >> k & 1)) {
-      block_[k] = dacc_.probeConstLeaf(block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0));
-      block_fetched_ |= 1u << k;
-    }
+    if (!(block_fetched_ >> k & 1)) fetch_block(k);
     return block_[k];
   }
+  // Out of line: block_leaf's check stays small enough to inline in density().
+  __attribute__((noinline)) void fetch_block(int k) {
+    const openvdb::Coord origin = block_origin_.offsetBy(k & 1 ? 8 : 0, k & 2 ? 8 : 0, k & 4 ? 8 : 0);
+    const Medium::Impl::LeafEntry* e = table_ ? table_entry(origin) : nullptr;
+    if (e) {
+      block_[k] = e->leaf;
+      block_values_[k] = e->values;
+      block_tile_[k] = e->tile;
+      block_tile_on_[k] = e->tile_on;
+    } else {
+      block_[k] = dacc_.probeConstLeaf(origin);
+      block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
+      // No leaf: one value and one active state over the whole 8³ block (a tile or the
+      // background), read once.
+      if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(origin, block_tile_[k]);
+    }
+    block_fetched_ |= 1u << k;
+  }
+  // The medium's leaf-table entry of the cell at `origin` (a multiple of 8), null outside the
+  // table (unsigned wrap-around rejects both sides of its box).
+  const Medium::Impl::LeafEntry* table_entry(const openvdb::Coord& origin) const {
+    const unsigned i = unsigned((origin.x() >> 3) - table_lo_.x()), j = unsigned((origin.y() >> 3) - table_lo_.y()),
+                   k = unsigned((origin.z() >> 3) - table_lo_.z());
+    if (i >= table_dim_[0] || j >= table_dim_[1] || k >= table_dim_[2]) return nullptr;
+    return &table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
+  }
+  const Medium::Impl::LeafEntry* table_ = nullptr;
+  openvdb::Coord table_lo_;
+  unsigned table_dim_[3] = {0, 0, 0};
   const Leaf* block_[8] = {};
+  const float* block_values_[8] = {};  // block_[k]'s voxel values (loaded: no delayed loading)
+  float block_tile_[8] = {};           // where block_[k] is null: the tile's (or background) value
+  bool block_tile_on_[8] = {};         // and whether that tile is active
   unsigned block_fetched_ = 0;
   openvdb::Coord block_origin_;
   bool block_valid_ = false;
@@ -445,8 +672,7 @@ class VdbSampler final : public Medium::Sampler {
 }  // namespace
 
 std::unique_ptr<Medium::Sampler> Medium::make_sampler(float max_value) const {
-  return std::make_unique<VdbSampler>(*impl_->density, impl_->direction.get(), *impl_->intersector,
-                                      impl_->voxel_size, max_value);
+  return std::make_unique<VdbSampler>(*impl_, max_value);
 }
 
 double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
