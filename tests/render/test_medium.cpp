@@ -126,7 +126,7 @@ TEST(Medium, SpansAreTheDilatedLeafCells) {
       s->spans(o, d, 0, t_end, spans);
       for (size_t k = 1; k < spans.size(); ++k) EXPECT_GT(spans[k].t0, spans[k - 1].t1);  // sorted, merged
       for (double t = 0.0005; t < t_end; t += 0.001) {
-        const glm::dvec3 x = s->index_point(o + t * d);
+        const glm::dvec3 x = (o + t * d) / g.voxel_size;  // index space of the grid's linear transform
         bool on_face = false;
         for (int i = 0; i < 3; ++i) on_face = on_face || std::fabs(x[i] / 8 - std::round(x[i] / 8)) < 1e-6;
         if (on_face) continue;
