@@ -153,10 +153,9 @@ VisibilityOptions visibility_options(const Scene& scene, const Medium& medium, d
   return vo;
 }
 
-LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
+LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& geometry, const VisibilityOptions& vo,
                       Progress& progress, std::vector<std::string>& descriptions) {
   const double vs = medium.info().voxel_size;
-  const VisibilityOptions vo = visibility_options(scene, medium, eps);
   LightRig rig;
   for (const Light& l : scene.lights) {
     if (l.type == LightType::kAmbient) continue;  // no position, no shadow: added in render_pixel
@@ -173,7 +172,8 @@ LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& 
 // scene's replay too; ShadowFit.CacheKeyCoversEveryLightField changes each resolved field in
 // turn), the visibility options, the voxel size and the active clusters each map is fitted
 // to (fit_key).
-std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps) {
+std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
+                    const VisibilityOptions& vo) {
   const MediumInfo& info = medium.info();
   std::string k = scene_to_json(scene)["lights"].dump() + ";";
   char buf[64];
@@ -194,7 +194,6 @@ std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& ge
   vec(info.world_max);
   num(info.voxel_size);
   num(eps);
-  const VisibilityOptions vo = visibility_options(scene, medium, eps);
   for (const Light& l : scene.lights)
     if (l.type != LightType::kAmbient) k += ";" + fit_key(geometry, LightModel(l, 0.5 * info.voxel_size), vo);
   return k;
@@ -318,8 +317,12 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   Frame frame;
   LightRig own;
   const LightRig* rig_ptr = &own;
+  // One set of options for the key and the build: the clusters the key's fit found are
+  // the ones the build's maps are fitted to (found once, FitMemo).
+  VisibilityOptions vo = visibility_options(scene, medium, eps);
+  vo.fit_memo = make_fit_memo();
   if (cache) {
-    const std::string key = rig_key(scene, medium, geometry, eps);
+    const std::string key = rig_key(scene, medium, geometry, eps, vo);
     if (cache->impl && cache->impl->key == key) {
       ++cache->reused;
       frame.stats.shadow = cache->impl->descriptions;
@@ -329,13 +332,13 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
       cache->impl.reset();  // free the old maps before building the new ones
       auto impl = std::make_unique<RenderCache::Impl>();
       impl->key = key;
-      impl->rig = build_lights(scene, medium, geometry, eps, progress, impl->descriptions);
+      impl->rig = build_lights(scene, medium, geometry, vo, progress, impl->descriptions);
       frame.stats.shadow = impl->descriptions;
       cache->impl = std::move(impl);
     }
     rig_ptr = &cache->impl->rig;
   } else {
-    own = build_lights(scene, medium, geometry, eps, progress, frame.stats.shadow);
+    own = build_lights(scene, medium, geometry, vo, progress, frame.stats.shadow);
   }
   const LightRig& rig = *rig_ptr;
   const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);

@@ -4,6 +4,9 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
+#include <mutex>
+#include <string>
 #include <vector>
 
 #include <glm/geometric.hpp>
@@ -507,6 +510,17 @@ std::vector<Rect> active_rects(const VisibilityOptions& o, const dvec3& f, const
   return rects;
 }
 
+}  // namespace
+
+struct FitMemo {
+  std::mutex mutex;
+  std::map<std::string, std::vector<Rect>> rects;
+};
+
+std::shared_ptr<FitMemo> make_fit_memo() { return std::make_shared<FitMemo>(); }
+
+namespace {
+
 // The light frame of a directional light's map: axes, the region's rectangle on the light
 // plane ([x0, x1] × [y0, y1]), its depth range (z0 also covers the casters) and the active
 // clusters' rectangles.
@@ -531,7 +545,23 @@ OrthoFrame ortho_frame(const Geometry& g, const LightModel& l, const VisibilityO
     fr.z0 = std::min(fr.z0, glm::dot(c, fr.f));
     fr.z1 = std::max(fr.z1, glm::dot(c, fr.f));
   });
-  fr.rects = active_rects(o, fr.f, fr.r, fr.u, {fr.x0, fr.x1, fr.y0, fr.y1}, fr.z0, fr.z1);
+  if (o.fit_memo) {
+    // The rectangles depend on the frame and the probe's medium only: the same light frame
+    // asks for the same ones (bit-identical), found once.
+    std::string key;
+    char buf[32];
+    for (double v : {fr.f.x, fr.f.y, fr.f.z, fr.r.x, fr.r.y, fr.r.z, fr.x0, fr.x1, fr.y0, fr.y1, fr.z0, fr.z1}) {
+      std::snprintf(buf, sizeof buf, "%.17g,", v);
+      key += buf;
+    }
+    std::lock_guard<std::mutex> lock(o.fit_memo->mutex);
+    auto it = o.fit_memo->rects.find(key);
+    if (it == o.fit_memo->rects.end())
+      it = o.fit_memo->rects.emplace(key, active_rects(o, fr.f, fr.r, fr.u, {fr.x0, fr.x1, fr.y0, fr.y1}, fr.z0, fr.z1)).first;
+    fr.rects = it->second;
+  } else {
+    fr.rects = active_rects(o, fr.f, fr.r, fr.u, {fr.x0, fr.x1, fr.y0, fr.y1}, fr.z0, fr.z1);
+  }
   corners(g.caster_min(), g.caster_max(), [&](const dvec3& c) { fr.z0 = std::min(fr.z0, glm::dot(c, fr.f)); });
   return fr;
 }

@@ -53,7 +53,13 @@ struct VisibilityOptions {
   double reach = 0;
   /// Ray offset (world units) that avoids self-intersection.
   double epsilon = 1e-5;
+  /// The active clusters found by the probe, per light frame, kept for copies of these
+  /// options (fit_key and the map it keys probe the same rays); null: probe every time.
+  std::shared_ptr<struct FitMemo> fit_memo;
 };
+
+/// A memo for VisibilityOptions::fit_memo (one frame's lights; thread-safe).
+std::shared_ptr<FitMemo> make_fit_memo();
 
 /// The visibility of `light`. No casters or mode none: a trivial one. Shadow maps are
 /// rendered here (in parallel, deterministic), reporting through `progress`.
