@@ -172,9 +172,10 @@ class PhaseClock {
 
 // The fingerprint (render/fingerprint.h) and the SHA-256 of every input (shaft:input_hashes)
 // read each input file once more, the .vdb included: they need nothing of the load, so they
-// run as TBB tasks while the grids load, on a second core when --threads allows one (with one
-// thread the tasks run in turn when waited for). Errors are kept and rethrown in a fixed
-// order after the load: the load's first, since it names a missing or broken input better.
+// run as TBB tasks beside the load and the render (with one thread the tasks run in turn
+// when waited for). They are collected before the write (before the render with --resume,
+// which needs the fingerprint). Errors are kept and rethrown in a fixed order after the load:
+// the load's first, since it names a missing or broken input better.
 class InputDigests {
  public:
   InputDigests(const shaft::Scene& scene, const std::vector<std::string>& inputs) {
@@ -290,13 +291,16 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
                  scene.geometry.size(), geometry.triangle_count(), scene.render.preset.c_str(),
                  scene.render.step_voxels, scene.render.spp);
   // After the loads: they name a missing or broken input better than the digest would.
-  const shaft::RenderFingerprint fp = digests.fingerprint();
-  const std::string input_hashes = digests.hashes();
-  clock.lap("digests");
-  if (o.resume && already_done(output, fp.id, out_region)) {
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
-                               output.c_str(), fp.id.c_str());
-    return {0.0, true};
+  // --resume needs the fingerprint before the render; otherwise the digests finish beside
+  // it (on a core the render would otherwise wait for) and are collected before the write.
+  if (o.resume) {
+    const shaft::RenderFingerprint& early = digests.fingerprint();
+    clock.lap("digests");
+    if (already_done(output, early.id, out_region)) {
+      if (!o.quiet) std::fprintf(stderr, "shaft-render: %s is already this render (fingerprint %s); skipped\n",
+                                 output.c_str(), early.id.c_str());
+      return {0.0, true};
+    }
   }
   if (first && geometry.degenerate_count() > 0)
     std::fprintf(stderr, "shaft-render: warning: %zu degenerate (zero-area) OBJ triangles were skipped\n",
@@ -316,6 +320,9 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   shaft::StreamProgress progress(stderr, o.quiet);
   const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region, &cache);
   clock.lap("render");
+  const shaft::RenderFingerprint fp = digests.fingerprint();
+  const std::string input_hashes = digests.hashes();
+  if (!o.resume) clock.lap("digests");
   const auto& st = frame.stats;
 
   std::map<std::string, std::string> attrs;
