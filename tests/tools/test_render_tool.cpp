@@ -487,7 +487,7 @@ TEST_F(Tool, AmbientLightLightsSurfacesAndThePhysicalMedium) {
   EXPECT_EQ(img.channels.at("Is.R")[centre], 0.f);
 }
 
-// The digests (fingerprint, input hashes) read the inputs as tasks beside the grid load: a
+// The digests (fingerprint, input hashes) read the inputs as tasks beside the load and render: a
 // grid the load refuses still gives one error line, the load's, exit 2 and no output, at one
 // thread and at two; a good render's header holds the same hashes and fingerprint at either
 // thread count, and its report names the phases.
