@@ -41,6 +41,12 @@ class ThreadLimit {
 /// run does not leave a freed grid's worth of memory behind in each thread's own arena.
 void prefer_huge_pages();
 
+/// Ends the process with `code` once every output is committed: stdio flushed, then _Exit,
+/// skipping the static destructors (TBB's scheduler, OpenEXR's pool and OpenVDB's registries
+/// tear down for ~20 ms on this machine, which a 1 s preview notices). Under ASan/TSan it
+/// returns `code` instead, so that the leak check at exit still runs.
+int end_process(int code);
+
 /// Parses a size such as "512M", "2G", "1.5GiB" or a plain byte count; throws InputError.
 double parse_memory_size(const std::string& text, const std::string& option);
 

@@ -517,7 +517,7 @@ int render_main(const Options& o) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  return shaft::tool::run("shaft-render", [&]() -> int {
+  const int code = shaft::tool::run("shaft-render", [&]() -> int {
     shaft::tool::prefer_huge_pages();  // the grids' leaf buffers: tens of thousands of page faults fewer
     Options o;
     o.command_line = quote_command_line(argc, argv);
@@ -557,4 +557,5 @@ int main(int argc, char** argv) {
     }
     return render_main(o);
   });
+  return shaft::tool::end_process(code);
 }
