@@ -225,7 +225,9 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
     const Imath::Box2i display(Imath::V2i(0, 0), Imath::V2i(f.display_width() - 1, f.display_height() - 1));
     const Imath::Box2i data(Imath::V2i(f.x0, f.y0), Imath::V2i(f.x0 + f.width - 1, f.y0 + f.height - 1));
     Imf::Header header(display, data, float(pixel_aspect));
-    header.compression() = Imf::ZIP_COMPRESSION;
+    // Zip, one scanline per block: the pool's threads stay busy to the end (the preview's
+    // write 0.066 -> 0.044 s on 2 threads against 16-line blocks, files 2.6 % larger).
+    header.compression() = Imf::ZIPS_COMPRESSION;
     // zlib's fastest level: the write ~30 % shorter than at OpenEXR's default level 4, for
     // files ~2 % larger (the default scene's preview); the pixels are the same either way.
     header.zipCompressionLevel() = 1;
