@@ -1,6 +1,7 @@
 #include "shaft/render/integrator.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -21,10 +22,19 @@ namespace {
 // independent estimates of one answer (docs/trade.md measures the reference that way).
 glm::ivec3 neighbour_cell(const glm::ivec3& voxel, int k) {
   if (k == 0) return {0, 0, 0};
+  // The 26 offsets of the 3×3×3 block without its centre (index 13): block index i is
+  // (i % 3 − 1, (i / 3) % 3 − 1, i / 9 − 1).
+  static constexpr auto kOffsets = [] {
+    std::array<std::array<int8_t, 3>, 26> t{};
+    for (int n = 0; n < 26; ++n) {
+      const int i = n >= 13 ? n + 1 : n;
+      t[size_t(n)] = {int8_t(i % 3 - 1), int8_t((i / 3) % 3 - 1), int8_t(i / 9 - 1)};
+    }
+    return t;
+  }();
   const uint64_t h = cell_hash(hash_words(pack_coord(voxel.x, voxel.y, voxel.z), uint64_t(k)), Channel::kNeighbour, 0);
-  int idx = int(h % 26);
-  if (idx >= 13) ++idx;  // skip the centre (index 13 of the 3×3×3 block)
-  return {idx % 3 - 1, (idx / 3) % 3 - 1, idx / 9 - 1};
+  const auto& o = kOffsets[size_t(h % 26)];
+  return {o[0], o[1], o[2]};
 }
 
 // Closest point of triangle abc to p (Ericson, Real-Time Collision Detection, §5.1.5).
