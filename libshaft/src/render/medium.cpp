@@ -292,27 +292,38 @@ Medium::~Medium() = default;
 
 namespace {
 
-void build_leaf_table(Medium::Impl& impl) {
-  const auto& tree = impl.density->tree();
-  if (tree.leafCount() == 0) return;
-  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
+// The box of the density's leaf cells (leaf coordinates, origin / 8) with one cell of
+// margin (the stencils and dilation at the leaves' edges reach the cells next to them):
+// its first cell, its size per axis and its cell count; false without leaves or when it
+// would hold more than max_cells.
+bool leaf_box(const openvdb::FloatTree& tree, size_t max_cells, openvdb::Coord& lo, int dim[3], size_t& cells) {
+  if (tree.leafCount() == 0) return false;
+  lo = openvdb::Coord::max();
+  openvdb::Coord hi = openvdb::Coord::min();
   for (auto it = tree.cbeginLeaf(); it; ++it) {
     const openvdb::Coord c = it->origin() >> 3;
     lo.minComponent(c);
     hi.maxComponent(c);
   }
-  // One cell of margin: the stencils at the spans' edges reach the cells next to the leaves.
   lo = lo.offsetBy(-1);
   hi = hi.offsetBy(1);
-  size_t cells = 1;
-  int dim[3];
+  cells = 1;
   for (int i = 0; i < 3; ++i) {
     const int64_t n = int64_t(hi[i]) - lo[i] + 1;
-    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return;
+    if (n <= 0 || n > int64_t(max_cells)) return false;
     cells *= size_t(n);
-    if (cells > Medium::Impl::kMaxLeafTable) return;
+    if (cells > max_cells) return false;
     dim[i] = int(n);
   }
+  return true;
+}
+
+void build_leaf_table(Medium::Impl& impl) {
+  const auto& tree = impl.density->tree();
+  openvdb::Coord lo;
+  int dim[3];
+  size_t cells = 0;
+  if (!leaf_box(tree, Medium::Impl::kMaxLeafTable, lo, dim, cells)) return;
   std::vector<Medium::Impl::LeafEntry> table(cells, {nullptr, nullptr});
   for (auto it = tree.cbeginLeaf(); it; ++it) {
     const openvdb::Coord c = (it->origin() >> 3) - lo;
@@ -342,24 +353,10 @@ bool build_span_table(Medium::Impl& impl) {
   // face, edge or corner toward δ. A voxel's bit in the value mask is x·64 + y·8 + z, so word
   // x holds the (y, z) plane x of the leaf.
   const auto& tree = impl.density->tree();
-  if (tree.leafCount() == 0) return false;
-  openvdb::Coord lo = openvdb::Coord::max(), hi = openvdb::Coord::min();
-  for (auto it = tree.cbeginLeaf(); it; ++it) {
-    const openvdb::Coord c = it->origin() >> 3;
-    lo.minComponent(c);
-    hi.maxComponent(c);
-  }
-  lo = lo.offsetBy(-1);
-  hi = hi.offsetBy(1);
-  size_t cells = 1;
+  openvdb::Coord lo;
   int dim[3];
-  for (int i = 0; i < 3; ++i) {
-    const int64_t n = int64_t(hi[i]) - lo[i] + 1;
-    if (n <= 0 || n > int64_t(Medium::Impl::kMaxLeafTable)) return false;
-    cells *= size_t(n);
-    if (cells > 8 * Medium::Impl::kMaxLeafTable) return false;  // 16 MiB of flags
-    dim[i] = int(n);
-  }
+  size_t cells = 0;
+  if (!leaf_box(tree, 8 * Medium::Impl::kMaxLeafTable, lo, dim, cells)) return false;  // 16 MiB of flags
   impl.span_table.assign(cells, 0);
   for (int i = 0; i < 3; ++i) impl.span_dim[i] = dim[i];
   impl.span_lo = lo;
