@@ -151,8 +151,9 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
     dvec3 a{0};
     double phase = 0;
   };
-  constexpr size_t kRayLights = 8;  // more lights take the general path for the rest
+  constexpr size_t kRayLights = 8;  // lights beyond these work out every term per step
   RayLight rl[kRayLights];
+  const RayLight kPerStep;  // nothing known ahead
   const bool medium_shadow = impl_->sigma_ref > 0;
   const size_t nfast = scatters ? std::min(lights_.size(), kRayLights) : 0;
   for (size_t i = 0; i < nfast; ++i) {
@@ -182,33 +183,21 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
       dvec3 Ls(0);
       for (size_t i = 0; i < lights_.size(); ++i) {
         const LitLight& l = lights_[i];
-        if (i < nfast) {
-          const RayLight& r = rl[i];
-          const dvec3 a = r.fixed ? r.a : l.model->arriving(R);
-          if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;  // outside the cone: no shadow work
-          const double v = r.trivial ? 1.0 : l.visibility->visible(R, st.stats.shadow_queries);
-          if (!(v > 0)) continue;
-          const dvec3 tl = !medium_shadow ? dvec3(1.0)
-                           : r.volume     ? exp_neg(r.volume->optical_depth(R) * tau_ratio, grey)
-                                          : light_transmittance(st, i, R, jitter);
-          if (!(tl.x > 0 || tl.y > 0 || tl.z > 0)) continue;
-          double phase = r.phase;
-          if (!r.fixed) {
-            double dist = 0;
-            phase = hg_phase(model_.g, glm::dot(l.model->to_light(R, dist), d));
-          }
-          Ls += a * (v * tl * phase);
-          continue;
-        }
-        const dvec3 a = l.model->arriving(R);
-        if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;
-        const double v = l.visibility->visible(R, st.stats.shadow_queries);
+        const RayLight& r = i < nfast ? rl[i] : kPerStep;
+        const dvec3 a = r.fixed ? r.a : l.model->arriving(R);
+        if (a.x <= 0 && a.y <= 0 && a.z <= 0) continue;  // outside the cone: no shadow work
+        const double v = r.trivial ? 1.0 : l.visibility->visible(R, st.stats.shadow_queries);
         if (!(v > 0)) continue;
-        const dvec3 tl = light_transmittance(st, i, R, jitter);
+        const dvec3 tl = !medium_shadow ? dvec3(1.0)
+                         : r.volume     ? exp_neg(r.volume->optical_depth(R) * tau_ratio, grey)
+                                        : light_transmittance(st, i, R, jitter);
         if (!(tl.x > 0 || tl.y > 0 || tl.z > 0)) continue;
-        double dist = 0;
-        const dvec3 to = l.model->to_light(R, dist);
-        Ls += a * (v * tl * hg_phase(model_.g, glm::dot(to, d)));
+        double phase = r.phase;
+        if (!r.fixed) {
+          double dist = 0;
+          phase = hg_phase(model_.g, glm::dot(l.model->to_light(R, dist), d));
+        }
+        Ls += a * (v * tl * phase);
       }
       // The segment's own attenuation integrated exactly: T(start)·(1 − e^{−σ_t seg})/σ_t,
       // per channel; a channel whose ray has stopped (τ > max_tau) adds nothing more.
