@@ -180,10 +180,7 @@ SurfaceRow Evaluator::surface_row(double T_sp) const {
   const double fx = std::max(0.0, compress(std::sqrt(r.T_)) * e.inv_dx);
   const int i = std::min(int(fx), e.nx - 2);
   r.wx_ = std::min(fx - i, 1.0);
-  r.r0_ = &e.v[size_t(i) * e.ny];
-  r.row_ = e.ny;
-  r.ny_ = e.ny;
-  r.inv_dy_ = e.inv_dy;
+  r.r0_ = e.row(i);
   r.one_plus_T_ = 1 + r.T_;
   r.exp_T_ = std::exp(-r.T_);
   return r;
@@ -191,17 +188,8 @@ SurfaceRow Evaluator::surface_row(double T_sp) const {
 
 SurfaceRadiance SurfaceRow::radiance(double I0, double k_d, double beta, double D_sp, double cos_theta_s) const {
   if (!r0_ || std::isnan(cos_theta_s)) return ev_->surface_radiance(I0, k_d, beta, T_, D_sp, cos_theta_s);
-  cos_theta_s = clamp_cos(cos_theta_s);
-  const double mu = std::min(1.0, std::max(-1.0, cos_theta_s));
-  const double y = table_->angle_coord(mu);
-  const double fy = std::max(0.0, y * inv_dy_);
-  const int j = std::min(int(fy), ny_ - 2);
-  const double wy = std::min(fy - j, 1.0);
-  const float* a0 = r0_ + j;
-  const float* a1 = a0 + row_;
-  const double a = a0[0] + wy * (a0[1] - a0[0]);
-  const double b = a1[0] + wy * (a1[1] - a1[0]);
-  const double G = (a + wx_ * (b - a)) / one_plus_T_ * exp_T_;
+  cos_theta_s = clamp_cos(cos_theta_s);  // within [−1, 1]: SurfaceTable::scaled's own clamp is a no-op
+  const double G = table_->e.along_y(r0_, wx_, table_->angle_coord(cos_theta_s)) / one_plus_T_ * exp_T_;
   return radiance_with(I0, k_d, std::max(cos_theta_s, 0.0), beta, T_, D_sp, G, exp_T_);
 }
 

@@ -48,13 +48,21 @@ struct Grid {
   float& at(int i, int j) { return v[size_t(i) * ny + j]; }
   /// Bilinear at (x, y), both clamped into the table (callers keep them inside).
   double lookup(double x, double y) const {
-    const double fx = std::max(0.0, x * inv_dx), fy = std::max(0.0, y * inv_dy);
-    const int i = std::min(int(fx), nx - 2), j = std::min(int(fy), ny - 2);
-    const double wx = std::min(fx - i, 1.0), wy = std::min(fy - j, 1.0);
-    const float* r0 = &v[size_t(i) * ny + j];
-    const float* r1 = r0 + ny;
-    const double a = r0[0] + wy * (r0[1] - r0[0]);
-    const double b = r1[0] + wy * (r1[1] - r1[0]);
+    const double fx = std::max(0.0, x * inv_dx);
+    const int i = std::min(int(fx), nx - 2);
+    return along_y(row(i), std::min(fx - i, 1.0), y);
+  }
+  /// The first value of row i (x node i).
+  const float* row(int i) const { return &v[size_t(i) * ny]; }
+  /// Between rows r0 and r0 + ny with weight wx toward the second, bilinear at y.
+  double along_y(const float* r0, double wx, double y) const {
+    const double fy = std::max(0.0, y * inv_dy);
+    const int j = std::min(int(fy), ny - 2);
+    const double wy = std::min(fy - j, 1.0);
+    const float* a0 = r0 + j;
+    const float* a1 = a0 + ny;
+    const double a = a0[0] + wy * (a0[1] - a0[0]);
+    const double b = a1[0] + wy * (a1[1] - a1[0]);
     return a + wx * (b - a);
   }
 };

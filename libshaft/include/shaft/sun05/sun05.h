@@ -96,9 +96,6 @@ class SurfaceRow {
   const SurfaceTable* table_ = nullptr;
   double T_ = 0, exp_T_ = 1, one_plus_T_ = 1, wx_ = 0;
   const float* r0_ = nullptr;  // the table row below T (null: the full evaluation per call)
-  int row_ = 0;                // floats from a row to the next
-  double inv_dy_ = 0;
-  int ny_ = 0;
 };
 
 /// Cheap to copy and thread-safe: all methods are const and share immutable tables.
