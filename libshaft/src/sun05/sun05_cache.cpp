@@ -273,11 +273,9 @@ namespace {
 // builds on one machine (two releases on a farm node, a benchmark's before and after) keep
 // a file each instead of rebuilding and overwriting each other's on every start.
 std::string build_tag() {
-  const std::string k = std::string(SHAFT_SUN05_SOURCE_HASH) + " " + __VERSION__;
-  uint64_t h = 1469598103934665603ull;
-  for (unsigned char c : k) h = (h ^ c) * 1099511628211ull;
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%08x", unsigned((h ^ (h >> 32)) & 0xffffffffu));
+  const uint64_t h = checksum(std::string(SHAFT_SUN05_SOURCE_HASH) + " " + __VERSION__);
+  char buf[9];
+  std::snprintf(buf, sizeof buf, "%08x", unsigned(h & 0xffffffffu));
   return buf;
 }
 }  // namespace
