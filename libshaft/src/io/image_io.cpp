@@ -247,9 +247,9 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
       fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
                                    sizeof(float) * p.stride * size_t(f.width)));
     }
-    // ZIP compresses blocks of 16 lines independently: OpenEXR's pool compresses them on the
-    // cores TBB may use (--threads) and writes them in order, so the bytes do not depend on
-    // the thread count.
+    // The blocks are compressed independently: OpenEXR's pool compresses them on the cores
+    // TBB may use (--threads) and writes them in order, so the bytes do not depend on the
+    // thread count.
     ExrOutStream stream(out.stream(), path);
     {
       Imf::OutputFile file(stream, header, exr_threads());

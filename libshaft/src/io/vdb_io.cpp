@@ -203,7 +203,8 @@ class WindowBuffer final : public std::streambuf {
  public:
   static constexpr size_t kWindow = size_t(1) << 20;
   WindowBuffer(int fd, uint64_t size) : fd_(fd), size_(size), window_(kWindow) { setg(nullptr, nullptr, nullptr); }
-  bool failed() const { return failed_; }
+  /// The errno of a failed pread (0: none).
+  int error() const { return error_; }
 
  protected:
   int_type underflow() override {
@@ -251,7 +252,7 @@ class WindowBuffer final : public std::streambuf {
       const ssize_t r = ::pread(fd_, window_.data() + got, want - got, off_t(start_ + got));
       if (r < 0 && errno == EINTR) continue;
       if (r <= 0) {
-        failed_ = r < 0;
+        if (r < 0) error_ = errno;
         break;
       }
       got += size_t(r);
@@ -262,7 +263,7 @@ class WindowBuffer final : public std::streambuf {
   int fd_;
   uint64_t size_, start_ = 0;
   std::vector<char> window_;
-  bool failed_ = false;
+  int error_ = 0;
 };
 
 // Archive's header parsing and per-grid reading are protected: this exposes them.
@@ -320,7 +321,7 @@ BufferedVdb::BufferedVdb(const std::string& path) : impl_(std::make_unique<Impl>
       gd.seekToEnd(is);
       impl_->grids.push_back(gd);
     }
-    if (!is || buf.failed()) throw InputError(path + ": truncated or corrupted .vdb file (grid descriptors)");
+    if (!is || buf.error()) throw InputError(path + ": truncated or corrupted .vdb file (grid descriptors)");
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
@@ -354,7 +355,7 @@ openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name) const {
   } catch (const std::exception& e) {
     throw InputError(impl_->path + ": grid \"" + name + "\": cannot read (" + e.what() + "); truncated or corrupted file?");
   }
-  if (buf.failed()) throw InputError(impl_->path + ": grid \"" + name + "\": read error (" + std::strerror(EIO) + ")");
+  if (buf.error()) throw InputError(impl_->path + ": grid \"" + name + "\": read error (" + std::strerror(buf.error()) + ")");
   if (!is) throw InputError(impl_->path + ": grid \"" + name + "\": the data ends early; truncated or corrupted file?");
   return grid;
 }
