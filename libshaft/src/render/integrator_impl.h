@@ -70,14 +70,11 @@ class LightCache {
         const double T = t_min * std::pow(t_max / t_min, double(j) / (kNodes - half - 1));
         d.push_back(k_c * T / (1.0 + k_c * T));
       }
+    // Ascending, each node once; fewer than kNodes + 1 (k_c = 0, T_sp clamps equal or from 0) leave the
+    // rest at d̄ = 1, spans of zero width that shade() never interpolates across.
     std::sort(d.begin(), d.end());
-    // Equal or too close nodes (k_c = 0, clamps that coincide): evenly spaced in w instead.
-    for (size_t i = 1; i < d.size(); ++i)
-      if (!(d[i] > d[i - 1] + 1e-9)) d[i] = std::nextafter(d[i - 1] + 1e-9, 2.0);
-    for (double& x : d) x = std::min(x, 1.0);
+    d.erase(std::unique(d.begin(), d.end()), d.end());
     d.resize(kNodes + 1, 1.0);
-    for (size_t i = 1; i < d.size(); ++i)
-      if (!(d[i] > d[i - 1])) d[i] = d[i - 1];
     node_dbar = d;
     for (double x : d) node_w.push_back(1.0 - std::pow(1.0 - x, exponent));
   }
