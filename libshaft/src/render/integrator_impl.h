@@ -70,8 +70,8 @@ class LightCache {
         const double T = t_min * std::pow(t_max / t_min, double(j) / (kNodes - half - 1));
         d.push_back(k_c * T / (1.0 + k_c * T));
       }
-    // Ascending, each node once; fewer than kNodes + 1 (k_c = 0, T_sp clamps equal or from 0) leave the
-    // rest at d̄ = 1, spans of zero width that shade() never interpolates across.
+    // Ascending, each node once; fewer than kNodes + 1 (k_c = 0, T_sp clamps equal or from
+    // 0) leave the rest at d̄ = 1, spans of zero width that shade() never interpolates across.
     std::sort(d.begin(), d.end());
     d.erase(std::unique(d.begin(), d.end()), d.end());
     d.resize(kNodes + 1, 1.0);
