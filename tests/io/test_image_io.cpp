@@ -121,10 +121,12 @@ TEST(ImageIo, LuminancePercentilesAndAutoExposure) {
   };
   const shaft::LuminanceStats s = shaft::luminance_stats(f);
   EXPECT_EQ(s.p50, rank(0.5));
+  EXPECT_EQ(s.p90, rank(0.9));
   EXPECT_EQ(s.p99, rank(0.99));
   EXPECT_EQ(s.p999, rank(0.999));
   EXPECT_EQ(s.max, l.back());
   EXPECT_NEAR(shaft::auto_exposure(f), std::log2(0.7 / rank(0.99)), 1e-12);
+  EXPECT_EQ(shaft::auto_exposure(s), shaft::auto_exposure(f));
   // An all-black frame keeps exposure 0; a frame lit in under 1 % of its pixels uses the max.
   std::fill(f.rgba.begin(), f.rgba.end(), 0.f);
   EXPECT_EQ(shaft::auto_exposure(f), 0.0);

@@ -348,12 +348,15 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   if (region) attrs["shaft:region"] = out_region.text();
   shaft::write_exr(output, frame, attrs, matrices, scene.camera.pixel_aspect);
   clock.lap("write exr");
+  // One pass over the beauty's luminance (linear-time selection) serves the auto exposure,
+  // the all-black warning and the report.
+  const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
   double exposure = scene.render.exposure;
   if (scene.render.exposure_auto) {
     if (held && held->held) {
       exposure = held->stops;
     } else {
-      exposure = shaft::auto_exposure(frame);
+      exposure = shaft::auto_exposure(lum);
       if (held) *held = {true, exposure};
     }
   }
@@ -363,7 +366,6 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  const shaft::LuminanceStats lum = shaft::luminance_stats(frame);
   if (!(lum.max > 0) && !region)  // a tile of sky may well be 0
     std::fprintf(stderr,
                  "shaft-render: warning: the whole image is 0: no light reaches the dust or a surface the camera "

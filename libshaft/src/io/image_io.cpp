@@ -125,23 +125,29 @@ LuminanceStats luminance_stats(const Frame& f) {
     l[i] = luminance(f, i);
     zeros += l[i] == 0.0;
   }
-  std::sort(l.begin(), l.end());
-  // Nearest rank: the smallest value with at least p·n values at or below it.
+  // Nearest rank: the smallest value with at least p·n values at or below it. Order
+  // statistics by selection, in increasing rank, each on what lies above the last: the
+  // values a full sort would give, in linear time.
+  auto from = l.begin();
   const auto q = [&](double p) {
     const size_t rank = size_t(std::ceil(p * double(n)));
-    return l[std::min(n, std::max<size_t>(rank, 1)) - 1];
+    const auto at = l.begin() + std::ptrdiff_t(std::min(n, std::max<size_t>(rank, 1)) - 1);
+    std::nth_element(from, at, l.end());
+    from = at;
+    return *at;
   };
   s.p50 = q(0.5);
   s.p90 = q(0.9);
   s.p99 = q(0.99);
   s.p999 = q(0.999);
-  s.max = l.back();
+  s.max = *std::max_element(from, l.end());
   s.zero_fraction = double(zeros) / double(n);
   return s;
 }
 
-double auto_exposure(const Frame& f) {
-  const LuminanceStats s = luminance_stats(f);
+double auto_exposure(const Frame& f) { return auto_exposure(luminance_stats(f)); }
+
+double auto_exposure(const LuminanceStats& s) {
   const double ref = s.p99 > 0 ? s.p99 : s.max;
   if (!(ref > 0) || !std::isfinite(ref)) return 0.0;
   return std::clamp(std::log2(kToneKnee / ref), -64.0, 64.0);

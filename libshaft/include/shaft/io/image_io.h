@@ -37,6 +37,7 @@ LuminanceStats luminance_stats(const Frame& frame);
 /// the tone curve's knee (0.7): log2(0.7 / p99), using the maximum when p99 is 0, and 0 for
 /// an all-black image; clamped to [−64, 64].
 double auto_exposure(const Frame& frame);
+double auto_exposure(const LuminanceStats& stats);  ///< the same rule from stats already taken
 
 /// Fraction of pixels of which a channel, after exposure and the tone curve, encodes to
 /// 255 (what the preview loses at the top).
