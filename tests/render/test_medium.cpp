@@ -295,6 +295,79 @@ TEST(Medium, MirroredTransformSamplesTheSameWorld) {
   EXPECT_GE(spb.back().t1, 6.55 - 1e-9);
 }
 
+// The sampler's direction lookups (its table over the density's leaf cells, the accessor
+// past them) against OpenVDB's accessor on the file read back: leaves inside and outside
+// the density's box, an 8³ tile, the background, non-unit and zero vectors, every
+// neighbour offset, and cell directions at a particle cell of 3 voxels.
+TEST(Medium, DirectionLookupsAreTheGridsValues) {
+  const std::string dir = test_dir();
+  openvdb::initialize();
+  const double voxel = 0.1;
+  auto d = openvdb::FloatGrid::create(0.f);
+  d->setName("density");
+  d->setTransform(openvdb::math::Transform::createLinearTransform(voxel));
+  auto v = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f, 0.3f, 0.4f));  // background: a direction too
+  v->setName("direction");
+  v->setTransform(d->transformPtr());
+  auto da = d->getAccessor();
+  auto va = v->getAccessor();
+  for (int x = 0; x < 24; ++x)
+    for (int y = 0; y < 16; ++y)
+      for (int z = 0; z < 16; ++z) da.setValue({x, y, z}, 0.5f);
+  // Direction leaves over a wider box than the density's (its table spans the density's
+  // leaf cells and one more), minus the cell at voxel (8, 0, 0), and some zero vectors.
+  for (int x = -16; x < 40; ++x)
+    for (int y = -8; y < 24; ++y)
+      for (int z = -8; z < 24; ++z) {
+        if (x >= 8 && x < 16 && y >= 0 && y < 8 && z >= 0 && z < 8) continue;
+        const openvdb::Vec3s h = hashed_direction(x, y, z);
+        va.setValue({x, y, z}, (x + y + z) % 7 == 0 ? openvdb::Vec3s(0.f) : h * float(1 + (x & 3)));
+      }
+  v->tree().addTile(1, openvdb::Coord(16, 8, 8), openvdb::Vec3s(2.f, 0.f, 0.f), true);  // replaces a leaf
+  openvdb::io::File(dir + "/dirs.vdb").write({d, v});
+
+  openvdb::io::File in(dir + "/dirs.vdb");
+  in.open();
+  const auto ref = openvdb::gridPtrCast<openvdb::Vec3SGrid>(in.readGrid("direction"));
+  in.close();
+  auto racc = ref->getConstAccessor();
+  const auto expected = [&](const openvdb::Coord& c) {
+    const openvdb::Vec3s w = racc.getValue(c);
+    const double len = std::sqrt(double(w[0]) * w[0] + double(w[1]) * w[1] + double(w[2]) * w[2]);
+    return len > 1e-6 ? glm::dvec3(w[0], w[1], w[2]) / len : glm::dvec3(0);
+  };
+  ASSERT_EQ(racc.getValue({20, 12, 12}), openvdb::Vec3s(2.f, 0.f, 0.f));  // the tile is in the file
+
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/dirs.vdb";
+  const shaft::Medium m(vd, true);
+  auto s = m.make_sampler();
+  size_t checked = 0, outside = 0;
+  for (int x = -14; x < 38; x += 1)
+    for (int y = -6; y < 22; y += 3)
+      for (int z = -6; z < 22; z += 2) {
+        // Off the voxel centre by less than half a voxel: the nearest voxel is (x, y, z).
+        const glm::dvec3 p = glm::dvec3(x + 0.3, y - 0.2, z + 0.45) * voxel;
+        for (const glm::ivec3 off : {glm::ivec3(0), glm::ivec3(1, 0, 0), glm::ivec3(-1, 1, 0), glm::ivec3(0, -1, 1),
+                                     glm::ivec3(1, 1, -1)}) {
+          const openvdb::Coord c(x + off.x, y + off.y, z + off.z);
+          ASSERT_EQ(s->direction(p, off), expected(c)) << c;
+          ++checked;
+          outside += c.x() < -8 || c.x() >= 32 || c.y() < -8 || c.y() >= 24 || c.z() < -8 || c.z() >= 24;
+        }
+        // Also right after a density lookup at p (its voxel is reused).
+        bool active = false;
+        s->density(p, true, active);
+        ASSERT_EQ(s->direction(p, glm::ivec3(0)), expected(openvdb::Coord(x, y, z)));
+      }
+  EXPECT_GT(outside, 100u);  // the accessor's side was exercised too
+  EXPECT_GT(checked, 10000u);
+  for (int x = -5; x < 13; ++x)
+    for (int y = -3; y < 8; ++y)
+      for (int z = -3; z < 8; ++z)
+        ASSERT_EQ(s->cell_direction({x, y, z}, 3.0), expected(openvdb::Coord(3 * x, 3 * y, 3 * z))) << x << " " << y << " " << z;
+}
+
 TEST(Medium, NonFiniteValuesAreRefusedAndOutOfRangeCounted) {
   const std::string dir = test_dir();
   ForeignGrids f;

@@ -125,6 +125,7 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
 
 namespace {
 void build_leaf_table(Medium::Impl& impl);
+void build_direction_table(Medium::Impl& impl);
 bool build_span_table(Medium::Impl& impl);
 }  // namespace
 
@@ -147,6 +148,14 @@ struct Medium::Impl {
   std::vector<LeafEntry> leaf_table;
   openvdb::Coord leaf_lo;    // leaf coordinate of the table's first cell
   int leaf_dim[3] = {0, 0, 0};
+  // The direction grid's leaves over the same cells (with a leaf table and a direction
+  // grid): the voxel values of the leaf at each cell, or the tile (background) value there.
+  // Its leaves outside the box are read through the accessor.
+  struct DirectionEntry {
+    const openvdb::Vec3s* values = nullptr;
+    openvdb::Vec3s tile{0.f, 0.f, 0.f};
+  };
+  std::vector<DirectionEntry> direction_table;
   // The spans' leaf cells (the density's leaves and the 26-neighbour dilation of its active
   // voxels) as a dense table of flags over their bounding box (leaf coordinates):
   // Sampler::spans walks it cell by cell (a 3D DDA) instead of the intersector's tree walk.
@@ -286,6 +295,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   }
   group.wait();
   if (direction_error) std::rethrow_exception(direction_error);
+  build_direction_table(*impl_);
 }
 
 Medium::~Medium() = default;
@@ -346,6 +356,36 @@ void build_leaf_table(Medium::Impl& impl) {
   for (int i = 0; i < 3; ++i) impl.leaf_dim[i] = dim[i];
 }
 
+void build_direction_table(Medium::Impl& impl) {
+  if (!impl.direction || impl.leaf_table.empty()) return;
+  const int* dim = impl.leaf_dim;
+  const openvdb::Coord lo = impl.leaf_lo;
+  std::vector<Medium::Impl::DirectionEntry> table(impl.leaf_table.size());
+  std::vector<uint8_t> has_leaf(table.size(), 0);
+  const auto& tree = impl.direction->tree();
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const openvdb::Coord c = (it->origin() >> 3) - lo;
+    if (unsigned(c.x()) >= unsigned(dim[0]) || unsigned(c.y()) >= unsigned(dim[1]) || unsigned(c.z()) >= unsigned(dim[2]))
+      continue;
+    const size_t i = (size_t(c.x()) * dim[1] + size_t(c.y())) * dim[2] + size_t(c.z());
+    table[i].values = it->buffer().data();
+    has_leaf[i] = 1;
+  }
+  // A cell without a leaf lies in one tile (or the background): one value over it.
+  auto acc = impl.direction->getConstAccessor();
+  for (int x = 0; x < dim[0]; ++x)
+    for (int y = 0; y < dim[1]; ++y)
+      for (int z = 0; z < dim[2]; ++z) {
+        const size_t i = (size_t(x) * dim[1] + size_t(y)) * dim[2] + size_t(z);
+        if (has_leaf[i]) continue;
+        const int64_t o[3] = {8 * (int64_t(lo.x()) + x), 8 * (int64_t(lo.y()) + y), 8 * (int64_t(lo.z()) + z)};
+        bool inside = true;  // a margin cell past the index range: the background
+        for (int64_t v : o) inside = inside && v >= std::numeric_limits<int32_t>::min() && v <= std::numeric_limits<int32_t>::max();
+        table[i].tile = inside ? acc.getValue(openvdb::Coord(int32_t(o[0]), int32_t(o[1]), int32_t(o[2]))) : tree.background();
+      }
+  impl.direction_table = std::move(table);
+}
+
 bool build_span_table(Medium::Impl& impl) {
   // Every leaf node of the density's tree marks its cell (as the topology union of the
   // intersector's mask does), and the cells of the 26-neighbour dilation of its active
@@ -389,6 +429,7 @@ class VdbSampler final : public Medium::Sampler {
       : VdbSampler(*m.density, m.direction.get(), m.intersector.get(), m.voxel_size, max_value) {
     if (!m.leaf_table.empty()) {
       table_ = m.leaf_table.data();
+      if (!m.direction_table.empty()) direction_table_ = m.direction_table.data();
       table_lo_ = m.leaf_lo;
       for (int i = 0; i < 3; ++i) table_dim_[i] = unsigned(m.leaf_dim[i]);
     }
@@ -498,7 +539,7 @@ class VdbSampler final : public Medium::Sampler {
     // last density lookup at p is the one this would compute.
     const openvdb::Coord c = (p == last_p_ ? last_voxel_ : nearest(dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z))))
                                  .offsetBy(off.x, off.y, off.z);
-    const openvdb::Vec3s v = vacc_->getValue(c);
+    const openvdb::Vec3s v = direction_value(c);
     const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
     if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
     return dvec3(v[0], v[1], v[2]) / len;
@@ -518,7 +559,7 @@ class VdbSampler final : public Medium::Sampler {
 
   dvec3 cell_direction(const glm::ivec3& c, double unit_voxels) override {
     if (!vacc_) return dvec3(0);
-    const openvdb::Vec3s v = vacc_->getValue(nearest(openvdb::Vec3d(c.x, c.y, c.z) * unit_voxels));
+    const openvdb::Vec3s v = direction_value(nearest(openvdb::Vec3d(c.x, c.y, c.z) * unit_voxels));
     const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
     if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
     return dvec3(v[0], v[1], v[2]) / len;
@@ -652,7 +693,21 @@ class VdbSampler final : public Medium::Sampler {
     if (i >= table_dim_[0] || j >= table_dim_[1] || k >= table_dim_[2]) return nullptr;
     return &table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
   }
+  // The direction grid's value at voxel c: from the direction table inside its box, else
+  // through the accessor (the same value either way).
+  openvdb::Vec3s direction_value(const openvdb::Coord& c) {
+    if (direction_table_) {
+      const unsigned i = unsigned((c.x() >> 3) - table_lo_.x()), j = unsigned((c.y() >> 3) - table_lo_.y()),
+                     k = unsigned((c.z() >> 3) - table_lo_.z());
+      if (i < table_dim_[0] && j < table_dim_[1] && k < table_dim_[2]) {
+        const Medium::Impl::DirectionEntry& e = direction_table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
+        return e.values ? e.values[openvdb::Vec3STree::LeafNodeType::coordToOffset(c)] : e.tile;
+      }
+    }
+    return vacc_->getValue(c);
+  }
   const Medium::Impl::LeafEntry* table_ = nullptr;
+  const Medium::Impl::DirectionEntry* direction_table_ = nullptr;
   openvdb::Coord table_lo_;
   unsigned table_dim_[3] = {0, 0, 0};
   const Leaf* block_[8] = {};
