@@ -121,7 +121,10 @@ if(SHAFT_BUILD_TESTS)
       add_dependencies(shaft_tests ${tool})
     endif()
   endforeach()
-  gtest_discover_tests(shaft_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  # The tests' tools and tables use a Sun05 table cache of the build tree's own, not the
+  # user's (~/.cache/shaft): a test run neither reads nor rewrites the user's files.
+  gtest_discover_tests(shaft_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600
+                       ENVIRONMENT "SHAFT_CACHE_DIR=${CMAKE_CURRENT_BINARY_DIR}/test-cache")
   # The stage rule of docs/architecture.md: no file includes a header of a higher stage.
   find_package(Python3 REQUIRED COMPONENTS Interpreter)
   add_test(NAME layering COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py

@@ -412,7 +412,10 @@ TEST_F(Tool, WarningsForBlackAndOpaqueRenders) {
   j["model"]["is_gain"] = 1.0;
   std::string err = render(j, "good", "--preview " + dir_ + "/good.png");
   EXPECT_EQ(err.find("warning"), std::string::npos) << err;
-  EXPECT_NE(err.find("Sun05 tables: built in"), std::string::npos) << err;
+  // How the tables came: loaded from the cache file, or built and stored in it.
+  EXPECT_TRUE(err.find("Sun05 tables: loaded in ") != std::string::npos ||
+              err.find("Sun05 tables: built in ") != std::string::npos)
+      << err;
   EXPECT_NE(err.find("luminance: median"), std::string::npos) << err;
   EXPECT_NE(err.find("preview exposure"), std::string::npos) << err;
   EXPECT_NE(err.find("(auto:"), std::string::npos) << err;

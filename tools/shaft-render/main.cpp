@@ -313,9 +313,17 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   // The Sun05 tables are built once per process on first use: a phase of its own, so that
   // the wait before the first progress line is explained.
   if (report && shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable) {
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: building (once per process) ...\n");
-    const double seconds = shaft::sun05::default_table_build_seconds();
-    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: built in %s\n", shaft::format_duration(seconds).c_str());
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: from the cache, or built once per machine ...\n");
+    const shaft::sun05::TableCacheResult& t = shaft::sun05::default_table_info();
+    const double ms = t.seconds * 1e3;
+    const std::string took = ms < 1000 ? std::to_string(int(std::lround(ms))) + " ms" : shaft::format_duration(t.seconds);
+    std::string how = t.loaded   ? "loaded in " + took + " from " + t.file
+                      : t.stored ? "built in " + took + " and stored in " + t.file
+                      : t.file.empty() ? "built in " + took + " (no cache directory)"
+                                       : "built in " + took + " (could not store " + t.file + ")";
+    if (!t.loaded && !t.file.empty() && !t.rejected.empty() && t.rejected != "missing")
+      how += " (the cached file was " + t.rejected + ")";
+    if (!o.quiet) std::fprintf(stderr, "shaft-render: Sun05 tables: %s\n", how.c_str());
   }
   shaft::StreamProgress progress(stderr, o.quiet);
   const shaft::Frame frame = shaft::render(scene, medium, geometry, progress, region, &cache);

@@ -25,6 +25,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <string_view>
 #include <thread>
 
 #include "sun05_table.h"
@@ -56,21 +57,22 @@ std::string key_text(const TableResolution& r, const char* kind, double n) {
 }
 
 // 64-bit checksum (FNV-1a over 8-byte words, then a final avalanche).
-uint64_t checksum(const std::string& s) {
+uint64_t checksum(const char* s, size_t size) {
   uint64_t h = 1469598103934665603ull;
   size_t i = 0;
-  for (; i + 8 <= s.size(); i += 8) {
+  for (; i + 8 <= size; i += 8) {
     uint64_t w;
-    std::memcpy(&w, s.data() + i, 8);
+    std::memcpy(&w, s + i, 8);
     h = (h ^ w) * 1099511628211ull;
     h ^= h >> 29;
   }
-  for (; i < s.size(); ++i) h = (h ^ uint8_t(s[i])) * 1099511628211ull;
+  for (; i < size; ++i) h = (h ^ uint8_t(s[i])) * 1099511628211ull;
   h ^= h >> 33;
   h *= 0xff51afd7ed558ccdull;
   h ^= h >> 33;
   return h;
 }
+uint64_t checksum(const std::string& s) { return checksum(s.data(), s.size()); }
 
 class Writer {
  public:
@@ -107,7 +109,7 @@ class Writer {
 
 class Reader {
  public:
-  explicit Reader(const std::string& s) : s_(s) {}
+  Reader(const char* data, size_t size) : s_(data, size) {}
   template <class T>
   bool pod(T& v) {
     if (s_.size() - pos_ < sizeof(T)) return false;
@@ -137,7 +139,7 @@ class Reader {
   bool at_end() const { return pos_ == s_.size(); }
 
  private:
-  const std::string& s_;
+  std::string_view s_;
   size_t pos_ = 0;
 };
 
@@ -153,19 +155,19 @@ std::string n_tag(double n) {
   return buf;
 }
 
+// The whole file in one read into a string of its size (no growing copies).
 bool read_file(const fs::path& p, std::string& out) {
-  std::ifstream in(p, std::ios::binary);
+  std::ifstream in(p, std::ios::binary | std::ios::ate);
   if (!in) return false;
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  if (in.bad()) return false;
-  out = ss.str();
-  return true;
+  const std::streamoff size = in.tellg();
+  if (size < 0 || !in.seekg(0)) return false;
+  out.resize(size_t(size));
+  if (!in.read(out.data(), size) || in.gcount() != size) return false;
+  return in.peek() == std::char_traits<char>::eof();  // grown while read: not a table file
 }
 
-// Header + payload, validated: returns the payload or false.
-bool read_payload(const fs::path& p, const std::string& key, std::string& payload, std::string& why) {
-  std::string s;
+// Header + payload, validated: the file in `s` and its payload's offset, or false.
+bool read_payload(const fs::path& p, const std::string& key, std::string& s, size_t& start, std::string& why) {
   if (!read_file(p, s)) {
     why = "missing";
     return false;
@@ -190,13 +192,12 @@ bool read_payload(const fs::path& p, const std::string& key, std::string& payloa
   uint64_t size = 0, sum = 0;
   std::memcpy(&size, s.data() + fixed + key_len, 8);
   std::memcpy(&sum, s.data() + fixed + key_len + 8, 8);
-  const size_t start = fixed + key_len + 16;
+  start = fixed + key_len + 16;
   if (s.size() - start != size) {
     why = "truncated or padded";
     return false;
   }
-  payload = s.substr(start);
-  if (checksum(payload) != sum) {
+  if (checksum(s.data() + start, s.size() - start) != sum) {
     why = "checksum mismatch (corrupt)";
     return false;
   }
@@ -294,10 +295,11 @@ std::shared_ptr<Tables> load_tables(const std::string& dir, const TableResolutio
     return nullptr;
   }
   std::string payload;
-  if (!read_payload(tables_cache_path(dir, res), key_text(res, "tables", 1.0), payload, why)) return nullptr;
+  size_t start = 0;
+  if (!read_payload(tables_cache_path(dir, res), key_text(res, "tables", 1.0), payload, start, why)) return nullptr;
   auto tb = std::make_shared<Tables>();
   tb->res = res;
-  Reader r(payload);
+  Reader r(payload.data() + start, payload.size() - start);
   const int nt = res.surface_t, na = res.surface_angle | 1;
   auto g0 = std::make_shared<SurfaceTable>();
   const bool ok = r.grid(tb->F, res.airlight_u, res.airlight_v) && r.grid(tb->H, res.airlight_u, res.airlight_v) &&
@@ -334,9 +336,10 @@ bool store_tables(const std::string& dir, const Tables& tb) {
 std::shared_ptr<SurfaceTable> load_surface(const std::string& dir, const TableResolution& res, double n) {
   if (dir.empty()) return nullptr;
   std::string payload, why;
-  if (!read_payload(surface_cache_path(dir, res, n), key_text(res, "gn", n), payload, why)) return nullptr;
+  size_t start = 0;
+  if (!read_payload(surface_cache_path(dir, res, n), key_text(res, "gn", n), payload, start, why)) return nullptr;
   auto st = std::make_shared<SurfaceTable>();
-  Reader r(payload);
+  Reader r(payload.data() + start, payload.size() - start);
   if (!r.surface(*st, n, res.surface_t, res.surface_angle | 1) || !r.at_end()) return nullptr;
   return st;
 }

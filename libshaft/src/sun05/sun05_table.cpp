@@ -251,10 +251,18 @@ std::shared_ptr<const Tables> obtain_tables(const TableResolution& res, const st
   return tb;
 }
 
+namespace {
+TableCacheResult default_info;
+}  // namespace
+
 std::shared_ptr<const Tables> default_tables() {
-  static TableCacheResult info;
-  static const std::shared_ptr<const Tables> tables = obtain_tables(TableResolution{}, table_cache_dir(), &info);
+  static const std::shared_ptr<const Tables> tables = obtain_tables(TableResolution{}, table_cache_dir(), &default_info);
   return tables;
+}
+
+const TableCacheResult& default_table_info() {
+  default_tables();
+  return default_info;
 }
 
 std::shared_ptr<const Tables> shared_tables(const TableResolution& res) {

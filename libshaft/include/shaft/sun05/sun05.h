@@ -190,6 +190,8 @@ struct TableCacheResult {
   double seconds = 0;    ///< spent loading or building
   uint64_t digest = 0;   ///< checksum of every table's values (equal for loaded and built)
 };
+/// How this process got its default tables (on first call it gets them); no digest.
+const TableCacheResult& default_table_info();
 /// Gets the tables of `res` and the Gn tables of `exponents` through the cache in `dir`
 /// (the directory itself; "" = build without a cache). Tests, benchmarks and the farm's
 /// warm-up use it; Evaluator does the same through table_cache_dir().
