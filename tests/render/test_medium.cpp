@@ -413,6 +413,60 @@ TEST(Medium, NonFiniteValuesAreRefusedAndOutOfRangeCounted) {
   EXPECT_EQ(s->density({0.7, 0.3, 0.3}, true, active), 1.f);  // trilinear of 2 and 0.25 still clamped
 }
 
+// The scan's range and out-of-range count against a brute force over OpenVDB's own value
+// iterator, on a grid of full leaves, partly active leaves, inactive voxels holding
+// out-of-range values (not counted) and active tiles (counted per voxel); and non-finite
+// values in a tile or a partly active leaf named at the voxel the tree meets first.
+TEST(Medium, ScanCountsActiveVoxelsLeavesAndTiles) {
+  const std::string dir = test_dir();
+  openvdb::initialize();
+  auto make = [](float tile_value, float sparse_value) {
+    auto d = openvdb::FloatGrid::create(0.f);
+    d->setName("density");
+    d->setTransform(openvdb::math::Transform::createLinearTransform(0.1));
+    auto a = d->getAccessor();
+    for (int x = 0; x < 16; ++x)
+      for (int y = 0; y < 8; ++y)
+        for (int z = 0; z < 8; ++z) a.setValue({x, y, z}, 0.01f * float((x * 7 + y * 3 + z) % 97));  // full leaves
+    for (int i = 0; i < 8; ++i) a.setValue({40 + i, 3, 5}, i == 5 ? sparse_value : 0.3f + 0.05f * float(i));
+    a.setValueOff({41, 0, 0}, 7.f);   // inactive, out of range: not counted
+    a.setValueOff({2, 2, 2}, -5.f);   // an inactive voxel inside a full leaf
+    d->tree().addTile(1, openvdb::Coord(64, 0, 0), tile_value, true);  // 512 active voxels
+    d->tree().addTile(1, openvdb::Coord(64, 8, 0), 9.f, false);        // an inactive tile
+    return d;
+  };
+  auto write = [&](const std::string& name, openvdb::FloatGrid::Ptr d) {
+    auto v = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
+    v->setName("direction");
+    v->setTransform(d->transformPtr());
+    v->tree().topologyUnion(d->tree());
+    openvdb::io::File(dir + "/" + name).write({d, v});
+    return dir + "/" + name;
+  };
+  const auto d = make(1.5f, -0.25f);
+  double lo = 1e300, hi = -1e300;
+  uint64_t outside = 0, active = 0;
+  for (auto it = d->cbeginValueOn(); it; ++it) {
+    lo = std::min(lo, double(*it));
+    hi = std::max(hi, double(*it));
+    if (*it < 0.f || *it > 1.f) outside += it.getVoxelCount();
+    active += it.getVoxelCount();
+  }
+  ASSERT_EQ(outside, 512u + 1u);
+  shaft::VolumeDesc vd;
+  vd.path = write("scan.vdb", d);
+  const shaft::Medium m(vd, false);
+  EXPECT_EQ(m.info().active_voxels, active);
+  EXPECT_EQ(m.info().out_of_range, outside);
+  EXPECT_EQ(m.info().value_min, lo);
+  EXPECT_EQ(m.info().value_max, hi);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_NE(medium_error(write("tilenan.vdb", make(nan, 0.5f)), false).find("non-finite value (nan) at voxel (64, 0, 0)"),
+            std::string::npos);
+  EXPECT_NE(medium_error(write("leafnan.vdb", make(0.5f, nan)), false).find("non-finite value (nan) at voxel (45, 3, 5)"),
+            std::string::npos);
+}
+
 // The memory estimate reads the grid descriptors only and tracks what the grids take.
 TEST(Medium, GridMemoryEstimateFromDescriptors) {
   const std::string dir = test_dir();

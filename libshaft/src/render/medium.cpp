@@ -77,23 +77,47 @@ std::string coord_text(const openvdb::Coord& c) {
   return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")";
 }
 
+// The active values of a tree, leaf by leaf from the leaves' buffers (a fully active leaf
+// as one loop over its 512 values), then its active tiles: visit(value, voxel count) on
+// each. Far cheaper than a value iterator; the order differs, which no caller sees.
+template <class Tree, class Visit>
+void for_each_active_value(const Tree& tree, Visit&& visit) {
+  for (auto it = tree.cbeginLeaf(); it; ++it) {
+    const auto* v = it->buffer().data();
+    const auto& mask = it->getValueMask();
+    if (mask.isOn()) {
+      for (openvdb::Index i = 0; i < Tree::LeafNodeType::SIZE; ++i) visit(v[i], 1);
+    } else {
+      for (auto m = mask.beginOn(); m; ++m) visit(v[m.pos()], 1);
+    }
+  }
+  auto tiles = tree.cbeginValueOn();
+  tiles.setMaxDepth(Tree::ValueOnCIter::LEAF_DEPTH - 1);  // above the leaves' voxels
+  for (; tiles; ++tiles) visit(*tiles, tiles.getVoxelCount());
+}
+
 // One pass over the active density values: range, voxels outside [0, 1], no NaN or Inf.
 void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& info) {
   const std::string where = d.path + ": grid \"" + d.density_grid + "\": ";
   if (!std::isfinite(g.background()))
     throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
-  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-  for (auto it = g.cbeginValueOn(); it; ++it) {
-    const float v = *it;
-    if (!std::isfinite(v))
-      throw InputError(where + "non-finite value (" + std::to_string(v) + ") at voxel " + coord_text(it.getCoord()) +
-                       "; expected d̄ in [0, 1]");
-    lo = std::min(lo, double(v));
-    hi = std::max(hi, double(v));
-    if (v < 0.f || v > 1.f) info.out_of_range += it.getVoxelCount();
-  }
-  info.value_min = lo;
-  info.value_max = hi;
+  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+  uint64_t outside = 0;
+  bool finite = true;
+  for_each_active_value(g.tree(), [&](float v, uint64_t count) {
+    finite = finite && std::isfinite(v);
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+    outside += (v < 0.f || v > 1.f) ? count : 0;
+  });
+  if (!finite)  // the first one in the tree's order names the voxel
+    for (auto it = g.cbeginValueOn(); it; ++it)
+      if (!std::isfinite(*it))
+        throw InputError(where + "non-finite value (" + std::to_string(*it) + ") at voxel " +
+                         coord_text(it.getCoord()) + "; expected d̄ in [0, 1]");
+  info.out_of_range += outside;
+  info.value_min = double(lo);
+  info.value_max = double(hi);
 }
 
 void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
@@ -102,7 +126,10 @@ void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
     return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
   };
   if (!finite(g.background())) throw InputError(where + "non-finite background value; expected a unit vector or 0");
-  for (auto it = g.cbeginValueOn(); it; ++it)
+  bool all = true;
+  for_each_active_value(g.tree(), [&](const openvdb::Vec3s& v, uint64_t) { all = all && finite(v); });
+  if (all) return;
+  for (auto it = g.cbeginValueOn(); it; ++it)  // the first one in the tree's order names the voxel
     if (!finite(*it))
       throw InputError(where + "non-finite vector at voxel " + coord_text(it.getCoord()) +
                        "; expected a unit vector or 0");
