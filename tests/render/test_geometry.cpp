@@ -3,6 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
+#include <random>
+
+#include <glm/geometric.hpp>
 
 #include "render_fixtures.h"
 #include "shaft/core/error.h"
@@ -207,6 +211,47 @@ TEST(Geometry, BoxAndQuadHitsAndOcclusion) {
   EXPECT_FALSE(g.occluded({3, 3, 0}, {0, 0, -1}, 1e-4, 10));
   EXPECT_TRUE(g.occluded({0, 0, 5}, {0, 0, -1}, 1e-4, 10));
   EXPECT_FALSE(g.occluded({0, 0, 5}, {0, 0, -1}, 1e-4, 3.9));  // stops short of the box
+}
+
+// The shadow maps trace packets of 16 rays: every hit distance (and miss) is the single
+// ray's, bit for bit, over rays aimed at the boxes' edges and corners, grazing faces, in
+// packets of every length 1..16, with the boxes rotated so no face is axis-aligned.
+TEST(Geometry, RayPacketsHitWhatSingleRaysHit) {
+  std::vector<shaft::GeometryItem> items;
+  for (int k = 0; k < 4; ++k) {
+    shaft::GeometryItem box;
+    box.kind = shaft::GeometryKind::kBox;
+    box.box_min = {-1.0 + 0.7 * k, -0.5, -0.3 * k};
+    box.box_max = {-0.6 + 0.7 * k, 0.5 + 0.1 * k, 0.2};
+    box.rotate_deg = {7.0 * k, 11.0 + k, 23.0 * k};
+    items.push_back(box);
+  }
+  const shaft::Geometry g(items);
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  size_t hits = 0, rays = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const glm::dvec3 d = glm::normalize(glm::dvec3(u(rng), u(rng), u(rng)) + glm::dvec3(0, 0, 0.2));
+    const int n = 1 + trial % 16;
+    glm::dvec3 o[16];
+    for (int q = 0; q < n; ++q) {
+      // Lines through a box's edge region (small offsets from vertices along a random
+      // direction) and random lines through the cluster.
+      const glm::dvec3 target = trial % 2 ? glm::dvec3(u(rng) * 1.5, u(rng) * 0.8, u(rng) * 0.8)
+                                          : glm::dvec3(-1.0 + 0.7 * (q % 4), 0.5, 0.2) + 1e-6 * glm::dvec3(u(rng), u(rng), u(rng));
+      o[q] = target - 5.0 * d;
+    }
+    double t[16];
+    g.first_casters(o, n, d, 0.0, std::numeric_limits<double>::infinity(), t);
+    for (int q = 0; q < n; ++q) {
+      const double one = g.first_caster(o[q], d, 0.0, std::numeric_limits<double>::infinity());
+      ASSERT_TRUE(t[q] == one || (std::isinf(t[q]) && std::isinf(one))) << trial << " " << q << ": " << t[q] << " vs " << one;
+      hits += std::isfinite(one);
+      ++rays;
+    }
+  }
+  EXPECT_GT(hits, rays / 4);
+  EXPECT_LT(hits, rays);  // misses too
 }
 
 // A slab at z ∈ [3, 3.05] with a slit x ∈ [−0.2, 0.3] (one half an OBJ, one a box), a point

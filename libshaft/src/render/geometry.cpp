@@ -311,6 +311,38 @@ double Geometry::first_caster(const dvec3& o, const dvec3& d, double tmin, doubl
   return rh.ray.tfar;
 }
 
+void Geometry::first_casters(const dvec3* o, int n, const dvec3& d, double tmin, double tmax, double* t) const {
+  if (!caster_triangles_) {
+    for (int i = 0; i < n; ++i) t[i] = std::numeric_limits<double>::infinity();
+    return;
+  }
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  alignas(64) RTCRayHit16 rh;
+  alignas(64) int valid[16];
+  for (int i = 0; i < 16; ++i) {
+    const RTCRayHit one = make_ray(o[i < n ? i : 0], d, tmin, tmax);
+    valid[i] = i < n ? -1 : 0;
+    rh.ray.org_x[i] = one.ray.org_x;
+    rh.ray.org_y[i] = one.ray.org_y;
+    rh.ray.org_z[i] = one.ray.org_z;
+    rh.ray.dir_x[i] = one.ray.dir_x;
+    rh.ray.dir_y[i] = one.ray.dir_y;
+    rh.ray.dir_z[i] = one.ray.dir_z;
+    rh.ray.tnear[i] = one.ray.tnear;
+    rh.ray.tfar[i] = one.ray.tfar;
+    rh.ray.mask[i] = one.ray.mask;
+    rh.ray.flags[i] = 0;
+    rh.ray.time[i] = 0;
+    rh.ray.id[i] = unsigned(i);
+    rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+  }
+  rtcIntersect16(valid, impl_->casters, &ctx, &rh);
+  for (int i = 0; i < n; ++i)
+    t[i] = rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID ? std::numeric_limits<double>::infinity() : double(rh.ray.tfar[i]);
+}
+
 void Geometry::for_each_caster_triangle(const std::function<void(const dvec3&, const dvec3&, const dvec3&)>& f) const {
   // Read back from Embree's own buffers (the float vertices the queries use).
   for (const auto& [id, count] : impl_->caster_meshes) {

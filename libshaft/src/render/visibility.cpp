@@ -626,11 +626,15 @@ class OrthoShadowMap final : public Visibility {
       tbb::parallel_for(tbb::blocked_range<int>(0, nt), [&](const tbb::blocked_range<int>& rows) {
         for (int j = rows.begin(); j < rows.end(); ++j) {
           progress.check_cancel();
-          for (int i = 0; i < nt; ++i) {
-            const dvec3 org =
-                (tile.x0 + (i + 0.5) / nt * ext) * r_ + (tile.y0 + (j + 0.5) / nt * ext) * u_ + z0_ * f_;
-            const double t = g.first_caster(org, f_, 0.0, kInf);
-            tile.image.depth[size_t(j) * nt + i] = std::isfinite(t) ? float(t) : std::numeric_limits<float>::max();
+          for (int i0 = 0; i0 < nt; i0 += 16) {  // packets of 16 texels along the row: the same hits
+            const int m = std::min(16, nt - i0);
+            dvec3 org[16];
+            double t[16];
+            for (int q = 0; q < m; ++q)
+              org[q] = (tile.x0 + (i0 + q + 0.5) / nt * ext) * r_ + (tile.y0 + (j + 0.5) / nt * ext) * u_ + z0_ * f_;
+            g.first_casters(org, m, f_, 0.0, kInf, t);
+            for (int q = 0; q < m; ++q)
+              tile.image.depth[size_t(j) * nt + i0 + q] = std::isfinite(t[q]) ? float(t[q]) : std::numeric_limits<float>::max();
           }
           progress.advance(1);
         }

@@ -66,6 +66,8 @@ class Geometry {
   bool intersect(const dvec3& o, const dvec3& d, double tmin, double tmax, SurfaceHit& hit) const;
   /// Distance to the first shadow caster in (tmin, tmax), or +inf. Thread-safe.
   double first_caster(const dvec3& o, const dvec3& d, double tmin, double tmax) const;
+  /// first_caster for n ≤ 16 rays of one direction at once (a packet; the same hits).
+  void first_casters(const dvec3* o, int n, const dvec3& d, double tmin, double tmax, double* t) const;
   /// Calls f(a, b, c) for every shadow-caster triangle, world units (as Embree holds them).
   void for_each_caster_triangle(const std::function<void(const dvec3&, const dvec3&, const dvec3&)>& f) const;
   /// True when a shadow caster lies on o + t·d, t in (tmin, tmax). Thread-safe.
