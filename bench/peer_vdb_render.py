@@ -382,34 +382,78 @@ def splice(page, text):
         f.write(head + a + "\n" + text + b + rest.split(b, 1)[1])
 
 
+# --coarse: vdb_render's cheapest settings, and the shaft settings that could match their
+# errors (render.step × render.light_volume_cell, voxels; the light volume costs nothing at
+# these cells, the view march is the time).
+COARSE_VDB = [(4, 4), (4, 2), (2, 4)]
+COARSE_SHAFT = [(step, cell) for step in (4, 8, 16, 24) for cell in (8, 16)]
+
+
 def coarse_end(a, b):
-    """--coarse: the cheap end of the front only, in whole-process wall time on 1 thread:
-    vdb_render at its coarse settings against shaft's cheapest setting (step 4 / cell 8, whose
-    error is already below theirs: docs/peer.md), and with --before another shaft-render,
-    interleaved, so that the ratio before and after is measured in one run."""
+    """--coarse: the cheap end of the front in whole-process wall time on 1 thread, at equal
+    or lower error. One converged reference at the run's resolution (reference(), steps
+    --ref-step and twice it), vdb_render at its coarse settings and shaft at COARSE_SHAFT,
+    every image's error against the reference, and for each vdb_render point the cheapest
+    shaft setting (by median wall) whose rel_rmse is at most vdb_render's. With --before
+    another shaft-render runs every shaft setting too, interleaved, so that the ratios
+    before and after come from one run (each binary is matched by its own images' errors)."""
+    ref_info = b.reference()
     shafts = [("now", b.bin("shaft-render"))] + ([("before", a.before)] if a.before else [])
-    cfg = dict(step=4, light_volume_cell=8, transmittance="volume", spp=1)
-    vdbs = [(4, 4), (4, 2), (2, 4)]
+    jobs = [("vdb", v) for v in COARSE_VDB] + [(label, sc) for label, _ in shafts for sc in COARSE_SHAFT]
+    exe = dict(shafts)
     walls, phases = {}, {}
-    out = os.path.join(b.work, "coarse.exr")
-    for _ in range(a.runs):
-        for v in vdbs:
-            walls.setdefault(("vdb", v), []).append(b.run_vdb(v, 1, os.path.join(b.work, "coarse_vdb.exr"))[0])
-        for label, exe in shafts:
-            b.bin = (lambda e: lambda name: e if name == "shaft-render" else os.path.join(a.build, name))(exe)
-            walls.setdefault(("shaft", label), []).append(b.run_shaft(cfg, 1, out)[0])
+    path = lambda who, cfg: os.path.join(b.work, f"coarse_{who}_{cfg[0]:g}_{cfg[1]:g}.exr")  # noqa: E731
+    # interleave: each vdb_render point, then a share of the shaft runs (both binaries side
+    # by side); the order rotates every run
+    vdb_jobs, shaft_jobs = jobs[:len(COARSE_VDB)], jobs[len(COARSE_VDB):]
+    shaft_jobs = [j for sc in COARSE_SHAFT for j in shaft_jobs if j[1] == sc]
+    per = math.ceil(len(shaft_jobs) / len(vdb_jobs))
+    order = []
+    for i, v in enumerate(vdb_jobs):
+        order += [v] + shaft_jobs[i * per:(i + 1) * per]
+    for run in range(a.runs):
+        k = (run * len(order)) // max(1, a.runs)
+        for who, cfg in order[k:] + order[:k]:
+            if who == "vdb":
+                walls.setdefault((who, cfg), []).append(b.run_vdb(cfg, 1, path(who, cfg))[0])
+                continue
+            b.bin = (lambda e: lambda name: e if name == "shaft-render" else os.path.join(a.build, name))(exe[who])
+            shaft_cfg = dict(step=cfg[0], light_volume_cell=cfg[1], transmittance="volume", spp=1)
+            walls.setdefault((who, cfg), []).append(b.run_shaft(shaft_cfg, 1, path(who, cfg))[0])
             m = re.search(r"shaft-render: time: (.*)", b.last_shaft_report)
             if m:
-                phases.setdefault(label, []).append(m.group(1))
+                phases.setdefault((who, cfg), []).append(m.group(1))
+        print(f"  run {run + 1}/{a.runs} done", flush=True)
     b.bin = lambda name: os.path.join(a.build, name)
+    err = {j: b.diff(path(*j), b.ref)["rel_rmse"] for j in jobs}
+    wall = {j: statistics.median(walls[j]) for j in jobs}
     print(f"coarse end, {a.res[0]}x{a.res[1]}, 1 thread, median wall of {a.runs} interleaved runs "
-          f"(load average {os.getloadavg()[0]:.2f}):")
+          f"(load average {os.getloadavg()[0]:.2f}); rel_rmse against vdb_render steps {a.ref_step:g} and "
+          f"{2 * a.ref_step:g}, extrapolated (step {a.ref_step:g} alone: "
+          f"{ref_info['vdb_fine_vs_ref']['rel_rmse']:.2e}):")
+    for v in COARSE_VDB:
+        print(f"  vdb_render step {v[0]:g} / shadowstep {v[1]:g}: rel_rmse {err[('vdb', v)]:.2e}, "
+              f"{wall[('vdb', v)]:.3f} s")
     for label, _ in shafts:
-        w = statistics.median(walls[("shaft", label)])
-        print(f"  shaft-render [{label}] step 4 / cell 8: {w:.3f} s; e.g. time: {phases.get(label, ['?'])[-1]}")
-        for v in vdbs:
-            vw = statistics.median(walls[("vdb", v)])
-            print(f"    vdb_render step {v[0]:g} / shadowstep {v[1]:g}: {vw:.3f} s -> {vw / w:.1f}x")
+        print(f"  shaft-render [{label}]:")
+        for sc in COARSE_SHAFT:
+            j = (label, sc)
+            print(f"    step {sc[0]:g} / cell {sc[1]:g}: rel_rmse {err[j]:.2e}, {wall[j]:.3f} s; "
+                  f"e.g. time: {phases.get(j, ['?'])[-1]}")
+    for label, _ in shafts:
+        print(f"  equal or lower error, shaft-render [{label}]:")
+        for v in COARSE_VDB:
+            cands = [sc for sc in COARSE_SHAFT if err[(label, sc)] <= err[("vdb", v)]]
+            vw = wall[("vdb", v)]
+            if not cands:
+                print(f"    vdb_render step {v[0]:g} / shadowstep {v[1]:g}: no shaft setting as accurate")
+                continue
+            sc = min(cands, key=lambda c: wall[(label, c)])
+            sw = wall[(label, sc)]
+            print(f"    vdb_render step {v[0]:g} / shadowstep {v[1]:g} ({err[('vdb', v)]:.2e}, {vw:.3f} s) vs "
+                  f"step {sc[0]:g} / cell {sc[1]:g} ({err[(label, sc)]:.2e}, {sw:.3f} s): {vw / sw:.1f}x")
+    if not a.keep:
+        shutil.rmtree(b.work, ignore_errors=True)
     return 0
 
 
@@ -419,16 +463,19 @@ def main():
     p.add_argument("--res", default="128x96", help="image size WxH (default 128x96)")
     p.add_argument("--runs", type=int, default=3, help="timed runs per setting; the median is reported")
     p.add_argument("--threads", default="1,2", help="thread counts, comma-separated")
-    p.add_argument("--ref-step", type=float, default=0.25, help="finest step of the reference, voxels")
+    p.add_argument("--ref-step", type=float, help="finest step of the reference, voxels (default 0.25; "
+                   "--quick 0.5; --coarse 1, enough for its errors of 1e-2: docs/peer.md)")
     p.add_argument("--quick", action="store_true", help="smoke run: 48x36, 1 run, fewer settings, no docs")
     p.add_argument("--skip-facts", action="store_true", help="skip the vdb_render closed-form checks")
     p.add_argument("--keep", help="keep the images in this folder")
     p.add_argument("--coarse", action="store_true",
-                   help="only the coarse end in wall time (1 thread), see coarse_end(); with --before")
+                   help="only the coarse end in wall time (1 thread) at equal error, see coarse_end(); with --before")
     p.add_argument("--before", help="with --coarse: another shaft-render, its runs interleaved")
     a = p.parse_args()
     if a.quick:
-        a.res, a.runs, a.ref_step = "48x36", 1, 0.5
+        a.res, a.runs = "48x36", 1
+    if a.ref_step is None:
+        a.ref_step = 0.5 if a.quick else 1.0 if a.coarse else 0.25
     a.res = tuple(int(x) for x in a.res.lower().split("x"))
     a.threads = [int(t) for t in a.threads.split(",")]
 
