@@ -121,6 +121,7 @@ TEST(ImageIo, LuminancePercentilesAndAutoExposure) {
   };
   const shaft::LuminanceStats s = shaft::luminance_stats(f);
   EXPECT_EQ(s.p50, rank(0.5));
+  EXPECT_EQ(s.p90, rank(0.9));
   EXPECT_EQ(s.p99, rank(0.99));
   EXPECT_EQ(s.p999, rank(0.999));
   EXPECT_EQ(s.max, l.back());

@@ -8,6 +8,7 @@
 #include <set>
 #include <limits>
 #include <memory>
+#include <random>
 #include <sstream>
 
 #include <glm/geometric.hpp>
@@ -338,6 +339,66 @@ TEST(Medium, NonFiniteValuesAreRefusedAndOutOfRangeCounted) {
   EXPECT_EQ(s->density({0.0, 0.3, 0.3}, false, active), 0.f);
   EXPECT_EQ(s->density({0.7, 0.3, 0.3}, false, active), 1.f);
   EXPECT_EQ(s->density({0.7, 0.3, 0.3}, true, active), 1.f);  // trilinear of 2 and 0.25 still clamped
+}
+
+// The load's range and out-of-range count (read straight from the leaves when the grid has
+// no active tiles, through the value iterator otherwise) against a direct count over the
+// values written: inactive voxels never count, an active tile counts once per voxel, and a
+// NaN several leaves in is still named by its voxel.
+TEST(Medium, ValueRangeOverLeavesAndTiles) {
+  const std::string dir = test_dir();
+  openvdb::initialize();
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<float> u(-0.5f, 1.5f);
+  auto grid = openvdb::FloatGrid::create(0.f);
+  grid->setName("density");
+  grid->setTransform(openvdb::math::Transform::createLinearTransform(0.1));
+  auto acc = grid->getAccessor();
+  double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  uint64_t out = 0, active = 0;
+  for (int x = -3; x < 19; ++x)
+    for (int y = 0; y < 13; ++y)
+      for (int z = 5; z < 14; ++z) {
+        if ((x + 2 * y + 3 * z) % 7 == 0) {
+          acc.setValueOff({x, y, z}, 7.f);  // inactive: outside [0, 1] but not counted
+          continue;
+        }
+        const float v = u(rng);
+        acc.setValue({x, y, z}, v);
+        lo = std::min(lo, double(v)), hi = std::max(hi, double(v));
+        out += v < 0.f || v > 1.f;
+        ++active;
+      }
+  ASSERT_GT(grid->tree().leafCount(), 8u);
+  ASSERT_EQ(grid->tree().activeTileCount(), 0u);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/leaves.vdb";
+  openvdb::io::File(vd.path).write({grid});
+  {
+    const shaft::Medium m(vd, false);
+    EXPECT_EQ(m.info().active_voxels, active);
+    EXPECT_EQ(m.info().value_min, lo);
+    EXPECT_EQ(m.info().value_max, hi);
+    EXPECT_EQ(m.info().out_of_range, out);
+  }
+  // An active 8³ tile of 1.75 away from the leaves.
+  grid->tree().addTile(1, openvdb::Coord(64, 0, 0), 1.75f, true);
+  ASSERT_EQ(grid->tree().activeTileCount(), 1u);
+  vd.path = dir + "/tile.vdb";
+  openvdb::io::File(vd.path).write({grid});
+  {
+    const shaft::Medium m(vd, false);
+    EXPECT_EQ(m.info().value_min, lo);
+    EXPECT_EQ(m.info().value_max, 1.75);
+    EXPECT_EQ(m.info().out_of_range, out + 512u);
+  }
+  grid->tree().addTile(1, openvdb::Coord(64, 0, 0), 0.f, false);
+  acc.setValue({17, 12, 13}, std::numeric_limits<float>::quiet_NaN());
+  ASSERT_EQ(grid->tree().activeTileCount(), 0u);
+  vd.path = dir + "/late_nan.vdb";
+  openvdb::io::File(vd.path).write({grid});
+  EXPECT_NE(medium_error(vd.path, false).find("non-finite value (nan) at voxel (17, 12, 13)"), std::string::npos)
+      << medium_error(vd.path, false);
 }
 
 // The memory estimate reads the grid descriptors only and tracks what the grids take.

@@ -125,17 +125,21 @@ LuminanceStats luminance_stats(const Frame& f) {
     l[i] = luminance(f, i);
     zeros += l[i] == 0.0;
   }
-  std::sort(l.begin(), l.end());
-  // Nearest rank: the smallest value with at least p·n values at or below it.
+  // Nearest rank: the smallest value with at least p·n values at or below it, the value a
+  // full sort would put at that rank. Ascending ranks, each selected in what lies above the
+  // last: linear time, where a full sort was a percent of a coarse frame's wall time.
+  size_t done = 0;
   const auto q = [&](double p) {
-    const size_t rank = size_t(std::ceil(p * double(n)));
-    return l[std::min(n, std::max<size_t>(rank, 1)) - 1];
+    const size_t rank = std::min(n, std::max<size_t>(size_t(std::ceil(p * double(n))), 1)) - 1;
+    std::nth_element(l.begin() + std::ptrdiff_t(done), l.begin() + std::ptrdiff_t(rank), l.end());
+    done = rank;
+    return l[rank];
   };
   s.p50 = q(0.5);
   s.p90 = q(0.9);
   s.p99 = q(0.99);
   s.p999 = q(0.999);
-  s.max = l.back();
+  s.max = q(1.0);
   s.zero_fraction = double(zeros) / double(n);
   return s;
 }

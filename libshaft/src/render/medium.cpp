@@ -83,6 +83,34 @@ void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& 
   if (!std::isfinite(g.background()))
     throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
   double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+  // Without active tiles every active value is a leaf voxel: the leaves' value masks and
+  // buffers give the same range and count as the value iterator below, at a fraction of its
+  // cost (a tenth of a coarse render's load). A non-finite value leaves this for the
+  // iterator, which names the first one in its order; tiles (counted per voxel) too.
+  if (g.tree().activeTileCount() == 0) {
+    float flo = std::numeric_limits<float>::infinity(), fhi = -flo;
+    uint64_t out = 0;
+    bool finite = true;
+    for (auto leaf = g.tree().cbeginLeaf(); leaf && finite; ++leaf) {
+      const auto& mask = leaf->getValueMask();
+      const float* values = leaf->buffer().data();
+      for (openvdb::Index w = 0; w < openvdb::FloatTree::LeafNodeType::SIZE / 64; ++w) {
+        for (uint64_t bits = mask.template getWord<uint64_t>(w); bits; bits &= bits - 1) {
+          const float v = values[w * 64 + openvdb::Index(__builtin_ctzll(bits))];
+          finite = finite && std::isfinite(v);
+          flo = std::min(flo, v);
+          fhi = std::max(fhi, v);
+          out += v < 0.f || v > 1.f;
+        }
+      }
+    }
+    if (finite) {
+      info.value_min = flo;
+      info.value_max = fhi;
+      info.out_of_range += out;
+      return;
+    }
+  }
   for (auto it = g.cbeginValueOn(); it; ++it) {
     const float v = *it;
     if (!std::isfinite(v))
