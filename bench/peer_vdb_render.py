@@ -16,6 +16,12 @@ One command (from the repository root, after building shaft-bake, shaft-render, 
    or lower error.
 Writes docs/peer/peer.csv, docs/img/peer_time_error.png and the results section of
 docs/peer.md (between its <!-- results --> markers).
+
+    /usr/bin/python3 bench/peer_vdb_render.py --coarse --skip-facts --res 320x240 --runs 7 \
+        [--before OLD/shaft-render]
+
+only the cheap end, on 1 thread, in whole-process wall time at equal or lower error (its own
+reference at --res; coarse_end()); prints, writes nothing.
 """
 import argparse
 import json
