@@ -5,8 +5,9 @@
 
 Prints, for the default scene (grids/default_scene.json; bake grids/default.recipe.json
 first), the median wall time of whole `shaft-render` processes:
-  * preview 640x360 on 2 threads with the Sun05 table cache warm, and cold (an empty
-    SHAFT_CACHE_DIR per run: what the first process on a machine pays),
+  * preview 640x360 on 2 threads with shaft's caches warm (the Sun05 tables and the input
+    digests), and cold (an empty SHAFT_CACHE_DIR per run: the tables built and the grid
+    hashed, what the first process on a machine pays),
   * preview on 1 thread (the 2-thread speed-up),
   * final 640x360 and final 1920x1080 (one run),
 and, with --before, the same for another binary, its runs interleaved with this one's so that
