@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <limits>
@@ -77,23 +78,30 @@ std::string coord_text(const openvdb::Coord& c) {
   return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")";
 }
 
-// The active values of a tree, leaf by leaf from the leaves' buffers (a fully active leaf
-// as one loop over its 512 values), then its active tiles: visit(value, voxel count) on
-// each. Far cheaper than a value iterator; the order differs, which no caller sees.
-template <class Tree, class Visit>
-void for_each_active_value(const Tree& tree, Visit&& visit) {
+// The active values of a tree, leaf by leaf from the leaves' buffers, then its active
+// tiles: block(values, n) on each fully active leaf's buffer, one(value, voxel count) on
+// the other active values. Far cheaper than a value iterator; the order differs, which no
+// caller sees.
+template <class Tree, class Block, class One>
+void for_each_active_value(const Tree& tree, Block&& block, One&& one) {
   for (auto it = tree.cbeginLeaf(); it; ++it) {
     const auto* v = it->buffer().data();
     const auto& mask = it->getValueMask();
     if (mask.isOn()) {
-      for (openvdb::Index i = 0; i < Tree::LeafNodeType::SIZE; ++i) visit(v[i], 1);
+      block(v, size_t(Tree::LeafNodeType::SIZE));
     } else {
-      for (auto m = mask.beginOn(); m; ++m) visit(v[m.pos()], 1);
+      for (auto m = mask.beginOn(); m; ++m) one(v[m.pos()], 1);
     }
   }
   auto tiles = tree.cbeginValueOn();
   tiles.setMaxDepth(Tree::ValueOnCIter::LEAF_DEPTH - 1);  // above the leaves' voxels
-  for (; tiles; ++tiles) visit(*tiles, tiles.getVoxelCount());
+  for (; tiles; ++tiles) one(*tiles, tiles.getVoxelCount());
+}
+
+bool finite_bits(float v) {
+  uint32_t b;
+  std::memcpy(&b, &v, 4);
+  return (b & 0x7f800000u) != 0x7f800000u;
 }
 
 // One pass over the active density values: range, voxels outside [0, 1], no NaN or Inf.
@@ -101,23 +109,46 @@ void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& 
   const std::string where = d.path + ": grid \"" + d.density_grid + "\": ";
   if (!std::isfinite(g.background()))
     throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
-  float lo = std::numeric_limits<float>::infinity(), hi = -lo;
-  uint64_t outside = 0;
-  bool finite = true;
-  for_each_active_value(g.tree(), [&](float v, uint64_t count) {
-    finite = finite && std::isfinite(v);
-    lo = std::min(lo, v);
-    hi = std::max(hi, v);
-    outside += (v < 0.f || v > 1.f) ? count : 0;
-  });
-  if (!finite)  // the first one in the tree's order names the voxel
+  // Eight independent lanes over a full leaf (a multiple of 8 values): no loop-carried
+  // dependency between neighbouring values.
+  constexpr int L = 8;
+  float lo[L], hi[L];
+  uint64_t outside[L] = {};
+  uint32_t bad = 0;
+  for (int k = 0; k < L; ++k) lo[k] = std::numeric_limits<float>::infinity(), hi[k] = -lo[k];
+  const auto one = [&](float v, uint64_t count) {
+    bad |= uint32_t(!finite_bits(v));
+    lo[0] = v < lo[0] ? v : lo[0];
+    hi[0] = v > hi[0] ? v : hi[0];
+    outside[0] += (v < 0.f || v > 1.f) ? count : 0;
+  };
+  const auto block = [&](const float* v, size_t n) {
+    uint32_t out[L] = {};
+    for (size_t i = 0; i < n; i += L)
+      for (int k = 0; k < L; ++k) {
+        const float x = v[i + size_t(k)];
+        bad |= uint32_t(!finite_bits(x));
+        lo[k] = x < lo[k] ? x : lo[k];
+        hi[k] = x > hi[k] ? x : hi[k];
+        out[k] += uint32_t(x < 0.f) | uint32_t(x > 1.f);
+      }
+    for (int k = 0; k < L; ++k) outside[k] += out[k];
+  };
+  for_each_active_value(g.tree(), block, one);
+  if (bad)  // the first one in the tree's order names the voxel
     for (auto it = g.cbeginValueOn(); it; ++it)
       if (!std::isfinite(*it))
         throw InputError(where + "non-finite value (" + std::to_string(*it) + ") at voxel " +
                          coord_text(it.getCoord()) + "; expected d̄ in [0, 1]");
-  info.out_of_range += outside;
-  info.value_min = double(lo);
-  info.value_max = double(hi);
+  for (int k = 1; k < L; ++k) {
+    lo[0] = std::min(lo[0], lo[k]);
+    hi[0] = std::max(hi[0], hi[k]);
+    outside[0] += outside[k];
+  }
+  info.out_of_range += outside[0];
+  // + 0: a −0 among the values reads as 0 whichever lane saw it first.
+  info.value_min = double(lo[0]) + 0.0;
+  info.value_max = double(hi[0]) + 0.0;
 }
 
 void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
@@ -126,9 +157,14 @@ void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
     return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
   };
   if (!finite(g.background())) throw InputError(where + "non-finite background value; expected a unit vector or 0");
-  bool all = true;
-  for_each_active_value(g.tree(), [&](const openvdb::Vec3s& v, uint64_t) { all = all && finite(v); });
-  if (all) return;
+  uint32_t bad = 0;
+  const auto block = [&](const openvdb::Vec3s* v, size_t n) {
+    const float* f = v->asPointer();
+    for (size_t i = 0; i < 3 * n; ++i) bad |= uint32_t(!finite_bits(f[i]));
+  };
+  const auto one = [&](const openvdb::Vec3s& v, uint64_t) { bad |= uint32_t(!finite(v)); };
+  for_each_active_value(g.tree(), block, one);
+  if (!bad) return;
   for (auto it = g.cbeginValueOn(); it; ++it)  // the first one in the tree's order names the voxel
     if (!finite(*it))
       throw InputError(where + "non-finite vector at voxel " + coord_text(it.getCoord()) +
