@@ -28,6 +28,7 @@
 #include <string_view>
 #include <thread>
 
+#include "shaft/core/file_digests.h"
 #include "sun05_table.h"
 
 #ifndef SHAFT_SUN05_SOURCE_HASH
@@ -259,14 +260,8 @@ bool spot_check(const Tables& tb) {
 }  // namespace
 
 std::string table_cache_dir() {
-  if (const char* d = std::getenv("SHAFT_CACHE_DIR")) {
-    const std::string s = d;
-    if (s.empty() || s == "off" || s == "0") return "";
-    return (fs::path(s) / "sun05").string();
-  }
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return (fs::path(x) / "shaft" / "sun05").string();
-  if (const char* h = std::getenv("HOME"); h && *h) return (fs::path(h) / ".cache" / "shaft" / "sun05").string();
-  return "";
+  const std::string root = cache_root();
+  return root.empty() ? "" : (fs::path(root) / "sun05").string();
 }
 
 namespace {
