@@ -16,11 +16,11 @@
 #include <map>
 #include <memory>
 #include <mutex>
-#include <sstream>
 #include <vector>
 
 #include <openssl/evp.h>
 
+#include "shaft/core/cache_file.h"
 #include "shaft/core/error.h"
 #include "shaft/core/file_digests.h"
 #include "shaft/core/file_hash.h"
@@ -175,25 +175,12 @@ bool read_entry(const fs::path& p, const std::string& abs, const FileStat& now, 
   return true;
 }
 
-// Writes the entry by rename (no sync: a torn entry after a crash reads as malformed).
-// A cache that cannot be written is no error: the digests were computed.
+// The entry, by rename (no sync: a torn entry after a crash reads as malformed). A cache
+// that cannot be written is no error: the digests were computed.
 void write_entry(const fs::path& p, const std::string& abs, const FileStat& st, const FileDigests& d) {
-  std::error_code ec;
-  fs::create_directories(p.parent_path(), ec);
-  const fs::path tmp = p.string() + ".tmp-" + std::to_string(::getpid()) + "-" +
-                       hex64(uint64_t(std::chrono::steady_clock::now().time_since_epoch().count()));
-  {
-    std::ofstream out(tmp);
-    out << kEntryHeader << "\npath " << abs << "\nstat " << st.text() << "\nfast " << hex64(d.fast.hash)
-        << "\nsha256 " << d.sha256.substr(7) << "\nend\n";
-    out.close();
-    if (!out) {
-      fs::remove(tmp, ec);
-      return;
-    }
-  }
-  fs::rename(tmp, p, ec);
-  if (ec) fs::remove(tmp, ec);
+  const std::string text = std::string(kEntryHeader) + "\npath " + abs + "\nstat " + st.text() + "\nfast " +
+                           hex64(d.fast.hash) + "\nsha256 " + d.sha256.substr(7) + "\nend\n";
+  write_cache_file(p.string(), {text}, false);
 }
 
 int64_t now_ns() {
@@ -222,17 +209,6 @@ FileDigests digests_of_open(int fd, const std::string& path, const std::string& 
 }
 
 }  // namespace
-
-std::string cache_root() {
-  if (const char* d = std::getenv("SHAFT_CACHE_DIR")) {
-    const std::string s = d;
-    if (s.empty() || s == "off" || s == "0") return "";
-    return s;
-  }
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return (fs::path(x) / "shaft").string();
-  if (const char* h = std::getenv("HOME"); h && *h) return (fs::path(h) / ".cache" / "shaft").string();
-  return "";
-}
 
 FileDigests file_digests(const std::string& path, const std::string& dir, double settle) {
   const Fd f{open_input(path)};

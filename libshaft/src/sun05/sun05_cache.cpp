@@ -13,12 +13,6 @@
 // unique temporary name in the same directory and renames it into place, so concurrent
 // processes (farm tasks starting together) only ever see complete files: at worst several
 // build the same table and the last rename wins with an identical file.
-#include <fcntl.h>
-#include <sys/stat.h>
-#include <unistd.h>
-
-#include <atomic>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -26,9 +20,8 @@
 #include <fstream>
 #include <sstream>
 #include <string_view>
-#include <thread>
 
-#include "shaft/core/file_digests.h"
+#include "shaft/core/cache_file.h"
 #include "sun05_table.h"
 
 #ifndef SHAFT_SUN05_SOURCE_HASH
@@ -205,16 +198,10 @@ bool read_payload(const fs::path& p, const std::string& key, std::string& s, siz
   return true;
 }
 
-// Writes header + payload to a unique temporary name and renames it over `p`. Failures
+// Header + payload, written through write_cache_file (synced before the rename). Failures
 // (read-only or full disk, no directory) leave no file behind and are not errors: the
 // caller has its tables in memory either way.
 bool write_payload(const fs::path& p, const std::string& key, const std::string& payload) {
-  static std::atomic<uint64_t> counter{0};
-  std::error_code ec;
-  fs::create_directories(p.parent_path(), ec);
-  const uint64_t tid = std::hash<std::thread::id>{}(std::this_thread::get_id());
-  const fs::path tmp = p.parent_path() / ("." + p.filename().string() + ".tmp-" + std::to_string(getpid()) + "-" +
-                                          std::to_string(tid % 1000000007) + "-" + std::to_string(counter++));
   std::string head(kMagic, sizeof kMagic);
   const uint32_t version = kFormatVersion;
   const uint64_t key_len = key.size(), size = payload.size(), sum = checksum(payload);
@@ -223,22 +210,7 @@ bool write_payload(const fs::path& p, const std::string& key, const std::string&
   head += key;
   head.append(reinterpret_cast<const char*>(&size), 8);
   head.append(reinterpret_cast<const char*>(&sum), 8);
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-  if (fd < 0) return false;
-  bool ok = true;
-  for (const std::string* part : std::initializer_list<const std::string*>{&head, &payload}) {
-    size_t done = 0;
-    while (ok && done < part->size()) {
-      const ssize_t w = ::write(fd, part->data() + done, part->size() - done);
-      if (w <= 0) ok = false;
-      else done += size_t(w);
-    }
-  }
-  ok = ::fsync(fd) == 0 && ok;
-  ok = ::close(fd) == 0 && ok;
-  if (ok) ok = std::rename(tmp.c_str(), p.c_str()) == 0;
-  if (!ok) fs::remove(tmp, ec);
-  return ok;
+  return write_cache_file(p.string(), {head, payload}, true);
 }
 
 // A few F, H and ρ entries recomputed by quadrature must equal the loaded ones bit for bit:

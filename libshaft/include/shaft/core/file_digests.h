@@ -14,6 +14,7 @@
 
 #include <string>
 
+#include "shaft/core/cache_file.h"  // cache_root()
 #include "shaft/core/file_digest.h"
 
 namespace shaft {
@@ -23,10 +24,6 @@ struct FileDigests {
   std::string sha256;     ///< "sha256:<64 hex digits>"
   bool from_cache = false;  ///< read from the cache entry, not computed
 };
-
-/// The directory of shaft's caches: $SHAFT_CACHE_DIR (empty, "0" or "off": none, ""),
-/// else $XDG_CACHE_HOME/shaft, else $HOME/.cache/shaft, else "".
-std::string cache_root();
 
 /// Digests of `path` through cache_root()/digests (computed when there is no cache), shared
 /// by every caller in the process (computed once even when asked concurrently). Throws
