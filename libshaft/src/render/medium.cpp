@@ -391,6 +391,26 @@ bool leaf_box(const openvdb::FloatTree& tree, size_t max_cells, openvdb::Coord& 
   return true;
 }
 
+// Cell (x, y, z) of a table over a box of leaf cells, x slowest.
+size_t cell_index(const int dim[3], size_t x, size_t y, size_t z) { return (x * dim[1] + y) * dim[2] + z; }
+
+// Calls f(index, origin) on every cell of the table at `lo` (leaf coordinates) not marked in
+// `has_leaf`, whose voxel origin lies in the index range: the cells a tile or the background
+// covers. Margin cells past the range keep the table's default.
+template <class HasLeaf, class F>
+void for_each_leafless_cell(const openvdb::Coord& lo, const int dim[3], HasLeaf&& has_leaf, F&& f) {
+  for (int x = 0; x < dim[0]; ++x)
+    for (int y = 0; y < dim[1]; ++y)
+      for (int z = 0; z < dim[2]; ++z) {
+        const size_t i = cell_index(dim, size_t(x), size_t(y), size_t(z));
+        if (has_leaf(i)) continue;
+        const int64_t o[3] = {8 * (int64_t(lo.x()) + x), 8 * (int64_t(lo.y()) + y), 8 * (int64_t(lo.z()) + z)};
+        bool inside = true;
+        for (int64_t v : o) inside = inside && v >= std::numeric_limits<int32_t>::min() && v <= std::numeric_limits<int32_t>::max();
+        if (inside) f(i, openvdb::Coord(int32_t(o[0]), int32_t(o[1]), int32_t(o[2])));
+      }
+}
+
 void build_leaf_table(Medium::Impl& impl) {
   const auto& tree = impl.density->tree();
   openvdb::Coord lo;
@@ -400,20 +420,13 @@ void build_leaf_table(Medium::Impl& impl) {
   std::vector<Medium::Impl::LeafEntry> table(cells, {nullptr, nullptr});
   for (auto it = tree.cbeginLeaf(); it; ++it) {
     const openvdb::Coord c = (it->origin() >> 3) - lo;
-    table[(size_t(c.x()) * dim[1] + size_t(c.y())) * dim[2] + size_t(c.z())] = {&*it, it->buffer().data()};
+    table[cell_index(dim, size_t(c.x()), size_t(c.y()), size_t(c.z()))] = {&*it, it->buffer().data()};
   }
-  // A cell without a leaf lies in one tile (or the background): one value, one state.
+  // A cell without a leaf lies in one tile (or the background): one value, one state
+  // (margin cells past the index range: 0, off).
   auto acc = impl.density->getConstAccessor();
-  for (int x = 0; x < dim[0]; ++x)
-    for (int y = 0; y < dim[1]; ++y)
-      for (int z = 0; z < dim[2]; ++z) {
-        auto& e = table[(size_t(x) * dim[1] + size_t(y)) * dim[2] + size_t(z)];
-        if (e.leaf) continue;
-        const int64_t o[3] = {8 * (int64_t(lo.x()) + x), 8 * (int64_t(lo.y()) + y), 8 * (int64_t(lo.z()) + z)};
-        bool inside = true;  // a margin cell past the index range keeps the default (0, off)
-        for (int64_t v : o) inside = inside && v >= std::numeric_limits<int32_t>::min() && v <= std::numeric_limits<int32_t>::max();
-        if (inside) e.tile_on = acc.probeValue(openvdb::Coord(int32_t(o[0]), int32_t(o[1]), int32_t(o[2])), e.tile);
-      }
+  for_each_leafless_cell(lo, dim, [&](size_t i) { return table[i].leaf != nullptr; },
+                         [&](size_t i, const openvdb::Coord& o) { table[i].tile_on = acc.probeValue(o, table[i].tile); });
   impl.leaf_table = std::move(table);
   impl.leaf_lo = lo;
   for (int i = 0; i < 3; ++i) impl.leaf_dim[i] = dim[i];
@@ -423,29 +436,19 @@ void build_direction_table(Medium::Impl& impl) {
   if (!impl.direction || impl.leaf_table.empty()) return;
   const int* dim = impl.leaf_dim;
   const openvdb::Coord lo = impl.leaf_lo;
-  std::vector<Medium::Impl::DirectionEntry> table(impl.leaf_table.size());
-  std::vector<uint8_t> has_leaf(table.size(), 0);
   const auto& tree = impl.direction->tree();
+  // Every cell starts as the background; its leaf (a loaded buffer, never null) or its tile
+  // replaces that.
+  std::vector<Medium::Impl::DirectionEntry> table(impl.leaf_table.size(), {nullptr, tree.background()});
   for (auto it = tree.cbeginLeaf(); it; ++it) {
     const openvdb::Coord c = (it->origin() >> 3) - lo;
     if (unsigned(c.x()) >= unsigned(dim[0]) || unsigned(c.y()) >= unsigned(dim[1]) || unsigned(c.z()) >= unsigned(dim[2]))
       continue;
-    const size_t i = (size_t(c.x()) * dim[1] + size_t(c.y())) * dim[2] + size_t(c.z());
-    table[i].values = it->buffer().data();
-    has_leaf[i] = 1;
+    table[cell_index(dim, size_t(c.x()), size_t(c.y()), size_t(c.z()))].values = it->buffer().data();
   }
-  // A cell without a leaf lies in one tile (or the background): one value over it.
   auto acc = impl.direction->getConstAccessor();
-  for (int x = 0; x < dim[0]; ++x)
-    for (int y = 0; y < dim[1]; ++y)
-      for (int z = 0; z < dim[2]; ++z) {
-        const size_t i = (size_t(x) * dim[1] + size_t(y)) * dim[2] + size_t(z);
-        if (has_leaf[i]) continue;
-        const int64_t o[3] = {8 * (int64_t(lo.x()) + x), 8 * (int64_t(lo.y()) + y), 8 * (int64_t(lo.z()) + z)};
-        bool inside = true;  // a margin cell past the index range: the background
-        for (int64_t v : o) inside = inside && v >= std::numeric_limits<int32_t>::min() && v <= std::numeric_limits<int32_t>::max();
-        table[i].tile = inside ? acc.getValue(openvdb::Coord(int32_t(o[0]), int32_t(o[1]), int32_t(o[2]))) : tree.background();
-      }
+  for_each_leafless_cell(lo, dim, [&](size_t i) { return table[i].values != nullptr; },
+                         [&](size_t i, const openvdb::Coord& o) { table[i].tile = acc.getValue(o); });
   impl.direction_table = std::move(table);
 }
 
@@ -477,8 +480,7 @@ bool build_span_table(Medium::Impl& impl) {
         for (int dz = 0; dz < 3; ++dz) {
           const bool self = dx == 1 && dy == 1 && dz == 1;
           if (!self && !(wx[dx] & my[dy] & mz[dz])) continue;
-          impl.span_table[(size_t(c.x() + dx - 1) * dim[1] + size_t(c.y() + dy - 1)) * dim[2] +
-                          size_t(c.z() + dz - 1)] = 1;
+          impl.span_table[cell_index(dim, size_t(c.x() + dx - 1), size_t(c.y() + dy - 1), size_t(c.z() + dz - 1))] = 1;
         }
   }
   return true;
@@ -751,23 +753,25 @@ class VdbSampler final : public Medium::Sampler {
   // The medium's leaf-table entry of the cell at `origin` (a multiple of 8), null outside the
   // table (unsigned wrap-around rejects both sides of its box).
   const Medium::Impl::LeafEntry* table_entry(const openvdb::Coord& origin) const {
-    const unsigned i = unsigned((origin.x() >> 3) - table_lo_.x()), j = unsigned((origin.y() >> 3) - table_lo_.y()),
-                   k = unsigned((origin.z() >> 3) - table_lo_.z());
-    if (i >= table_dim_[0] || j >= table_dim_[1] || k >= table_dim_[2]) return nullptr;
-    return &table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
+    const size_t i = table_cell(origin);
+    return i == kNoCell ? nullptr : &table_[i];
+  }
+  // The index in the medium's tables of the leaf cell holding voxel c; kNoCell outside the
+  // tables' box (unsigned wrap-around rejects both sides of it).
+  static constexpr size_t kNoCell = ~size_t(0);
+  size_t table_cell(const openvdb::Coord& c) const {
+    const unsigned i = unsigned((c.x() >> 3) - table_lo_.x()), j = unsigned((c.y() >> 3) - table_lo_.y()),
+                   k = unsigned((c.z() >> 3) - table_lo_.z());
+    if (i >= table_dim_[0] || j >= table_dim_[1] || k >= table_dim_[2]) return kNoCell;
+    return (size_t(i) * table_dim_[1] + j) * table_dim_[2] + k;
   }
   // The direction grid's value at voxel c: from the direction table inside its box, else
   // through the accessor (the same value either way).
   openvdb::Vec3s direction_value(const openvdb::Coord& c) {
-    if (direction_table_) {
-      const unsigned i = unsigned((c.x() >> 3) - table_lo_.x()), j = unsigned((c.y() >> 3) - table_lo_.y()),
-                     k = unsigned((c.z() >> 3) - table_lo_.z());
-      if (i < table_dim_[0] && j < table_dim_[1] && k < table_dim_[2]) {
-        const Medium::Impl::DirectionEntry& e = direction_table_[(size_t(i) * table_dim_[1] + j) * table_dim_[2] + k];
-        return e.values ? e.values[openvdb::Vec3STree::LeafNodeType::coordToOffset(c)] : e.tile;
-      }
-    }
-    return vacc_->getValue(c);
+    const size_t i = direction_table_ ? table_cell(c) : kNoCell;
+    if (i == kNoCell) return vacc_->getValue(c);
+    const Medium::Impl::DirectionEntry& e = direction_table_[i];
+    return e.values ? e.values[openvdb::Vec3STree::LeafNodeType::coordToOffset(c)] : e.tile;
   }
   const Medium::Impl::LeafEntry* table_ = nullptr;
   const Medium::Impl::DirectionEntry* direction_table_ = nullptr;
