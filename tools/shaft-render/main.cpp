@@ -171,8 +171,9 @@ class PhaseClock {
 };
 
 // The fingerprint (render/fingerprint.h) and the SHA-256 of every input (shaft:input_hashes)
-// read each input file once more, the .vdb included: they need nothing of the load, so they
-// run as TBB tasks beside the load and the render (with one thread the tasks run in turn
+// come from one read of each input, shared by the two and cached across processes while the
+// file is unchanged (core/file_digests.h): they need nothing of the load, so they run as TBB
+// tasks beside the load and the render (with one thread the tasks run in turn
 // when waited for). They are collected before the write (before the render with --resume,
 // which needs the fingerprint). Errors are kept and rethrown in a fixed order after the load:
 // the load's first, since it names a missing or broken input better.

@@ -188,8 +188,9 @@ int64_t now_ns() {
       .count();
 }
 
-FileDigests digests_of_open(int fd, const std::string& path, const std::string& dir, double settle) {
-  const FileStat before = stat_of(fd, path);
+// `before`: the open file's state, taken by the caller.
+FileDigests digests_of_open(int fd, const FileStat& before, const std::string& path, const std::string& dir,
+                            double settle) {
   std::string abs;
   if (!dir.empty()) {
     std::error_code ec;
@@ -212,14 +213,15 @@ FileDigests digests_of_open(int fd, const std::string& path, const std::string& 
 
 FileDigests file_digests(const std::string& path, const std::string& dir, double settle) {
   const Fd f{open_input(path)};
-  return digests_of_open(f.fd, path, dir, settle);
+  return digests_of_open(f.fd, stat_of(f.fd, path), path, dir, settle);
 }
 
 FileDigests file_digests(const std::string& path) {
   // One computation per file and state in the process: the fingerprint and the input
   // hashes ask for the same file at the same time from two tasks.
   const Fd f{open_input(path)};
-  const std::string key = path + "\n" + stat_of(f.fd, path).text();
+  const FileStat st = stat_of(f.fd, path);
+  const std::string key = path + "\n" + st.text();
   static std::mutex mutex;
   static std::map<std::string, std::shared_future<FileDigests>> memo;
   std::promise<FileDigests> mine;
@@ -239,7 +241,7 @@ FileDigests file_digests(const std::string& path) {
   if (compute_here) {
     try {
       const std::string root = cache_root();
-      mine.set_value(digests_of_open(f.fd, path, root.empty() ? "" : (fs::path(root) / "digests").string(), 2.0));
+      mine.set_value(digests_of_open(f.fd, st, path, root.empty() ? "" : (fs::path(root) / "digests").string(), 2.0));
     } catch (...) {
       {
         std::lock_guard<std::mutex> lock(mutex);

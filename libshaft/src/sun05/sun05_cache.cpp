@@ -103,7 +103,7 @@ class Writer {
 
 class Reader {
  public:
-  Reader(const char* data, size_t size) : s_(data, size) {}
+  explicit Reader(std::string_view s) : s_(s) {}
   template <class T>
   bool pod(T& v) {
     if (s_.size() - pos_ < sizeof(T)) return false;
@@ -160,8 +160,9 @@ bool read_file(const fs::path& p, std::string& out) {
   return in.peek() == std::char_traits<char>::eof();  // grown while read: not a table file
 }
 
-// Header + payload, validated: the file in `s` and its payload's offset, or false.
-bool read_payload(const fs::path& p, const std::string& key, std::string& s, size_t& start, std::string& why) {
+// Header + payload, validated: the file read into `s` and its payload, a view into it; or false.
+bool read_payload(const fs::path& p, const std::string& key, std::string& s, std::string_view& payload,
+                  std::string& why) {
   if (!read_file(p, s)) {
     why = "missing";
     return false;
@@ -186,12 +187,13 @@ bool read_payload(const fs::path& p, const std::string& key, std::string& s, siz
   uint64_t size = 0, sum = 0;
   std::memcpy(&size, s.data() + fixed + key_len, 8);
   std::memcpy(&sum, s.data() + fixed + key_len + 8, 8);
-  start = fixed + key_len + 16;
+  const size_t start = fixed + key_len + 16;
   if (s.size() - start != size) {
     why = "truncated or padded";
     return false;
   }
-  if (checksum(s.data() + start, s.size() - start) != sum) {
+  payload = std::string_view(s).substr(start);
+  if (checksum(payload.data(), payload.size()) != sum) {
     why = "checksum mismatch (corrupt)";
     return false;
   }
@@ -261,12 +263,12 @@ std::shared_ptr<Tables> load_tables(const std::string& dir, const TableResolutio
     why = "cache off";
     return nullptr;
   }
-  std::string payload;
-  size_t start = 0;
-  if (!read_payload(tables_cache_path(dir, res), key_text(res, "tables", 1.0), payload, start, why)) return nullptr;
+  std::string file;
+  std::string_view payload;
+  if (!read_payload(tables_cache_path(dir, res), key_text(res, "tables", 1.0), file, payload, why)) return nullptr;
   auto tb = std::make_shared<Tables>();
   tb->res = res;
-  Reader r(payload.data() + start, payload.size() - start);
+  Reader r(payload);
   const int nt = res.surface_t, na = res.surface_angle | 1;
   auto g0 = std::make_shared<SurfaceTable>();
   const bool ok = r.grid(tb->F, res.airlight_u, res.airlight_v) && r.grid(tb->H, res.airlight_u, res.airlight_v) &&
@@ -302,11 +304,11 @@ bool store_tables(const std::string& dir, const Tables& tb) {
 
 std::shared_ptr<SurfaceTable> load_surface(const std::string& dir, const TableResolution& res, double n) {
   if (dir.empty()) return nullptr;
-  std::string payload, why;
-  size_t start = 0;
-  if (!read_payload(surface_cache_path(dir, res, n), key_text(res, "gn", n), payload, start, why)) return nullptr;
+  std::string file, why;
+  std::string_view payload;
+  if (!read_payload(surface_cache_path(dir, res, n), key_text(res, "gn", n), file, payload, why)) return nullptr;
   auto st = std::make_shared<SurfaceTable>();
-  Reader r(payload.data() + start, payload.size() - start);
+  Reader r(payload);
   if (!r.surface(*st, n, res.surface_t, res.surface_angle | 1) || !r.at_end()) return nullptr;
   return st;
 }
