@@ -135,6 +135,18 @@ full)
     note "write_png_preview under a size limit is covered by ImageIo.WritersReportAFileSizeLimit"
   fi
   check_previous full
+  if [ $can_mount = 1 ]; then
+    # shaft's caches (Sun05 tables, input digests) on the full disk: nothing can be stored,
+    # the render still succeeds and no temporary is left. The grid is left 2 s unchanged
+    # first, so that its digests would be cached.
+    sleep 2.1
+    SHAFT_CACHE_DIR="$work/full/cache" "$RENDER" scene.json -o roomy/cached.exr --quiet 2>err.txt ||
+      fail "caches on a full disk failed the render: $(cat err.txt)"
+    left=$(find full -name '*.tmp-*' | head -5)
+    [ -z "$left" ] || fail "cache temporaries left on the full disk: $left"
+    [ -z "$(find full/cache -type f 2>/dev/null)" ] || fail "a cache file was stored on the full disk"
+    note "ok: caches on a full disk: rendered, nothing stored, no temporaries"
+  fi
   ;;
 
 readonly)
