@@ -536,6 +536,8 @@ int main(int argc, char** argv) {
                  ": renders dust in a shaft of light from a scene file: Shin & Olano's model, or\n"
                  "physical single scattering (model.name: physical; docs/physical.md).\n"
                  "Exit codes: 0 ok, 2 bad input, 3 runtime failure, 130 interrupted."};
+    app.footer("Caches: the Sun05 tables and the input files' digests are kept in $SHAFT_CACHE_DIR (else\n"
+               "$XDG_CACHE_HOME/shaft, else ~/.cache/shaft; SHAFT_CACHE_DIR=off: none). docs/render.md, docs/sun05.md.");
     app.add_option("scene", o.scene, "scene file (JSON, version 1; see --help-scene)");
     app.add_option("-o,--output", o.output, "output EXR (beauty R,G,B,A + Io, Is, depth.Z, steps.Y)");
     app.add_option("--preset", o.preset, "draft | preview | final | reference (overrides the file's render knobs)");
