@@ -187,9 +187,9 @@ if(SHAFT_FUZZ)
   # A target compiles only the modules it drives (instrumenting the whole library under
   # ASan takes long, and coverage outside them only dilutes the fuzzer's feedback); a
   # target without a list links the whole library.
-  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene render/keys core/params)
-  set(SHAFT_FUZZ_MODULES_fuzz_specs render/scene render/keys render/region core/frames core/params)
-  set(SHAFT_FUZZ_MODULES_fuzz_recipe bake/recipe core/params)
+  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene render/keys core/params core/schema)
+  set(SHAFT_FUZZ_MODULES_fuzz_specs render/scene render/keys render/region core/frames core/params core/schema)
+  set(SHAFT_FUZZ_MODULES_fuzz_recipe bake/recipe core/params core/schema)
   set(SHAFT_FUZZ_MODULES_fuzz_vdb io/vdb_io core/output_file core/progress)
   file(GLOB SHAFT_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
   foreach(src ${SHAFT_FUZZ_SOURCES})

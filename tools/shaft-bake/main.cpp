@@ -27,6 +27,7 @@ struct Options {
   std::string max_memory;
   bool quiet = false;
   bool help_recipe = false;
+  bool schema = false;
   bool print_resolved = false;
   std::string frames;
   bool skip_existing = false;
@@ -73,11 +74,17 @@ int run(int argc, char** argv) {
   app.add_flag("--velocity", opt.velocity, "also write a `velocity` Vec3SGrid (the flow, world units/s; needs motion)");
   app.add_flag("-q,--quiet", opt.quiet, "no progress line or summary");
   app.add_flag("--help-recipe", opt.help_recipe, "print every recipe key with its default and unit");
+  app.add_flag("--schema", opt.schema, "print the recipe format as JSON Schema 2020-12 (units) and exit");
   app.add_flag("--print-recipe", opt.print_resolved, "print the resolved recipe (defaults filled in) and exit");
   app.set_version_flag("--version", "shaft-bake " + shaft::version() + " (" + shaft::library_versions() + ")");
   if (const auto done = shaft::tool::parse_command_line(app, argc, argv, "shaft-bake")) return *done;
   if (opt.help_recipe) {
-    std::printf("Recipe keys (JSON; key, default, meaning [unit]):\n%s", shaft::recipe_reference().c_str());
+    std::printf("%s", shaft::recipe_reference().c_str());
+    return 0;
+  }
+  if (opt.schema) {
+    const shaft::Json doc = shaft::json_schema_document(shaft::recipe_schema(), "urn:shaft:recipe:1", "shaft-bake recipe");
+    std::printf("%s\n", doc.dump(1).c_str());
     return 0;
   }
   const shaft::tool::ThreadLimit limit(opt.threads);

@@ -52,7 +52,7 @@ struct Options {
   std::vector<std::string> sets;
   int threads = 0;
   long long seed = -1;
-  bool quiet = false, help_scene = false;
+  bool quiet = false, help_scene = false, schema = false;
 };
 
 std::string iso_time() {
@@ -558,8 +558,14 @@ int main(int argc, char** argv) {
     app.add_flag("-q,--quiet", o.quiet, "no progress or report on stderr");
     app.add_option("--list-grids", o.list_grids, "print the grids of a .vdb file and exit");
     app.add_flag("--help-scene", o.help_scene, "print the scene key reference and exit");
+    app.add_flag("--schema", o.schema, "print the scene format as JSON Schema 2020-12 (units, presets) and exit");
     app.set_version_flag("--version", "shaft-render " + shaft::version() + " (" + shaft::library_versions() + ")");
     if (const auto done = shaft::tool::parse_command_line(app, argc, argv, "shaft-render")) return *done;
+    if (o.schema) {
+      const shaft::Json doc = shaft::json_schema_document(shaft::scene_schema(), "urn:shaft:scene:1", "shaft-render scene");
+      std::printf("%s\n", doc.dump(1).c_str());
+      return shaft::kExitOk;
+    }
     if (o.help_scene) {
       std::fputs(shaft::scene_reference().c_str(), stdout);
       return shaft::kExitOk;

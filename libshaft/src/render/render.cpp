@@ -167,15 +167,15 @@ LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& 
   return rig;
 }
 
-// What the shadowing of the lights depends on, as text: the lights as scene_to_json resolves
-// them (every field a LightModel is built from; a field missing there is missing from the
-// scene's replay too; ShadowFit.CacheKeyCoversEveryLightField changes each resolved field in
-// turn), the visibility options, the voxel size and the active clusters each map is fitted
-// to (fit_key).
+// What the shadowing of the lights depends on, as text: the scene's values declared as
+// feeding the shadows (scene_key(kFeedsShadows): every light field, the shadow options;
+// derived from the declarations, so a new light field is in the key by being declared),
+// the neighbour reach, the volume's bounds and voxel size, the ray offset and the active
+// clusters each map is fitted to (fit_key).
 std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
                     const VisibilityOptions& vo) {
   const MediumInfo& info = medium.info();
-  std::string k = scene_to_json(scene)["lights"].dump() + ";";
+  std::string k = scene_key(scene, kFeedsShadows).dump() + ";";
   char buf[64];
   auto num = [&](double v) {
     std::snprintf(buf, sizeof buf, "%.17g,", v);
@@ -186,9 +186,6 @@ std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& ge
     num(v.y);
     num(v.z);
   };
-  num(double(int(scene.render.shadow)));
-  num(scene.render.shadow_map_size);
-  num(scene.render.shadow_pcf);
   num(neighbour_reach(scene.model, info.voxel_size, particle_unit(scene.model, info)));
   vec(info.world_min);
   vec(info.world_max);

@@ -1,7 +1,8 @@
 // The bake recipe: a versioned JSON file that says which particle-density and direction
 // fields to bake, over which domain, at which resolution (docs/model.md, "Grids written by
-// shaft-bake", "Particle density", "Direction field"). Every key is declared in recipe.cpp
-// with its default and unit; `shaft-bake --help-recipe` prints that reference.
+// shaft-bake", "Particle density", "Direction field"). Every key is declared once, in
+// recipe.cpp (a Schema per struct, core/schema.h): the reader, the resolved JSON stored in
+// the .vdb, `--help-recipe` and `--schema` come from it.
 #pragma once
 
 #include <array>
@@ -12,6 +13,7 @@
 #include "shaft/bake/gabor.h"
 #include "shaft/bake/motion.h"
 #include "shaft/core/params.h"
+#include "shaft/core/schema.h"
 
 namespace shaft {
 
@@ -111,8 +113,7 @@ constexpr int kRecipeVersion = 1;
 /// Throws InputError naming the key, the value found and what is allowed.
 /// `overrides`: the `--set` assignments already applied to `doc`; messages about the keys
 /// they set name the option instead of the file.
-Recipe parse_recipe(const Json& doc, const std::string& file, ParamDocs* docs = nullptr,
-                    const std::vector<std::string>& overrides = {});
+Recipe parse_recipe(const Json& doc, const std::string& file, const std::vector<std::string>& overrides = {});
 
 /// Reads RECIPE.json (or the built-in default when `path` is empty), applies `--set`
 /// overrides and an optional seed override, and parses it.
@@ -121,5 +122,8 @@ Recipe load_recipe(const std::string& path, const std::vector<std::string>& over
 
 /// The key reference (`--help-recipe`), generated from the declarations in recipe.cpp.
 std::string recipe_reference();
+
+/// The declaration of every recipe key (core/schema.h): `--help-recipe`, `--schema`.
+const SchemaNode& recipe_schema();
 
 }  // namespace shaft

@@ -124,6 +124,8 @@ class ParamReader {
   void attribute_overrides(const std::vector<std::string>& assignments);
 
   const std::string& file() const { return file_; }
+  /// The object being read (null when the key was missing).
+  const Json& json() const { return object_; }
   const std::string& path() const { return path_; }
   /// "file: path.key" — the prefix of every message about `key`.
   std::string where(const std::string& key) const;

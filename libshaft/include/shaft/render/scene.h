@@ -1,6 +1,7 @@
 // The scene description of shaft-render: camera, lights, geometry, volume, model and
 // render knobs, read strictly from versioned JSON (docs/render.md has the reference).
-// Every key is declared with its default and unit; `--help-scene` prints the same table.
+// Every key is declared once, in scene.cpp (a Schema per struct, core/schema.h): the
+// reader, the resolved JSON, `--help-scene`, `--schema` and the cache keys come from it.
 #pragma once
 
 #include <array>
@@ -10,6 +11,7 @@
 #include <glm/vec3.hpp>
 
 #include "shaft/core/params.h"
+#include "shaft/core/schema.h"
 #include "shaft/render/keys.h"
 
 namespace shaft {
@@ -165,8 +167,7 @@ Json preset_values(const std::string& name);
 
 struct SceneOptions {
   std::vector<std::string> overrides;  ///< "--set key=value", applied last
-  std::string preset;                  ///< --preset: overrides the scene file's render keys
-  ParamDocs* docs = nullptr;
+  std::string preset;                  ///< --preset: overrides the scene file's preset knobs
 };
 
 /// Reads, validates and resolves a scene file. Throws InputError naming file and key.
@@ -186,7 +187,15 @@ std::array<double, 16> world_to_ndc(const Camera& camera);
 /// The key reference printed by `shaft-render --help-scene`.
 std::string scene_reference();
 
-/// Resolved value of the scene as JSON (every default filled in).
+/// Resolved value of the scene as JSON (every default filled in), written by the scene's
+/// declaration (scene_schema): the EXR header, the fingerprint and replay use it.
 Json scene_to_json(const Scene& scene);
+
+/// The declaration of every scene key (core/schema.h): `--help-scene`, `--schema`, presets.
+const SchemaNode& scene_schema();
+
+/// The resolved values of the scene's keys that feed `feeds` (a Feeds bit set), nested as
+/// in the scene; null when none does. Caches key on it (the shadow maps: kFeedsShadows).
+Json scene_key(const Scene& scene, unsigned feeds);
 
 }  // namespace shaft
