@@ -155,6 +155,11 @@ if(SHAFT_BUILD_TESTS)
   add_test(NAME foreign_grids COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/foreign_grids.py
            $<TARGET_FILE_DIR:shaft-bake>)
   set_tests_properties(foreign_grids PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # The --schema dumps against an independent validator (python3-jsonschema): every bundled
+  # scene and recipe is valid, what the tools refuse is refused.
+  add_test(NAME schema_validates COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/schema_check.py
+           $<TARGET_FILE_DIR:shaft-bake> ${CMAKE_CURRENT_SOURCE_DIR})
+  set_tests_properties(schema_validates PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
   # Blender tests (docs/blender.md): scripts run headless by Blender 3.4, each its own CTest
   # test, outside the gtest binary (so the ASan pass does not run them again). An uncaught
   # exception in a script fails its test (--python-exit-code; without it Blender exits 0).

@@ -9,7 +9,7 @@ PKGS=(
   libgtest-dev libbenchmark-dev
   libopenvdb-tools python3-openvdb openexr
   clang libclang-rt-14-dev
-  python3 python3-numpy python3-matplotlib python3-pil
+  python3 python3-numpy python3-matplotlib python3-pil python3-jsonschema
   blender python3-openimageio
   slurmctld slurmd slurm-client munge iproute2 openimageio-tools
 )

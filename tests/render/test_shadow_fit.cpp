@@ -123,10 +123,11 @@ TEST_F(ShadowFit, CacheRebuildsWhenTheDustMovesInsideFixedBounds) {
 }
 
 TEST_F(ShadowFit, CacheKeyCoversEveryLightField) {
-  // Every field of a light that the resolved scene states (scene_to_json, the cache key's
-  // source), changed alone, rebuilds the lights. A new Light field changes sizeof(Light):
-  // then write it in scene_to_json (it is the key, the EXR header and the replay) and here.
-  static_assert(sizeof(shaft::Light) == 120, "a new Light field: resolve it in scene_to_json, then update this");
+  // Every field of a light that the resolved scene states (the declarations of
+  // light_schema(), the cache key's source), changed alone, rebuilds the lights. A new Light
+  // member changes sizeof(Light): declare it in light_schema() (the reader, the EXR header,
+  // the replay and the key all follow), then update this.
+  static_assert(sizeof(shaft::Light) == 120, "a new Light member: declare it in light_schema(), then update this");
   const Json lights[] = {
       {{"type", "spot"}, {"position", {1.6, 1.6, 6.0}}, {"direction", {0, 0, -1}}, {"cone_angle", 25},
        {"soft_edge", 5}, {"intensity", 20.0}},

@@ -23,7 +23,10 @@ namespace fs = std::filesystem;
 // made the camera's forward vector infinite, then NaN).
 Range world_range() { return Range::closed(-1e15, 1e15); }
 
+// A unit vector. One already of unit length (within rounding: a resolved scene's) is kept
+// as written, so that parsing the resolved scene gives it back bit for bit.
 dvec3 unit_vector(ParamReader& r, const std::string& key, const dvec3& v) {
+  if (std::fabs(glm::dot(v, v) - 1.0) <= 1e-15) return v;
   // Scale by the largest component first: |v|² of [1e200, 1e200, 0] overflows to inf, and
   // v / inf is the zero vector.
   const double m = std::max({std::fabs(v.x), std::fabs(v.y), std::fabs(v.z)});
@@ -31,6 +34,16 @@ dvec3 unit_vector(ParamReader& r, const std::string& key, const dvec3& v) {
   const dvec3 u = v / m;
   return u / glm::length(u);
 }
+
+// Per-preset values, coarse to fine (docs/trade.md measures each against `reference`, the
+// converged answer).
+using PresetValues = std::vector<std::pair<std::string, Json>>;
+PresetValues presets(Json draft, Json preview, Json final_, Json reference) {
+  return {{"draft", std::move(draft)}, {"preview", std::move(preview)}, {"final", std::move(final_)},
+          {"reference", std::move(reference)}};
+}
+
+}  // namespace
 
 const Schema<Camera>& camera_schema() {
   static const Schema<Camera> s = [] {
@@ -183,14 +196,6 @@ const Schema<VolumeDesc>& volume_schema() {
   return s;
 }
 
-// Per-preset values, coarse to fine (docs/trade.md measures each against `reference`, the
-// converged answer).
-using PresetValues = std::vector<std::pair<std::string, Json>>;
-PresetValues presets(Json draft, Json preview, Json final_, Json reference) {
-  return {{"draft", std::move(draft)}, {"preview", std::move(preview)}, {"final", std::move(final_)},
-          {"reference", std::move(reference)}};
-}
-
 const Schema<ModelParams>& model_schema() {
   static const Schema<ModelParams> s = [] {
     Schema<ModelParams> m("the rendering model and its constants");
@@ -332,6 +337,8 @@ const Schema<RenderParams>& render_schema() {
   }();
   return s;
 }
+
+namespace {
 
 const Schema<Scene>& root_schema() {
   static const Schema<Scene> s = [] {

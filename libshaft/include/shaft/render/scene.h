@@ -193,6 +193,13 @@ Json scene_to_json(const Scene& scene);
 
 /// The declaration of every scene key (core/schema.h): `--help-scene`, `--schema`, presets.
 const SchemaNode& scene_schema();
+/// The declarations of the scene's parts, to read, write or extend one part alone.
+const Schema<Camera>& camera_schema();
+const Schema<Light>& light_schema();
+const Schema<GeometryItem>& geometry_schema();
+const Schema<VolumeDesc>& volume_schema();
+const Schema<ModelParams>& model_schema();
+const Schema<RenderParams>& render_schema();
 
 /// The resolved values of the scene's keys that feed `feeds` (a Feeds bit set), nested as
 /// in the scene; null when none does. Caches key on it (the shadow maps: kFeedsShadows).
