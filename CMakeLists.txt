@@ -131,6 +131,11 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME layering_self_test COMMAND Python3::Interpreter
            ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
+  # No tracked text file holds merge-conflict markers or cites a file the repository lacks.
+  add_test(NAME no_conflict_markers COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_text.py
+           ${CMAKE_CURRENT_SOURCE_DIR})
+  add_test(NAME no_conflict_markers_self_test COMMAND Python3::Interpreter
+           ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_text.py --self-test)
   # Every doc picture's command is still shown in its doc and still runs (small, coarse):
   # docs/make_pictures.py; its own CTest test, so the ASan pass does not repeat it.
   if(TARGET shaft-bake AND TARGET shaft-render)

@@ -31,7 +31,7 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
-// Deterministic inputs (a stateless hash of the index, STYLE.md), spread over the domain
+// Deterministic inputs (a stateless hash of the index, shaft/core/hash.h), spread over the domain
 // the renderer uses: T in [0, 20] (√-distributed toward 0), angles over [0, π].
 struct Inputs {
   std::vector<double> a, b, c;

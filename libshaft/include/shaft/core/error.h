@@ -1,5 +1,6 @@
-// Typed errors: the two channels of STYLE.md. The library throws these and never prints or
-// exits; the tools map them to exit codes in one place (tools/common/tool_common.cpp).
+// Typed errors: two channels, the user's input (exit 2) and the work (exit 3). The library
+// throws these and never prints or exits; the tools map them to exit codes in one place
+// (tools/common/tool_common.cpp).
 #pragma once
 
 #include <stdexcept>

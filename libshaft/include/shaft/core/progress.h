@@ -1,5 +1,5 @@
 // Progress and cancellation: the library reports through a Progress object that the tool
-// wires to a terminal or log line; it never prints itself (STYLE.md).
+// wires to a terminal or log line; it never prints itself (docs/architecture.md).
 #pragma once
 
 #include <atomic>
