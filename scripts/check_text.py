@@ -91,7 +91,10 @@ def check(root: pathlib.Path) -> list:
     tracked = set(files)
     basenames = {pathlib.PurePosixPath(f).name for f in files}
     problems = []
+    me = pathlib.Path(__file__).resolve()
     for name in files:
+        if (root / name).resolve() == me:
+            continue  # the checker names what it looks for
         text = read_text(root / name)
         if text is None:
             continue
