@@ -9,7 +9,7 @@
 #include <glm/geometric.hpp>
 
 #include "render_fixtures.h"
-#include "shaft/render/integrator.h"
+#include "shaft/render/paper_model.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/visibility.h"
 #include "shaft/sun05/sun05.h"
@@ -102,7 +102,7 @@ TEST_F(IsTerm, ShaftEdgeIsSofterWithIsOn) {
 namespace {
 
 // One sample written out by hand from the paper's equations (Eq. 1, 3–5, 9 and the T_sp
-// clamp), against Integrator::sample: the wiring of every term.
+// clamp), against PaperIntegrator::sample: the wiring of every term.
 TEST(IsSample, OneSampleMatchesThePaperEquationsWithClamps) {
   const std::string dir = test_dir();
   for (const char* form : {"paper", "sun05"})
@@ -124,7 +124,7 @@ TEST(IsSample, OneSampleMatchesThePaperEquationsWithClamps) {
       shaft::VisibilityOptions vo;
       const auto vis = shaft::make_visibility(geometry, light, vo, shaft::null_progress());
       ASSERT_TRUE(vis->trivial());
-      const shaft::Integrator integ(scene.model, scene.render, medium, {{&light, vis.get()}});
+      const shaft::PaperIntegrator integ(scene.model, scene.render, medium, {{&light, vis.get()}});
       auto st = integ.make_state();
       const glm::dvec3 R(0.8, 0.8, 0.8);  // the centre of voxel (8, 8, 8)
       glm::dvec3 io, is;

@@ -13,7 +13,7 @@
 #include <tbb/global_control.h>
 
 #include "render_fixtures.h"
-#include "shaft/render/integrator.h"
+#include "shaft/render/paper_model.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/region.h"
 #include "shaft/render/visibility.h"
@@ -54,7 +54,7 @@ class LightCacheTest : public ::testing::Test {
 // shade() with the cache is, by definition (docs/render.md), the exact I_o and specular
 // term at R plus the exact diffuse I_s at the centre of R's voxel, interpolated linearly in
 // w = 1 − (1 − d̄)^0.4 between the two d̄ nodes around w(d̄). Built here from
-// Integrator::sample alone; the cache stores floats and sample() takes the node's d̄ as a
+// PaperIntegrator::sample alone; the cache stores floats and sample() takes the node's d̄ as a
 // float, so they agree to float rounding.
 TEST_F(LightCacheTest, ShadeIsTheInterpolationOfExactSamples) {
   for (const double k_s : {0.0, 0.4})
@@ -70,8 +70,8 @@ TEST_F(LightCacheTest, ShadeIsTheInterpolationOfExactSamples) {
       shaft::VisibilityOptions vo;
       vo.mode = shaft::ShadowMode::kExact;
       const auto vis = shaft::make_visibility(geometry, light, vo, shaft::null_progress());
-      const shaft::Integrator ci(cached.model, cached.render, medium, {{&light, vis.get()}}, nullptr, &geometry);
-      const shaft::Integrator ei(exact.model, exact.render, medium, {{&light, vis.get()}}, nullptr, &geometry);
+      const shaft::PaperIntegrator ci(cached.model, cached.render, medium, {{&light, vis.get()}}, &geometry);
+      const shaft::PaperIntegrator ei(exact.model, exact.render, medium, {{&light, vis.get()}}, &geometry);
       auto cs = ci.make_state();
       auto es = ei.make_state();
       const glm::dvec3 ray = glm::normalize(glm::dvec3(0.3, 1.0, -0.2));

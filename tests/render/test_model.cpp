@@ -15,7 +15,7 @@
 #include "shaft/bake/bake.h"
 #include "shaft/bake/recipe.h"
 #include "shaft/io/vdb_io.h"
-#include "shaft/render/integrator.h"
+#include "shaft/render/paper_model.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/visibility.h"
 #include "shaft/sun05/sun05.h"
@@ -252,7 +252,7 @@ TEST_F(Walls, OccluderGridIsConservative) {
   shaft::VisibilityOptions vo;
   vo.mode = shaft::ShadowMode::kExact;
   const auto vis = shaft::make_visibility(geometry, light, vo, shaft::null_progress());
-  const shaft::Integrator integ(scene.model, scene.render, medium, {{&light, vis.get()}}, nullptr, &geometry);
+  const shaft::PaperIntegrator integ(scene.model, scene.render, medium, {{&light, vis.get()}}, &geometry);
   const double reach = 7.0 * 0.1;
   int near = 0, far = 0;
   for (double x = -0.05; x <= 3.15; x += 0.037)
@@ -282,7 +282,7 @@ struct OneSample {
   std::unique_ptr<shaft::Geometry> geometry;
   std::unique_ptr<shaft::LightModel> light;
   std::unique_ptr<shaft::Visibility> vis;
-  std::unique_ptr<shaft::Integrator> integ;
+  std::unique_ptr<shaft::PaperIntegrator> integ;
 
   OneSample(const std::string& d, float dbar, Json model) : dir(d) {
     GridSpec g;
@@ -300,7 +300,7 @@ struct OneSample {
     geometry = std::make_unique<shaft::Geometry>(scene.geometry);
     light = std::make_unique<shaft::LightModel>(scene.lights[0], 0.05);
     vis = shaft::make_visibility(*geometry, *light, shaft::VisibilityOptions{}, shaft::null_progress());
-    integ = std::make_unique<shaft::Integrator>(scene.model, scene.render, *medium,
+    integ = std::make_unique<shaft::PaperIntegrator>(scene.model, scene.render, *medium,
                                                 std::vector<shaft::LitLight>{{light.get(), vis.get()}});
   }
   glm::dvec3 is(const glm::dvec3& R, float dbar, const glm::dvec3& ray_dir) {
@@ -470,7 +470,7 @@ TEST(Specular, TheGlintFollowsTheMirrorConditionAsTheCameraMoves) {
     const shaft::LightModel light(scene.lights[0], 0.05);
     const shaft::Geometry none(std::vector<shaft::GeometryItem>{});
     auto vis = shaft::make_visibility(none, light, {}, shaft::null_progress());
-    const shaft::Integrator integ(scene.model, scene.render, medium, {{&light, vis.get()}});
+    const shaft::PaperIntegrator integ(scene.model, scene.render, medium, {{&light, vis.get()}});
     auto st = integ.make_state();
     glm::dvec3 io, is;
     integ.sample(st, P, 0.5f, io, is, ray);

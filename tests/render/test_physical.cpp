@@ -8,7 +8,7 @@
 #include <glm/geometric.hpp>
 
 #include "render_fixtures.h"
-#include "shaft/render/integrator.h"
+#include "shaft/render/physical_model.h"
 #include "shaft/render/light_volume.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/visibility.h"
@@ -29,14 +29,14 @@ TEST(Physical, HenyeyGreensteinIntegratesToOne) {
     for (int i = 0; i <= n; ++i) {
       const double mu = -1 + 2.0 * i / n;
       const double w = (i == 0 || i == n) ? 1 : (i % 2 ? 4 : 2);
-      sum += w * shaft::Integrator::hg_phase(g, mu);
+      sum += w * shaft::PhysicalIntegrator::hg_phase(g, mu);
     }
     EXPECT_NEAR(2 * kPi * sum * (2.0 / n) / 3.0, 1.0, 1e-6) << "g = " << g;
   }
   // g = 0 is isotropic: 1/4π in every direction.
-  for (double mu : {-1.0, -0.3, 0.0, 0.6, 1.0}) EXPECT_DOUBLE_EQ(shaft::Integrator::hg_phase(0.0, mu), 1 / (4 * kPi));
+  for (double mu : {-1.0, -0.3, 0.0, 0.6, 1.0}) EXPECT_DOUBLE_EQ(shaft::PhysicalIntegrator::hg_phase(0.0, mu), 1 / (4 * kPi));
   // g > 0 scatters forward: cos θ = +1 (light continuing toward the viewer) is the peak.
-  EXPECT_GT(shaft::Integrator::hg_phase(0.6, 1.0), shaft::Integrator::hg_phase(0.6, -1.0));
+  EXPECT_GT(shaft::PhysicalIntegrator::hg_phase(0.6, 1.0), shaft::PhysicalIntegrator::hg_phase(0.6, -1.0));
 }
 
 // A homogeneous 32³ box of d̄ = 0.5 (voxel 0.1: world [−0.05, 3.15]³) under a directional
@@ -161,7 +161,7 @@ TEST_F(PhysicalBox, TransmittanceIsExactExponential) {
   for (double step : {0.3, 1.0, 7.0}) {
     shaft::RenderParams rp = scene.render;
     rp.step_voxels = step;
-    const shaft::Integrator integ(scene.model, rp, medium, {{&light, vis.get()}});
+    const shaft::PhysicalIntegrator integ(scene.model, rp, medium, {{&light, vis.get()}});
     auto st = integ.make_state();
     for (double jitter : {0.0, 0.37, 0.5, 0.93}) {
       for (double D : {0.01, 0.8, 2.5}) {
@@ -300,7 +300,7 @@ TEST(PhysicalExtremes, FiniteNonNegativeAndBounded) {
       const shaft::Frame f = render_doc(doc, dir);
       ASSERT_TRUE(all_finite(f)) << c.name << " " << mode;
       // Radiance ≤ ∫ T σ_s p E dt ≤ (σ_s/σ_t)·max p·E for a directional light (E = intensity).
-      const double pmax = shaft::Integrator::hg_phase(c.g, c.g >= 0 ? 1.0 : -1.0);
+      const double pmax = shaft::PhysicalIntegrator::hg_phase(c.g, c.g >= 0 ? 1.0 : -1.0);
       double peak = 0;
       for (float v : f.io) {
         EXPECT_GE(v, 0.f) << c.name;

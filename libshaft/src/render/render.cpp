@@ -341,7 +341,8 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     own = build_lights(scene, medium, geometry, vo, progress, frame.stats.shadow);
   }
   const LightRig& rig = *rig_ptr;
-  const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
+  const std::unique_ptr<Integrator> model = make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
+  const Integrator& integrator = *model;
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
     frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
@@ -391,16 +392,14 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
 
   RenderStats& st = frame.stats;
   st.pixels = np;
+  MarchStats march;
   for (const auto& td : tls) {
     st.camera_rays += td.rays;
     st.surface_hits += td.hits;
     st.nonfinite += td.bad;
-    st.steps += td.state.stats.steps;
-    st.shadow_queries += td.state.stats.shadow_queries;
-    st.neighbours += td.state.stats.neighbours;
-    st.segment_queries += td.state.stats.segment_queries;
-    st.cached_voxels += td.state.stats.cached_voxels;
+    march.add(td.state.stats);
   }
+  march.add_to(st);
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   st.peak_memory = peak_memory_bytes();
   return frame;

@@ -1,12 +1,16 @@
-// The paper's model along one camera ray (docs/model.md "Rendering: the paper's model";
-// paper §4 steps 3.1–3.6, Eq. 1, 3–5, 9). docs/render.md derives and documents the clamps.
+// The march of one camera ray through the dust: the interface both models implement,
+// built by make_integrator from model.name. paper_model.h: the paper's model (docs/model.md
+// "Rendering: the paper's model"; Eq. 1, neighbour particles, Sun05 I_s); physical_model.h:
+// single scattering with extinction (docs/physical.md).
 #pragma once
 
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <vector>
 
 #include "shaft/core/progress.h"
+#include "shaft/io/frame.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/medium.h"
@@ -23,11 +27,19 @@ struct MarchStats {
   uint64_t segment_queries = 0; ///< Embree rays R_i → C_i (neighbour occlusion by walls)
   uint64_t cached_voxels = 0;   ///< render.light_cache: voxels whose light was computed (once each)
   void add(const MarchStats& o) {
-    cached_voxels += o.cached_voxels;
     steps += o.steps;
     shadow_queries += o.shadow_queries;
     neighbours += o.neighbours;
     segment_queries += o.segment_queries;
+    cached_voxels += o.cached_voxels;
+  }
+  /// Adds these counters to the frame's statistics (io/frame.h), which report them.
+  void add_to(RenderStats& stats) const {
+    stats.steps += steps;
+    stats.shadow_queries += shadow_queries;
+    stats.neighbours += neighbours;
+    stats.segment_queries += segment_queries;
+    stats.cached_voxels += cached_voxels;
   }
 };
 
@@ -55,14 +67,13 @@ struct LitLight {
   const Visibility* visibility;
 };
 
+/// The march of one model. One virtual call per camera ray (march) or surface point
+/// (light_transmittance); the march's steps run inside the model's own final class.
 class Integrator {
  public:
-  /// The physical model's light volumes are built here (reporting through `progress`).
-  /// `occluders`: the scene's geometry, whose shadow casters block the segment R_i → C_i
-  /// of a neighbour particle (model.neighbour_occlusion); null: nothing blocks it.
-  Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-             std::vector<LitLight> lights, Progress* progress = nullptr, const Geometry* occluders = nullptr);
-  ~Integrator();
+  virtual ~Integrator();
+  Integrator(const Integrator&) = delete;
+  Integrator& operator=(const Integrator&) = delete;
 
   /// Per-thread state: the medium's accessors and scratch buffers.
   struct State {
@@ -79,67 +90,42 @@ class Integrator {
   };
   State make_state() const;
 
-  /// Marches o + t·d (|d| = 1) over t ∈ [0, t_end): samples t_k = (k + jitter)·Δ, k ≥ 0,
-  /// restricted to active leaf nodes ∩ the lights' reach dilated by the neighbour radius.
-  void march(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter, RayResult& out) const;
-  /// The physical model's march (march() dispatches to it): midpoint segments of length Δ
-  /// at t_k = (k + jitter)·Δ over every active span, each integrated exactly for its
-  /// constant density; stops once the transmittance is below render.min_transmittance.
-  void march_physical(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter,
-                      RayResult& out) const;
+  /// Marches o + t·d (|d| = 1) over t ∈ [0, t_end) with the lattice t_k = (k + jitter)·Δ.
+  virtual void march(State& state, const dvec3& o, const dvec3& d, double t_end, double jitter,
+                     RayResult& out) const = 0;
 
-  /// Light scattered by one sample at R with density d̄ (exposed for tests):
-  /// I_o (with visibility, times io_gain) and I_s (Eq. 8/9 averaged over the neighbours).
-  /// `ray_dir`: the camera ray's unit direction, which the specular term (k_s > 0) mirrors
-  /// about the particle's facing; (0,0,0) leaves the specular term out.
-  void sample(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is,
-              const dvec3& ray_dir = dvec3(0)) const;
-  /// What the march adds for a sample at R with density d̄: sample(), or with
-  /// render.light_cache R's I_o and specular term plus the diffuse I_s of R's voxel,
-  /// interpolated between d̄ nodes computed once per voxel on first use by any thread (a
-  /// pure function of the voxel, so the image does not depend on the order). Exposed for
-  /// tests.
-  void shade(State& state, const dvec3& R, float dbar, dvec3& io, dvec3& is, const dvec3& ray_dir) const;
+  /// The medium's transmittance from p toward light `index`, per channel: what surfaces are
+  /// lit through. 1 in a model without medium shadow (the paper's).
+  virtual dvec3 light_transmittance(State& state, size_t index, const dvec3& p, double jitter) const;
+
+  /// One line per light on how the medium shadows it (empty in a model without medium shadow).
+  virtual std::vector<std::string> describe_transmittance() const;
 
   /// Step Δ in world units.
   double step() const { return step_; }
   /// The particle cell in world units.
   double unit() const { return unit_; }
-  /// True when the neighbour segment R → C needs an occlusion test near p (some shadow
-  /// caster lies within the neighbour reach of p; conservative). Exposed for tests.
-  bool walls_near(const dvec3& p) const;
 
-  /// Physical model: the medium's transmittance from p toward light `index`, per channel (1
-  /// in the paper's model, which has no medium shadow). Surfaces use it for their lighting.
-  dvec3 light_transmittance(State& state, size_t index, const dvec3& p, double jitter) const;
-
-  /// Henyey–Greenstein phase function (1/sr) for the cosine between the light's direction of
-  /// travel and the direction toward the viewer; g = 0 gives 1/4π.
-  static double hg_phase(double g, double cos_theta);
-
-  /// One line per light on how the medium shadows it (empty in the paper's model).
-  std::vector<std::string> describe_transmittance() const;
-
-  struct Impl;
-
- private:
-  /// Which of a sample's terms to gather (bit flags): I_o, its io_weight factor, the
-  /// diffuse and the specular I_s. `weight`, when given, receives Eq. 1's w(d̄).
-  enum Terms : unsigned { kIo = 1, kIoWeight = 2, kDiffuse = 4, kSpecular = 8, kAll = 15 };
-  void gather(State& state, const dvec3& R, double dbar, dvec3& io, dvec3& is, const dvec3& ray_dir,
-              unsigned terms, double* weight = nullptr) const;
-  /// render.light_cache: the diffuse I_s of voxel v for d̄ node e (1 … 8), computed on
-  /// first use.
-  void cached_light(State& state, const glm::ivec3& v, int e, float* out) const;
+ protected:
+  /// `density_limit`: the sampler's clamp of d̄ (1 for the paper's model, none for physical).
+  Integrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
+             std::vector<LitLight> lights, float density_limit);
 
   ModelParams model_;
   RenderParams render_;
   const Medium& medium_;
   std::vector<LitLight> lights_;
-  double voxel_size_, step_, reach_;
+  double voxel_size_, step_;
   double unit_ = 0, unit_voxels_ = 1;  // the particle cell: world units, voxels
-  const Geometry* occluders_ = nullptr;
-  std::unique_ptr<Impl> impl_;
+  float density_limit_ = 1.f;
 };
+
+/// The integrator of scene model `model.kind` (model.name): the paper's model or the
+/// physical one. The physical model's light volumes are built here (reporting through
+/// `progress`). `occluders`: the scene's geometry, whose shadow casters block the segment
+/// R_i → C_i of a neighbour particle (model.neighbour_occlusion); null: nothing blocks it.
+std::unique_ptr<Integrator> make_integrator(const ModelParams& model, const RenderParams& render,
+                                            const Medium& medium, std::vector<LitLight> lights,
+                                            Progress* progress = nullptr, const Geometry* occluders = nullptr);
 
 }  // namespace shaft

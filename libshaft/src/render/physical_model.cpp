@@ -1,7 +1,5 @@
-// The physical reference (docs/model.md "Rendering: the physical reference"; docs/physical.md):
-// single scattering in the dust grids with σ_s = density_scale·d̄, σ_a = absorption·d̄,
-// a Henyey–Greenstein phase, and transmittance along the view ray and toward each light
-// through the occluders (visibility.h) and the medium itself (a light volume or a march).
+#include "shaft/render/physical_model.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -9,7 +7,6 @@
 
 #include <glm/geometric.hpp>
 
-#include "integrator_impl.h"
 #include "shaft/core/error.h"
 
 namespace shaft {
@@ -46,35 +43,37 @@ bool live(const dvec3& tau, double max_tau) { return tau.x <= max_tau || tau.y <
 
 }  // namespace
 
-double Integrator::hg_phase(double g, double cos_theta) {
+double PhysicalIntegrator::hg_phase(double g, double cos_theta) {
   const double denom = 1.0 + g * g - 2.0 * g * cos_theta;
   return (1.0 - g * g) / (4.0 * kPi * denom * std::sqrt(denom));
 }
 
-void build_physical(Integrator::Impl& impl, const ModelParams& model, const RenderParams& render,
-                    const Medium& medium, const std::vector<LitLight>& lights, Progress* progress) {
-  impl.sigma_s = model.density_scale;
-  impl.sigma_t = model.density_scale + model.absorption;
-  impl.grey = impl.sigma_s.x == impl.sigma_s.y && impl.sigma_s.y == impl.sigma_s.z &&
-              impl.sigma_t.x == impl.sigma_t.y && impl.sigma_t.y == impl.sigma_t.z;
-  impl.sigma_ref = std::max({impl.sigma_t.x, impl.sigma_t.y, impl.sigma_t.z});
-  if (impl.sigma_ref > 0) impl.tau_ratio = impl.grey ? dvec3(1) : impl.sigma_t / impl.sigma_ref;
+PhysicalIntegrator::PhysicalIntegrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
+                                       std::vector<LitLight> lights, Progress* progress)
+    // The physical model reads densities as they are (a fog grid from elsewhere may exceed 1).
+    : Integrator(model, render, medium, std::move(lights), std::numeric_limits<float>::max()) {
+  sigma_s_ = model_.density_scale;
+  sigma_t_ = model_.density_scale + model_.absorption;
+  grey_ = sigma_s_.x == sigma_s_.y && sigma_s_.y == sigma_s_.z && sigma_t_.x == sigma_t_.y && sigma_t_.y == sigma_t_.z;
+  sigma_ref_ = std::max({sigma_t_.x, sigma_t_.y, sigma_t_.z});
+  if (sigma_ref_ > 0) tau_ratio_ = grey_ ? dvec3(1) : sigma_t_ / sigma_ref_;
   // Rays stop where what lies behind can add at most min_transmittance of its radiance.
-  impl.max_tau = render.min_transmittance > 0 ? -std::log(render.min_transmittance)
-                                              : std::numeric_limits<double>::infinity();
-  if (render.transmittance != LightTransmittance::kVolume || !(impl.sigma_ref > 0)) return;
+  max_tau_ = render_.min_transmittance > 0 ? -std::log(render_.min_transmittance)
+                                           : std::numeric_limits<double>::infinity();
+  if (render_.transmittance != LightTransmittance::kVolume || !(sigma_ref_ > 0)) return;
   Progress& p = progress ? *progress : null_progress();
-  LightVolumeOptions vo = light_volume_options(render, medium.info());
-  vo.sigma_t = impl.sigma_ref;
-  for (const auto& l : lights) impl.light_volumes.push_back(std::make_unique<LightVolume>(*l.model, medium, vo, p));
+  LightVolumeOptions vo = light_volume_options(render_, medium_.info());
+  vo.sigma_t = sigma_ref_;
+  for (const auto& l : lights_) light_volumes_.push_back(std::make_unique<LightVolume>(*l.model, medium_, vo, p));
 }
 
-std::vector<std::string> Integrator::describe_transmittance() const {
+PhysicalIntegrator::~PhysicalIntegrator() = default;
+
+std::vector<std::string> PhysicalIntegrator::describe_transmittance() const {
   std::vector<std::string> out;
-  if (model_.kind != ModelKind::kPhysical) return out;
   for (size_t i = 0; i < lights_.size(); ++i) {
-    if (!(impl_->sigma_ref > 0)) out.push_back("no extinction: no medium shadow");
-    else if (i < impl_->light_volumes.size()) out.push_back(impl_->light_volumes[i]->describe());
+    if (!(sigma_ref_ > 0)) out.push_back("no extinction: no medium shadow");
+    else if (i < light_volumes_.size()) out.push_back(light_volumes_[i]->describe());
     else {
       char buf[96];
       std::snprintf(buf, sizeof buf, "marched shadow rays, step %g voxels", render_.light_volume_cell);
@@ -104,11 +103,11 @@ void for_segments(const std::vector<Span>& spans, double h, double jitter, doubl
   }
 }
 
-dvec3 Integrator::light_transmittance(State& st, size_t index, const dvec3& p, double jitter) const {
-  if (model_.kind != ModelKind::kPhysical || !(impl_->sigma_ref > 0)) return dvec3(1.0);
-  const bool grey = impl_->grey;
-  if (index < impl_->light_volumes.size())
-    return exp_neg(impl_->light_volumes[index]->optical_depth(p) * impl_->tau_ratio, grey);
+dvec3 PhysicalIntegrator::light_transmittance(State& st, size_t index, const dvec3& p, double jitter) const {
+  if (!(sigma_ref_ > 0)) return dvec3(1.0);
+  const bool grey = grey_;
+  if (index < light_volumes_.size())
+    return exp_neg(light_volumes_[index]->optical_depth(p) * tau_ratio_, grey);
   // March toward the light: the same exact segments as the view ray, every light_volume_cell voxels.
   const LightModel& l = *lights_[index].model;
   double dist = 0;
@@ -119,8 +118,8 @@ dvec3 Integrator::light_transmittance(State& st, size_t index, const dvec3& p, d
   }
   st.sampler->spans(p, to, 0.0, dist, st.shadow_spans);
   const bool trilinear = render_.filter == DensityFilter::kTrilinear;
-  const dvec3 sigma_t = impl_->sigma_t;
-  const double max_tau = impl_->max_tau;
+  const dvec3 sigma_t = sigma_t_;
+  const double max_tau = max_tau_;
   dvec3 tau(0);
   for_segments(st.shadow_spans, render_.light_volume_cell * voxel_size_, jitter, dist, [&](double t, double seg) {
     bool active = false;
@@ -131,14 +130,14 @@ dvec3 Integrator::light_transmittance(State& st, size_t index, const dvec3& p, d
   return transmittance(tau, max_tau, grey);
 }
 
-void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, double t_end, double jitter,
-                                RayResult& out) const {
+void PhysicalIntegrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, double jitter,
+                               RayResult& out) const {
   out = RayResult{};
   st.sampler->spans(o, d, 0.0, t_end, st.spans);
   const bool trilinear = render_.filter == DensityFilter::kTrilinear;
-  const dvec3 sigma_s = impl_->sigma_s, sigma_t = impl_->sigma_t;
-  const double max_tau = impl_->max_tau;
-  const bool grey = impl_->grey;
+  const dvec3 sigma_s = sigma_s_, sigma_t = sigma_t_;
+  const double max_tau = max_tau_;
+  const bool grey = grey_;
   const bool scatters = sigma_s.x > 0 || sigma_s.y > 0 || sigma_s.z > 0;
   // What does not change along the ray, per light, worked out once (the same values and
   // operations as per step, so the same bits): a directional light arrives with its power
@@ -154,13 +153,13 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
   constexpr size_t kRayLights = 8;  // lights beyond these work out every term per step
   RayLight rl[kRayLights];
   const RayLight kPerStep;  // nothing known ahead
-  const bool medium_shadow = impl_->sigma_ref > 0;
+  const bool medium_shadow = sigma_ref_ > 0;
   const size_t nfast = scatters ? std::min(lights_.size(), kRayLights) : 0;
   for (size_t i = 0; i < nfast; ++i) {
     const LitLight& l = lights_[i];
     RayLight& r = rl[i];
     r.trivial = l.visibility->trivial();
-    if (medium_shadow && i < impl_->light_volumes.size()) r.volume = impl_->light_volumes[i].get();
+    if (medium_shadow && i < light_volumes_.size()) r.volume = light_volumes_[i].get();
     if (l.model->at_infinity() && l.model->light().type == LightType::kDirectional) {
       r.fixed = true;
       r.a = l.model->arriving(o);
@@ -168,7 +167,7 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
       r.phase = hg_phase(model_.g, glm::dot(l.model->to_light(o, dist), d));
     }
   }
-  const dvec3 tau_ratio = impl_->tau_ratio;
+  const dvec3 tau_ratio = tau_ratio_;
   dvec3 tau(0);  // optical depth from the eye to the current segment's start, per channel
   dvec3 L(0);
   for_segments(st.spans, step_, jitter, t_end, [&](double t, double seg) {
@@ -190,7 +189,7 @@ void Integrator::march_physical(State& st, const dvec3& o, const dvec3& d, doubl
         if (!(v > 0)) continue;
         const dvec3 tl = !medium_shadow ? dvec3(1.0)
                          : r.volume     ? exp_neg(r.volume->optical_depth(R) * tau_ratio, grey)
-                                        : light_transmittance(st, i, R, jitter);
+                                        : PhysicalIntegrator::light_transmittance(st, i, R, jitter);
         if (!(tl.x > 0 || tl.y > 0 || tl.z > 0)) continue;
         double phase = r.phase;
         if (!r.fixed) {
