@@ -69,6 +69,13 @@ std::optional<int> parse_command_line(CLI::App& app, int argc, char** argv, cons
   return std::nullopt;
 }
 
+std::function<void(const std::string&)> stderr_messages(const char* tool) {
+  return [tool](const std::string& line) {
+    if (!line.empty() && line[0] == ' ') std::fprintf(stderr, "%s\n", line.c_str());
+    else std::fprintf(stderr, "%s: %s\n", tool, line.c_str());
+  };
+}
+
 ThreadLimit::ThreadLimit(int threads) {
   if (threads < 0) throw InputError("--threads " + std::to_string(threads) + ": expected 0 (all cores) or a positive count");
   if (threads > 0)
@@ -112,27 +119,6 @@ void prefer_huge_pages() {
   if (hi > lo && hi - lo <= 2 * kPad) madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
   std::free(probe);
 #endif
-}
-
-double parse_memory_size(const std::string& text, const std::string& option) {
-  char* end = nullptr;
-  const double v = std::strtod(text.c_str(), &end);
-  std::string suffix;
-  for (const char* c = end ? end : ""; *c; ++c)
-    if (*c != ' ') suffix += char(std::toupper(static_cast<unsigned char>(*c)));
-  // K, M, G, T and KiB, MiB, ... are powers of 1024; KB, MB, GB, TB powers of 1000 (SI);
-  // case does not matter.
-  double scale = -1;
-  const char* letters = "KMGT";
-  if (suffix.empty() || suffix == "B") scale = 1;
-  for (int i = 0; i < 4; ++i) {
-    const std::string l(1, letters[i]);
-    if (suffix == l || suffix == l + "IB") scale = std::pow(1024.0, i + 1);
-    if (suffix == l + "B") scale = std::pow(1000.0, i + 1);
-  }
-  if (end == text.c_str() || scale < 0 || !(v > 0) || v > 1e18)
-    throw InputError(option + " " + text + ": expected a positive size such as 512M, 4G, 2GB or 1.5GiB");
-  return v * scale;
 }
 
 }  // namespace shaft::tool

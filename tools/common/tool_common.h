@@ -21,6 +21,10 @@ int run(const char* tool, const std::function<int()>& body);
 /// nothing when the tool should go on; a parse error becomes an InputError with a hint.
 std::optional<int> parse_command_line(CLI::App& app, int argc, char** argv, const char* tool);
 
+/// Prints a library job's lines (core/progress.h MessageSink) on stderr as "TOOL: LINE";
+/// a line that starts with a space (a summary's row) as it is.
+std::function<void(const std::string&)> stderr_messages(const char* tool);
+
 /// Limits TBB to `threads` workers for the rest of the process (0: all cores).
 class ThreadLimit {
  public:
@@ -46,8 +50,5 @@ void prefer_huge_pages();
 /// tear down for ~20 ms on this machine, which a 1 s preview notices). Under ASan/TSan it
 /// returns `code` instead, so that the leak check at exit still runs.
 int end_process(int code);
-
-/// Parses a size such as "512M", "2G", "1.5GiB" or a plain byte count; throws InputError.
-double parse_memory_size(const std::string& text, const std::string& option);
 
 }  // namespace shaft::tool

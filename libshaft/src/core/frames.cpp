@@ -90,4 +90,16 @@ void check_frame_pattern(const std::string& pattern, const std::vector<int64_t>&
   if (has_frame_pattern(pattern)) (void)frame_path(pattern, frames.empty() ? 0 : frames.front());
 }
 
+std::vector<int64_t> job_frames(const std::string& spec, int64_t single, const std::string& pattern,
+                                const std::string& option) {
+  if (spec.empty()) {
+    if (has_frame_pattern(pattern))
+      throw InputError(option + " " + pattern + ": the name holds '#' (a frame pattern); give --frames");
+    return {single};
+  }
+  const std::vector<int64_t> frames = parse_frames(spec, "--frames");
+  check_frame_pattern(pattern, frames, option);
+  return frames;
+}
+
 }  // namespace shaft

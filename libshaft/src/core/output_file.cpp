@@ -7,7 +7,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cctype>
 #include <cerrno>
+#include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -260,6 +263,27 @@ double peak_memory_bytes() {
   struct rusage ru {};
   getrusage(RUSAGE_SELF, &ru);
   return double(ru.ru_maxrss) * 1024.0;
+}
+
+double parse_memory_size(const std::string& text, const std::string& option) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  std::string suffix;
+  for (const char* c = end ? end : ""; *c; ++c)
+    if (*c != ' ') suffix += char(std::toupper(static_cast<unsigned char>(*c)));
+  // K, M, G, T and KiB, MiB, ... are powers of 1024; KB, MB, GB, TB powers of 1000 (SI);
+  // case does not matter.
+  double scale = -1;
+  const char* letters = "KMGT";
+  if (suffix.empty() || suffix == "B") scale = 1;
+  for (int i = 0; i < 4; ++i) {
+    const std::string l(1, letters[i]);
+    if (suffix == l || suffix == l + "IB") scale = std::pow(1024.0, i + 1);
+    if (suffix == l + "B") scale = std::pow(1000.0, i + 1);
+  }
+  if (end == text.c_str() || scale < 0 || !(v > 0) || v > 1e18)
+    throw InputError(option + " " + text + ": expected a positive size such as 512M, 4G, 2GB or 1.5GiB");
+  return v * scale;
 }
 
 }  // namespace shaft

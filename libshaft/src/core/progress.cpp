@@ -3,6 +3,8 @@
 #include <unistd.h>
 
 #include <cmath>
+#include <cstdarg>
+#include <vector>
 
 #include "shaft/core/error.h"
 
@@ -11,6 +13,23 @@ namespace {
 std::atomic<bool> g_cancel{false};
 static_assert(std::atomic<bool>::is_always_lock_free, "cancel flag must be signal-safe");
 }  // namespace
+
+std::string format_text(const char* format, ...) {
+  va_list args;
+  va_start(args, format);
+  va_list again;
+  va_copy(again, args);
+  const int n = std::vsnprintf(nullptr, 0, format, args);
+  va_end(args);
+  std::string out;
+  if (n > 0) {
+    std::vector<char> buf(size_t(n) + 1);
+    std::vsnprintf(buf.data(), buf.size(), format, again);
+    out.assign(buf.data(), size_t(n));
+  }
+  va_end(again);
+  return out;
+}
 
 void request_cancel() { g_cancel.store(true, std::memory_order_relaxed); }
 bool cancel_requested() { return g_cancel.load(std::memory_order_relaxed); }

@@ -2,10 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include <glm/geometric.hpp>
 
+#include "shaft/core/progress.h"
 #include "shaft/render/lights.h"
 
 namespace shaft {
@@ -104,6 +106,54 @@ LightReach light_reach(const Light& light, const Medium& medium, const ModelPara
   if (!depths.empty()) {
     std::nth_element(depths.begin(), depths.begin() + long(depths.size() / 2), depths.end());
     out.median_optical_depth = depths[depths.size() / 2];
+  }
+  return out;
+}
+
+std::vector<std::string> render_warnings(const Scene& scene, const Medium& medium) {
+  std::vector<std::string> out;
+  const bool physical = scene.model.kind == ModelKind::kPhysical;
+  const MediumInfo& mi = medium.info();
+  for (size_t i = 0; i < scene.lights.size(); ++i) {
+    const Light& l = scene.lights[i];
+    const std::string key = "lights[" + std::to_string(i) + "]";
+    if (!(l.intensity > 0) || !(l.color.x > 0 || l.color.y > 0 || l.color.z > 0)) {
+      const char* what = l.intensity > 0 ? "color" : "intensity";
+      out.push_back("warning: " + scene.file + ": " + key + "." + what + " is 0: this light adds nothing; raise " +
+                    key + "." + what);
+      continue;
+    }
+    if (l.type == LightType::kAmbient) continue;  // reaches everything, unshadowed
+    const LightReach reach = light_reach(l, medium, scene.model);
+    if (reach.rays_in_dust == 0) {
+      out.push_back(format_text(
+                    "warning: %s: %s reaches no active voxel of the dust (%d rays from it, none met "
+                    "the volume at (%g, %g, %g) .. (%g, %g, %g)); aim %s.%s at the volume%s",
+                    scene.file.c_str(), key.c_str(), reach.rays, mi.world_min.x, mi.world_min.y, mi.world_min.z,
+                    mi.world_max.x, mi.world_max.y, mi.world_max.z, key.c_str(),
+                    l.type == LightType::kPoint ? "position" : "direction",
+                    l.type == LightType::kSpot ? " or widen its cone_angle" : ""));
+    } else if (physical && reach.median_optical_depth > kThickOpticalDepth) {
+      // Scaling σ_s (all channels alike) by 2/τ brings the median depth of the most
+      // extinguished channel (light_reach's) to 2 when σ_a is small beside it.
+      const double f = 2.0 / reach.median_optical_depth;
+      const dvec3 ds = scene.model.density_scale;
+      const auto rgb = [](const dvec3& v) {
+        char b[96];
+        if (v.x == v.y && v.y == v.z) std::snprintf(b, sizeof b, "%g", v.x);
+        else std::snprintf(b, sizeof b, "[%g, %g, %g]", v.x, v.y, v.z);
+        return std::string(b);
+      };
+      const dvec3 st = ds + scene.model.absorption;
+      const bool grey = st.x == st.y && st.y == st.z;
+      out.push_back(format_text(
+                    "warning: %s: the medium is optically thick toward %s: optical depth %.3g across "
+                    "the dust along its rays (median%s; transmittance e^-%.3g = %.2g), so little light gets in; lower "
+                    "model.density_scale (now %s) to about %s for an optical depth of 2",
+                    scene.file.c_str(), key.c_str(), reach.median_optical_depth, grey ? "" : ", the densest channel",
+                    reach.median_optical_depth, std::exp(-reach.median_optical_depth), rgb(ds).c_str(),
+                    rgb(ds * f).c_str()));
+    }
   }
   return out;
 }

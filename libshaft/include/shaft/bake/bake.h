@@ -57,4 +57,19 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress = 
 /// temporary file and a rename.
 void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::string& path);
 
+/// What shaft-bake's options ask of a bake: one frame (motion.start_frame) or a sequence.
+struct BakeJob {
+  std::string output;          ///< the .vdb; with `frames`, a name with a run of '#'
+  std::string frames;          ///< "" (one frame) or a frame list (core/frames.h)
+  bool skip_existing = false;  ///< with `frames`: leave frames whose file exists
+  std::string max_memory;      ///< "" (the machine's available memory) or a size ("4G")
+  bool quiet = false;          ///< no frame lines, no summary
+};
+
+/// Bakes and writes every frame of the job, each through a temporary name and a rename (an
+/// interrupted sequence leaves the finished frames and no partial one), reporting through
+/// `progress` and `messages` (a frame line per frame of a sequence; the summary of a single
+/// file). Every frame is checked before the first is baked: a bad list writes nothing.
+void bake_job(const Recipe& recipe, const BakeJob& job, Progress& progress, const MessageSink& messages);
+
 }  // namespace shaft

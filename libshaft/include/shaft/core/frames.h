@@ -32,4 +32,10 @@ std::string frame_path(const std::string& pattern, int64_t frame);
 /// overwrite each other); throws InputError naming `option`.
 void check_frame_pattern(const std::string& pattern, const std::vector<int64_t>& frames, const std::string& option);
 
+/// The frames of a job's `--frames` list `spec`: "" is the one frame `single`, whose output
+/// `pattern` (option `option`, e.g. "-o") must hold no '#'; a list is parsed and checked
+/// against `pattern` (check_frame_pattern). Throws InputError.
+std::vector<int64_t> job_frames(const std::string& spec, int64_t single, const std::string& pattern,
+                                const std::string& option);
+
 }  // namespace shaft

@@ -78,6 +78,10 @@ double available_memory_bytes();
 void check_memory(double bytes, double limit_bytes, const std::string& what,
                   const std::string& hint = "reduce the domain or raise voxel_size");
 
+/// Parses a size such as "512M", "2G", "1.5GiB" or a plain byte count (`--max-memory`);
+/// throws InputError naming `option`.
+double parse_memory_size(const std::string& text, const std::string& option);
+
 /// Peak resident memory of this process so far, in bytes.
 double peak_memory_bytes();
 

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <functional>
 #include <mutex>
 #include <string>
 
@@ -61,8 +62,17 @@ class StreamProgress : public Progress {
   int last_logged_ = -1;
 };
 
+/// Where a job's lines for the user go (a report, a note, a warning): one line per call,
+/// without the tool's name or a newline; the tool prints them. A line that starts with a
+/// space continues the one before (a summary's rows). Called from the thread that runs the
+/// job.
+using MessageSink = std::function<void(const std::string& line)>;
+
 /// "1.2 s", "3 min 4 s", "2 h 5 min".
 std::string format_duration(double seconds);
+/// printf into a string of any length.
+std::string format_text(const char* format, ...) __attribute__((format(printf, 1, 2)));
+
 /// "12.3 MiB".
 std::string format_bytes(double bytes);
 

@@ -1,7 +1,10 @@
 // Checks that catch a black or unreadable picture before it is rendered: does a light reach
-// any dust, and how much of the light does the physical medium let through. The tool turns
-// the answers into warnings that say what to change (docs/render.md "Warnings").
+// any dust, and how much of the light does the physical medium let through, and the
+// warnings that say what to change (docs/render.md "Warnings").
 #pragma once
+
+#include <string>
+#include <vector>
 
 #include "shaft/render/medium.h"
 #include "shaft/render/scene.h"
@@ -21,5 +24,15 @@ struct LightReach {
   double median_optical_depth = 0;
 };
 LightReach light_reach(const Light& light, const Medium& medium, const ModelParams& model);
+
+/// Above this median optical depth across the dust toward a light, the physical model's
+/// medium lets less than e^-8 = 0.03 % of the light through to the far side: the warning
+/// suggests a density_scale for an optical depth of 2 (13 % through).
+constexpr double kThickOpticalDepth = 8.0;
+
+/// The warnings that say, before the render, why its picture would be black or unreadable:
+/// a light of intensity or colour 0, a light that reaches no dust, a physical medium too
+/// thick toward a light (kThickOpticalDepth). One line each, starting "warning: ".
+std::vector<std::string> render_warnings(const Scene& scene, const Medium& medium);
 
 }  // namespace shaft
