@@ -19,6 +19,7 @@
 
 #include "shaft/bake/lognormal.h"
 #include "shaft/core/hash.h"
+#include "shaft/core/math.h"
 #include "shaft/core/progress.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/medium.h"
@@ -83,7 +84,7 @@ double bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, in
   const shaft::Camera& c = scene.camera;
   const glm::dvec3 fwd = glm::normalize(c.to - c.from), right = glm::normalize(glm::cross(fwd, c.up)),
                    up = glm::cross(right, fwd);
-  const double tan_half = std::tan(c.fov_deg * 3.14159265358979323846 / 360.0), aspect = double(c.width) / c.height;
+  const double tan_half = std::tan(c.fov_deg * shaft::kPi / 360.0), aspect = double(c.width) / c.height;
   const double vs = medium.info().voxel_size;
   auto sampler = medium.make_sampler();
   struct Seg {

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "shaft/core/hash.h"
+#include "shaft/core/math.h"
 #include "shaft/sun05/sun05.h"
 
 namespace {
@@ -22,7 +23,7 @@ using shaft::sun05::Evaluator;
 using shaft::sun05::Mode;
 using shaft::sun05::TableResolution;
 using Clock = std::chrono::steady_clock;
-constexpr double kPi = 3.14159265358979323846;
+using shaft::kPi;
 
 double seconds(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 

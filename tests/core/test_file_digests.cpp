@@ -16,8 +16,7 @@
 #include <vector>
 
 #include "shaft/core/error.h"
-#include "shaft/core/file_digests.h"
-#include "shaft/core/file_hash.h"
+#include "shaft/core/file_digest.h"
 #include "tool_runner.h"
 
 namespace {

@@ -8,6 +8,7 @@
 #include <glm/geometric.hpp>
 
 #include "render_fixtures.h"
+#include "shaft/core/math.h"
 #include "shaft/render/physical_model.h"
 #include "shaft/render/light_volume.h"
 #include "shaft/render/lights.h"
@@ -18,7 +19,7 @@ namespace {
 using shaft::Json;
 using namespace shaft_test;
 
-constexpr double kPi = 3.14159265358979323846;
+using shaft::kPi;
 
 TEST(Physical, HenyeyGreensteinIntegratesToOne) {
   // 2π ∫_{−1}^{1} p(μ) dμ by composite Simpson on a fine grid (an independent quadrature;

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "shaft/core/hash.h"
+#include "shaft/core/math.h"
 #include "shaft/render/sampler.h"
 
 namespace {
@@ -14,7 +15,7 @@ namespace {
 using shaft::PixelSample;
 using shaft::PixelSampler;
 
-constexpr double kPi = 3.14159265358979323846;
+using shaft::kPi;
 
 TEST(Sampler, OneSampleIsThePixelCentreWithAHashedJitter) {
   double mean = 0;

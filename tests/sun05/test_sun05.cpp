@@ -10,13 +10,14 @@
 #include <vector>
 
 #include "shaft/core/error.h"
+#include "shaft/core/math.h"
 #include "shaft/sun05/sun05.h"
 
 namespace {
 
 using shaft::sun05::Evaluator;
 using shaft::sun05::Mode;
-constexpr double kPi = 3.14159265358979323846;
+using shaft::kPi;
 
 // ---- independent brute force -----------------------------------------------------------
 // Composite Simpson on [a, b] after the map x = a + (b − a)(1 − cos πs)/2, which clusters

@@ -12,7 +12,7 @@
 #include "shaft/core/error.h"
 #include "shaft/core/progress.h"
 #include "shaft/core/version.h"
-#include "shaft/render/medium.h"
+#include "shaft/io/vdb_io.h"
 #include "shaft/render/scene.h"
 #include "shaft/render/sequence.h"
 #include "tool_common.h"

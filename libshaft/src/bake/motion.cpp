@@ -5,11 +5,11 @@
 #include <cmath>
 
 #include "shaft/core/hash.h"
+#include "shaft/core/math.h"
 
 namespace shaft {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 // Channel words of the turbulence potential's three components (hash.h: distinct words
 // decorrelate). Kept local: adding them to hash.h's Channel would not change any draw.
 constexpr uint64_t kTurbulence[3] = {0x7475726228782929ull, 0x7475726228792929ull, 0x74757262287a2929ull};

@@ -22,8 +22,6 @@
 
 #include "shaft/core/cache_file.h"
 #include "shaft/core/error.h"
-#include "shaft/core/file_digests.h"
-#include "shaft/core/file_hash.h"
 #include "shaft/core/hash.h"
 
 namespace shaft {
@@ -78,7 +76,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// What identifies a file's content without reading it (see file_digests.h).
+// What identifies a file's content without reading it (see file_digest.h).
 struct FileStat {
   uint64_t dev = 0, ino = 0, size = 0;
   int64_t mtime_ns = 0, ctime_ns = 0;

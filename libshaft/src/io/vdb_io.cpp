@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <sstream>
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -413,6 +414,33 @@ std::vector<GridInfo> read_grid_infos(const std::string& path) {
     out.push_back(info);
   }
   return out;
+}
+
+std::string grid_report(const std::string& path) {
+  openvdb::io::File file = open_vdb(path);  // the structural checks, as for a render
+  openvdb::GridPtrVecPtr grids;
+  try {
+    grids = file.getGrids();
+    file.close();
+  } catch (const std::exception& e) {
+    throw InputError(path + ": cannot read the .vdb file (" + e.what() + ")");
+  }
+  std::ostringstream os;
+  os << path << ": " << grids->size() << " grid(s)\n";
+  for (const auto& g : *grids) {
+    const openvdb::CoordBBox box = g->evalActiveVoxelBoundingBox();
+    os << "  " << g->getName() << "  type=" << g->valueType() << "  class=" << openvdb::GridBase::gridClassToString(g->getGridClass())
+       << "  active=" << g->activeVoxelCount() << "  voxel=" << g->voxelSize()[0];
+    if (!box.empty()) {
+      const auto lo = g->indexToWorld(box.min().asVec3d() - openvdb::Vec3d(0.5));
+      const auto hi = g->indexToWorld(box.max().asVec3d() + openvdb::Vec3d(0.5));
+      os << "  index=[" << box.min() << " .. " << box.max() << "]  world=[" << lo << " .. " << hi << "]";
+    } else {
+      os << "  (empty)";
+    }
+    os << "\n";
+  }
+  return os.str();
 }
 
 }  // namespace shaft

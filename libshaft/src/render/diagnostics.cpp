@@ -7,21 +7,14 @@
 
 #include <glm/geometric.hpp>
 
+#include "shaft/core/math.h"
 #include "shaft/core/progress.h"
 #include "shaft/render/lights.h"
 
 namespace shaft {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr int kRays = 2048;
-
-// An orthonormal pair perpendicular to the unit vector a.
-void basis(const dvec3& a, dvec3& u, dvec3& v) {
-  const dvec3 h = std::fabs(a.x) < 0.9 ? dvec3(1, 0, 0) : dvec3(0, 1, 0);
-  u = glm::normalize(glm::cross(a, h));
-  v = glm::cross(a, u);
-}
 
 // The i-th of n directions spread evenly (spherical Fibonacci) over the cap of half-angle
 // `half` around the unit axis a.
@@ -30,9 +23,11 @@ dvec3 cap_direction(const dvec3& a, double half, int i, int n) {
   const double z = 1.0 - (1.0 - cos_max) * (i + 0.5) / n;
   const double r = std::sqrt(std::max(0.0, 1.0 - z * z));
   const double phi = 2.0 * kPi * std::fmod(i * 0.6180339887498949, 1.0);
+  // The frame's (u, v) taken as (−u, −v): the directions of this bundle since it was
+  // introduced, bit for bit (negation is exact).
   dvec3 u, v;
-  basis(a, u, v);
-  return z * a + r * (std::cos(phi) * u + std::sin(phi) * v);
+  orthonormal_frame(a, u, v);
+  return z * a - r * (std::cos(phi) * u + std::sin(phi) * v);
 }
 
 }  // namespace
@@ -75,13 +70,13 @@ LightReach light_reach(const Light& light, const Medium& medium, const ModelPara
   if (light.type == LightType::kDirectional) {
     // Parallel rays over the disc that covers the volume, starting outside it.
     const dvec3 d = light.direction;
-    dvec3 u, v;
-    basis(d, u, v);
+    dvec3 u, v;  // used as (−u, −v), as in cap_direction
+    orthonormal_frame(d, u, v);
     const int side = int(std::sqrt(double(kRays)));
     for (int j = 0; j < side; ++j)
       for (int i = 0; i < side; ++i) {
         const double a = (2.0 * (i + 0.5) / side - 1.0) * radius, b = (2.0 * (j + 0.5) / side - 1.0) * radius;
-        trace(centre - radius * d + a * u + b * v, d, 2.0 * radius);
+        trace(centre - radius * d - a * u - b * v, d, 2.0 * radius);
       }
   } else {
     const dvec3 to_centre = centre - light.position;

@@ -3,7 +3,6 @@
 #include <filesystem>
 
 #include "shaft/core/file_digest.h"
-#include "shaft/core/file_hash.h"
 #include "shaft/core/params.h"
 #include "shaft/core/version.h"
 

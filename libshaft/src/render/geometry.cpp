@@ -12,11 +12,11 @@
 #include <glm/geometric.hpp>
 
 #include "shaft/core/error.h"
+#include "shaft/core/math.h"
 
 namespace shaft {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 // One OBJ vertex reference "i", "i/j", "i//k" or "i/j/k" → 0-based index.
 uint32_t parse_index(const std::string& token, size_t count, const std::string& where) {
@@ -34,7 +34,7 @@ uint32_t parse_index(const std::string& token, size_t count, const std::string& 
 
 dvec3 rotate_xyz(const dvec3& p, const dvec3& deg) {
   dvec3 q = p;
-  const double ax = deg.x * kDeg, ay = deg.y * kDeg, az = deg.z * kDeg;
+  const double ax = deg.x * kDegree, ay = deg.y * kDegree, az = deg.z * kDegree;
   q = {q.x, std::cos(ax) * q.y - std::sin(ax) * q.z, std::sin(ax) * q.y + std::cos(ax) * q.z};
   q = {std::cos(ay) * q.x + std::sin(ay) * q.z, q.y, -std::sin(ay) * q.x + std::cos(ay) * q.z};
   q = {std::cos(az) * q.x - std::sin(az) * q.y, std::sin(az) * q.x + std::cos(az) * q.y, q.z};
@@ -50,13 +50,6 @@ void error_handler(void*, RTCError code, const char* str) {
 }  // namespace
 
 namespace {
-
-std::string vec_text(const dvec3& v) {
-  std::ostringstream os;
-  os.precision(6);
-  os << "(" << v.x << ", " << v.y << ", " << v.z << ")";
-  return os.str();
-}
 
 bool within_limit(const dvec3& v) {
   for (int i = 0; i < 3; ++i)

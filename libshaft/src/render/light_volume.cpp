@@ -11,15 +11,10 @@
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
 
+#include "shaft/core/math.h"
+
 namespace shaft {
 namespace {
-
-// An orthonormal frame (u, v) completing w.
-void complete_frame(const dvec3& w, dvec3& u, dvec3& v) {
-  const dvec3 helper = std::fabs(w.x) < 0.9 ? dvec3(1, 0, 0) : dvec3(0, 1, 0);
-  u = glm::normalize(glm::cross(helper, w));
-  v = glm::cross(w, u);
-}
 
 // Octahedral map of the unit sphere onto [−1, 1]² (continuous except along the folds).
 void oct_encode(const dvec3& d, double& a, double& b) {
@@ -67,7 +62,7 @@ void LightVolume::plan(const LightModel& light, const MediumInfo& info, const Li
                                        : dvec3(0, 0, 1);
     map_ = Map::kPersp;
   }
-  complete_frame(ew_, eu_, ev_);
+  orthonormal_frame(ew_, eu_, ev_);
 
   double amin = 1e300, amax = -1e300, bmin = 1e300, bmax = -1e300, smin = 1e300, smax = 0;
   if (map_ == Map::kOrtho) {
@@ -93,7 +88,7 @@ void LightVolume::plan(const LightModel& light, const MediumInfo& info, const Li
     }
     const double kMaxTan = 4.0;
     if (L.type == LightType::kSpot) {
-      const double tc = std::tan(L.cone_angle_deg * 3.14159265358979323846 / 180.0);
+      const double tc = std::tan(L.cone_angle_deg * kPi / 180.0);
       if (!front) amin = bmin = -tc, amax = bmax = tc;
       amin = std::max(amin, -tc), amax = std::min(amax, tc), bmin = std::max(bmin, -tc), bmax = std::min(bmax, tc);
       front = tc <= kMaxTan;

@@ -6,10 +6,11 @@
 
 #include <glm/geometric.hpp>
 
+#include "shaft/core/math.h"
+
 namespace shaft {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // Intersection of [a, b] with the set where q(t) = qa t² + qb t + qc ≥ 0.
@@ -59,8 +60,8 @@ int quadratic_nonneg(double qa, double qb, double qc, double a, double b, double
 
 LightModel::LightModel(const Light& light, double r_min)
     : light_(light), power_(light.color * light.intensity), r_min_(r_min) {
-  cos_outer_ = std::cos(light.cone_angle_deg * kDeg);
-  cos_inner_ = std::cos((light.cone_angle_deg - light.soft_edge_deg) * kDeg);
+  cos_outer_ = std::cos(light.cone_angle_deg * kDegree);
+  cos_inner_ = std::cos((light.cone_angle_deg - light.soft_edge_deg) * kDegree);
 }
 
 dvec3 LightModel::to_light(const dvec3& p, double& distance) const {
@@ -101,7 +102,7 @@ bool LightModel::clip(const dvec3& o, const dvec3& d, double dilate, double& t0,
   // The cone dilated by `dilate` lies inside the cone of the same angle whose apex is
   // moved back along the axis by dilate / sin(angle). The single-nappe cone is convex
   // (angle < 90°), so its intersection with the ray is one interval.
-  const double alpha = light_.cone_angle_deg * kDeg;
+  const double alpha = light_.cone_angle_deg * kDegree;
   const dvec3 axis = light_.direction;
   const dvec3 apex = light_.position - axis * (dilate / std::sin(alpha));
   const double c2 = std::cos(alpha) * std::cos(alpha);

@@ -8,11 +8,10 @@
 #include <glm/geometric.hpp>
 
 #include "shaft/core/error.h"
+#include "shaft/core/math.h"
 
 namespace shaft {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 // ∫₀^Δ e^{−σ t} dt = (1 − e^{−σΔ})/σ, exact and without cancellation for small σΔ.
 double segment_weight(double sigma_t, double delta) {

@@ -13,6 +13,7 @@
 
 #include "shaft/core/error.h"
 #include "shaft/core/hash.h"
+#include "shaft/core/math.h"
 #include "shaft/core/output_file.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/light_volume.h"
@@ -22,8 +23,6 @@
 
 namespace shaft {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 struct CameraFrame {
   dvec3 origin, fwd, right, up;
@@ -59,13 +58,6 @@ bool ray_box(const dvec3& o, const dvec3& d, const dvec3& lo, const dvec3& hi) {
     t1 = std::min(t1, b);
   }
   return t1 >= t0;
-}
-
-std::string vec_text(const dvec3& v) {
-  std::ostringstream os;
-  os.precision(6);
-  os << "(" << v.x << ", " << v.y << ", " << v.z << ")";
-  return os.str();
 }
 
 // Lambertian surface lit by every light through its occluders and (physical model) the medium.

@@ -13,10 +13,11 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include "shaft/core/math.h"
+
 namespace shaft {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 class NoShadow final : public Visibility {
@@ -44,12 +45,6 @@ class ExactShadow final : public Visibility {
   const LightModel& light_;
   double eps_;
 };
-
-// Unit vector a with a·ref ≈ 0, a stable choice for building a basis.
-dvec3 perpendicular(const dvec3& f) {
-  const dvec3 a = std::fabs(f.z) < 0.9 ? dvec3(0, 0, 1) : dvec3(1, 0, 0);
-  return glm::normalize(glm::cross(a, f));
-}
 
 // One square depth image: texel (i, j) holds the distance to the first caster along the
 // texel's central ray; depth_of/project map a point to texel coordinates and its depth.
@@ -269,7 +264,7 @@ class PerspectiveShadowMap final : public Visibility {
       : exact_(g, l, o.epsilon), light_(l), pcf_(o.pcf), eps_(o.epsilon) {
     const dvec3 origin = l.light().position;
     if (l.light().type == LightType::kSpot && l.light().cone_angle_deg <= 60.0) {
-      tan_half_ = std::tan(std::min(89.0, l.light().cone_angle_deg * 1.05) * kDeg);
+      tan_half_ = std::tan(std::min(89.0, l.light().cone_angle_deg * 1.05) * kDegree);
       const dvec3 f = l.light().direction;
       const dvec3 r = perpendicular(f);
       faces_.push_back({f, r, glm::cross(f, r), {}});

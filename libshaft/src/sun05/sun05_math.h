@@ -6,10 +6,12 @@
 #include <cmath>
 #include <vector>
 
+#include "shaft/core/math.h"
+
 namespace shaft::sun05::detail {
 
-inline constexpr double kPi = 3.14159265358979323846;
-inline constexpr double kHalfPi = 1.57079632679489661923;
+using ::shaft::kHalfPi;
+using ::shaft::kPi;
 
 // ---- quadrature --------------------------------------------------------------------------
 

@@ -61,4 +61,8 @@ struct GridInfo {
 };
 std::vector<GridInfo> read_grid_infos(const std::string& path);
 
+/// One line per grid of a .vdb file: name, type, class, active voxels, index and world
+/// bounds (`shaft-render --list-grids`). Throws InputError when the file cannot be read.
+std::string grid_report(const std::string& path);
+
 }  // namespace shaft

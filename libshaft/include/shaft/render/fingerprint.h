@@ -25,7 +25,7 @@ RenderFingerprint fingerprint(const Scene& scene);
 /// The fingerprint and the SHA-256 of every input (shaft:input_hashes, JSON: absolute path →
 /// "sha256:…") of one frame, computed as TBB tasks beside the load and the render: they
 /// come from one read of each input, shared by the two and cached across processes while
-/// the file is unchanged (core/file_digests.h), and need nothing of the load (with one
+/// the file is unchanged (core/file_digest.h), and need nothing of the load (with one
 /// thread the tasks run in turn when waited for). Errors are kept and rethrown by the
 /// accessor that needs the value, so the caller decides their order (a load's error names a
 /// missing or broken input better). The destructor waits: no task reads after the frame.

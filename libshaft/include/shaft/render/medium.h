@@ -1,5 +1,7 @@
 // The dust field: the density (d̄) and direction grids of a .vdb, their world bounds,
-// lookups and the ray spans over active leaf nodes (OpenVDB's VolumeRayIntersector).
+// lookups and the ray spans over active leaf nodes (a table of leaf cells walked by a DDA,
+// or OpenVDB's VolumeRayIntersector). Loading: medium.cpp; tables: medium_tables.cpp;
+// lookups: medium_sampler.cpp.
 // This module samples the field only; what the medium does with light is integrator.h.
 #pragma once
 
@@ -86,9 +88,5 @@ class Medium {
 /// alone (no voxel is read): OpenVDB's "file_mem_bytes", else 2 × active voxels × value
 /// size, else 4 × the file size. Throws InputError when the file cannot be read.
 double estimate_grid_memory(const VolumeDesc& desc, bool need_direction);
-
-/// One line per grid of a .vdb file: name, type, class, active voxels, index and world
-/// bounds. Throws InputError when the file cannot be read.
-std::string grid_report(const std::string& path);
 
 }  // namespace shaft

@@ -9,12 +9,11 @@
 
 #include <glm/vec3.hpp>
 
+#include "shaft/core/math.h"
 #include "shaft/core/params.h"
 #include "shaft/render/keys.h"
 
 namespace shaft {
-
-using dvec3 = glm::dvec3;
 
 /// A pinhole camera. `fov_deg` is the VERTICAL field of view.
 struct Camera {
