@@ -63,16 +63,19 @@ def self_test() -> int:
     return 0 if ok else 1
 
 
-def main() -> int:
+def run_checker(name: str, check, self_test, noun: str) -> int:
+    """The command line of a tree checker (this one, check_text.py): `--self-test`, or the
+    tree at argv[1] (default: this repository), its problems printed one a line and counted;
+    exit 1 when there is one."""
     if sys.argv[1:] == ["--self-test"]:
         return self_test()
     root = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else pathlib.Path(__file__).resolve().parent.parent)
     problems = check(root)
     for p in problems:
         print(p)
-    print(f"check_layers: {len(problems)} violation(s)")
+    print(f"{name}: {len(problems)} {noun}")
     return 1 if problems else 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_checker("check_layers", check, self_test, "violation(s)"))

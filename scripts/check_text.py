@@ -25,8 +25,10 @@ OUTSIDE = re.compile(r"(?:\.\./)+" + "shared" + r"\b|/work/" + "shared" + r"\b")
 
 
 def tracked_files(root: pathlib.Path) -> list:
-    out = subprocess.run(["git", "-C", str(root), "ls-files", "-z"], check=True,
-                         capture_output=True).stdout
+    run = subprocess.run(["git", "-C", str(root), "ls-files", "-z"], capture_output=True)
+    if run.returncode != 0:
+        sys.exit(f"check_text: {root}: not a git checkout (git ls-files failed)")
+    out = run.stdout
     return [p for p in out.decode("utf-8").split("\0") if p]
 
 
@@ -131,16 +133,7 @@ def self_test() -> int:
     return 0 if ok else 1
 
 
-def main() -> int:
-    if sys.argv[1:] == ["--self-test"]:
-        return self_test()
-    root = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else pathlib.Path(__file__).resolve().parent.parent)
-    problems = check(root)
-    for p in problems:
-        print(p)
-    print(f"check_text: {len(problems)} problem(s)")
-    return 1 if problems else 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    from check_layers import run_checker
+    sys.exit(run_checker("check_text", check, self_test, "problem(s)"))
