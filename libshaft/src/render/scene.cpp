@@ -11,6 +11,7 @@
 #include <glm/geometric.hpp>
 
 #include "shaft/core/error.h"
+#include "shaft/core/math.h"
 #include "shaft/core/schema.h"
 
 namespace shaft {
@@ -504,7 +505,7 @@ std::array<double, 16> world_to_camera(const Camera& c) {
 
 std::array<double, 16> world_to_ndc(const Camera& c) {
   // The camera's pinhole as render() traces it: pixel x at u = (2x/w − 1)·tan(fov/2)·aspect.
-  const double t = std::tan(c.fov_deg * 3.14159265358979323846 / 360.0);
+  const double t = std::tan(c.fov_deg * kPi / 360.0);
   const double aspect = double(c.width) / double(c.height);
   double p[16] = {};
   p[0 * 4 + 0] = 0.5 / (t * aspect);  // X = x/(2 t a) + z/2 → X/z = ½ + u/2

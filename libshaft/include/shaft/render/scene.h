@@ -10,13 +10,12 @@
 
 #include <glm/vec3.hpp>
 
+#include "shaft/core/math.h"
 #include "shaft/core/params.h"
 #include "shaft/core/schema.h"
 #include "shaft/render/keys.h"
 
 namespace shaft {
-
-using dvec3 = glm::dvec3;
 
 /// A pinhole camera. `fov_deg` is the VERTICAL field of view.
 struct Camera {
