@@ -10,6 +10,7 @@
 #include <glm/geometric.hpp>
 #include <glm/vector_relational.hpp>
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
 
 #include "render_fixtures.h"
 #include "shaft/bake/bake.h"
@@ -77,38 +78,60 @@ double layer_sum(const std::vector<float>& v) {
 }
 
 TEST(ParticleCell, FinerVoxelsSampleTheSameField) {
-  // At unit = 3 voxels every voxel holds its cell's value: the grid baked at voxel U (one
-  // voxel per cell) read at the cell's 27 voxels of the U/3 bake, value for value.
+  // The particle field (docs/bake.md): the cells' values interpolated trilinearly between
+  // their centres, which is what OpenVDB's BoxSampler reads from the bake at voxel = unit.
+  // At unit = 3 voxels (and 2), each fine voxel holds that lookup of the coarse grid at its
+  // centre; the voxels on cell centres hold the cells' own values exactly.
   const std::string dir = test_dir();
   openvdb::initialize();
-  const std::string coarse = bake_to(dir, "coarse", cell_recipe(kUnit, 0));
-  const std::string fine = bake_to(dir, "fine", cell_recipe(kUnit / 3, kUnit));
-  auto dc = shaft::read_float_grid(coarse, "density"), df = shaft::read_float_grid(fine, "density");
-  openvdb::io::File fc(coarse), ff(fine);
+  const std::string coarse = bake_to(dir, "coarse", cell_recipe(kUnit, kUnit));
+  auto dc = shaft::read_float_grid(coarse, "density");
+  openvdb::io::File fc(coarse);
   fc.open();
-  ff.open();
   auto vc = openvdb::gridPtrCast<openvdb::Vec3SGrid>(fc.readGrid("direction"));
-  auto vf = openvdb::gridPtrCast<openvdb::Vec3SGrid>(ff.readGrid("direction"));
-  ASSERT_TRUE(vc && vf);
-  EXPECT_EQ(dc->activeVoxelCount() * 27, df->activeVoxelCount());
-  auto ac = dc->getConstAccessor(), af = df->getConstAccessor();
-  auto wc = vc->getConstAccessor(), wf = vf->getConstAccessor();
-  size_t checked = 0;
-  for (auto it = dc->cbeginValueOn(); it; ++it) {
-    const openvdb::Coord c = it.getCoord();
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const openvdb::Coord f(3 * c.x() + dx, 3 * c.y() + dy, 3 * c.z() + dz);
-          ASSERT_TRUE(af.isValueOn(f));
-          ASSERT_EQ(af.getValue(f), *it);
-          ASSERT_EQ(wf.getValue(f), wc.getValue(c));
-          ++checked;
-        }
+  ASSERT_TRUE(vc);
+  auto ac = dc->getConstAccessor();
+  auto wc = vc->getConstAccessor();
+  openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> ds(ac, dc->transform());
+  openvdb::tools::GridSampler<openvdb::Vec3SGrid::ConstAccessor, openvdb::tools::BoxSampler> vs(wc, vc->transform());
+  for (int k : {2, 3}) {
+    SCOPED_TRACE(k);
+    const std::string fine = bake_to(dir, "fine" + std::to_string(k), cell_recipe(kUnit / k, kUnit));
+    auto df = shaft::read_float_grid(fine, "density");
+    openvdb::io::File ff(fine);
+    ff.open();
+    auto vf = openvdb::gridPtrCast<openvdb::Vec3SGrid>(ff.readGrid("direction"));
+    ASSERT_TRUE(vf);
+    auto wf = vf->getConstAccessor();
+    size_t interior = 0, centres = 0;
+    double max_dir_err = 0;
+    for (auto it = df->cbeginValueOn(); it; ++it) {
+      const openvdb::Coord f = it.getCoord();
+      // Interior: the coarse cells around the voxel are the box's (|cell| ≤ 7); beyond, the
+      // field goes on into cells the coarse bake leaves inactive.
+      if (std::abs(f.x()) > 7 * k || std::abs(f.y()) > 7 * k || std::abs(f.z()) > 7 * k) continue;
+      const openvdb::Vec3d p = df->transform().indexToWorld(f);
+      ASSERT_NEAR(*it, ds.wsSample(p), 2e-7) << f;
+      if (f.x() % k == 0 && f.y() % k == 0 && f.z() % k == 0) {
+        ASSERT_EQ(*it, ac.getValue(openvdb::Coord(f.x() / k, f.y() / k, f.z() / k)));
+        ASSERT_EQ(wf.getValue(f), wc.getValue(openvdb::Coord(f.x() / k, f.y() / k, f.z() / k)));
+        ++centres;
+      }
+      openvdb::Vec3d g = vs.wsSample(p);
+      ASSERT_GT(g.length(), 1e-3);
+      g.normalize();
+      const openvdb::Vec3s d = wf.getValue(f);
+      ASSERT_NEAR(double(d.length()), 1.0, 1e-6);
+      max_dir_err = std::max(max_dir_err, (openvdb::Vec3d(d) - g).length());
+      ++interior;
+    }
+    EXPECT_LT(max_dir_err, 1e-5);
+    EXPECT_EQ(centres, size_t(15 * 15 * 15));
+    EXPECT_GT(interior, size_t(14 * 14 * 14 * k * k * k));
+    // The unit and the field are recorded on the grids.
+    EXPECT_DOUBLE_EQ(df->metaValue<double>("shaft:unit"), kUnit);
+    EXPECT_EQ(df->metaValue<std::string>("shaft:particle_field"), "trilinear");
   }
-  EXPECT_EQ(checked, size_t(15 * 15 * 15 * 27));
-  // The unit is recorded, on the grid and in the file.
-  EXPECT_DOUBLE_EQ(df->metaValue<double>("shaft:unit"), kUnit);
   EXPECT_DOUBLE_EQ(dc->metaValue<double>("shaft:unit"), kUnit);
 }
 
@@ -143,7 +166,7 @@ TEST(ParticleCell, UnitEqualToTheVoxelIsTodaysGridAndImage) {
   for (size_t i = 0; i < f0.rgba.size(); ++i) ASSERT_EQ(f0.rgba[i], f1.rgba[i]) << i;
 }
 
-TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
+TEST(ParticleCell, ConvergesAsTheVoxelShrinks) {
   const std::string dir = test_dir();
   // Voxels U, U/3, U/5: 15³, 45³, 75³ voxels of the same 15³ cells.
   const int ks[] = {1, 3, 5};
@@ -151,26 +174,16 @@ TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
   for (int i = 0; i < 3; ++i)
     vdb[i] = bake_to(dir, "k" + std::to_string(ks[i]), cell_recipe(kUnit / ks[i], kUnit));
 
-  // 1. Nearest lookups and one world step Δ = U/5 for all three: every sample point reads
-  // the same d̄ and the same directions (its cell's), so the images agree up to rounding
-  // (index arithmetic in different voxel units, float accumulation): 1e-5.
-  shaft::Frame same[3];
-  for (int i = 0; i < 3; ++i) same[i] = render_doc(cell_scene(vdb[i], ks[i] / 5.0, "nearest", 2), dir);
-  EXPECT_GT(layer_sum(same[0].is), 0.05 * layer_sum(same[0].io));  // both terms matter here
-  for (int i = 1; i < 3; ++i) {
-    EXPECT_LT(rel_l1(same[i].rgba, same[0].rgba), 1e-5) << "voxel U/" << ks[i];
-    EXPECT_LT(rel_l1(same[i].is, same[0].is), 1e-5) << "voxel U/" << ks[i];
-  }
   // Before the particle cell (unit = voxel), the same re-bake changed the look: I_s grew as
   // 1/voxel² (docs/model.md). Measured here for contrast: ΣI_s at U/3 vs U with unit = voxel.
-  const std::string old1 = bake_to(dir, "old1", cell_recipe(kUnit, 0));
-  const std::string old3 = bake_to(dir, "old3", cell_recipe(kUnit / 3, 0));
+  const std::string old1 = bake_to(dir, "old1", cell_recipe(kUnit, kUnit));
+  const std::string old3 = bake_to(dir, "old3", cell_recipe(kUnit / 3, kUnit / 3));
   const shaft::Frame o1 = render_doc(cell_scene(old1, 0.2, "nearest", 2), dir);
   const shaft::Frame o3 = render_doc(cell_scene(old3, 0.6, "nearest", 2), dir);
   const double old_ratio = layer_sum(o3.is) / layer_sum(o1.is);
   EXPECT_GT(old_ratio, 2.0);
 
-  // 2. The preview's knobs (trilinear, step 1 voxel) against a converged render of the
+  // The preview's knobs (trilinear, step 1 voxel) against a converged render of the
   // finest bake (step 0.25 voxel): trilinear filtering blurs each cell edge over a voxel and
   // the step is a voxel, so the error is first order in the voxel and falls as it shrinks.
   const shaft::Frame ref = render_doc(cell_scene(vdb[2], 0.25, "trilinear", 2), dir);
@@ -179,13 +192,91 @@ TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
     const shaft::Frame f = render_doc(cell_scene(vdb[i], 1.0, "trilinear", 2), dir);
     err[i] = rel_l1(f.rgba, ref.rgba);
   }
-  std::printf("particle cell: same-sample spread %.2e %.2e; preview error vs converged: U %.4f, U/3 %.4f, "
-              "U/5 %.4f; unit = voxel re-bake U -> U/3 multiplied I_s by %.2f\n",
-              rel_l1(same[1].rgba, same[0].rgba), rel_l1(same[2].rgba, same[0].rgba), err[0], err[1], err[2],
-              old_ratio);
+  std::printf("particle cell: preview error vs converged: U %.4f, U/3 %.4f, U/5 %.4f; unit = voxel re-bake "
+              "U -> U/3 multiplied I_s by %.2f\n",
+              err[0], err[1], err[2], old_ratio);
   EXPECT_LT(err[1], err[0] / 1.5);
   EXPECT_LT(err[2], err[1]);
   EXPECT_LT(err[2], 0.05);
+}
+
+// ---- one particle field, whatever the voxel (issue 30) ------------------------------------
+
+// 28 × 36 × 24 cells of U = 0.05 under a sun from straight above that a ceiling with a slot
+// (z = 1.25, above the box; the slot 0.5 × 1 wide) and a floor (z = 0.15), both shadow
+// casters the camera does not see, turn into a column of light: the neighbour reach (7 U)
+// around it stays inside the box, and no camera ray meets the box's top face inside the
+// column, so the faces, where bakes at different voxels end differently, play no part. The
+// camera looks along the slot's length (a metre of lit dust per ray). Shadows are exact: a
+// shadow map's extent follows the bake's leaf clusters, which moved ΣI_o by 1.7 % (preview)
+// and 2.5 % (draft) between these bakes through the texels at the slot's edges: a voxel
+// dependence of the shadow-map knob, not of the particle field.
+constexpr double kFieldUnit = 0.05;
+
+Json field_recipe(int k) {
+  return {{"version", 1},
+          {"seed", 5},
+          {"domain", {{"shape", "box"}, {"min", {-0.7, -0.9, 0.0}}, {"max", {0.7, 0.9, 1.2}},
+                      {"voxel_size", kFieldUnit / k}, {"unit", kFieldUnit}}},
+          {"density", {{"mu", 1.2}, {"sigma", 0.6}}}};
+}
+
+Json field_scene(const std::string& vdb, const std::string& preset, int seed) {
+  auto quad = [](double x0, double y0, double z, double du, double dv) {
+    return Json{{"type", "quad"}, {"corner", {x0, y0, z}}, {"u", {du, 0, 0}}, {"v", {0, dv, 0}}, {"visible", false}};
+  };
+  return {{"version", 1},
+          {"camera", {{"from", {0.2, -4.0, 0.57}}, {"to", {0.0, 0.0, 0.57}}, {"fov", 14}, {"resolution", {96, 72}}}},
+          {"lights", Json::array({{{"type", "directional"}, {"direction", {0, 0, -1}}, {"intensity", 2.0}}})},
+          {"geometry", Json::array({quad(-1, -1.5, 0.15, 2, 3),                                     // floor
+                                    quad(-1, -1.5, 1.25, 0.75, 3), quad(0.25, -1.5, 1.25, 0.75, 3),  // ceiling
+                                    quad(-0.25, -1.5, 1.25, 0.5, 1.0), quad(-0.25, 0.5, 1.25, 0.5, 1.0)})},
+          {"volume", {{"path", vdb}}},
+          {"model", {{"io_gain", 0.25}}},
+          {"render", {{"preset", preset}, {"seed", seed}, {"shadow", "exact"}}}};
+}
+
+// √(Σ(a − b)² / Σb²) over the R, G, B of the beauty.
+double rel_rmse(const std::vector<float>& a, const std::vector<float>& b) {
+  double num = 0, den = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (i % 4 == 3) continue;
+    num += (double(a[i]) - b[i]) * (double(a[i]) - b[i]);
+    den += double(b[i]) * b[i];
+  }
+  return std::sqrt(num / den);
+}
+
+TEST(ParticleField, SameLookAtVoxelsUHalfAndQuarterUnderEveryPreset) {
+  const std::string dir = test_dir();
+  const int ks[] = {1, 2, 4};
+  std::string vdb[3];
+  for (int i = 0; i < 3; ++i) vdb[i] = bake_to(dir, "f" + std::to_string(ks[i]), field_recipe(ks[i]));
+  for (const char* preset : {"draft", "preview", "final"}) {
+    SCOPED_TRACE(preset);
+    shaft::Frame f[3];
+    for (int i = 0; i < 3; ++i) f[i] = render_doc(field_scene(vdb[i], preset, 0), dir);
+    const double io0 = layer_sum(f[0].io), is0 = layer_sum(f[0].is);
+    ASSERT_GT(io0, 0);
+    ASSERT_GT(is0, 0.05 * io0);  // both terms matter
+    // The seed-to-seed noise of each of the two renders (the step is a voxel: the U/2 render
+    // has half the samples per ray of the U/4 one, and more noise). Two renders of one
+    // picture differ by the RMS of their noises; two pictures differ by more.
+    const double n_half = rel_rmse(render_doc(field_scene(vdb[1], preset, 1), dir).rgba, f[1].rgba);
+    const double n_quarter = rel_rmse(render_doc(field_scene(vdb[2], preset, 1), dir).rgba, f[2].rgba);
+    const double noise = std::sqrt(0.5 * (n_half * n_half + n_quarter * n_quarter));
+    const double half_quarter = rel_rmse(f[1].rgba, f[2].rgba);
+    std::printf("%s: sum I_o U/2, U/4 vs U: x%.4f x%.4f; sum I_s: x%.4f x%.4f; rel. RMSE U/2 vs U/4 %.4f, "
+                "seed 0 vs 1 at U/2 %.4f, at U/4 %.4f\n",
+                preset, layer_sum(f[1].io) / io0, layer_sum(f[2].io) / io0, layer_sum(f[1].is) / is0,
+                layer_sum(f[2].is) / is0, half_quarter, n_half, n_quarter);
+    for (int i = 0; i < 3; ++i)
+      for (int j = i + 1; j < 3; ++j) {
+        EXPECT_NEAR(layer_sum(f[j].io) / layer_sum(f[i].io), 1.0, 0.02) << ks[i] << " " << ks[j];
+        EXPECT_NEAR(layer_sum(f[j].is) / layer_sum(f[i].is), 1.0, 0.02) << ks[i] << " " << ks[j];
+      }
+    EXPECT_LE(half_quarter, 2.0 * noise);
+  }
 }
 
 // ---- no light through walls --------------------------------------------------------------

@@ -268,6 +268,87 @@ int32_t cell_of(int i, double unit_voxels) {
   return int32_t(uint32_t(int64_t(std::floor(double(i) / unit_voxels + 0.5))));
 }
 
+// ---- the particle field ---------------------------------------------------------------
+// A still bake samples one continuous field at its voxel centres (docs/bake.md "The particle
+// field"): each particle cell holds its values (d̄ from the white drivers, a hashed
+// direction) at its centre, and between centres the field is their trilinear interpolation,
+// which is exactly what the renderer's trilinear lookup reads from a bake at voxel = unit.
+// Per axis, voxel index i lies at q = i / unit_voxels cells, between the cells ⌊q⌋ and
+// ⌊q⌋ + 1, with weight f = q − ⌊q⌋ on the second.
+struct CellAxis {
+  int32_t i0[kLeafDim];
+  double f[kLeafDim];
+};
+
+void cell_axis(int origin, double unit_voxels, CellAxis& a) {
+  for (int n = 0; n < kLeafDim; ++n) {
+    const double q = double(origin + n) / unit_voxels;
+    double fl = std::floor(q), f = q - fl;
+    // A voxel centre on a cell centre (to rounding: a voxel a whole multiple of the unit)
+    // takes that cell alone, so coarse bakes hold the cells' own values.
+    if (f < 1e-9) {
+      f = 0;
+    } else if (f > 1 - 1e-9) {
+      fl += 1;
+      f = 0;
+    }
+    // Wraps past ±2^31 cells like cell_of (a unit 1e6 times finer than the voxel, far out).
+    a.i0[n] = int32_t(uint32_t(int64_t(fl)));
+    a.f[n] = f;
+  }
+}
+
+struct CellAxes {
+  CellAxis x, y, z;
+  CellAxes(const Coord& o, double unit_voxels) {
+    cell_axis(o.x(), unit_voxels, x);
+    cell_axis(o.y(), unit_voxels, y);
+    cell_axis(o.z(), unit_voxels, z);
+  }
+};
+
+inline int32_t next_cell(int32_t i) { return int32_t(uint32_t(i) + 1u); }
+
+// The trilinear weights of voxel (x, y, z) of a leaf on its 8 cells, corner c = (c>>2, c>>1, c)&1
+// as offsets along x, y, z; returns the corner of the largest weight (the nearest cell).
+int corner_weights(const CellAxes& a, int x, int y, int z, double* w) {
+  const double fx = a.x.f[x], fy = a.y.f[y], fz = a.z.f[z];
+  int best = 0;
+  for (int c = 0; c < 8; ++c) {
+    w[c] = ((c & 4) ? fx : 1 - fx) * ((c & 2) ? fy : 1 - fy) * ((c & 1) ? fz : 1 - fz);
+    if (w[c] > w[best]) best = c;
+  }
+  return best;
+}
+
+inline void corner_cell(const CellAxes& a, int x, int y, int z, int c, int32_t& i, int32_t& j, int32_t& k) {
+  i = (c & 4) ? next_cell(a.x.i0[x]) : a.x.i0[x];
+  j = (c & 2) ? next_cell(a.y.i0[y]) : a.y.i0[y];
+  k = (c & 1) ? next_cell(a.z.i0[z]) : a.z.i0[z];
+}
+
+// A leaf's cells in a small dense table (voxels no coarser than the unit: at most 10 cells
+// per axis), so that each cell's values are computed once per leaf, not once per corner.
+struct CellBlock {
+  int32_t lo[3];
+  int n[3];
+  bool ok = false;
+  explicit CellBlock(const CellAxes& a) {
+    const CellAxis* ax[3] = {&a.x, &a.y, &a.z};
+    for (int d = 0; d < 3; ++d) {
+      lo[d] = ax[d]->i0[0];
+      const int64_t span = int64_t(ax[d]->i0[kLeafDim - 1]) - int64_t(lo[d]) + 2;
+      if (span < 1 || span > 12) return;
+      n[d] = int(span);
+    }
+    ok = true;
+  }
+  size_t size() const { return size_t(n[0]) * n[1] * n[2]; }
+  size_t index(int32_t i, int32_t j, int32_t k) const {
+    return (size_t(i - lo[0]) * n[1] + size_t(j - lo[1])) * n[2] + size_t(k - lo[2]);
+  }
+};
+
 // Per leaf, the cell of each of its 8 index values along the three axes.
 struct LeafCells {
   int32_t x[kLeafDim], y[kLeafDim], z[kLeafDim];
@@ -298,6 +379,8 @@ class WhiteDriver : public Driver {
       u[n] = normal_cdf(g * lw.inv_norm);
     }
   }
+  /// u of the particle cell (i, j, k): the voxel hash of old when unit = voxel size.
+  double cell_value(int32_t i, int32_t j, int32_t k) const { return unit_double(hash_coord(i, j, k, key_)); }
   void fill(const Coord& o, double, const bool*, double* u) const override {
     if (unit_voxels_ != 1.0) return fill_cells(o, u);
     // hash_coord(x, y, z, key) with its z-half computed once per leaf column.
@@ -459,12 +542,20 @@ std::unique_ptr<Driver> make_driver(const DriverSpec& s, uint64_t seed, uint64_t
 // ---- the density and direction fields ------------------------------------------------
 class DensityField {
  public:
-  explicit DensityField(const Recipe& r) : spec_(r.density) {
+  explicit DensityField(const Recipe& r) : spec_(r.density), unit_voxels_(r.domain.unit_voxels()) {
     if (spec_.model == DensitySpec::Model::kGabor) {
       gabor_ = std::make_unique<GaborNoise>(spec_.gabor, 0x243F6A88ull);
     } else {
-      for (size_t i = 0; i < spec_.drivers.size(); ++i)
+      bool all_white = true;
+      for (size_t i = 0; i < spec_.drivers.size(); ++i) {
         drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i, r.domain.unit_voxels(), particle_unit(r)));
+        whites_.push_back(dynamic_cast<const WhiteDriver*>(drivers_.back().get()));
+        if (whites_.back()) interpolate_ = true;
+        else all_white = false;
+      }
+      all_white_ = all_white;
+      // unit = voxel size: every voxel centre is a cell centre, the per-voxel fill of old.
+      if (unit_voxels_ == 1.0) interpolate_ = false;
     }
   }
 
@@ -481,6 +572,7 @@ class DensityField {
       }
       return;
     }
+    if (interpolate_) return fill_field(o, vs, covered, out);
     double u[kLeafVoxels], tmp[kLeafVoxels];
     drivers_[0]->fill(o, vs, covered, u);
     for (size_t d = 1; d < drivers_.size(); ++d) {
@@ -513,6 +605,73 @@ class DensityField {
   }
 
  private:
+  // The particle field at the voxel centres (docs/bake.md "The particle field"): d̄ of each of
+  // the 8 cells around a voxel, its white drivers' cell values combined with the other
+  // drivers' values at the voxel, interpolated trilinearly.
+  void fill_field(const Coord& o, double vs, const bool* covered, float* out) const {
+    const CellAxes axes(o, unit_voxels_);
+    const size_t nd = drivers_.size();
+    // The continuous drivers, at the voxel centres.
+    std::vector<double> at(all_white_ ? 0 : nd * kLeafVoxels, 0.0);
+    for (size_t d = 0; d < nd; ++d)
+      if (!whites_[d]) drivers_[d]->fill(o, vs, covered, at.data() + d * kLeafVoxels);
+    auto cell_dbar = [&](int32_t i, int32_t j, int32_t k, int n) {
+      double u = 0;
+      for (size_t d = 0; d < nd; ++d) {
+        const double v = whites_[d] ? whites_[d]->cell_value(i, j, k) : at[d * kLeafVoxels + size_t(n)];
+        u = d == 0 ? v : combine_one(u, v);
+      }
+      return double(dbar_of(u));
+    };
+    // With white drivers only, a cell's d̄ is the same for every voxel: once per leaf.
+    const CellBlock block(axes);
+    std::vector<double> table;
+    if (all_white_ && block.ok) {
+      table.resize(block.size());
+      for (int a = 0; a < block.n[0]; ++a)
+        for (int b = 0; b < block.n[1]; ++b)
+          for (int c = 0; c < block.n[2]; ++c)
+            table[(size_t(a) * block.n[1] + b) * block.n[2] + c] =
+                cell_dbar(block.lo[0] + a, block.lo[1] + b, block.lo[2] + c, 0);
+    }
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      int x, y, z;
+      local_coord(n, x, y, z);
+      double w[8];
+      corner_weights(axes, x, y, z, w);
+      double acc = 0;
+      for (int c = 0; c < 8; ++c) {
+        if (w[c] == 0.0) continue;
+        int32_t i, j, k;
+        corner_cell(axes, x, y, z, c, i, j, k);
+        acc += w[c] * (table.empty() ? cell_dbar(i, j, k, n) : table[block.index(i, j, k)]);
+      }
+      out[n] = float(acc);
+    }
+  }
+
+  // Eq. 2 on the authored driver value x = x_min + (x_max − x_min)·u (u of all drivers combined).
+  float dbar_of(double u) const {
+    if (spec_.combine == DensitySpec::Combine::kMean && drivers_.size() > 1) u /= double(drivers_.size());
+    const double x = spec_.x_min + (spec_.x_max - spec_.x_min) * std::clamp(u, 0.0, 1.0);
+    return lognormal_cdf_float(x, spec_.mu, 1.0 / spec_.sigma);
+  }
+
+  double combine_one(double u, double v) const {
+    switch (spec_.combine) {
+      case DensitySpec::Combine::kMultiply:
+        return u * v;
+      case DensitySpec::Combine::kMin:
+        return std::min(u, v);
+      case DensitySpec::Combine::kMax:
+        return std::max(u, v);
+      case DensitySpec::Combine::kMean:
+        return u + v;
+    }
+    return u;
+  }
+
   void finish(double* u, const bool* covered, float* out) const {
     if (spec_.combine == DensitySpec::Combine::kMean && drivers_.size() > 1)
       for (int n = 0; n < kLeafVoxels; ++n) u[n] /= double(drivers_.size());
@@ -544,7 +703,11 @@ class DensityField {
   }
 
   DensitySpec spec_;
+  double unit_voxels_;
   std::vector<std::unique_ptr<Driver>> drivers_;
+  std::vector<const WhiteDriver*> whites_;  // per driver: itself when it is a white driver, else null
+  bool interpolate_ = false;                // the particle field between cell centres (unit ≠ voxel size)
+  bool all_white_ = false;
   std::unique_ptr<GaborNoise> gabor_;
 };
 
@@ -555,6 +718,7 @@ class DirectionField {
     if (spec_.model == DirectionSpec::Model::kGabor) gabor_ = std::make_unique<GaborDirections>(spec_.gabor);
   }
   void fill(const Coord& o, double vs, const bool* covered, openvdb::Vec3s* out) const {
+    if (spec_.model == DirectionSpec::Model::kUniform && unit_voxels_ != 1.0) return fill_field(o, covered, out);
     const LeafCells cells(o, unit_voxels_);
     for (int n = 0; n < kLeafVoxels; ++n) {
       if (!covered[n]) continue;
@@ -579,6 +743,44 @@ class DirectionField {
           d = {0, 0, 0};
           break;
       }
+      out[n] = openvdb::Vec3s(float(d[0]), float(d[1]), float(d[2]));
+    }
+  }
+
+  // Uniform directions between cell centres (docs/bake.md "The particle field"): the cells'
+  // unit vectors interpolated trilinearly and normalised. The interpolation of independent
+  // isotropic vectors is isotropic, so the directions stay uniform on the sphere; where it
+  // is (near) zero the nearest cell's direction stands.
+  void fill_field(const Coord& o, const bool* covered, openvdb::Vec3s* out) const {
+    const CellAxes axes(o, unit_voxels_);
+    const CellBlock block(axes);
+    std::vector<Vec3d> table;
+    if (block.ok) {
+      table.resize(block.size());
+      for (int a = 0; a < block.n[0]; ++a)
+        for (int b = 0; b < block.n[1]; ++b)
+          for (int c = 0; c < block.n[2]; ++c)
+            table[(size_t(a) * block.n[1] + b) * block.n[2] + c] =
+                direction_uniform(block.lo[0] + a, block.lo[1] + b, block.lo[2] + c, seed_);
+    }
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      int x, y, z;
+      local_coord(n, x, y, z);
+      double w[8];
+      const int nearest = corner_weights(axes, x, y, z, w);
+      double g[3] = {0, 0, 0};
+      Vec3d near{0, 0, 0};
+      for (int c = 0; c < 8; ++c) {
+        if (w[c] == 0.0) continue;
+        int32_t i, j, k;
+        corner_cell(axes, x, y, z, c, i, j, k);
+        const Vec3d d = table.empty() ? direction_uniform(i, j, k, seed_) : table[block.index(i, j, k)];
+        for (int a = 0; a < 3; ++a) g[a] += w[c] * d[a];
+        if (c == nearest) near = d;
+      }
+      const double len = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+      const Vec3d d = len > 1e-6 ? Vec3d{g[0] / len, g[1] / len, g[2] / len} : near;
       out[n] = openvdb::Vec3s(float(d[0]), float(d[1]), float(d[2]));
     }
   }
@@ -947,6 +1149,10 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
     // The particle cell, world units (docs/model.md "Units and spaces"): shaft-render's default
     // model.unit. On the grids too, so that it survives copying a grid into another file.
     g.insertMeta("shaft:unit", openvdb::DoubleMetadata(recipe.domain.unit));
+    // How the voxels sample the particle cells (docs/bake.md "The particle field"): the cells'
+    // values interpolated trilinearly between their centres. Grids without the entry were
+    // baked with the values constant per cell (the same grids wherever unit = voxel size).
+    g.insertMeta("shaft:particle_field", openvdb::StringMetadata("trilinear"));
     g.setSaveFloatAsHalf(recipe.output.half_float);
   };
   tag(*grids.density);

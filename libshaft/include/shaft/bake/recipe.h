@@ -32,8 +32,9 @@ struct DomainSpec {
   double dilate_voxels = 7.0;          ///< extra margin around the cone, voxels (default k_c·unit/voxel_size)
   double voxel_size = 0.02;            ///< world units per voxel
   /// The particle cell: the paper's unit space as a world length (docs/model.md "Units and
-  /// spaces"). The white driver and the hashed directions are constant per cell, so a
-  /// finer voxel_size samples the same field more finely. Default: voxel_size.
+  /// spaces"). The white driver and the hashed directions belong to the cell; a bake samples
+  /// their trilinear interpolation between cell centres (docs/bake.md "The particle field"),
+  /// so a finer voxel_size samples the same field more finely. Default: voxel_size.
   double unit = 0.02;
   /// unit / voxel_size (exactly 1 when unit is the voxel size: the per-voxel fields of old).
   double unit_voxels() const { return unit / voxel_size; }
