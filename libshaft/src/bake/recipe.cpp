@@ -88,12 +88,16 @@ DriverSpec read_driver(ParamReader& r, uint64_t seed, const std::string& file) {
 void read_domain(ParamReader r, DomainSpec& d) {
   d.voxel_size = r.number("voxel_size", 0.02, kWorld, "edge of one voxel (an accuracy knob once unit is fixed)",
                           Range::left_open(0, 1e9));
-  d.unit = r.number("unit", d.voxel_size, kWorld,
-                    "particle cell, the paper's unit space: white driver and hashed directions are constant per "
-                    "cell (default: voxel_size)",
+  d.unit = r.number("unit", kDefaultUnit, kWorld,
+                    "particle cell, the paper's unit space: white driver and hashed directions belong to the cell, "
+                    "interpolated between cell centres (a length: changing voxel_size keeps the look)",
                     Range::left_open(0, 1e9));
   if (d.unit / d.voxel_size > 1e6 || d.voxel_size / d.unit > 1e6)
     r.fail("unit", "a particle cell within 1e6 of voxel_size (" + std::to_string(d.voxel_size) + ")");
+  d.falloff = r.number("falloff", 0.0, kWorld,
+                       "soft boundary: width over which d and the paper model's I_o ramp to 0 toward the domain's "
+                       "surface (0: a hard edge)",
+                       Range::closed(0, 1e9));
   const std::string shape = r.choice("shape", "box", {"box", "sphere", "cone"}, "region whose voxels are active");
   if (shape == "box") {
     d.shape = DomainSpec::Shape::kBox;

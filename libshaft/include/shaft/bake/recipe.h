@@ -34,11 +34,19 @@ struct DomainSpec {
   /// The particle cell: the paper's unit space as a world length (docs/model.md "Units and
   /// spaces"). The white driver and the hashed directions belong to the cell; a bake samples
   /// their trilinear interpolation between cell centres (docs/bake.md "The particle field"),
-  /// so a finer voxel_size samples the same field more finely. Default: voxel_size.
+  /// so a finer voxel_size samples the same field more finely. Default: kDefaultUnit, a
+  /// fixed length (so changing voxel_size alone keeps the look).
   double unit = 0.02;
+  /// Soft boundary, world units: d̄ (and the paper model's constant I_o, through the grids'
+  /// shaft:boundary metadata) ramps to 0 over this distance inside the domain's surface
+  /// (docs/model.md "Edges only where the dust ends"). 0: a hard edge.
+  double falloff = 0.0;
   /// unit / voxel_size (exactly 1 when unit is the voxel size: the per-voxel fields of old).
   double unit_voxels() const { return unit / voxel_size; }
 };
+
+/// The default particle cell, world units (docs/model.md "Units and spaces").
+constexpr double kDefaultUnit = 0.02;
 
 /// One driver of the log-normal model: a field u(p) ∈ [0, 1].
 struct DriverSpec {
