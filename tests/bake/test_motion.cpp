@@ -152,9 +152,9 @@ TEST(Motion, WindAndSettleAreAShift) {
 
 // ---- grids -------------------------------------------------------------------------------
 
-const char* kBox = R"("domain": {"min": [0, 0, 0], "max": [0.63, 0.63, 0.63], "voxel_size": 0.01})";
+const char* kBox = R"("domain": {"min": [0, 0, 0], "max": [0.63, 0.63, 0.63], "voxel_size": 0.01, "unit": 0.01})";
 
-const char* kSmallBox = R"("domain": {"min": [0, 0, 0], "max": [0.31, 0.31, 0.31], "voxel_size": 0.01})";
+const char* kSmallBox = R"("domain": {"min": [0, 0, 0], "max": [0.31, 0.31, 0.31], "voxel_size": 0.01, "unit": 0.01})";
 
 std::string moving(const std::string& motion, const std::string& density = "{}",
                    const std::string& direction = R"({"model": "uniform"})", const char* box = kBox) {

@@ -279,6 +279,43 @@ TEST(ParticleField, SameLookAtVoxelsUHalfAndQuarterUnderEveryPreset) {
   }
 }
 
+// Luminance of the beauty's p-th percentile (Rec. 709 weights).
+double luminance_percentile(const shaft::Frame& f, double p) {
+  std::vector<double> y;
+  for (size_t i = 0; i + 3 < f.rgba.size(); i += 4)
+    y.push_back(0.2126 * f.rgba[i] + 0.7152 * f.rgba[i + 1] + 0.0722 * f.rgba[i + 2]);
+  std::sort(y.begin(), y.end());
+  return y[size_t(p * double(y.size() - 1))];
+}
+
+TEST(DefaultUnit, ChangingTheVoxelSizeAloneKeepsTheLook) {
+  // A recipe that leaves domain.unit unset bakes cells of 0.02 at any voxel size, records
+  // them, and draws the same picture at voxel 0.02 and 0.01 (with the unit following the
+  // voxel, as before, I_s grew ~4x for this halving: ConvergesAsTheVoxelShrinks measures it).
+  const std::string dir = test_dir();
+  std::string vdb[2];
+  const double voxels[] = {0.02, 0.01};
+  for (int i = 0; i < 2; ++i) {
+    Json r = field_recipe(1);
+    r["domain"].erase("unit");
+    r["domain"]["voxel_size"] = voxels[i];
+    const shaft::Recipe rec = shaft::parse_recipe(r, dir + "/d.recipe.json");
+    EXPECT_DOUBLE_EQ(rec.domain.unit, shaft::kDefaultUnit);
+    vdb[i] = bake_to(dir, "d" + std::to_string(i), r);
+    EXPECT_DOUBLE_EQ(shaft::read_float_grid(vdb[i], "density")->metaValue<double>("shaft:unit"), 0.02);
+  }
+  const shaft::Frame a = render_doc(field_scene(vdb[0], "preview", 0), dir);
+  const shaft::Frame b = render_doc(field_scene(vdb[1], "preview", 0), dir);
+  const double io = layer_sum(b.io) / layer_sum(a.io), is = layer_sum(b.is) / layer_sum(a.is);
+  const double p99 = luminance_percentile(b, 0.99) / luminance_percentile(a, 0.99);
+  std::printf("default unit: voxel 0.02 -> 0.01: sum I_o x%.4f, sum I_s x%.4f, p99 luminance x%.4f\n", io, is, p99);
+  // Bound: 2 % for the sums (the U -> U/2 test above), 5 % for the 99th percentile of a
+  // 96x72 image (70 pixels above it, 1-spp noise of a few % each).
+  EXPECT_NEAR(io, 1.0, 0.02);
+  EXPECT_NEAR(is, 1.0, 0.02);
+  EXPECT_NEAR(p99, 1.0, 0.05);
+}
+
 // ---- no light through walls --------------------------------------------------------------
 
 // A 32³ dust box (voxel 0.1: [−0.05, 3.15]³) split by a wall x ∈ [1.55, 1.65] that reaches
