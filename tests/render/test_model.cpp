@@ -316,6 +316,89 @@ TEST(DefaultUnit, ChangingTheVoxelSizeAloneKeepsTheLook) {
   EXPECT_NEAR(p99, 1.0, 0.05);
 }
 
+// ---- edges only where the dust ends (issue 30) --------------------------------------------
+
+// A box of dust under a spot much wider than it, seen from 10 m: with a hard edge the box's
+// side faces are the sharpest thing in the picture; with domain.falloff (d̄ and the constant
+// I_o ramp to 0 over the last 0.2 m inside the faces) they are no sharper than the dust.
+Json soft_recipe(double falloff) {
+  return {{"version", 1},
+          {"seed", 2},
+          {"domain", {{"shape", "box"}, {"min", {-0.5, -0.5, 0.0}}, {"max", {0.5, 0.5, 1.0}}, {"voxel_size", 0.02},
+                      {"unit", 0.02}, {"falloff", falloff}}}};
+}
+
+Json soft_scene(const std::string& vdb) {
+  return {{"version", 1},
+          {"camera", {{"from", {0.0, -10.0, 0.5}}, {"to", {0.0, 0.0, 0.5}}, {"fov", 8}, {"resolution", {96, 72}}}},
+          {"lights", Json::array({{{"type", "spot"}, {"position", {0.0, 0.0, 3.0}}, {"direction", {0, 0, -1}},
+                                   {"cone_angle", 45}, {"soft_edge", 5}, {"intensity", 4.0}}})},
+          {"volume", {{"path", vdb}}},
+          {"render", {{"preset", "preview"}}}};
+}
+
+struct EdgeSharpness {
+  double edge = 0, inside = 0;  // per row, the largest step between neighbouring pixels; median over rows
+};
+
+// `support`: the hard-edged render, whose I_o marks the box's silhouette in each row.
+EdgeSharpness edge_sharpness(const shaft::Frame& f, const shaft::Frame& support, int band) {
+  const int w = f.width, h = f.height;
+  std::vector<double> edge, inside;
+  for (int y = h / 2 - 10; y < h / 2 + 10; ++y) {  // rows of z ∈ ~[0.2, 0.8]
+    auto lum = [&](int x) {
+      const float* p = &f.rgba[4 * (size_t(y) * w + x)];
+      return 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+    };
+    int l = w, r = -1;
+    for (int x = 0; x < w; ++x)
+      if (support.io[3 * (size_t(y) * w + x) + 1] > 0) l = std::min(l, x), r = std::max(r, x);
+    if (r - l < 3 * band) continue;
+    double e = 0, in = 0;
+    for (int x = std::max(0, l - 2); x < l + band; ++x) e = std::max(e, std::fabs(lum(x + 1) - lum(x)));
+    for (int x = r - band; x < std::min(w - 1, r + 2); ++x) e = std::max(e, std::fabs(lum(x + 1) - lum(x)));
+    const int c = (l + r) / 2;
+    for (int x = c - band; x < c + band; ++x) in = std::max(in, std::fabs(lum(x + 1) - lum(x)));
+    edge.push_back(e);
+    inside.push_back(in);
+  }
+  EdgeSharpness s;
+  if (edge.empty()) return s;
+  std::sort(edge.begin(), edge.end());
+  std::sort(inside.begin(), inside.end());
+  s.edge = edge[edge.size() / 2];
+  s.inside = inside[inside.size() / 2];
+  return s;
+}
+
+TEST(SoftBoundary, NoBoxFaceInABeamWiderThanTheDust) {
+  const std::string dir = test_dir();
+  const std::string hard = bake_to(dir, "hard", soft_recipe(0.0));
+  const std::string soft = bake_to(dir, "soft", soft_recipe(0.2));
+  // The ramp is in the grid: d̄ is 0 on the faces' voxels, and the boundary is recorded.
+  auto g = shaft::read_float_grid(soft, "density");
+  EXPECT_TRUE(g->metaValue<std::string>("shaft:boundary").find("\"falloff\":0.2") != std::string::npos);
+  EXPECT_FALSE(shaft::read_float_grid(hard, "density")->getMetadata<openvdb::StringMetadata>("shaft:boundary") != nullptr);
+  EXPECT_EQ(g->tree().getValue(openvdb::Coord(25, 0, 25)), 0.f);  // x = 0.5, the face
+  const shaft::Frame fh = render_doc(soft_scene(hard), dir);
+  const shaft::Frame fs = render_doc(soft_scene(soft), dir);
+  // 0.2 m at 10 m is ~11 pixels here: bands of 12.
+  const EdgeSharpness h = edge_sharpness(fh, fh, 12), s = edge_sharpness(fs, fh, 12);
+  std::printf("largest step between pixels, median over rows: hard edge %.4f (inside %.4f), falloff 0.2: %.4f "
+              "(inside %.4f)\n",
+              h.edge, h.inside, s.edge, s.inside);
+  ASSERT_GT(h.inside, 0);
+  EXPECT_GT(h.edge, 1.2 * h.inside);  // the defect: the face is sharper than the dust (1.49x measured)
+  EXPECT_LE(s.edge, s.inside);        // with the soft boundary it is not
+  // The dust inside the ramp keeps its look: the centre column's brightness is the same.
+  double ch = 0, cs = 0;
+  for (int y = fh.height / 2 - 10; y < fh.height / 2 + 10; ++y) {
+    ch += fh.io[3 * (size_t(y) * fh.width + fh.width / 2) + 1];
+    cs += fs.io[3 * (size_t(y) * fs.width + fs.width / 2) + 1];
+  }
+  EXPECT_NEAR(cs / ch, 0.8, 0.1);  // the centre ray crosses 0.2 m of ramp at the front and back (of 1 m)
+}
+
 // ---- no light through walls --------------------------------------------------------------
 
 // A 32³ dust box (voxel 0.1: [−0.05, 3.15]³) split by a wall x ∈ [1.55, 1.65] that reaches

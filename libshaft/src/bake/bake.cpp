@@ -31,42 +31,50 @@ constexpr int kLeafVoxels = int(FloatLeaf::NUM_VALUES);  // 512
 constexpr int64_t kMaxIndex = int64_t(1) << 30;          // keep clear of int32 overflow
 
 // ---- the domain -------------------------------------------------------------------
+}  // namespace
+
+DomainShape domain_shape(const DomainSpec& d) {
+  DomainShape s;
+  switch (d.shape) {
+    case DomainSpec::Shape::kBox:
+      s.kind = DomainShape::Kind::kBox;
+      break;
+    case DomainSpec::Shape::kSphere:
+      s.kind = DomainShape::Kind::kSphere;
+      break;
+    case DomainSpec::Shape::kCone:
+      s.kind = DomainShape::Kind::kCone;
+      break;
+  }
+  s.min = d.min;
+  s.max = d.max;
+  s.center = d.center;
+  s.radius = d.radius;
+  s.apex = d.apex;
+  s.axis = d.axis;
+  s.half_angle_deg = d.half_angle_deg;
+  s.length = d.length;
+  s.margin = d.dilate_voxels * d.voxel_size;
+  return s;
+}
+
+namespace {
+
 // A voxel is covered when its centre (index · voxel_size, OpenVDB's cell-centred
 // convention) lies in the domain.
 class Coverage {
  public:
-  explicit Coverage(const DomainSpec& d) : d_(d) {
+  explicit Coverage(const DomainSpec& d) : d_(d), shape_(domain_shape(d)) {
     tan_ = std::tan(d.half_angle_deg * M_PI / 180.0);
-    cos_ = std::cos(d.half_angle_deg * M_PI / 180.0);
-    sin_ = std::sin(d.half_angle_deg * M_PI / 180.0);
     margin_ = d.dilate_voxels * d.voxel_size;
   }
 
   // Signed distance-like measure: ≤ 0 inside (exact for box and sphere; for the cone, the
   // distance to the lateral surface, capped by the two end planes).
-  double outside(double x, double y, double z) const {
-    switch (d_.shape) {
-      case DomainSpec::Shape::kBox: {
-        const double dx = std::max(d_.min[0] - x, x - d_.max[0]);
-        const double dy = std::max(d_.min[1] - y, y - d_.max[1]);
-        const double dz = std::max(d_.min[2] - z, z - d_.max[2]);
-        return std::max({dx, dy, dz});
-      }
-      case DomainSpec::Shape::kSphere: {
-        const double dx = x - d_.center[0], dy = y - d_.center[1], dz = z - d_.center[2];
-        return std::sqrt(dx * dx + dy * dy + dz * dz) - d_.radius;
-      }
-      case DomainSpec::Shape::kCone: {
-        const double vx = x - d_.apex[0], vy = y - d_.apex[1], vz = z - d_.apex[2];
-        const double t = vx * d_.axis[0] + vy * d_.axis[1] + vz * d_.axis[2];
-        const double rho2 = std::max(0.0, vx * vx + vy * vy + vz * vz - t * t);
-        const double lateral = std::sqrt(rho2) * cos_ - t * sin_;
-        const double caps = std::max(-t, t - d_.length);
-        return std::max(lateral, caps) - margin_;
-      }
-    }
-    return 1.0;
-  }
+  double outside(double x, double y, double z) const { return shape_.outside(x, y, z); }
+
+  /// The soft boundary's weight on d̄ at a point (docs/model.md "Edges only where the dust ends").
+  double ramp(double x, double y, double z) const { return shape_.ramp(x, y, z, d_.falloff); }
 
   bool contains(double x, double y, double z) const { return outside(x, y, z) <= 0.0; }
 
@@ -113,7 +121,8 @@ class Coverage {
 
  private:
   DomainSpec d_;
-  double tan_, cos_, sin_, margin_;
+  DomainShape shape_;
+  double tan_, margin_;
 };
 
 struct IndexBounds {
@@ -1025,6 +1034,13 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress, d
         } else {
           density.fill(o, vs, covered, values);
         }
+        if (recipe.domain.falloff > 0)  // the soft boundary, at the voxel centre (the domain does not move)
+          for (int n = 0; n < kLeafVoxels; ++n) {
+            if (!covered[n]) continue;
+            int x, y, z;
+            local_coord(n, x, y, z);
+            values[n] = float(double(values[n]) * cov.ramp((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs));
+          }
         stats[li] = leaf_stats(values, covered, count);
         activate(*leaf, covered, count);
         dleaves[li] = std::move(leaf);
@@ -1153,6 +1169,10 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
     // values interpolated trilinearly between their centres. Grids without the entry were
     // baked with the values constant per cell (the same grids wherever unit = voxel size).
     g.insertMeta("shaft:particle_field", openvdb::StringMetadata("trilinear"));
+    // The soft boundary, for the renderer's constant I_o weight (docs/model.md "Edges only
+    // where the dust ends"): the shape in the file's world units and the falloff.
+    if (recipe.domain.falloff > 0)
+      g.insertMeta("shaft:boundary", openvdb::StringMetadata(domain_shape(recipe.domain).to_json(recipe.domain.falloff).dump()));
     g.setSaveFloatAsHalf(recipe.output.half_float);
   };
   tag(*grids.density);

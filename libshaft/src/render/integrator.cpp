@@ -143,6 +143,7 @@ Integrator::Integrator(const ModelParams& model, const RenderParams& render, con
     throw InputError("model.unit: expected a particle cell within 1e6 of the grid's voxel size " +
                      std::to_string(voxel_size_) + ", found " + std::to_string(unit_));
   reach_ = neighbour_reach(model_, voxel_size_, unit_);
+  has_boundary_ = medium.info().boundary_falloff > 0;
   if (model_.kind == ModelKind::kPhysical) build_physical(*impl_, model_, render_, medium_, lights_, progress);
   if (model_.kind != ModelKind::kPhysical && render_.light_cache) impl_->light_cache = std::make_unique<LightCache>(model_.exponent, model_.k_c, model_.t_sp_min, model_.t_sp_max);
   // No light through walls: the segment R → C is tested where a caster lies within the
@@ -230,6 +231,7 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
   // Paper §7: I_o weighted by the local dust's single-scattering coefficient σ_s ∝ d̄,
   // relative to that of d̄ = io_reference (docs/render.md).
   if (model_.io_weight == IoWeight::kDensity && (terms & kIoWeight)) io *= dbar / model_.io_reference;
+
   if (!scatter) return;
 
   // Step 3, second half: what each particle reflects toward R.
@@ -407,13 +409,25 @@ void Integrator::march(State& st, const dvec3& o, const dvec3& d, double t_end, 
       }
       if (skip_dark && dark(R)) continue;
       bool active = false;
-      const float dbar = st.sampler->density(R, trilinear, active);
+      float dbar = st.sampler->density(R, trilinear, active);
       if (!active) continue;
+      // A soft boundary (domain.falloff, docs/model.md "Edges only where the dust ends"): the
+      // bake stored d̄·p, p the ramp to the domain's surface. The paper's model reads the dust
+      // as it is inside (d̄ = stored / p) and weights the whole sample, I_o and I_s, by p: the
+      // dust thins out toward the faces instead of turning into sparse dust, which the
+      // paper's T_sp makes brighter.
+      double weight = step_;
+      if (has_boundary_) {
+        const double p = st.sampler->presence(R);
+        if (!(p > 0)) continue;
+        dbar = float(std::min(1.0, double(dbar) / p));
+        weight *= p;
+      }
       ++out.steps;  // the samples evaluated: active and not provably dark
       dvec3 io, is;
       shade(st, R, dbar, io, is, d);
-      out.io += io * step_;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0
-      out.is += is * step_;
+      out.io += io * weight;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0
+      out.is += is * weight;
     }
   }
   st.stats.steps += out.steps;

@@ -17,6 +17,7 @@
 #include <openvdb/tools/RayIntersector.h>
 #include <tbb/task_group.h>
 
+#include "shaft/core/domain_shape.h"
 #include "shaft/core/error.h"
 #include "shaft/io/vdb_io.h"
 
@@ -226,6 +227,10 @@ struct Medium::Impl {
   std::vector<uint8_t> span_table;
   openvdb::Coord span_lo;
   int span_dim[3] = {0, 0, 0};
+  // The soft boundary recorded by shaft-bake, in the file's world units (index × file_voxel).
+  std::optional<DomainShape> boundary;
+  double boundary_falloff = 0;  // file world units
+  double file_voxel = 1;        // the grid's voxel size in the file, before volume.scale
 };
 
 Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_unique<Impl>()) {
@@ -288,6 +293,20 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
       throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:unit = " + std::to_string(unit) +
                        ": expected a particle cell within 1e6 of the voxel size " +
                        std::to_string(impl_->density->voxelSize()[0]));
+    // The soft boundary (docs/model.md "Edges only where the dust ends"): the grid's own entry.
+    impl_->file_voxel = impl_->density->voxelSize()[0];
+    if (const auto b = impl_->density->getMetadata<openvdb::StringMetadata>("shaft:boundary")) {
+      try {
+        double falloff = 0;
+        const DomainShape shape = DomainShape::from_json(Json::parse(b->value()), falloff);
+        if (!(falloff > 0) || !std::isfinite(falloff)) throw std::invalid_argument("falloff not positive");
+        impl_->boundary = shape;
+        impl_->boundary_falloff = falloff;
+      } catch (const std::exception& e) {
+        throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:boundary: expected the " +
+                         "domain shaft-bake records (" + e.what() + ")");
+      }
+    }
   } catch (const openvdb::Exception& e) {
     throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
   }
@@ -307,6 +326,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   info_.direction_grid = desc.direction_grid;
   info_.has_direction = bool(impl_->direction);
   info_.voxel_size = impl_->voxel_size;
+  if (impl_->boundary) info_.boundary_falloff = impl_->boundary_falloff * impl_->voxel_size / impl_->file_voxel;
   info_.active_voxels = dg.activeVoxelCount();
   if (info_.active_voxels == 0)
     throw InputError(desc.path + ": grid \"" + desc.density_grid + "\" has no active voxels; nothing to render");
@@ -502,6 +522,11 @@ class VdbSampler final : public Medium::Sampler {
       span_table_ = m.span_table.data();
       for (int i = 0; i < 3; ++i) span_dim_[i] = m.span_dim[i], span_lo_[i] = m.span_lo[i];
     }
+    if (m.boundary) {
+      boundary_ = &*m.boundary;
+      boundary_falloff_ = m.boundary_falloff;
+      file_voxel_ = m.file_voxel;
+    }
   }
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector* master,
              double voxel_size, float max_value)
@@ -630,6 +655,13 @@ class VdbSampler final : public Medium::Sampler {
     return dvec3(v[0], v[1], v[2]) / len;
   }
 
+  double presence(const dvec3& p) const override {
+    if (!boundary_) return 1.0;
+    // The file's world point: the grid's index (through the scene's placement) times its voxel.
+    const openvdb::Vec3d x = to_index(p) * file_voxel_;
+    return boundary_->ramp(x[0], x[1], x[2], boundary_falloff_);
+  }
+
   dvec3 voxel_centre(const glm::ivec3& c) const override {
     const openvdb::Vec3d w = fwd_.transform(openvdb::Vec3d(c.x, c.y, c.z));
     return {w[0], w[1], w[2]};
@@ -724,6 +756,8 @@ class VdbSampler final : public Medium::Sampler {
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
   std::optional<Intersector> inter_;  // without a span table only
   double voxel_size_;
+  const DomainShape* boundary_ = nullptr;  // the recorded soft boundary, if any
+  double boundary_falloff_ = 0, file_voxel_ = 1;
   openvdb::Mat4d fwd_, inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
   // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear

@@ -8,6 +8,7 @@
 #include <openvdb/openvdb.h>
 
 #include "shaft/bake/recipe.h"
+#include "shaft/core/domain_shape.h"
 #include "shaft/core/progress.h"
 
 namespace shaft {
@@ -44,6 +45,10 @@ BakeEstimate estimate_bake(const Recipe& recipe);
 /// Bakes the recipe. Refuses (InputError) before allocating when the estimate exceeds
 /// `max_memory_bytes` (≤ 0: the machine's available memory). Deterministic: identical
 /// grids for any thread count. Reports progress per leaf; throws Cancelled on request.
+/// The recipe's domain as a shape (world units; the cone dilated by its margin): what the
+/// bake's coverage and soft boundary use, recorded on the grids as `shaft:boundary`.
+DomainShape domain_shape(const DomainSpec& d);
+
 BakedGrids bake(const Recipe& recipe, Progress& progress = null_progress(), double max_memory_bytes = 0);
 
 /// Bakes one frame of a recipe with a `motion` section: the t = 0 field carried by the flow

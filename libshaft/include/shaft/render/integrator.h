@@ -138,6 +138,7 @@ class Integrator {
   std::vector<LitLight> lights_;
   double voxel_size_, step_, reach_;
   double unit_ = 0, unit_voxels_ = 1;  // the particle cell: world units, voxels
+  bool has_boundary_ = false;         // the grid records a soft boundary: the constant I_o fades with it
   const Geometry* occluders_ = nullptr;
   std::unique_ptr<Impl> impl_;
 };

@@ -25,6 +25,10 @@ struct MediumInfo {
   /// The particle cell recorded by shaft-bake (grid or file metadata "shaft:unit" /
   /// "shaft:domain.unit"), in voxels: 0 when the file records none (then it is the voxel).
   double unit_voxels = 0;
+  /// The soft boundary shaft-bake recorded (grid metadata "shaft:boundary", docs/model.md
+  /// "Edges only where the dust ends"): its width in world units (after volume.scale), 0
+  /// when the grid records none.
+  double boundary_falloff = 0;
 };
 
 /// A ray interval [t0, t1] in world units along a unit-direction ray.
@@ -70,6 +74,10 @@ class Medium {
     virtual dvec3 cell_direction(const glm::ivec3& c, double unit_voxels) = 0;
     /// The world position of the centre of voxel c.
     virtual dvec3 voxel_centre(const glm::ivec3& c) const = 0;
+    /// The recorded soft boundary's weight at p, in [0, 1] (docs/model.md "Edges only where
+    /// the dust ends"): the paper model's constant I_o is multiplied by it. 1 when the grid
+    /// records no boundary.
+    virtual double presence(const dvec3& p) const = 0;
   };
   /// `max_value`: the clamp of density(): 1 for d̄ (a fraction; the paper's model), FLT_MAX
   /// for the physical model, which reads any fog grid's density as it is.
