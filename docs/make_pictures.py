@@ -36,7 +36,7 @@ COMMANDS = [
                   "\"μ=0, σ=0.1=grids/fig5_mu0.vdb\""),
     ("README.md", "build/shaft-render grids/default_scene.json -o out/default.exr --preview docs/img/render_default.png"),
     ("README.md", "build/shaft-render grids/default_scene.json -o out/physical.exr --preview docs/img/render_physical.png "
-                  "--set model=physical --set lights.1.intensity=0"),
+                  "--set model=physical --set 'lights=[{\"type\":\"directional\",\"direction\":[-0.78,0.2,-0.55],\"intensity\":3,\"color\":[1,0.93,0.8],\"distance\":100}]'"),
     ("docs/render.md", "build/shaft-render grids/fig5_mu2_thick.json -o out/fig5_mu2_thick.exr "
                        "--preview docs/img/render_fig5_mu2_thick.png"),
     ("docs/render.md", "build/shaft-render grids/fig5_mu0_thick.json -o out/fig5_mu0_thick.exr "
@@ -47,12 +47,17 @@ COMMANDS = [
                        "--preview docs/img/render_fig5_mu0_thin.png"),
     ("docs/render.md", "build/shaft-render grids/fig5_mu0_thick.json -o out/fig5_mu0_thick_physical.exr "
                        "--preview docs/img/render_fig5_mu0_thick_physical.png --set model=physical"),
+    ("docs/model.md", "build/shaft-render grids/default_scene.json -o out/motes_haze.exr "
+                      "--preview docs/img/motes_haze.png --set camera.fov=20 --set model.neighbours=4"),
+    ("docs/model.md", "build/shaft-render grids/default_scene.json -o out/motes_sparkle.exr "
+                      "--preview docs/img/motes_sparkle.png --set camera.fov=20 --set model.neighbours=1 "
+                      "--set model.k_s=0.5 --set model.phong_n=60 --set model.io_gain=0.05"),
     ("docs/physical.md", "build/shaft-render grids/default_scene.json -o out/physical_rayleigh_thin.exr "
                          "--preview docs/img/render_physical_rayleigh_thin.png --set model.name=physical "
-                         "--set model.density_scale=[0.065,0.1,0.194] --set lights.1.intensity=0"),
+                         "--set model.density_scale=[0.065,0.1,0.194] --set 'lights=[{\"type\":\"directional\",\"direction\":[-0.78,0.2,-0.55],\"intensity\":3,\"color\":[1,0.93,0.8],\"distance\":100}]'"),
     ("docs/physical.md", "build/shaft-render grids/default_scene.json -o out/physical_rayleigh.exr "
                          "--preview docs/img/render_physical_rayleigh.png --set model.name=physical "
-                         "--set model.density_scale=[0.65,1,1.94] --set lights.1.intensity=0"),
+                         "--set model.density_scale=[0.65,1,1.94] --set 'lights=[{\"type\":\"directional\",\"direction\":[-0.78,0.2,-0.55],\"intensity\":3,\"color\":[1,0.93,0.8],\"distance\":100}]'"),
 ]
 
 # --check: how much coarser each bake is, and the render size.
