@@ -64,7 +64,7 @@ SCENES = [
     # domain.unit = 0.02 (its own voxel size) at coarser voxels; the reference is the 0.02 bake.
     {"name": "fig5_mu2_thick", "scene": "grids/fig5_mu2_thick.json", "model": "shaft",
      "vdb": "grids/fig5_mu2.vdb", "recipe": "grids/fig5_mu2.recipe.json",
-     "voxel_sweep": {"unit": 0.02, "values": [0.06, 0.04, 0.02]}},
+     "voxel_sweep": {"unit": 0.02, "values": [0.06, 0.04, 0.02, 0.01]}},
     {"name": "fog_paper", "scene": "bench/trade/fog_paper_scene.json", "model": "shaft",
      "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json"},
     # The same fog with docs/model.md's physical single scattering (σ_s = density_scale · d̄).
