@@ -52,7 +52,7 @@ DomainShape domain_shape(const DomainSpec& d) {
   s.radius = d.radius;
   s.apex = d.apex;
   s.axis = d.axis;
-  s.half_angle_deg = d.half_angle_deg;
+  s.set_half_angle(d.half_angle_deg);
   s.length = d.length;
   s.margin = d.dilate_voxels * d.voxel_size;
   return s;

@@ -231,7 +231,6 @@ void Integrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, dvec3
   // Paper §7: I_o weighted by the local dust's single-scattering coefficient σ_s ∝ d̄,
   // relative to that of d̄ = io_reference (docs/render.md).
   if (model_.io_weight == IoWeight::kDensity && (terms & kIoWeight)) io *= dbar / model_.io_reference;
-
   if (!scatter) return;
 
   // Step 3, second half: what each particle reflects toward R.

@@ -22,6 +22,14 @@ struct DomainShape {
   std::array<double, 3> apex{0, 0, 2}, axis{0, 0, -1};  ///< cone (axis normalised)
   double half_angle_deg = 20, length = 4;
   double margin = 0;  ///< cone: the dilation, world units
+  double cos_a = std::cos(20 * M_PI / 180), sin_a = std::sin(20 * M_PI / 180);  ///< of half_angle_deg (set_half_angle)
+
+  /// Sets the cone's half angle (and its cosine and sine, used per point).
+  void set_half_angle(double deg) {
+    half_angle_deg = deg;
+    cos_a = std::cos(deg * M_PI / 180.0);
+    sin_a = std::sin(deg * M_PI / 180.0);
+  }
 
   /// Signed distance-like measure, world units: ≤ 0 inside (exact for box and sphere; for
   /// the cone, the distance to its lateral surface, capped by the two end planes).
@@ -38,11 +46,10 @@ struct DomainShape {
         return std::sqrt(dx * dx + dy * dy + dz * dz) - radius;
       }
       case Kind::kCone: {
-        const double a = half_angle_deg * M_PI / 180.0;
         const double vx = x - apex[0], vy = y - apex[1], vz = z - apex[2];
         const double t = vx * axis[0] + vy * axis[1] + vz * axis[2];
         const double rho2 = std::max(0.0, vx * vx + vy * vy + vz * vz - t * t);
-        const double lateral = std::sqrt(rho2) * std::cos(a) - t * std::sin(a);
+        const double lateral = std::sqrt(rho2) * cos_a - t * sin_a;
         const double caps = std::max(-t, t - length);
         return std::max(lateral, caps) - margin;
       }
@@ -102,7 +109,7 @@ struct DomainShape {
       s.kind = Kind::kCone;
       s.apex = j.at("apex").get<std::array<double, 3>>();
       s.axis = j.at("axis").get<std::array<double, 3>>();
-      s.half_angle_deg = j.at("half_angle").get<double>();
+      s.set_half_angle(j.at("half_angle").get<double>());
       s.length = j.at("length").get<double>();
       s.margin = j.at("margin").get<double>();
     } else {
