@@ -15,6 +15,7 @@
 #include "render_fixtures.h"
 #include "shaft/bake/bake.h"
 #include "shaft/bake/recipe.h"
+#include "shaft/core/error.h"
 #include "shaft/io/vdb_io.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/lights.h"
@@ -397,6 +398,26 @@ TEST(SoftBoundary, NoBoxFaceInABeamWiderThanTheDust) {
     cs += fs.io[3 * (size_t(y) * fs.width + fs.width / 2) + 1];
   }
   EXPECT_NEAR(cs / ch, 0.8, 0.1);  // the centre ray crosses 0.2 m of ramp at the front and back (of 1 m)
+}
+
+TEST(SoftBoundary, AMalformedBoundaryIsAnInputErrorNamingIt) {
+  const std::string dir = test_dir();
+  const std::string soft = bake_to(dir, "soft", soft_recipe(0.2));
+  openvdb::io::File in(soft);
+  in.open();
+  openvdb::GridPtrVec grids;
+  for (const char* name : {"density", "direction"}) grids.push_back(in.readGrid(name));
+  in.close();
+  grids[0]->insertMeta("shaft:boundary", openvdb::StringMetadata(R"({"shape": "blob", "falloff": 0.2})"));
+  const std::string bad = dir + "/bad.vdb";
+  openvdb::io::File(bad).write(grids);
+  try {
+    render_doc(soft_scene(bad), dir);
+    FAIL() << "no error";
+  } catch (const shaft::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("shaft:boundary"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad.vdb"), std::string::npos) << e.what();
+  }
 }
 
 // ---- no light through walls --------------------------------------------------------------
