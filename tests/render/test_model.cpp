@@ -137,7 +137,8 @@ TEST(ParticleCell, FinerVoxelsSampleTheSameField) {
 }
 
 TEST(ParticleCell, UnitEqualToTheVoxelIsTodaysGridAndImage) {
-  // A recipe without `unit` and one with unit = voxel size bake the same voxels, and a grid
+  // A recipe without `unit` at voxel 0.02 (the default unit) and one with unit = voxel size
+  // bake the same voxels, and a grid
   // that records no unit (a foreign file, or one baked before the key existed) renders as
   // one that records unit = voxel size.
   const std::string dir = test_dir();
