@@ -10,10 +10,12 @@
 #include <glm/geometric.hpp>
 #include <glm/vector_relational.hpp>
 #include <openvdb/openvdb.h>
+#include <openvdb/tools/Interpolation.h>
 
 #include "render_fixtures.h"
 #include "shaft/bake/bake.h"
 #include "shaft/bake/recipe.h"
+#include "shaft/core/error.h"
 #include "shaft/io/vdb_io.h"
 #include "shaft/render/paper_model.h"
 #include "shaft/render/lights.h"
@@ -77,43 +79,66 @@ double layer_sum(const std::vector<float>& v) {
 }
 
 TEST(ParticleCell, FinerVoxelsSampleTheSameField) {
-  // At unit = 3 voxels every voxel holds its cell's value: the grid baked at voxel U (one
-  // voxel per cell) read at the cell's 27 voxels of the U/3 bake, value for value.
+  // The particle field (docs/bake.md): the cells' values interpolated trilinearly between
+  // their centres, which is what OpenVDB's BoxSampler reads from the bake at voxel = unit.
+  // At unit = 3 voxels (and 2), each fine voxel holds that lookup of the coarse grid at its
+  // centre; the voxels on cell centres hold the cells' own values exactly.
   const std::string dir = test_dir();
   openvdb::initialize();
-  const std::string coarse = bake_to(dir, "coarse", cell_recipe(kUnit, 0));
-  const std::string fine = bake_to(dir, "fine", cell_recipe(kUnit / 3, kUnit));
-  auto dc = shaft::read_float_grid(coarse, "density"), df = shaft::read_float_grid(fine, "density");
-  openvdb::io::File fc(coarse), ff(fine);
+  const std::string coarse = bake_to(dir, "coarse", cell_recipe(kUnit, kUnit));
+  auto dc = shaft::read_float_grid(coarse, "density");
+  openvdb::io::File fc(coarse);
   fc.open();
-  ff.open();
   auto vc = openvdb::gridPtrCast<openvdb::Vec3SGrid>(fc.readGrid("direction"));
-  auto vf = openvdb::gridPtrCast<openvdb::Vec3SGrid>(ff.readGrid("direction"));
-  ASSERT_TRUE(vc && vf);
-  EXPECT_EQ(dc->activeVoxelCount() * 27, df->activeVoxelCount());
-  auto ac = dc->getConstAccessor(), af = df->getConstAccessor();
-  auto wc = vc->getConstAccessor(), wf = vf->getConstAccessor();
-  size_t checked = 0;
-  for (auto it = dc->cbeginValueOn(); it; ++it) {
-    const openvdb::Coord c = it.getCoord();
-    for (int dx = -1; dx <= 1; ++dx)
-      for (int dy = -1; dy <= 1; ++dy)
-        for (int dz = -1; dz <= 1; ++dz) {
-          const openvdb::Coord f(3 * c.x() + dx, 3 * c.y() + dy, 3 * c.z() + dz);
-          ASSERT_TRUE(af.isValueOn(f));
-          ASSERT_EQ(af.getValue(f), *it);
-          ASSERT_EQ(wf.getValue(f), wc.getValue(c));
-          ++checked;
-        }
+  ASSERT_TRUE(vc);
+  auto ac = dc->getConstAccessor();
+  auto wc = vc->getConstAccessor();
+  openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> ds(ac, dc->transform());
+  openvdb::tools::GridSampler<openvdb::Vec3SGrid::ConstAccessor, openvdb::tools::BoxSampler> vs(wc, vc->transform());
+  for (int k : {2, 3}) {
+    SCOPED_TRACE(k);
+    const std::string fine = bake_to(dir, "fine" + std::to_string(k), cell_recipe(kUnit / k, kUnit));
+    auto df = shaft::read_float_grid(fine, "density");
+    openvdb::io::File ff(fine);
+    ff.open();
+    auto vf = openvdb::gridPtrCast<openvdb::Vec3SGrid>(ff.readGrid("direction"));
+    ASSERT_TRUE(vf);
+    auto wf = vf->getConstAccessor();
+    size_t interior = 0, centres = 0;
+    double max_dir_err = 0;
+    for (auto it = df->cbeginValueOn(); it; ++it) {
+      const openvdb::Coord f = it.getCoord();
+      // Interior: the coarse cells around the voxel are the box's (|cell| ≤ 7); beyond, the
+      // field goes on into cells the coarse bake leaves inactive.
+      if (std::abs(f.x()) > 7 * k || std::abs(f.y()) > 7 * k || std::abs(f.z()) > 7 * k) continue;
+      const openvdb::Vec3d p = df->transform().indexToWorld(f);
+      ASSERT_NEAR(*it, ds.wsSample(p), 2e-7) << f;
+      if (f.x() % k == 0 && f.y() % k == 0 && f.z() % k == 0) {
+        ASSERT_EQ(*it, ac.getValue(openvdb::Coord(f.x() / k, f.y() / k, f.z() / k)));
+        ASSERT_EQ(wf.getValue(f), wc.getValue(openvdb::Coord(f.x() / k, f.y() / k, f.z() / k)));
+        ++centres;
+      }
+      openvdb::Vec3d g = vs.wsSample(p);
+      ASSERT_GT(g.length(), 1e-3);
+      g.normalize();
+      const openvdb::Vec3s d = wf.getValue(f);
+      ASSERT_NEAR(double(d.length()), 1.0, 1e-6);
+      max_dir_err = std::max(max_dir_err, (openvdb::Vec3d(d) - g).length());
+      ++interior;
+    }
+    EXPECT_LT(max_dir_err, 1e-5);
+    EXPECT_EQ(centres, size_t(15 * 15 * 15));
+    EXPECT_GT(interior, size_t(14 * 14 * 14 * k * k * k));
+    // The unit and the field are recorded on the grids.
+    EXPECT_DOUBLE_EQ(df->metaValue<double>("shaft:unit"), kUnit);
+    EXPECT_EQ(df->metaValue<std::string>("shaft:particle_field"), "trilinear");
   }
-  EXPECT_EQ(checked, size_t(15 * 15 * 15 * 27));
-  // The unit is recorded, on the grid and in the file.
-  EXPECT_DOUBLE_EQ(df->metaValue<double>("shaft:unit"), kUnit);
   EXPECT_DOUBLE_EQ(dc->metaValue<double>("shaft:unit"), kUnit);
 }
 
 TEST(ParticleCell, UnitEqualToTheVoxelIsTodaysGridAndImage) {
-  // A recipe without `unit` and one with unit = voxel size bake the same voxels, and a grid
+  // A recipe without `unit` at voxel 0.02 (the default unit) and one with unit = voxel size
+  // bake the same voxels, and a grid
   // that records no unit (a foreign file, or one baked before the key existed) renders as
   // one that records unit = voxel size.
   const std::string dir = test_dir();
@@ -143,7 +168,7 @@ TEST(ParticleCell, UnitEqualToTheVoxelIsTodaysGridAndImage) {
   for (size_t i = 0; i < f0.rgba.size(); ++i) ASSERT_EQ(f0.rgba[i], f1.rgba[i]) << i;
 }
 
-TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
+TEST(ParticleCell, ConvergesAsTheVoxelShrinks) {
   const std::string dir = test_dir();
   // Voxels U, U/3, U/5: 15³, 45³, 75³ voxels of the same 15³ cells.
   const int ks[] = {1, 3, 5};
@@ -151,26 +176,16 @@ TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
   for (int i = 0; i < 3; ++i)
     vdb[i] = bake_to(dir, "k" + std::to_string(ks[i]), cell_recipe(kUnit / ks[i], kUnit));
 
-  // 1. Nearest lookups and one world step Δ = U/5 for all three: every sample point reads
-  // the same d̄ and the same directions (its cell's), so the images agree up to rounding
-  // (index arithmetic in different voxel units, float accumulation): 1e-5.
-  shaft::Frame same[3];
-  for (int i = 0; i < 3; ++i) same[i] = render_doc(cell_scene(vdb[i], ks[i] / 5.0, "nearest", 2), dir);
-  EXPECT_GT(layer_sum(same[0].is), 0.05 * layer_sum(same[0].io));  // both terms matter here
-  for (int i = 1; i < 3; ++i) {
-    EXPECT_LT(rel_l1(same[i].rgba, same[0].rgba), 1e-5) << "voxel U/" << ks[i];
-    EXPECT_LT(rel_l1(same[i].is, same[0].is), 1e-5) << "voxel U/" << ks[i];
-  }
   // Before the particle cell (unit = voxel), the same re-bake changed the look: I_s grew as
   // 1/voxel² (docs/model.md). Measured here for contrast: ΣI_s at U/3 vs U with unit = voxel.
-  const std::string old1 = bake_to(dir, "old1", cell_recipe(kUnit, 0));
-  const std::string old3 = bake_to(dir, "old3", cell_recipe(kUnit / 3, 0));
+  const std::string old1 = bake_to(dir, "old1", cell_recipe(kUnit, kUnit));
+  const std::string old3 = bake_to(dir, "old3", cell_recipe(kUnit / 3, kUnit / 3));
   const shaft::Frame o1 = render_doc(cell_scene(old1, 0.2, "nearest", 2), dir);
   const shaft::Frame o3 = render_doc(cell_scene(old3, 0.6, "nearest", 2), dir);
   const double old_ratio = layer_sum(o3.is) / layer_sum(o1.is);
   EXPECT_GT(old_ratio, 2.0);
 
-  // 2. The preview's knobs (trilinear, step 1 voxel) against a converged render of the
+  // The preview's knobs (trilinear, step 1 voxel) against a converged render of the
   // finest bake (step 0.25 voxel): trilinear filtering blurs each cell edge over a voxel and
   // the step is a voxel, so the error is first order in the voxel and falls as it shrinks.
   const shaft::Frame ref = render_doc(cell_scene(vdb[2], 0.25, "trilinear", 2), dir);
@@ -179,13 +194,231 @@ TEST(ParticleCell, SameImageAtAnyVoxelSizeAndConverges) {
     const shaft::Frame f = render_doc(cell_scene(vdb[i], 1.0, "trilinear", 2), dir);
     err[i] = rel_l1(f.rgba, ref.rgba);
   }
-  std::printf("particle cell: same-sample spread %.2e %.2e; preview error vs converged: U %.4f, U/3 %.4f, "
-              "U/5 %.4f; unit = voxel re-bake U -> U/3 multiplied I_s by %.2f\n",
-              rel_l1(same[1].rgba, same[0].rgba), rel_l1(same[2].rgba, same[0].rgba), err[0], err[1], err[2],
-              old_ratio);
+  std::printf("particle cell: preview error vs converged: U %.4f, U/3 %.4f, U/5 %.4f; unit = voxel re-bake "
+              "U -> U/3 multiplied I_s by %.2f\n",
+              err[0], err[1], err[2], old_ratio);
   EXPECT_LT(err[1], err[0] / 1.5);
   EXPECT_LT(err[2], err[1]);
   EXPECT_LT(err[2], 0.05);
+}
+
+// ---- one particle field, whatever the voxel (issue 30) ------------------------------------
+
+// 28 × 36 × 24 cells of U = 0.05 under a sun from straight above that a ceiling with a slot
+// (z = 1.25, above the box; the slot 0.5 × 1 wide) and a floor (z = 0.15), both shadow
+// casters the camera does not see, turn into a column of light: the neighbour reach (7 U)
+// around it stays inside the box, and no camera ray meets the box's top face inside the
+// column, so the faces, where bakes at different voxels end differently, play no part. The
+// camera looks along the slot's length (a metre of lit dust per ray). Shadows are exact: a
+// shadow map's extent follows the bake's leaf clusters, which moved ΣI_o by 1.7 % (preview)
+// and 2.5 % (draft) between these bakes through the texels at the slot's edges: a voxel
+// dependence of the shadow-map knob, not of the particle field.
+constexpr double kFieldUnit = 0.05;
+
+Json field_recipe(int k) {
+  return {{"version", 1},
+          {"seed", 5},
+          {"domain", {{"shape", "box"}, {"min", {-0.7, -0.9, 0.0}}, {"max", {0.7, 0.9, 1.2}},
+                      {"voxel_size", kFieldUnit / k}, {"unit", kFieldUnit}}},
+          {"density", {{"mu", 1.2}, {"sigma", 0.6}}}};
+}
+
+Json field_scene(const std::string& vdb, const std::string& preset, int seed) {
+  auto quad = [](double x0, double y0, double z, double du, double dv) {
+    return Json{{"type", "quad"}, {"corner", {x0, y0, z}}, {"u", {du, 0, 0}}, {"v", {0, dv, 0}}, {"visible", false}};
+  };
+  return {{"version", 1},
+          {"camera", {{"from", {0.2, -4.0, 0.57}}, {"to", {0.0, 0.0, 0.57}}, {"fov", 14}, {"resolution", {96, 72}}}},
+          {"lights", Json::array({{{"type", "directional"}, {"direction", {0, 0, -1}}, {"intensity", 2.0}}})},
+          {"geometry", Json::array({quad(-1, -1.5, 0.15, 2, 3),                                     // floor
+                                    quad(-1, -1.5, 1.25, 0.75, 3), quad(0.25, -1.5, 1.25, 0.75, 3),  // ceiling
+                                    quad(-0.25, -1.5, 1.25, 0.5, 1.0), quad(-0.25, 0.5, 1.25, 0.5, 1.0)})},
+          {"volume", {{"path", vdb}}},
+          {"model", {{"io_gain", 0.25}}},
+          {"render", {{"preset", preset}, {"seed", seed}, {"shadow", "exact"}}}};
+}
+
+// √(Σ(a − b)² / Σb²) over the R, G, B of the beauty.
+double rel_rmse(const std::vector<float>& a, const std::vector<float>& b) {
+  double num = 0, den = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (i % 4 == 3) continue;
+    num += (double(a[i]) - b[i]) * (double(a[i]) - b[i]);
+    den += double(b[i]) * b[i];
+  }
+  return std::sqrt(num / den);
+}
+
+TEST(ParticleField, SameLookAtVoxelsUHalfAndQuarterUnderEveryPreset) {
+  const std::string dir = test_dir();
+  const int ks[] = {1, 2, 4};
+  std::string vdb[3];
+  for (int i = 0; i < 3; ++i) vdb[i] = bake_to(dir, "f" + std::to_string(ks[i]), field_recipe(ks[i]));
+  for (const char* preset : {"draft", "preview", "final"}) {
+    SCOPED_TRACE(preset);
+    shaft::Frame f[3];
+    for (int i = 0; i < 3; ++i) f[i] = render_doc(field_scene(vdb[i], preset, 0), dir);
+    const double io0 = layer_sum(f[0].io), is0 = layer_sum(f[0].is);
+    ASSERT_GT(io0, 0);
+    ASSERT_GT(is0, 0.05 * io0);  // both terms matter
+    // The seed-to-seed noise of each of the two renders (the step is a voxel: the U/2 render
+    // has half the samples per ray of the U/4 one, and more noise). Two renders of one
+    // picture differ by the RMS of their noises; two pictures differ by more.
+    const double n_half = rel_rmse(render_doc(field_scene(vdb[1], preset, 1), dir).rgba, f[1].rgba);
+    const double n_quarter = rel_rmse(render_doc(field_scene(vdb[2], preset, 1), dir).rgba, f[2].rgba);
+    const double noise = std::sqrt(0.5 * (n_half * n_half + n_quarter * n_quarter));
+    const double half_quarter = rel_rmse(f[1].rgba, f[2].rgba);
+    std::printf("%s: sum I_o U/2, U/4 vs U: x%.4f x%.4f; sum I_s: x%.4f x%.4f; rel. RMSE U/2 vs U/4 %.4f, "
+                "seed 0 vs 1 at U/2 %.4f, at U/4 %.4f\n",
+                preset, layer_sum(f[1].io) / io0, layer_sum(f[2].io) / io0, layer_sum(f[1].is) / is0,
+                layer_sum(f[2].is) / is0, half_quarter, n_half, n_quarter);
+    for (int i = 0; i < 3; ++i)
+      for (int j = i + 1; j < 3; ++j) {
+        EXPECT_NEAR(layer_sum(f[j].io) / layer_sum(f[i].io), 1.0, 0.02) << ks[i] << " " << ks[j];
+        EXPECT_NEAR(layer_sum(f[j].is) / layer_sum(f[i].is), 1.0, 0.02) << ks[i] << " " << ks[j];
+      }
+    EXPECT_LE(half_quarter, 2.0 * noise);
+  }
+}
+
+// Luminance of the beauty's p-th percentile (Rec. 709 weights).
+double luminance_percentile(const shaft::Frame& f, double p) {
+  std::vector<double> y;
+  for (size_t i = 0; i + 3 < f.rgba.size(); i += 4)
+    y.push_back(0.2126 * f.rgba[i] + 0.7152 * f.rgba[i + 1] + 0.0722 * f.rgba[i + 2]);
+  std::sort(y.begin(), y.end());
+  return y[size_t(p * double(y.size() - 1))];
+}
+
+TEST(DefaultUnit, ChangingTheVoxelSizeAloneKeepsTheLook) {
+  // A recipe that leaves domain.unit unset bakes cells of 0.02 at any voxel size, records
+  // them, and draws the same picture at voxel 0.02 and 0.01 (with the unit following the
+  // voxel, as before, I_s grew ~4x for this halving: ConvergesAsTheVoxelShrinks measures it).
+  const std::string dir = test_dir();
+  std::string vdb[2];
+  const double voxels[] = {0.02, 0.01};
+  for (int i = 0; i < 2; ++i) {
+    Json r = field_recipe(1);
+    r["domain"].erase("unit");
+    r["domain"]["voxel_size"] = voxels[i];
+    const shaft::Recipe rec = shaft::parse_recipe(r, dir + "/d.recipe.json");
+    EXPECT_DOUBLE_EQ(rec.domain.unit, shaft::kDefaultUnit);
+    vdb[i] = bake_to(dir, "d" + std::to_string(i), r);
+    EXPECT_DOUBLE_EQ(shaft::read_float_grid(vdb[i], "density")->metaValue<double>("shaft:unit"), 0.02);
+  }
+  const shaft::Frame a = render_doc(field_scene(vdb[0], "preview", 0), dir);
+  const shaft::Frame b = render_doc(field_scene(vdb[1], "preview", 0), dir);
+  const double io = layer_sum(b.io) / layer_sum(a.io), is = layer_sum(b.is) / layer_sum(a.is);
+  const double p99 = luminance_percentile(b, 0.99) / luminance_percentile(a, 0.99);
+  std::printf("default unit: voxel 0.02 -> 0.01: sum I_o x%.4f, sum I_s x%.4f, p99 luminance x%.4f\n", io, is, p99);
+  // Bound: 2 % for the sums (the U -> U/2 test above), 5 % for the 99th percentile of a
+  // 96x72 image (70 pixels above it, 1-spp noise of a few % each).
+  EXPECT_NEAR(io, 1.0, 0.02);
+  EXPECT_NEAR(is, 1.0, 0.02);
+  EXPECT_NEAR(p99, 1.0, 0.05);
+}
+
+// ---- edges only where the dust ends (issue 30) --------------------------------------------
+
+// A box of dust under a spot much wider than it, seen from 10 m: with a hard edge the box's
+// side faces are the sharpest thing in the picture; with domain.falloff (d̄ and the constant
+// I_o ramp to 0 over the last 0.2 m inside the faces) they are no sharper than the dust.
+Json soft_recipe(double falloff) {
+  return {{"version", 1},
+          {"seed", 2},
+          {"domain", {{"shape", "box"}, {"min", {-0.5, -0.5, 0.0}}, {"max", {0.5, 0.5, 1.0}}, {"voxel_size", 0.02},
+                      {"unit", 0.02}, {"falloff", falloff}}}};
+}
+
+Json soft_scene(const std::string& vdb) {
+  return {{"version", 1},
+          {"camera", {{"from", {0.0, -10.0, 0.5}}, {"to", {0.0, 0.0, 0.5}}, {"fov", 8}, {"resolution", {96, 72}}}},
+          {"lights", Json::array({{{"type", "spot"}, {"position", {0.0, 0.0, 3.0}}, {"direction", {0, 0, -1}},
+                                   {"cone_angle", 45}, {"soft_edge", 5}, {"intensity", 4.0}}})},
+          {"volume", {{"path", vdb}}},
+          {"render", {{"preset", "preview"}}}};
+}
+
+struct EdgeSharpness {
+  double edge = 0, inside = 0;  // per row, the largest step between neighbouring pixels; median over rows
+};
+
+// `support`: the hard-edged render, whose I_o marks the box's silhouette in each row.
+EdgeSharpness edge_sharpness(const shaft::Frame& f, const shaft::Frame& support, int band) {
+  const int w = f.width, h = f.height;
+  std::vector<double> edge, inside;
+  for (int y = h / 2 - 10; y < h / 2 + 10; ++y) {  // rows of z ∈ ~[0.2, 0.8]
+    auto lum = [&](int x) {
+      const float* p = &f.rgba[4 * (size_t(y) * w + x)];
+      return 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+    };
+    int l = w, r = -1;
+    for (int x = 0; x < w; ++x)
+      if (support.io[3 * (size_t(y) * w + x) + 1] > 0) l = std::min(l, x), r = std::max(r, x);
+    if (r - l < 3 * band) continue;
+    double e = 0, in = 0;
+    for (int x = std::max(0, l - 2); x < l + band; ++x) e = std::max(e, std::fabs(lum(x + 1) - lum(x)));
+    for (int x = r - band; x < std::min(w - 1, r + 2); ++x) e = std::max(e, std::fabs(lum(x + 1) - lum(x)));
+    const int c = (l + r) / 2;
+    for (int x = c - band; x < c + band; ++x) in = std::max(in, std::fabs(lum(x + 1) - lum(x)));
+    edge.push_back(e);
+    inside.push_back(in);
+  }
+  EdgeSharpness s;
+  if (edge.empty()) return s;
+  std::sort(edge.begin(), edge.end());
+  std::sort(inside.begin(), inside.end());
+  s.edge = edge[edge.size() / 2];
+  s.inside = inside[inside.size() / 2];
+  return s;
+}
+
+TEST(SoftBoundary, NoBoxFaceInABeamWiderThanTheDust) {
+  const std::string dir = test_dir();
+  const std::string hard = bake_to(dir, "hard", soft_recipe(0.0));
+  const std::string soft = bake_to(dir, "soft", soft_recipe(0.2));
+  // The ramp is in the grid: d̄ is 0 on the faces' voxels, and the boundary is recorded.
+  auto g = shaft::read_float_grid(soft, "density");
+  EXPECT_TRUE(g->metaValue<std::string>("shaft:boundary").find("\"falloff\":0.2") != std::string::npos);
+  EXPECT_FALSE(shaft::read_float_grid(hard, "density")->getMetadata<openvdb::StringMetadata>("shaft:boundary") != nullptr);
+  EXPECT_EQ(g->tree().getValue(openvdb::Coord(25, 0, 25)), 0.f);  // x = 0.5, the face
+  const shaft::Frame fh = render_doc(soft_scene(hard), dir);
+  const shaft::Frame fs = render_doc(soft_scene(soft), dir);
+  // 0.2 m at 10 m is ~11 pixels here: bands of 12.
+  const EdgeSharpness h = edge_sharpness(fh, fh, 12), s = edge_sharpness(fs, fh, 12);
+  std::printf("largest step between pixels, median over rows: hard edge %.4f (inside %.4f), falloff 0.2: %.4f "
+              "(inside %.4f)\n",
+              h.edge, h.inside, s.edge, s.inside);
+  ASSERT_GT(h.inside, 0);
+  EXPECT_GT(h.edge, 1.2 * h.inside);  // the defect: the face is sharper than the dust (1.49x measured)
+  EXPECT_LE(s.edge, s.inside);        // with the soft boundary it is not
+  // The dust inside the ramp keeps its look: the centre column's brightness is the same.
+  double ch = 0, cs = 0;
+  for (int y = fh.height / 2 - 10; y < fh.height / 2 + 10; ++y) {
+    ch += fh.io[3 * (size_t(y) * fh.width + fh.width / 2) + 1];
+    cs += fs.io[3 * (size_t(y) * fs.width + fs.width / 2) + 1];
+  }
+  EXPECT_NEAR(cs / ch, 0.8, 0.1);  // the centre ray crosses 0.2 m of ramp at the front and back (of 1 m)
+}
+
+TEST(SoftBoundary, AMalformedBoundaryIsAnInputErrorNamingIt) {
+  const std::string dir = test_dir();
+  const std::string soft = bake_to(dir, "soft", soft_recipe(0.2));
+  openvdb::io::File in(soft);
+  in.open();
+  openvdb::GridPtrVec grids;
+  for (const char* name : {"density", "direction"}) grids.push_back(in.readGrid(name));
+  in.close();
+  grids[0]->insertMeta("shaft:boundary", openvdb::StringMetadata(R"({"shape": "blob", "falloff": 0.2})"));
+  const std::string bad = dir + "/bad.vdb";
+  openvdb::io::File(bad).write(grids);
+  try {
+    render_doc(soft_scene(bad), dir);
+    FAIL() << "no error";
+  } catch (const shaft::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("shaft:boundary"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad.vdb"), std::string::npos) << e.what();
+  }
 }
 
 // ---- no light through walls --------------------------------------------------------------

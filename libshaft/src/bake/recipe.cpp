@@ -96,11 +96,14 @@ const Schema<DomainSpec>& domain_schema() {
     Schema<DomainSpec> d("where the grids are active");
     d.number("voxel_size", &DomainSpec::voxel_size, 0.02, kWorld,
              "edge of one voxel (an accuracy knob once unit is fixed)", Range::left_open(0, 1e9));
-    d.number(
-        "unit", &DomainSpec::unit, [](const DomainSpec& v) { return v.voxel_size; }, "voxel_size", kWorld,
-        "particle cell, the paper's unit space: white driver and hashed directions are constant per cell "
-        "(default: voxel_size)",
-        Range::left_open(0, 1e9));
+    d.number("unit", &DomainSpec::unit, kDefaultUnit, kWorld,
+             "particle cell, the paper's unit space: white driver and hashed directions belong to the cell, "
+             "interpolated between cell centres (a length: changing voxel_size keeps the look)",
+             Range::left_open(0, 1e9));
+    d.number("falloff", &DomainSpec::falloff, 0.0, kWorld,
+             "soft boundary: width over which d and the paper model's I_o ramp to 0 toward the domain's surface (0: "
+             "a hard edge)",
+             Range::closed(0, 1e9));
     d.choice<S>("shape", &DomainSpec::shape, {{"box", S::kBox}, {"sphere", S::kSphere}, {"cone", S::kCone}}, "box",
                 "region whose voxels are active");
     d.vec3("min", &DomainSpec::min, {-1, -1, -1}, kWorld, "box minimum corner").when("shape", {"box"});

@@ -243,6 +243,20 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
       throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:unit = " + std::to_string(unit) +
                        ": expected a particle cell within 1e6 of the voxel size " +
                        std::to_string(impl_->density->voxelSize()[0]));
+    // The soft boundary (docs/model.md "Edges only where the dust ends"): the grid's own entry.
+    impl_->file_voxel = impl_->density->voxelSize()[0];
+    if (const auto b = impl_->density->getMetadata<openvdb::StringMetadata>("shaft:boundary")) {
+      try {
+        double falloff = 0;
+        const DomainShape shape = DomainShape::from_json(Json::parse(b->value()), falloff);
+        if (!(falloff > 0) || !std::isfinite(falloff)) throw std::invalid_argument("falloff not positive");
+        impl_->boundary = shape;
+        impl_->boundary_falloff = falloff;
+      } catch (const std::exception& e) {
+        throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:boundary: expected the " +
+                         "domain shaft-bake records (" + e.what() + ")");
+      }
+    }
   } catch (const openvdb::Exception& e) {
     throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
   }
@@ -261,6 +275,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   info_.density_grid = desc.density_grid;
   info_.direction_grid = desc.direction_grid;
   info_.has_direction = bool(impl_->direction);
+  if (impl_->boundary) info_.boundary_falloff = impl_->boundary_falloff * impl_->voxel_size / impl_->file_voxel;
   info_.voxel_size = impl_->voxel_size;
   info_.active_voxels = dg.activeVoxelCount();
   if (info_.active_voxels == 0)

@@ -4,11 +4,13 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/RayIntersector.h>
 
+#include "shaft/core/domain_shape.h"
 #include "shaft/render/medium.h"
 
 namespace shaft {
@@ -50,6 +52,10 @@ struct Medium::Impl {
   std::vector<uint8_t> span_table;
   openvdb::Coord span_lo;
   int span_dim[3] = {0, 0, 0};
+  // The soft boundary recorded by shaft-bake, in the file's world units (index × file_voxel).
+  std::optional<DomainShape> boundary;
+  double boundary_falloff = 0;  // file world units
+  double file_voxel = 1;        // the grid's voxel size in the file, before volume.scale
 };
 
 namespace medium_detail {

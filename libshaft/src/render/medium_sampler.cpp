@@ -29,6 +29,11 @@ class VdbSampler final : public Medium::Sampler {
       span_table_.flags = m.span_table.data();
       for (int i = 0; i < 3; ++i) span_table_.dim[i] = m.span_dim[i], span_table_.lo[i] = m.span_lo[i];
     }
+    if (m.boundary) {
+      boundary_ = &*m.boundary;
+      boundary_falloff_ = m.boundary_falloff;
+      file_voxel_ = m.file_voxel;
+    }
   }
   VdbSampler(const openvdb::FloatGrid& density, const openvdb::Vec3SGrid* direction, const Intersector* master,
              double voxel_size, float max_value)
@@ -157,6 +162,13 @@ class VdbSampler final : public Medium::Sampler {
     return dvec3(v[0], v[1], v[2]) / len;
   }
 
+  double presence(const dvec3& p) const override {
+    if (!boundary_) return 1.0;
+    // The file's world point: the grid's index (through the scene's placement) times its voxel.
+    const openvdb::Vec3d x = to_index(p) * file_voxel_;
+    return boundary_->ramp(x[0], x[1], x[2], boundary_falloff_);
+  }
+
   dvec3 voxel_centre(const glm::ivec3& c) const override {
     const openvdb::Vec3d w = fwd_.transform(openvdb::Vec3d(c.x, c.y, c.z));
     return {w[0], w[1], w[2]};
@@ -191,6 +203,8 @@ class VdbSampler final : public Medium::Sampler {
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
   std::optional<Intersector> inter_;  // without a span table only
   double voxel_size_;
+  const DomainShape* boundary_ = nullptr;  // the recorded soft boundary, if any
+  double boundary_falloff_ = 0, file_voxel_ = 1;
   openvdb::Mat4d fwd_, inv_, dinv_;
   std::vector<VdbRay::TimeSpan> hits_;
   // The 2×2×2 block of leaf nodes at block_origin_ (+8 per axis) of the last trilinear

@@ -202,6 +202,7 @@ PaperIntegrator::PaperIntegrator(const ModelParams& model, const RenderParams& r
                                  std::vector<LitLight> lights, const Geometry* occluders)
     : Integrator(model, render, medium, std::move(lights), 1.f) {
   reach_ = neighbour_reach(model_, voxel_size_, unit_);
+  has_boundary_ = medium.info().boundary_falloff > 0;
   // The Sun05 evaluator with the Phong exponents whose G_n tables are built up front
   // (lock-free lookups).
   if (needs_direction(model_)) {
@@ -472,13 +473,25 @@ void PaperIntegrator::march(State& st, const dvec3& o, const dvec3& d, double t_
       }
       if (skip_dark && dark(R)) continue;
       bool active = false;
-      const float dbar = st.sampler->density(R, trilinear, active);
+      float dbar = st.sampler->density(R, trilinear, active);
       if (!active) continue;
+      // A soft boundary (domain.falloff, docs/model.md "Edges only where the dust ends"): the
+      // bake stored d̄·p, p the ramp to the domain's surface. The paper's model reads the dust
+      // as it is inside (d̄ = stored / p) and weights the whole sample, I_o and I_s, by p: the
+      // dust thins out toward the faces instead of turning into sparse dust, which the
+      // paper's T_sp makes brighter.
+      double weight = step_;
+      if (has_boundary_) {
+        const double p = st.sampler->presence(R);
+        if (!(p > 0)) continue;
+        dbar = float(std::min(1.0, double(dbar) / p));
+        weight *= p;
+      }
       ++out.steps;  // the samples evaluated: active and not provably dark
       dvec3 io, is;
       shade(st, R, dbar, io, is, d);
-      out.io += io * step_;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0
-      out.is += is * step_;
+      out.io += io * weight;  // Eq. 1 × Δ: a Riemann sum that converges as Δ → 0
+      out.is += is * weight;
     }
   }
   st.stats.steps += out.steps;

@@ -58,6 +58,7 @@ class PaperIntegrator final : public Integrator {
   }
 
   double reach_;
+  bool has_boundary_ = false;  // the grid records a soft boundary: the constant I_o fades with it
   const Geometry* occluders_ = nullptr;
   /// Built only when the I_s term is on (table mode builds its tables on first use).
   std::optional<sun05::Evaluator> sun_;
