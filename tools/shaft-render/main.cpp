@@ -10,7 +10,6 @@
 #include <cstdlib>
 #include <exception>
 #include <filesystem>
-#include <ctime>
 #include <optional>
 #include <string>
 #include <vector>
@@ -19,7 +18,6 @@
 #include <tbb/task_group.h>
 
 #include "shaft/core/error.h"
-#include "shaft/core/file_hash.h"
 #include "shaft/core/frames.h"
 #include "shaft/core/output_file.h"
 #include "shaft/core/progress.h"
@@ -27,6 +25,7 @@
 #include "shaft/io/image_io.h"
 #include "shaft/render/diagnostics.h"
 #include "shaft/render/fingerprint.h"
+#include "shaft/render/frame_header.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/medium.h"
@@ -54,13 +53,6 @@ struct Options {
   long long seed = -1;
   bool quiet = false, help_scene = false;
 };
-
-std::string iso_time() {
-  char buf[32];
-  const std::time_t t = std::time(nullptr);
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&t));
-  return buf;
-}
 
 bool ends_with_exr(const std::string& path) {
   if (path.size() < 4) return false;
@@ -182,12 +174,7 @@ class InputDigests {
   InputDigests(const shaft::Scene& scene, const std::vector<std::string>& inputs) {
     group_.run([this, &scene] { capture(fp_error_, [&] { fp_ = shaft::fingerprint(scene); }); });
     group_.run([this, &inputs] {
-      capture(hash_error_, [&] {
-        shaft::Json hashes = shaft::Json::object();
-        for (const auto& in : inputs)
-          hashes[std::filesystem::absolute(in).lexically_normal().string()] = shaft::file_sha256(in);
-        hashes_ = hashes.dump();
-      });
+      capture(hash_error_, [&] { hashes_ = shaft::input_sha256_json(inputs); });
     });
   }
   InputDigests(const InputDigests&) = delete;
@@ -334,28 +321,11 @@ FrameResult render_frame(const Options& o, const shaft::Scene& scene, const shaf
   if (!o.resume) clock.lap("digests");
   const auto& st = frame.stats;
 
-  std::map<std::string, std::string> attrs;
-  attrs["shaft:scene"] = scene.resolved.dump();
-  attrs["shaft:version"] = "shaft-render " + shaft::version();
-  attrs["shaft:libraries"] = shaft::library_versions();
-  attrs["shaft:seed"] = std::to_string(scene.render.seed);
-  attrs["shaft:render_seconds"] = std::to_string(st.seconds);
-  attrs["shaft:setup_seconds"] = std::to_string(st.setup_seconds);
-  // The once-per-process Sun05 table build is part of the setup but no knob's cost
-  // (bench/trade_study.py takes it out); it was built during setup iff the table is used.
-  if (shaft::needs_direction(scene.model) && scene.render.sun05 == shaft::Sun05Mode::kTable)
-    attrs["shaft:sun05_table_seconds"] = std::to_string(shaft::sun05::default_table_build_seconds());
-  attrs["shaft:date"] = iso_time();
-  attrs["shaft:volume"] = mi.path;
-  attrs["shaft:scene_file"] = std::filesystem::absolute(o.scene).lexically_normal().string();
-  attrs["shaft:command_line"] = o.command_line;
-  attrs["shaft:input_hashes"] = input_hashes;
-  const std::map<std::string, std::array<double, 16>> matrices{
-      {"worldToCamera", shaft::world_to_camera(scene.camera)}, {"worldToNDC", shaft::world_to_ndc(scene.camera)}};
-  attrs["shaft:fingerprint"] = fp.id;
-  attrs["shaft:inputs"] = fp.inputs;
-  if (region) attrs["shaft:region"] = out_region.text();
-  shaft::write_exr(output, frame, attrs, matrices, scene.camera.pixel_aspect);
+  shaft::FrameHeaderRun run;
+  run.scene_file = o.scene;
+  run.command_line = o.command_line;
+  if (region) run.region = out_region;
+  shaft::write_frame_exr(output, frame, shaft::frame_header(scene, frame, mi, fp, input_hashes, run));
   clock.lap("write exr");
   // One pass over the beauty's luminance (linear-time selection) serves the auto exposure,
   // the all-black warning and the report.
