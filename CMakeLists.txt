@@ -89,6 +89,7 @@ set_target_properties(shaft PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(shaft_tool_common STATIC tools/common/tool_common.cpp)
 target_include_directories(shaft_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools/common)
 target_link_libraries(shaft_tool_common PUBLIC shaft CLI11::CLI11 PRIVATE shaft_warnings)
+set_target_properties(shaft_tool_common PROPERTIES POSITION_INDEPENDENT_CODE ON)  # also in the Python module
 
 foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
   file(GLOB _tool_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/${tool}/*.cpp)
@@ -97,6 +98,27 @@ foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
     target_link_libraries(${tool} PRIVATE shaft_tool_common shaft_warnings)
   endif()
 endforeach()
+
+# ---- the Python module (tools/python, docs/python.md) ----------------------------
+# Against Debian's /usr/bin/python3 (3.11), the interpreter Debian's Blender embeds; not
+# another python3 on PATH. On by default when pybind11 (pybind11-dev) is found.
+set(SHAFT_PYTHON_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The Python the shaft module is built for")
+set(_py_found OFF)
+if(EXISTS ${SHAFT_PYTHON_EXECUTABLE} AND NOT SHAFT_SANITIZE AND NOT SHAFT_FUZZ)
+  set(Python_EXECUTABLE ${SHAFT_PYTHON_EXECUTABLE})
+  find_package(Python 3.11 EXACT QUIET COMPONENTS Interpreter Development.Module)
+  if(Python_FOUND)
+    find_package(pybind11 CONFIG QUIET)
+    set(_py_found ${pybind11_FOUND})
+  endif()
+endif()
+option(SHAFT_BUILD_PYTHON "Build the shaft Python module (needs pybind11-dev)" ${_py_found})
+if(SHAFT_BUILD_PYTHON)
+  if(NOT pybind11_FOUND)
+    find_package(pybind11 CONFIG REQUIRED)
+  endif()
+  add_subdirectory(tools/python)
+endif()
 
 # ---- tests ---------------------------------------------------------------------
 if(SHAFT_BUILD_TESTS)

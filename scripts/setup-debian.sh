@@ -10,6 +10,7 @@ PKGS=(
   libopenvdb-tools python3-openvdb openexr
   clang libclang-rt-14-dev
   python3 python3-numpy python3-matplotlib python3-pil
+  pybind11-dev python3-pybind11 python3-pytest python3-jsonschema
   blender python3-openimageio
   slurmctld slurmd slurm-client munge iproute2 openimageio-tools
 )

@@ -1,0 +1,304 @@
+// shaft.Renderer and shaft.Frame: what a frame needs (the grids as a Medium, the Embree
+// geometry, the lights' shadow maps in a RenderCache; the Sun05 tables are per process),
+// kept across renders and rebuilt only when a change of the scene invalidates it.
+#include <sys/stat.h>
+
+#include <cctype>
+#include <cstdio>
+#include <memory>
+#include <optional>
+
+#include <pybind11/numpy.h>
+#include <pybind11/stl.h>
+
+#include "common.h"
+#include "scene_obj.h"
+#include "shaft/core/error.h"
+#include "shaft/core/output_file.h"
+#include "shaft/io/image_io.h"
+#include "shaft/render/fingerprint.h"
+#include "shaft/render/frame_header.h"
+#include "shaft/render/geometry.h"
+#include "shaft/render/medium.h"
+#include "shaft/render/region.h"
+#include "shaft/render/render.h"
+
+namespace shaft::python {
+namespace {
+
+struct FrameObj {
+  Frame frame;
+  Scene scene;  // as rendered (the header records it)
+  MediumInfo medium;
+  std::string scene_file;  // "" for a scene made from a dict
+  std::vector<std::string> inputs;
+  std::optional<PixelRegion> region;
+  py::dict rebuilt;  // what the renderer rebuilt for this frame
+};
+
+// Identity of a file's content as the file system sees it: a rewrite (shaft-bake's rename)
+// or an edit changes it.
+std::string file_state(const std::string& path) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return path + ":missing;";
+  char buf[160];
+  std::snprintf(buf, sizeof buf, ":%llu:%llu:%lld:%lld.%09ld;", (unsigned long long)st.st_dev,
+                (unsigned long long)st.st_ino, (long long)st.st_size, (long long)st.st_mtim.tv_sec,
+                (long)st.st_mtim.tv_nsec);
+  return path + buf;
+}
+
+std::string num(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g,", v);
+  return buf;
+}
+
+// What the loaded Medium depends on.
+std::string medium_key(const Scene& s) {
+  const VolumeDesc& v = s.volume;
+  return file_state(v.path) + v.density_grid + ";" + v.direction_grid + ";" + num(v.translate.x) + num(v.translate.y) +
+         num(v.translate.z) + num(v.scale) + (needs_direction(s.model) ? "dir" : "nodir");
+}
+
+// What the Embree geometry depends on: the resolved items and the OBJ files' content.
+std::string geometry_key(const Scene& s) {
+  std::string k = s.resolved.contains("geometry") ? s.resolved["geometry"].dump() : std::string();
+  for (const auto& g : s.geometry)
+    if (g.kind == GeometryKind::kObj) k += file_state(g.path);
+  return k;
+}
+
+struct Renderer {
+  std::shared_ptr<SceneObj> scene;
+  int threads = 0;
+  py::object progress;
+  std::unique_ptr<Medium> medium;
+  std::string medium_id;
+  std::unique_ptr<Geometry> geometry;
+  std::string geometry_id;
+  std::unique_ptr<RenderCache> cache = std::make_unique<RenderCache>();
+  size_t medium_loads = 0, geometry_builds = 0;
+  bool busy = false;  // a render in progress (guarded by the GIL)
+
+  std::shared_ptr<FrameObj> render(const std::optional<PixelRegion>& region) {
+    if (busy) throw py::value_error("this Renderer is rendering already (in another thread); use one Renderer per thread");
+    busy = true;
+    struct Idle {
+      bool& b;
+      ~Idle() { b = false; }
+    } idle{busy};
+    auto out = std::make_shared<FrameObj>();
+    out->scene = scene->scene;
+    out->scene_file = scene->from_file ? scene->file : std::string();
+    out->region = region;
+    const Scene& s = out->scene;
+    const std::string mid = medium_key(s), gid = geometry_key(s);
+    const bool load = !medium || mid != medium_id, build = !geometry || gid != geometry_id;
+    const size_t built_before = cache->built;
+    run_job(threads, progress, [&](Progress& p) {
+      const bool need_direction = needs_direction(s.model);
+      // As shaft-render: the frame, the shadow maps and (when they are loaded) the grids
+      // against the machine's available memory, before anything large is allocated.
+      const double frame_bytes = estimate_frame_memory(s, region);
+      const double grid_bytes = load ? estimate_grid_memory(s.volume, need_direction) : 0.0;
+      check_memory(frame_bytes + grid_bytes, 0,
+                   scene->file + ": this render (frame and " + std::to_string(s.lights.size()) + " shadow map(s) " +
+                       format_bytes(frame_bytes) + ", grids " + format_bytes(grid_bytes) + ")",
+                   "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
+      if (load || build) cache = std::make_unique<RenderCache>();  // maps of other grids or geometry
+      if (load) {
+        medium.reset();
+        medium_id.clear();
+        medium = std::make_unique<Medium>(s.volume, need_direction);
+        medium_id = mid;
+        ++medium_loads;
+      }
+      if (build) {
+        geometry.reset();
+        geometry_id.clear();
+        geometry = std::make_unique<Geometry>(s.geometry);
+        geometry_id = gid;
+        ++geometry_builds;
+      }
+      out->frame = shaft::render(s, *medium, *geometry, p, region, cache.get());
+    });
+    out->medium = medium->info();
+    out->inputs.clear();
+    if (!out->scene_file.empty()) out->inputs.push_back(out->scene_file);
+    out->inputs.push_back(s.volume.path);
+    for (const auto& g : s.geometry)
+      if (g.kind == GeometryKind::kObj) out->inputs.push_back(g.path);
+    out->rebuilt["medium"] = load;
+    out->rebuilt["geometry"] = build;
+    out->rebuilt["shadow_maps"] = cache->built != built_before;
+    return out;
+  }
+};
+
+py::array layer(const py::object& self, std::vector<float>& data, int channels) {
+  FrameObj& f = self.cast<FrameObj&>();
+  std::vector<py::ssize_t> shape{f.frame.height, f.frame.width};
+  if (channels > 1) shape.push_back(channels);
+  py::array a(py::dtype::of<float>(), shape, {}, data.data(), self);  // a view: the Frame is its base
+  a.attr("flags").attr("writeable") = false;
+  return a;
+}
+
+bool ends_with_exr(const std::string& path) {
+  if (path.size() < 4) return false;
+  std::string ext = path.substr(path.size() - 4);
+  for (char& c : ext) c = char(std::tolower(static_cast<unsigned char>(c)));
+  return ext == ".exr";
+}
+
+std::string default_command_line() {
+  const py::module_ sys = py::module_::import("sys");
+  py::list argv;
+  argv.append(sys.attr("executable"));
+  for (const auto& a : sys.attr("argv")) argv.append(a);
+  return "python: " + py::module_::import("shlex").attr("join")(argv).cast<std::string>();
+}
+
+void write_exr_file(const FrameObj& f, const std::string& path, const std::string& preview,
+                    const std::string& command_line) {
+  if (!ends_with_exr(path))
+    raise_input_error(path + ": the output is a multi-layer float EXR; name it *.exr (for a picture give "
+                      "preview=NAME.png or NAME.jpg)");
+  if (!preview.empty() && preview_format(preview) == PreviewFormat::kUnknown)
+    raise_input_error("preview " + preview + ": expected a name ending in .png, .jpg or .jpeg");
+  py::gil_scoped_release release;
+  refuse_output_over_input(path, f.inputs, "path");
+  if (!preview.empty()) refuse_output_over_input(preview, f.inputs, "preview");
+  const RenderFingerprint fp = fingerprint(f.scene);
+  const std::string hashes = input_sha256_json(f.inputs);
+  FrameHeaderRun run;
+  run.scene_file = f.scene_file;
+  run.command_line = command_line;
+  run.region = f.region;
+  write_frame_exr(path, f.frame, frame_header(f.scene, f.frame, f.medium, fp, hashes, run));
+  if (!preview.empty())
+    write_preview(preview, f.frame, f.scene.render.exposure_auto ? auto_exposure(f.frame) : f.scene.render.exposure);
+}
+
+std::optional<PixelRegion> region_arg(const Scene& s, const py::handle& region) {
+  if (region.is_none()) return std::nullopt;
+  if (py::isinstance<py::str>(region)) return parse_region(region.cast<std::string>(), s.camera.width, s.camera.height);
+  std::vector<int> r;
+  try {
+    r = region.cast<std::vector<int>>();
+  } catch (const py::cast_error&) {
+  }
+  if (r.size() != 4) throw py::type_error("region: expected (x0, y0, x1, y1) or \"X0,Y0,X1,Y1\"");
+  return parse_region(std::to_string(r[0]) + "," + std::to_string(r[1]) + "," + std::to_string(r[2]) + "," +
+                          std::to_string(r[3]),
+                      s.camera.width, s.camera.height);
+}
+
+}  // namespace
+
+void bind_renderer(py::module_& m) {
+  py::class_<FrameObj, std::shared_ptr<FrameObj>>(m, "Frame", R"(A rendered frame: its layers as read-only float32 numpy views (no copy; the
+Frame stays alive while a view does), row 0 the top of the image.)")
+      .def_property_readonly("beauty", [](py::object self) { return layer(self, self.cast<FrameObj&>().frame.rgba, 4); },
+                             "R, G, B, A (h, w, 4)")
+      .def_property_readonly("io", [](py::object self) { return layer(self, self.cast<FrameObj&>().frame.io, 3); },
+                             "Io.R/G/B (h, w, 3)")
+      .def_property_readonly("is_", [](py::object self) { return layer(self, self.cast<FrameObj&>().frame.is, 3); },
+                             "Is.R/G/B (h, w, 3) (also frame.layers['is'])")
+      .def_property_readonly("depth", [](py::object self) { return layer(self, self.cast<FrameObj&>().frame.depth, 1); },
+                             "depth.Z (h, w): distance to the first visible surface, inf where none")
+      .def_property_readonly("steps", [](py::object self) { return layer(self, self.cast<FrameObj&>().frame.steps, 1); },
+                             "steps.Y (h, w): march samples per camera ray")
+      .def_property_readonly("layers", [](py::object self) {
+        FrameObj& f = self.cast<FrameObj&>();
+        py::dict d;
+        d["beauty"] = layer(self, f.frame.rgba, 4);
+        d["io"] = layer(self, f.frame.io, 3);
+        d["is"] = layer(self, f.frame.is, 3);
+        d["depth"] = layer(self, f.frame.depth, 1);
+        d["steps"] = layer(self, f.frame.steps, 1);
+        return d;
+      })
+      .def_property_readonly("width", [](const FrameObj& f) { return f.frame.width; })
+      .def_property_readonly("height", [](const FrameObj& f) { return f.frame.height; })
+      .def_property_readonly("origin", [](const FrameObj& f) { return py::make_tuple(f.frame.x0, f.frame.y0); },
+                             "The buffers' top-left pixel in the full frame (a region render).")
+      .def_property_readonly("scene", [](const FrameObj& f) { return from_json(f.scene.resolved); },
+                             "The resolved scene it was rendered from.")
+      .def_property_readonly("stats", [](const FrameObj& f) {
+        const RenderStats& s = f.frame.stats;
+        py::dict d;
+        d["pixels"] = s.pixels;
+        d["camera_rays"] = s.camera_rays;
+        d["surface_hits"] = s.surface_hits;
+        d["steps"] = s.steps;
+        d["shadow_queries"] = s.shadow_queries;
+        d["neighbours"] = s.neighbours;
+        d["segment_queries"] = s.segment_queries;
+        d["nonfinite"] = s.nonfinite;
+        d["seconds"] = s.seconds;
+        d["setup_seconds"] = s.setup_seconds;
+        d["peak_memory"] = s.peak_memory;
+        d["shadow"] = s.shadow;
+        d["rebuilt"] = f.rebuilt;
+        return d;
+      })
+      .def("write_exr", [](const FrameObj& f, const py::handle& path, const py::handle& preview, const py::object& command_line) {
+        write_exr_file(f, path_arg(path, "path"), preview.is_none() ? std::string() : path_arg(preview, "preview"),
+                       command_line.is_none() ? default_command_line() : command_line.cast<std::string>());
+      }, py::arg("path"), py::arg("preview") = py::none(), py::arg("command_line") = py::none(),
+         "Writes the EXR shaft-render writes (same layers, same header attributes), and optionally the sRGB "
+         "preview (PNG or JPEG, the scene's render.exposure).")
+      .def("write_preview", [](const FrameObj& f, const py::handle& path, const py::object& exposure) {
+        const std::string p = path_arg(path, "path");
+        const double e = !exposure.is_none() ? exposure.cast<double>()
+                         : f.scene.render.exposure_auto ? auto_exposure(f.frame) : f.scene.render.exposure;
+        py::gil_scoped_release release;
+        write_preview(p, f.frame, e);
+      }, py::arg("path"), py::arg("exposure") = py::none(),
+         "Writes the exposed, tone-mapped sRGB preview (exposure in stops; default: the scene's).")
+      .def("auto_exposure", [](const FrameObj& f) { return auto_exposure(f.frame); });
+
+  py::class_<Renderer, std::shared_ptr<Renderer>>(m, "Renderer", R"(Renders a Scene, keeping what frames share.
+
+Kept across render() calls and rebuilt only when the scene's change invalidates it: the
+grids (volume.* or the .vdb file changes), the Embree geometry (geometry changes), the
+lights' shadow maps (the library's RenderCache key: lights, shadow knobs, the volume's
+bounds, neighbour reach, ray offset). Images are bit-identical to a fresh Renderer's.)")
+      .def(py::init([](const std::shared_ptr<SceneObj>& scene, const py::handle& threads, const py::object& progress) {
+             auto r = std::make_shared<Renderer>();
+             r->scene = scene;
+             r->threads = threads_arg(threads);
+             r->progress = progress;
+             return r;
+           }),
+           py::arg("scene"), py::kw_only(), py::arg("threads") = py::none(), py::arg("progress") = py::none())
+      .def("render", [](Renderer& r, const py::handle& region) { return r.render(region_arg(r.scene->scene, region)); },
+           py::arg("region") = py::none(),
+           "Renders the scene as it is now (the whole frame, or region (x0, y0, x1, y1)); returns a Frame. The GIL is "
+           "released; Ctrl-C raises shaft.Cancelled (a KeyboardInterrupt).")
+      .def_property_readonly("scene", [](const Renderer& r) { return r.scene; })
+      .def_property("threads", [](const Renderer& r) { return r.threads > 0 ? py::object(py::int_(r.threads)) : py::object(py::none()); },
+                    [](Renderer& r, const py::handle& t) { r.threads = threads_arg(t); })
+      .def_property("progress", [](const Renderer& r) { return r.progress; },
+                    [](Renderer& r, const py::object& p) { r.progress = p; })
+      .def_property_readonly("counts", [](const Renderer& r) {
+        py::dict d;
+        d["medium_loads"] = r.medium_loads;
+        d["geometry_builds"] = r.geometry_builds;
+        d["shadow_maps_built"] = r.cache->built;
+        d["shadow_maps_reused"] = r.cache->reused;
+        return d;
+      }, "How often the grids were loaded, the geometry built, and the shadow maps built or reused (since the last "
+         "load or build).")
+      .def("clear", [](Renderer& r) {
+        r.cache = std::make_unique<RenderCache>();
+        r.medium.reset();
+        r.geometry.reset();
+        r.medium_id.clear();
+        r.geometry_id.clear();
+      }, "Drops everything kept (the next render loads and builds afresh).");
+}
+
+}  // namespace shaft::python
