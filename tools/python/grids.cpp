@@ -171,12 +171,16 @@ Grids from_numpy(const py::handle& density_obj, const py::handle& direction_obj,
   // The grids' memory, at worst every voxel active: 4 (density) + 12 (direction) bytes each.
   check_memory(double(d.size()) * (v ? 16.0 : 4.0) * 1.1, 0, "shaft.Grids.from_numpy: the grids", "use smaller arrays");
   Grids g;
+  // Everything of Python read before the GIL is released.
+  const bool d32 = d.dtype().equal(py::dtype::of<float>()), v32 = v && v->dtype().equal(py::dtype::of<float>());
+  const void* d_data = d.data();
+  const void* v_data = v ? v->data() : nullptr;
   {
     py::gil_scoped_release release;
     auto transform = openvdb::math::Transform::createLinearTransform(vs);
     transform->postTranslate(openvdb::Vec3d(origin[0], origin[1], origin[2]));
-    g.grids.density = d.dtype().equal(py::dtype::of<float>()) ? density_from(static_cast<const float*>(d.data()), box)
-                                                              : density_from(static_cast<const double*>(d.data()), box);
+    g.grids.density = d32 ? density_from(static_cast<const float*>(d_data), box)
+                          : density_from(static_cast<const double*>(d_data), box);
     g.grids.density->setTransform(transform);
     g.grids.density->setName(density_name);
     g.grids.density->setGridClass(openvdb::GRID_FOG_VOLUME);
@@ -184,8 +188,8 @@ Grids from_numpy(const py::handle& density_obj, const py::handle& direction_obj,
     if (v) {
       auto dir = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
       dir->tree().topologyUnion(g.grids.density->tree());
-      if (v->dtype().equal(py::dtype::of<float>())) fill_direction(*dir, static_cast<const float*>(v->data()), box);
-      else fill_direction(*dir, static_cast<const double*>(v->data()), box);
+      if (v32) fill_direction(*dir, static_cast<const float*>(v_data), box);
+      else fill_direction(*dir, static_cast<const double*>(v_data), box);
       dir->setTransform(transform->copy());
       dir->setName(direction_name);
       dir->setGridClass(openvdb::GRID_UNKNOWN);
