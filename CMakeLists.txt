@@ -177,6 +177,18 @@ if(SHAFT_BUILD_TESTS)
   add_test(NAME foreign_grids COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/foreign_grids.py
            $<TARGET_FILE_DIR:shaft-bake>)
   set_tests_properties(foreign_grids PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # The Python module's tests (tests/python, docs/python.md): pytest on /usr/bin/python3 with
+  # the build tree's module, one CTest test per file.
+  if(TARGET _shaft)
+    file(GLOB SHAFT_PYTHON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/python/test_*.py)
+    foreach(script ${SHAFT_PYTHON_TESTS})
+      get_filename_component(name ${script} NAME_WE)
+      string(REPLACE "test_" "python." name ${name})
+      add_test(NAME ${name} COMMAND ${SHAFT_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${script})
+      set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT
+        "PYTHONPATH=${SHAFT_PYTHON_DIR};SHAFT_BUILD_DIR=${CMAKE_CURRENT_BINARY_DIR};SHAFT_CACHE_DIR=${CMAKE_CURRENT_BINARY_DIR}/test-cache")
+    endforeach()
+  endif()
   # Blender tests (docs/blender.md): scripts run headless by Blender 3.4, each its own CTest
   # test, outside the gtest binary (so the ASan pass does not run them again). An uncaught
   # exception in a script fails its test (--python-exit-code; without it Blender exits 0).

@@ -96,6 +96,7 @@ struct Renderer {
     const std::string mid = medium_key(s), gid = geometry_key(s);
     const bool load = !medium || mid != medium_id, build = !geometry || gid != geometry_id;
     const size_t built_before = cache->built;
+    bool new_cache = false;
     run_job(threads, progress, [&](Progress& p) {
       const bool need_direction = needs_direction(s.model);
       // As shaft-render: the frame, the shadow maps and (when they are loaded) the grids
@@ -106,7 +107,10 @@ struct Renderer {
                    scene->file + ": this render (frame and " + std::to_string(s.lights.size()) + " shadow map(s) " +
                        format_bytes(frame_bytes) + ", grids " + format_bytes(grid_bytes) + ")",
                    "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
-      if (load || build) cache = std::make_unique<RenderCache>();  // maps of other grids or geometry
+      if (load || build) {  // the maps were of other grids or geometry
+        cache = std::make_unique<RenderCache>();
+        new_cache = true;
+      }
       if (load) {
         medium.reset();
         medium_id.clear();
@@ -131,7 +135,7 @@ struct Renderer {
       if (g.kind == GeometryKind::kObj) out->inputs.push_back(g.path);
     out->rebuilt["medium"] = load;
     out->rebuilt["geometry"] = build;
-    out->rebuilt["shadow_maps"] = cache->built != built_before;
+    out->rebuilt["shadow_maps"] = new_cache ? cache->built > 0 : cache->built != built_before;
     return out;
   }
 };

@@ -1,0 +1,187 @@
+"""Renderer and Frame: the CLI's files, numpy views, and every invalidation case against a
+fresh Renderer, bit for bit."""
+import json
+import threading
+import time
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+
+import shaft
+from conftest import SMALL, run_tool, tool
+
+# Header attributes that hold the run, not the image: timings, date, the command line.
+RUN_ATTRIBUTES = {"shaft:render_seconds", "shaft:setup_seconds", "shaft:sun05_table_seconds", "shaft:date",
+                  "shaft:command_line"}
+
+
+def exr_contents(path):
+    """Every channel's pixels (as bytes) and every header attribute of an EXR."""
+    inp = oiio.ImageInput.open(str(path))
+    assert inp, oiio.geterror()
+    spec = inp.spec()
+    pixels = inp.read_image(oiio.FLOAT)
+    inp.close()
+    attrs = {a.name: a.value for a in spec.extra_attribs}
+    return list(spec.channelnames), (spec.x, spec.y, spec.width, spec.height, spec.full_width, spec.full_height), \
+        pixels.tobytes(), attrs
+
+
+def layers(frame):
+    return {k: np.array(v) for k, v in frame.layers.items()}
+
+
+def assert_same(a, b):
+    for k in a.layers:
+        assert np.array_equal(a.layers[k], b.layers[k]), k
+        assert a.layers[k].tobytes() == b.layers[k].tobytes(), k
+
+
+@pytest.mark.parametrize("extra", [[], ["model.name=physical"], ["render.preset=draft"]])
+def test_cli_and_module_write_the_same_exr(work, scene_file, extra):
+    sets = SMALL + extra
+    cli = work / "cli.exr"
+    args = [tool("shaft-render"), scene_file, "-o", cli, "-q", "--threads", "2"]
+    for s in sets:
+        args += ["--set", s]
+    run_tool(*args)
+    scene = shaft.Scene(scene_file, overrides=sets)
+    mine = work / "module.exr"
+    shaft.Renderer(scene, threads=1).render().write_exr(mine)
+    # shaft-diff --exact: every channel bit for bit, same windows.
+    code, err = run_tool(tool("shaft-diff"), "--exact", cli, mine, check=False)
+    assert code == 0, err
+    c_names, c_win, c_px, c_attrs = exr_contents(cli)
+    m_names, m_win, m_px, m_attrs = exr_contents(mine)
+    assert (c_names, c_win) == (m_names, m_win) and c_px == m_px
+    assert c_attrs.keys() == m_attrs.keys()
+    for k in c_attrs:
+        if k not in RUN_ATTRIBUTES:
+            assert c_attrs[k] == m_attrs[k], k
+    assert "shaft:fingerprint" in c_attrs and c_attrs["shaft:scene"] == json.dumps(scene.resolved, separators=(",", ":"))
+
+
+def test_layers_are_views(scene_file):
+    scene = shaft.Scene(scene_file, overrides=SMALL)
+    f = shaft.Renderer(scene, threads=2).render()
+    b = f.beauty
+    assert b.shape == (90, 160, 4) and b.dtype == np.float32 and not b.flags.writeable
+    assert np.shares_memory(b, f.layers["beauty"])  # both views of the frame's own buffer
+    assert f.io.shape == (90, 160, 3) and f.is_.shape == (90, 160, 3)
+    assert f.depth.shape == (90, 160) and f.steps.shape == (90, 160)
+    del f
+    assert np.isfinite(b[..., :3]).all() and b[..., :3].max() > 0  # the view keeps the frame alive
+    with pytest.raises(ValueError):
+        b[0, 0, 0] = 1
+
+
+def test_thread_counts_agree(scene_file):
+    scene = shaft.Scene(scene_file, overrides=SMALL)
+    assert_same(shaft.Renderer(scene, threads=1).render(), shaft.Renderer(scene, threads=2).render())
+
+
+def rebake(work, name, mu):
+    path = work / name
+    shaft.bake({"domain": {"min": [-0.6, -0.6, 0.3], "max": [0.6, 0.6, 1.5]}, "density": {"mu": mu}},
+               threads=2).write(path)
+    return path
+
+
+# (name, change, what must be kept: medium, geometry, shadow maps)
+CASES = [
+    ("camera moved", {"camera.from": [-1.8, -1.3, 1.2], "camera.to": [1.1, 0.4, 0.8]}, (True, True, None)),
+    ("camera fov", {"camera.fov": 45}, (True, True, True)),
+    ("light moved", {"lights[0].direction": [-0.7, 0.3, -0.6]}, (True, True, False)),
+    ("light colour", {"lights[0].color": [1, 0.5, 0.5]}, (True, True, False)),
+    ("model c2", {"model.c2": [0.05, 0.04, 0.03]}, (True, True, True)),
+    ("model gains", {"model.io_gain": 2.0, "model.is_gain": 0.5}, (True, True, True)),
+    ("model k_c", {"model.k_c": 4}, (True, True, False)),
+    ("render spp", {"render.spp": 2}, (True, True, True)),
+    ("physical model", {"model.name": "physical"}, (False, True, None)),
+    ("volume moved", {"volume.translate": [0.05, 0, 0]}, (False, True, False)),
+    ("geometry", {"geometry[0].albedo": [0.2, 0.3, 0.4]}, (True, False, False)),
+]
+
+
+@pytest.mark.parametrize("name,change,kept", CASES, ids=[c[0] for c in CASES])
+def test_invalidation(scene_file, name, change, kept):
+    scene = shaft.Scene(scene_file, overrides=SMALL)
+    r = shaft.Renderer(scene, threads=2)
+    first = r.render()
+    assert first.stats["rebuilt"] == {"medium": True, "geometry": True, "shadow_maps": True}
+    scene.update(change)
+    again = r.render()
+    fresh = shaft.Renderer(scene.copy(), threads=2).render()
+    assert_same(again, fresh)
+    assert not all(np.array_equal(first.layers[k], again.layers[k]) for k in first.layers), "the change changed nothing"
+    rebuilt = again.stats["rebuilt"]
+    for what, keep in zip(("medium", "geometry", "shadow_maps"), kept):
+        if keep is not None:
+            assert rebuilt[what] == (not keep), (what, rebuilt)
+
+
+def test_grids_rewritten_in_place(work, scene_file):
+    """A re-bake to the same path (the authoring loop): the renderer sees the new file."""
+    path = rebake(work, "loop.vdb", 0.5)
+    scene = shaft.Scene(scene_file, overrides=SMALL)
+    scene["volume.path"] = str(path)
+    r = shaft.Renderer(scene, threads=2)
+    first = r.render()
+    time.sleep(0.01)
+    rebake(work, "loop.vdb", 2.0)
+    again = r.render()
+    assert again.stats["rebuilt"]["medium"]
+    assert_same(again, shaft.Renderer(scene.copy(), threads=2).render())
+    assert not np.array_equal(first.beauty, again.beauty)
+    # Unchanged: kept.
+    assert not r.render().stats["rebuilt"]["medium"]
+
+
+def test_gil_is_released(scene_file):
+    scene = shaft.Scene(scene_file, overrides=["camera.resolution=[320,180]"])
+    r = shaft.Renderer(scene, threads=1)
+    r.render()
+    ticks = 0
+    stop = threading.Event()
+
+    def count():
+        nonlocal ticks
+        while not stop.is_set():
+            ticks += 1
+            time.sleep(0.001)
+
+    t = threading.Thread(target=count)
+    t.start()
+    start = time.monotonic()
+    r.render()
+    elapsed = time.monotonic() - start
+    stop.set()
+    t.join()
+    # A thread holding the GIL for the render would let the counter tick ~once.
+    assert ticks > 0.3 * elapsed / 0.001 * 0.5, (ticks, elapsed)
+
+
+def test_progress_callback(scene_file):
+    calls = []
+    scene = shaft.Scene(scene_file, overrides=["camera.resolution=[320,180]"])
+    start = time.monotonic()
+    f = shaft.Renderer(scene, threads=2, progress=lambda *a: calls.append((time.monotonic(), a))).render()
+    elapsed = time.monotonic() - start
+    assert f.beauty.shape == (180, 320, 4)
+    assert calls and calls[-1][1][0] == "rendering" and calls[-1][1][1] == calls[-1][1][2]  # ends at 100 %
+    assert len(calls) <= elapsed * 10 + 3  # rate-limited: at most 10 a second, plus the last
+    for _, (phase, done, total) in calls:
+        assert isinstance(phase, str) and 0 <= done <= total
+
+
+def test_progress_callback_error_cancels(scene_file):
+    scene = shaft.Scene(scene_file, overrides=["camera.resolution=[640,360]"])
+
+    def stop(phase, done, total):
+        raise RuntimeError("enough")
+
+    start = time.monotonic()
+    with pytest.raises(RuntimeError, match="enough"):
+        shaft.Renderer(scene, threads=2, progress=stop).render()
+    assert time.monotonic() - start < 5
