@@ -1,0 +1,136 @@
+#!/usr/bin/python3
+"""Issue 26's authoring loop in one process (`import shaft`) against the CLI's two processes.
+
+    PYTHONPATH=build/python /usr/bin/python3 bench/interactive.py [--build build] [--runs 5] [--threads 2]
+
+The default scene (grids/default_scene.json with grids/default.recipe.json baked into a
+temporary directory) at its own 640x360 preview, on --threads threads. After the first
+frame, each round makes four changes in turn, each once in this process (a Renderer kept
+across frames) and once as the command line would (fresh processes), interleaved so that
+both see the same (noisy, shared) machine:
+  * camera moved     camera.from shifted: shaft-render once
+  * light moved      lights[0].direction turned: shaft-render once
+  * model knob       model.c2 and model.io_gain changed: shaft-render once
+  * recipe knob      density.mu changed: re-bake + write + frame; shaft-bake then shaft-render
+The median of --runs rounds is printed for each, with the ratio CLI / module, and the first
+frame of a fresh process (python3 start, import, load, set-up, frame) against one
+shaft-render process (both without writing: the module's frame is not written, the CLI
+writes its EXR, which is what it exists to do; the module's write_exr is timed apart).
+The load average is printed: figures from a machine busy with other work are not the goals'.
+"""
+import argparse
+import json
+import os
+import pathlib
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--build", default=str(ROOT / "build"))
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    build = pathlib.Path(args.build).resolve()
+    sys.path.insert(0, str(build / "python"))
+    import shaft
+
+    tmp = pathlib.Path(tempfile.mkdtemp(prefix="shaft-interactive-"))
+    threads = str(args.threads)
+    recipe = ROOT / "grids/default.recipe.json"
+    vdb = tmp / "default_dust.vdb"
+    subprocess.run([build / "shaft-bake", recipe, "-o", vdb, "-q", "--threads", threads], check=True)
+    scene_path = tmp / "scene.json"
+    scene_path.write_text((ROOT / "grids/default_scene.json").read_text())
+    base = json.loads(scene_path.read_text())
+
+    def cli_render(sets, out):
+        cmd = [build / "shaft-render", scene_path, "-o", out, "-q", "--threads", threads]
+        for s in sets:
+            cmd += ["--set", s]
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True)
+        return time.perf_counter() - t
+
+    def cli_bake(mu, out):
+        t = time.perf_counter()
+        subprocess.run([build / "shaft-bake", recipe, "--set", f"density.mu={mu}", "-o", out, "-q", "--threads",
+                        threads], check=True)
+        return time.perf_counter() - t
+
+    # The first frame of a fresh process.
+    first_py = (
+        "import sys, time; t = time.perf_counter(); sys.path.insert(0, %r); import shaft; "
+        "r = shaft.Renderer(shaft.Scene(%r), threads=%d); r.render(); print(time.perf_counter() - t)"
+        % (str(build / "python"), str(scene_path), args.threads))
+
+    scene = shaft.Scene(scene_path)
+    r = shaft.Renderer(scene, threads=args.threads)
+    r.render()
+    cam0, light0 = base["camera"]["from"], base["lights"][0]["direction"]
+    times = {k: [] for k in ("camera moved", "light moved", "model knob", "recipe knob", "first frame", "write exr")}
+    cli = {k: [] for k in times}
+    rebuilt = {}
+    for i in range(args.runs):
+        sgn = 1 if i % 2 == 0 else -1
+        # camera moved
+        cam = [cam0[0] + 0.05 * sgn, cam0[1], cam0[2]]
+        scene["camera.from"] = cam
+        t = time.perf_counter()
+        f = r.render()
+        times["camera moved"].append(time.perf_counter() - t)
+        rebuilt["camera moved"] = f.stats["rebuilt"]
+        cli["camera moved"].append(cli_render([f"camera.from={json.dumps(cam)}"], tmp / "cli.exr"))
+        t = time.perf_counter()
+        f.write_exr(tmp / "module.exr")
+        times["write exr"].append(time.perf_counter() - t)
+        # light moved
+        light = [light0[0], light0[1] + 0.05 * sgn, light0[2]]
+        scene["lights[0].direction"] = light
+        t = time.perf_counter()
+        f = r.render()
+        times["light moved"].append(time.perf_counter() - t)
+        rebuilt["light moved"] = f.stats["rebuilt"]
+        cli["light moved"].append(cli_render([f"lights[0].direction={json.dumps(light)}"], tmp / "cli.exr"))
+        # model knob
+        knobs = {"model.c2": 0.03 + 0.01 * (i % 2), "model.io_gain": 1.0 + 0.25 * (i % 2)}
+        scene.update(knobs)
+        t = time.perf_counter()
+        f = r.render()
+        times["model knob"].append(time.perf_counter() - t)
+        rebuilt["model knob"] = f.stats["rebuilt"]
+        cli["model knob"].append(cli_render([f"{k}={v}" for k, v in knobs.items()], tmp / "cli.exr"))
+        # recipe knob: re-bake in process, write where the scene reads, frame
+        mu = 0.5 + 0.1 * (i % 2 + 1)
+        t = time.perf_counter()
+        shaft.bake(recipe, overrides=[f"density.mu={mu}"], threads=args.threads).write(vdb)
+        f = r.render()
+        times["recipe knob"].append(time.perf_counter() - t)
+        rebuilt["recipe knob"] = f.stats["rebuilt"]
+        cli["recipe knob"].append(cli_bake(mu, vdb) + cli_render([], tmp / "cli.exr"))
+        # first frame of a fresh process
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-c", first_py], check=True, capture_output=True)
+        times["first frame"].append(time.perf_counter() - t)
+        cli["first frame"].append(cli_render([], tmp / "cli.exr"))
+    print(f"bench/interactive.py: default scene 640x360 preview, {args.threads} threads, medians of {args.runs} "
+          f"interleaved rounds; load average {os.getloadavg()[0]:.2f}")
+    print(f"{'change':<14} {'module s':>9} {'CLI s':>8} {'CLI/module':>10}   kept by the module")
+    for k in times:
+        m = statistics.median(times[k])
+        c = statistics.median(cli[k]) if cli[k] and k != "write exr" else float("nan")
+        kept = rebuilt.get(k)
+        kept_text = ", ".join(w for w, v in kept.items() if not v) if kept else ""
+        ratio = f"{c / m:10.2f}" if c == c else f"{'':>10}"
+        ctext = f"{c:8.3f}" if c == c else f"{'':>8}"
+        print(f"{k:<14} {m:9.3f} {ctext} {ratio}   {kept_text}")
+
+
+if __name__ == "__main__":
+    main()
