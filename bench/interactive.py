@@ -49,9 +49,15 @@ def main():
     scene_path = tmp / "scene.json"
     scene_path.write_text((ROOT / "grids/default_scene.json").read_text())
     base = json.loads(scene_path.read_text())
+    # The CLI's own copy of the scene and grids: its re-bakes do not touch the module's file.
+    (tmp / "cli").mkdir()
+    cli_scene = tmp / "cli/scene.json"
+    cli_scene.write_text(scene_path.read_text())
+    cli_vdb = tmp / "cli/default_dust.vdb"
+    cli_vdb.write_bytes(vdb.read_bytes())
 
     def cli_render(sets, out):
-        cmd = [build / "shaft-render", scene_path, "-o", out, "-q", "--threads", threads]
+        cmd = [build / "shaft-render", cli_scene, "-o", out, "-q", "--threads", threads]
         for s in sets:
             cmd += ["--set", s]
         t = time.perf_counter()
@@ -77,6 +83,7 @@ def main():
     times = {k: [] for k in ("camera moved", "light moved", "model knob", "recipe knob", "first frame", "write exr")}
     cli = {k: [] for k in times}
     rebuilt = {}
+    setup = {k: [] for k in times}  # the library's set-up part of the frame (shadow maps, light volumes)
     for i in range(args.runs):
         sgn = 1 if i % 2 == 0 else -1
         # camera moved
@@ -86,6 +93,7 @@ def main():
         f = r.render()
         times["camera moved"].append(time.perf_counter() - t)
         rebuilt["camera moved"] = f.stats["rebuilt"]
+        setup["camera moved"].append(f.stats["setup_seconds"])
         cli["camera moved"].append(cli_render([f"camera.from={json.dumps(cam)}"], tmp / "cli.exr"))
         t = time.perf_counter()
         f.write_exr(tmp / "module.exr")
@@ -97,6 +105,7 @@ def main():
         f = r.render()
         times["light moved"].append(time.perf_counter() - t)
         rebuilt["light moved"] = f.stats["rebuilt"]
+        setup["light moved"].append(f.stats["setup_seconds"])
         cli["light moved"].append(cli_render([f"lights[0].direction={json.dumps(light)}"], tmp / "cli.exr"))
         # model knob
         knobs = {"model.c2": 0.03 + 0.01 * (i % 2), "model.io_gain": 1.0 + 0.25 * (i % 2)}
@@ -105,6 +114,7 @@ def main():
         f = r.render()
         times["model knob"].append(time.perf_counter() - t)
         rebuilt["model knob"] = f.stats["rebuilt"]
+        setup["model knob"].append(f.stats["setup_seconds"])
         cli["model knob"].append(cli_render([f"{k}={v}" for k, v in knobs.items()], tmp / "cli.exr"))
         # recipe knob: re-bake in process, write where the scene reads, frame
         mu = 0.5 + 0.1 * (i % 2 + 1)
@@ -113,7 +123,8 @@ def main():
         f = r.render()
         times["recipe knob"].append(time.perf_counter() - t)
         rebuilt["recipe knob"] = f.stats["rebuilt"]
-        cli["recipe knob"].append(cli_bake(mu, vdb) + cli_render([], tmp / "cli.exr"))
+        setup["recipe knob"].append(f.stats["setup_seconds"])
+        cli["recipe knob"].append(cli_bake(mu, cli_vdb) + cli_render([], tmp / "cli.exr"))
         # first frame of a fresh process
         t = time.perf_counter()
         subprocess.run([sys.executable, "-c", first_py], check=True, capture_output=True)
@@ -121,7 +132,7 @@ def main():
         cli["first frame"].append(cli_render([], tmp / "cli.exr"))
     print(f"bench/interactive.py: default scene 640x360 preview, {args.threads} threads, medians of {args.runs} "
           f"interleaved rounds; load average {os.getloadavg()[0]:.2f}")
-    print(f"{'change':<14} {'module s':>9} {'CLI s':>8} {'CLI/module':>10}   kept by the module")
+    print(f"{'change':<14} {'module s':>9} {'set-up s':>9} {'CLI s':>8} {'CLI/module':>10}   kept by the module")
     for k in times:
         m = statistics.median(times[k])
         c = statistics.median(cli[k]) if cli[k] and k != "write exr" else float("nan")
@@ -129,7 +140,8 @@ def main():
         kept_text = ", ".join(w for w, v in kept.items() if not v) if kept else ""
         ratio = f"{c / m:10.2f}" if c == c else f"{'':>10}"
         ctext = f"{c:8.3f}" if c == c else f"{'':>8}"
-        print(f"{k:<14} {m:9.3f} {ctext} {ratio}   {kept_text}")
+        su = f"{statistics.median(setup[k]):9.3f}" if setup[k] else f"{'':>9}"
+        print(f"{k:<14} {m:9.3f} {su} {ctext} {ratio}   {kept_text}")
 
 
 if __name__ == "__main__":
