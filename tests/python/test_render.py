@@ -185,3 +185,47 @@ def test_progress_callback_error_cancels(scene_file):
     with pytest.raises(RuntimeError, match="enough"):
         shaft.Renderer(scene, threads=2, progress=stop).render()
     assert time.monotonic() - start < 5
+
+
+def test_frame_of_a_sequence_matches_shaft_render_frames(work, scene_file, dust):
+    """render(frame=N): volume.path's '#' run and the keys, as shaft-render --frames N."""
+    seq = work / "seq"
+    seq.mkdir(exist_ok=True)
+    for f in (3, 7):
+        (seq / f"dust.{f:04d}.vdb").write_bytes(dust.read_bytes())
+    doc = json.loads(scene_file.read_text())
+    doc["volume"]["path"] = str(seq / "dust.####.vdb")
+    doc["keys"] = {"fps": 24, "start_frame": 1,
+                   "camera.fov": [{"frame": 1, "value": 50}, {"frame": 9, "value": 42}],
+                   "lights.0.intensity": [{"frame": 1, "value": 1}, {"frame": 9, "value": 4}]}
+    path = work / "seq_scene.json"
+    path.write_text(json.dumps(doc))
+    run_tool(tool("shaft-render"), path, "--frames", "3,7", "-o", seq / "cli.####.exr", "-q", "--threads", "2",
+             "--set", SMALL[0])
+    scene = shaft.Scene(path, overrides=SMALL)
+    r = shaft.Renderer(scene, threads=2)
+    with pytest.raises(shaft.InputError, match="frame pattern"):
+        r.render()
+    with pytest.raises(shaft.InputError, match="frame 5: .*dust.0005.vdb does not exist"):
+        r.render(frame=5)
+    for f in (3, 7):
+        mine = seq / f"module.{f:04d}.exr"
+        r.render(frame=f).write_exr(mine)
+        code, err = run_tool(tool("shaft-diff"), "--exact", seq / f"cli.{f:04d}.exr", mine, check=False)
+        assert code == 0, err
+        assert exr_contents(seq / f"cli.{f:04d}.exr")[3]["shaft:scene"] == exr_contents(mine)[3]["shaft:scene"]
+
+
+def test_coarse_frame(scene_file):
+    """render(scale=0.25): the frame of the same scene at a quarter of the resolution, from
+    the kept grids and shadow maps."""
+    scene = shaft.Scene(scene_file, overrides=["camera.resolution=[320,180]"])
+    r = shaft.Renderer(scene, threads=2)
+    r.render()
+    coarse = r.render(scale=0.25)
+    assert coarse.beauty.shape == (45, 80, 4)
+    assert not any(coarse.stats["rebuilt"].values())
+    small = shaft.Scene(scene_file, overrides=["camera.resolution=[80,45]"])
+    assert_same(coarse, shaft.Renderer(small, threads=2).render())
+    with pytest.raises(shaft.InputError, match="scale"):
+        r.render(scale=1.5)

@@ -3,7 +3,10 @@
 // kept across renders and rebuilt only when a change of the scene invalidates it.
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cctype>
+#include <cmath>
+#include <filesystem>
 #include <cstdio>
 #include <memory>
 #include <optional>
@@ -14,6 +17,7 @@
 #include "common.h"
 #include "scene_obj.h"
 #include "shaft/core/error.h"
+#include "shaft/core/frames.h"
 #include "shaft/core/output_file.h"
 #include "shaft/io/image_io.h"
 #include "shaft/render/fingerprint.h"
@@ -81,7 +85,8 @@ struct Renderer {
   size_t medium_loads = 0, geometry_builds = 0;
   bool busy = false;  // a render in progress (guarded by the GIL)
 
-  std::shared_ptr<FrameObj> render(const std::optional<PixelRegion>& region) {
+  std::shared_ptr<FrameObj> render(const std::optional<PixelRegion>& region, const std::optional<int64_t>& frame,
+                                   double scale) {
     if (busy) throw py::value_error("this Renderer is rendering already (in another thread); use one Renderer per thread");
     busy = true;
     struct Idle {
@@ -92,6 +97,30 @@ struct Renderer {
     out->scene = scene->scene;
     out->scene_file = scene->from_file ? scene->file : std::string();
     out->region = region;
+    Scene& frame_scene = out->scene;
+    if (frame) {
+      // As shaft-render --frames N: the frame's file for volume.path's '#' run, keys applied.
+      if (*frame < 0 || *frame > kMaxFrame)
+        raise_input_error("frame " + std::to_string(*frame) + ": expected a frame in [0, " + std::to_string(kMaxFrame) + "]");
+      frame_scene.volume.path = frame_path(frame_scene.volume.path, *frame);
+      apply_keys(frame_scene, *frame);
+      if (!std::filesystem::exists(frame_scene.volume.path))
+        throw InputError(scene->file + ": volume.path: frame " + std::to_string(*frame) + ": " +
+                         frame_scene.volume.path + " does not exist");
+    } else if (has_frame_pattern(frame_scene.volume.path)) {
+      throw InputError(scene->file + ": volume.path " + frame_scene.volume.path +
+                       " is a frame pattern ('#'); give frame=N");
+    }
+    if (scale != 1.0) {
+      // A coarse frame: the same camera at a fraction of the resolution (the kept grids,
+      // geometry and shadow maps serve it as they serve the full one).
+      if (!(scale > 0 && scale < 1)) raise_input_error("scale " + std::to_string(scale) + ": expected a number in (0, 1]");
+      if (region) raise_input_error("scale and region: give one of them");
+      Camera& c = frame_scene.camera;
+      c.width = std::max(1, int(std::lround(c.width * scale)));
+      c.height = std::max(1, int(std::lround(c.height * scale)));
+      frame_scene.resolved = scene_to_json(frame_scene);
+    }
     const Scene& s = out->scene;
     const std::string mid = medium_key(s), gid = geometry_key(s);
     const bool load = !medium || mid != medium_id, build = !geometry || gid != geometry_id;
@@ -278,10 +307,13 @@ bounds, neighbour reach, ray offset). Images are bit-identical to a fresh Render
              return r;
            }),
            py::arg("scene"), py::kw_only(), py::arg("threads") = py::none(), py::arg("progress") = py::none())
-      .def("render", [](Renderer& r, const py::handle& region) { return r.render(region_arg(r.scene->scene, region)); },
-           py::arg("region") = py::none(),
-           "Renders the scene as it is now (the whole frame, or region (x0, y0, x1, y1)); returns a Frame. The GIL is "
-           "released; Ctrl-C raises shaft.Cancelled (a KeyboardInterrupt).")
+      .def("render", [](Renderer& r, const py::handle& region, const std::optional<int64_t>& frame, double scale) {
+        return r.render(region_arg(r.scene->scene, region), frame, scale);
+      }, py::arg("region") = py::none(), py::kw_only(), py::arg("frame") = py::none(), py::arg("scale") = 1.0,
+           "Renders the scene as it is now (the whole frame, or region (x0, y0, x1, y1)); returns a Frame. frame=N: "
+           "frame N of a sequence, as shaft-render --frames N (volume.path's '#' run, keys). scale < 1: a coarse frame "
+           "at that fraction of the resolution. The GIL is released; Ctrl-C raises shaft.Cancelled (a "
+           "KeyboardInterrupt).")
       .def_property_readonly("scene", [](const Renderer& r) { return r.scene; })
       .def_property("threads", [](const Renderer& r) { return r.threads > 0 ? py::object(py::int_(r.threads)) : py::object(py::none()); },
                     [](Renderer& r, const py::handle& t) { r.threads = threads_arg(t); })
