@@ -8,7 +8,8 @@ temporary directory) at its own 640x360 preview, on --threads threads. After the
 frame, each round makes four changes in turn, each once in this process (a Renderer kept
 across frames) and once as the command line would (fresh processes), interleaved so that
 both see the same (noisy, shared) machine:
-  * camera moved     camera.from shifted: shaft-render once
+  * camera moved     camera.from shifted: shaft-render once; and the coarse first image of
+                     a camera move in process (render(scale=0.25): 160x90, no CLI counterpart)
   * light moved      lights[0].direction turned: shaft-render once
   * model knob       model.c2 and model.io_gain changed: shaft-render once
   * recipe knob      density.mu changed: re-bake + write + frame; shaft-bake then shaft-render
@@ -80,7 +81,8 @@ def main():
     r = shaft.Renderer(scene, threads=args.threads)
     r.render()
     cam0, light0 = base["camera"]["from"], base["lights"][0]["direction"]
-    times = {k: [] for k in ("camera moved", "light moved", "model knob", "recipe knob", "first frame", "write exr")}
+    times = {k: [] for k in ("camera moved", "coarse 1/4", "light moved", "model knob", "recipe knob", "first frame",
+                             "write exr")}
     cli = {k: [] for k in times}
     rebuilt = {}
     setup = {k: [] for k in times}  # the library's set-up part of the frame (shadow maps, light volumes)
@@ -95,6 +97,13 @@ def main():
         rebuilt["camera moved"] = f.stats["rebuilt"]
         setup["camera moved"].append(f.stats["setup_seconds"])
         cli["camera moved"].append(cli_render([f"camera.from={json.dumps(cam)}"], tmp / "cli.exr"))
+        # the coarse first image of a camera move: a quarter of the resolution (160x90)
+        scene["camera.from"] = [cam0[0] + 0.03 * sgn, cam0[1], cam0[2]]
+        t = time.perf_counter()
+        f = r.render(scale=0.25)
+        times["coarse 1/4"].append(time.perf_counter() - t)
+        rebuilt["coarse 1/4"] = f.stats["rebuilt"]
+        setup["coarse 1/4"].append(f.stats["setup_seconds"])
         t = time.perf_counter()
         f.write_exr(tmp / "module.exr")
         times["write exr"].append(time.perf_counter() - t)
@@ -135,7 +144,7 @@ def main():
     print(f"{'change':<14} {'module s':>9} {'set-up s':>9} {'CLI s':>8} {'CLI/module':>10}   kept by the module")
     for k in times:
         m = statistics.median(times[k])
-        c = statistics.median(cli[k]) if cli[k] and k != "write exr" else float("nan")
+        c = statistics.median(cli[k]) if cli[k] else float("nan")
         kept = rebuilt.get(k)
         kept_text = ", ".join(w for w, v in kept.items() if not v) if kept else ""
         ratio = f"{c / m:10.2f}" if c == c else f"{'':>10}"
