@@ -257,6 +257,21 @@ Frame stays alive while a view does), row 0 the top of the image.)")
       .def_property_readonly("height", [](const FrameObj& f) { return f.frame.height; })
       .def_property_readonly("origin", [](const FrameObj& f) { return py::make_tuple(f.frame.x0, f.frame.y0); },
                              "The buffers' top-left pixel in the full frame (a region render).")
+      .def_property_readonly("medium", [](const FrameObj& f) {
+        const MediumInfo& m = f.medium;
+        py::dict d;
+        d["path"] = m.path;
+        d["density_grid"] = m.density_grid;
+        d["direction_grid"] = m.has_direction ? py::object(py::str(m.direction_grid)) : py::object(py::none());
+        d["active_voxels"] = m.active_voxels;
+        d["world_bounds"] = py::make_tuple(py::make_tuple(m.world_min.x, m.world_min.y, m.world_min.z),
+                                           py::make_tuple(m.world_max.x, m.world_max.y, m.world_max.z));
+        d["value_range"] = py::make_tuple(m.value_min, m.value_max);
+        d["out_of_range"] = m.out_of_range;
+        d["voxel_size"] = m.voxel_size;
+        return d;
+      }, "What was loaded (as shaft-render reports it): the file, grids, active voxels, world bounds, the density's "
+         "range and how many active voxels lie outside [0, 1].")
       .def_property_readonly("scene", [](const FrameObj& f) { return from_json(f.scene.resolved); },
                              "The resolved scene it was rendered from.")
       .def_property_readonly("stats", [](const FrameObj& f) {
