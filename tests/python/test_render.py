@@ -72,7 +72,8 @@ def test_layers_are_views(scene_file):
     assert f.depth.shape == (90, 160) and f.steps.shape == (90, 160)
     g = shaft.read(scene["volume.path"])
     assert f.medium["active_voxels"] == g.active_voxels and f.medium["direction_grid"] == "direction"
-    assert f.medium["world_bounds"] == pytest.approx(g.world_bounds)
+    for got, want in zip(f.medium["world_bounds"], g.world_bounds):
+        assert got == pytest.approx(want)
     del f
     assert np.isfinite(b[..., :3]).all() and b[..., :3].max() > 0  # the view keeps the frame alive
     with pytest.raises(ValueError):
