@@ -9,7 +9,7 @@ import OpenImageIO as oiio
 import pytest
 
 import shaft
-from conftest import SMALL, run_tool, tool
+from conftest import SMALL, SOURCE, run_tool, tool
 
 # Header attributes that hold the run, not the image: timings, date, the command line.
 RUN_ATTRIBUTES = {"shaft:render_seconds", "shaft:setup_seconds", "shaft:sun05_table_seconds", "shaft:date",
@@ -233,3 +233,73 @@ def test_coarse_frame(scene_file):
     assert_same(coarse, shaft.Renderer(small, threads=2).render())
     with pytest.raises(shaft.InputError, match="scale"):
         r.render(scale=1.5)
+
+
+BUNDLED = {"default_scene.json": None, "wall_scene.json": None, "fog_scene.json": "fog.recipe.json",
+           "fig5_mu0_thick.json": "fig5_mu0.recipe.json", "fig5_mu0_thin.json": "fig5_mu0.recipe.json",
+           "fig5_mu2_thick.json": "fig5_mu2.recipe.json", "fig5_mu2_thin.json": "fig5_mu2.recipe.json"}
+
+
+@pytest.mark.parametrize("name", sorted(BUNDLED))
+def test_bundled_scenes_cli_and_module_agree(work, dust, name):
+    """Every bundled scene (grids/*.json), its grids baked coarse (voxel 0.08) by shaft-bake,
+    at 96x54: shaft-render's EXR and the module's, bit for bit."""
+    d = work / "bundled"
+    d.mkdir(exist_ok=True)
+    doc = json.loads((SOURCE / "grids" / name).read_text())
+    vdb = d / doc["volume"]["path"]
+    if not vdb.exists():
+        recipe = BUNDLED[name]
+        if recipe is None:
+            vdb.write_bytes(dust.read_bytes())
+        else:
+            run_tool(tool("shaft-bake"), SOURCE / "grids" / recipe, "--set", "domain.voxel_size=0.08", "-o", vdb,
+                     "-q")
+    scene_path = d / name
+    scene_path.write_text(json.dumps(doc))
+    cli = d / (name + ".cli.exr")
+    run_tool(tool("shaft-render"), scene_path, "--set", "camera.resolution=[96,54]", "-o", cli, "-q", "--threads",
+             "2")
+    mine = d / (name + ".module.exr")
+    # One thread here, two there: the same bits (the fog scene has denormal-sized values,
+    # which both must flush alike).
+    shaft.Renderer(shaft.Scene(scene_path, overrides=["camera.resolution=[96,54]"]), threads=1).render().write_exr(mine)
+    code, err = run_tool(tool("shaft-diff"), "--exact", cli, mine, check=False)
+    assert code == 0, err
+
+
+def test_fresh_process_bake_then_renders_match_shaft_render(work):
+    """In a fresh process whose first job is a bake, renders (the first, a re-render, a new
+    Renderer's) still give shaft-render's bits on the fog scene, whose physical model
+    yields denormal-sized values, and a bake after them shaft-bake's file (the
+    floating-point mode of the threads: docs/python.md)."""
+    import subprocess
+    import sys
+    d = work / "fresh"
+    d.mkdir(exist_ok=True)
+    vdb = d / "fog.vdb"
+    run_tool(tool("shaft-bake"), SOURCE / "grids/fog.recipe.json", "--set", "domain.voxel_size=0.08", "-o", vdb, "-q")
+    (d / "fog_scene.json").write_text((SOURCE / "grids/fog_scene.json").read_text())
+    sets = ["camera.resolution=[96,54]"]
+    run_tool(tool("shaft-render"), d / "fog_scene.json", "--set", sets[0], "-o", d / "cli.exr", "-q")
+    script = f"""
+import shaft
+shaft.bake({str(SOURCE / 'grids/fog.recipe.json')!r}, overrides=['domain.voxel_size=0.08'], threads=2)
+s = shaft.Scene({str(d / 'fog_scene.json')!r}, overrides={sets!r})
+r = shaft.Renderer(s, threads=2)
+r.render().write_exr({str(d / 'a.exr')!r})
+s['camera.fov'] = s.camera.fov + 1
+r.render()
+s['camera.fov'] = s.camera.fov - 1
+r.render().write_exr({str(d / 'b.exr')!r})
+shaft.Renderer(s.copy(), threads=1).render().write_exr({str(d / 'c.exr')!r})
+shaft.bake({str(SOURCE / 'grids/fog.recipe.json')!r}, seed=7, threads=2).write({str(d / 'after.vdb')!r})
+"""
+    subprocess.run([sys.executable, "-c", script], check=True)
+    # A bake after the renders is still shaft-bake's file (but its random UUID).
+    run_tool(tool("shaft-bake"), SOURCE / "grids/fog.recipe.json", "--seed", "7", "-o", d / "cli_after.vdb", "-q")
+    a, b = (d / "after.vdb").read_bytes(), (d / "cli_after.vdb").read_bytes()
+    assert len(a) == len(b) and a[:21] == b[:21] and a[57:] == b[57:]
+    for name in ("a.exr", "b.exr", "c.exr"):
+        code, err = run_tool(tool("shaft-diff"), "--exact", d / "cli.exr", d / name, check=False)
+        assert code == 0, (name, err)

@@ -40,12 +40,14 @@ std::string path_arg(const py::handle& value, const std::string& what);
 /// The thread count argument: None (all cores) or a positive integer.
 int threads_arg(const py::handle& value);
 
-/// Runs `work` on a worker thread inside a TBB arena of `threads` (0: all cores), with the
-/// GIL released. The calling thread waits, waking every 20 ms to run Python's signal
+/// Runs `work` on a worker thread with TBB limited to `threads` (0: all cores; a process-wide
+/// limit while the work runs, as the tools' --threads), with the GIL released. The calling thread waits, waking every 20 ms to run Python's signal
 /// handlers (Ctrl-C: KeyboardInterrupt cancels the work through the library's cancel flag,
 /// and shaft.Cancelled is raised) and to call `callback(phase, done, total)` at most 10
 /// times a second. An exception from the callback cancels the work and is re-raised.
 /// Library exceptions from `work` are re-thrown here (the module's translator maps them).
-void run_job(int threads, const py::object& callback, const std::function<void(Progress&)>& work);
+/// `render`: the work renders (it runs on the process's render thread, else on its bake
+/// thread: each thread's floating-point mode is that of the tool's main thread, job.cpp).
+void run_job(int threads, const py::object& callback, const std::function<void(Progress&)>& work, bool render);
 
 }  // namespace shaft::python

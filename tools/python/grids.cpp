@@ -419,7 +419,7 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
       frame = frame_obj.cast<int64_t>();
     }
     const Recipe& recipe = *g->recipe;
-    run_job(threads, progress, [&](Progress& p) { g->grids = bake_frame(recipe, frame, p, max_memory); });
+    run_job(threads, progress, [&](Progress& p) { g->grids = bake_frame(recipe, frame, p, max_memory); }, false);
     g->source = recipe.source;
     return g;
   }, py::arg("recipe") = py::none(), py::kw_only(), py::arg("frame") = py::none(), py::arg("seed") = py::none(),

@@ -4,11 +4,15 @@
 #include <exception>
 #include <mutex>
 #include <thread>
+#include <utility>
 
-#include <tbb/task_arena.h>
+#include <memory>
+
+#include <tbb/global_control.h>
 
 #include "common.h"
 #include "shaft/core/error.h"
+#include "shaft/render/geometry.h"
 
 namespace shaft::python {
 namespace {
@@ -70,31 +74,96 @@ struct PendingError {
   }
 };
 
+// The two threads the jobs of the process run on, renders on one and bakes on the other,
+// as every frame of a shaft-render (or shaft-bake) process runs on its main thread. Not a
+// thread per job: the floating-point mode of a
+// thread in TBB's arena is set by the libraries' arena observers when it enters (Embree
+// flushes denormals to zero there), so a fresh thread per job would march with another
+// mode than the last one and tiny values (1e-45 against 0) would differ between renders
+// and from shaft-render's; and a bake on the render thread would not be shaft-bake's.
+class JobThread {
+ public:
+  /// The thread of renders (an Embree device is made there first, as shaft-render makes
+  /// its geometry first) or of bakes (none, as in shaft-bake). Never destroyed: they
+  /// outlive the interpreter's exit.
+  static JobThread& get(bool render) {
+    static JobThread* r = new JobThread(true);
+    static JobThread* b = new JobThread(false);
+    return render ? *r : *b;
+  }
+  void post(std::function<void()> f) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    task_ = std::move(f);
+    cv_.notify_all();
+  }
+
+ private:
+  explicit JobThread(bool render) { std::thread([this, render] { loop(render); }).detach(); }
+  [[noreturn]] void loop(bool render) {
+    // As in shaft-render, where the Embree geometry is built before any parallel work: an
+    // Embree device exists (and is kept) before this thread first enters TBB's arena, so the
+    // thread and TBB's workers run every job with the mode Embree's observer sets (denormals
+    // flushed), whatever the first job is (a bake would otherwise enter the arena first).
+    if (render) {
+      try {
+        static const Geometry* keep = new Geometry(std::vector<GeometryItem>{});
+        (void)keep;
+      } catch (...) {
+      }
+    }
+    for (;;) {
+      std::function<void()> f;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        cv_.wait(lock, [&] { return bool(task_); });
+        f = std::move(task_);
+        task_ = nullptr;
+      }
+      f();
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  std::function<void()> task_;
+};
+
 }  // namespace
 
-void run_job(int threads, const py::object& callback, const std::function<void(Progress&)>& work) {
+void run_job(int threads, const py::object& callback, const std::function<void(Progress&)>& work, bool render) {
   using clock = std::chrono::steady_clock;
+  // One job at a time in the process (they share the job thread and the cancel flag); a
+  // job started from a progress callback of another would wait for itself.
+  static thread_local bool in_job = false;
+  if (in_job) throw py::value_error("shaft: a bake or render is running in this thread (called from its progress callback?)");
+  static std::mutex busy;
+  std::unique_lock<std::mutex> slot(busy, std::defer_lock);
+  {
+    py::gil_scoped_release release;
+    slot.lock();
+  }
+  in_job = true;
+  struct Leave {
+    ~Leave() { in_job = false; }
+  } leave;
   JobProgress progress;
   std::mutex mutex;
   std::condition_variable done_cv;
   bool finished = false;
   std::exception_ptr error;
   reset_cancel();
-  std::thread worker([&] {
+  JobThread::get(render).post([&] {
     try {
-      if (threads > 0) {
-        tbb::task_arena arena(threads);
-        arena.execute([&] { work(progress); });
-      } else {
-        work(progress);
-      }
+      // The thread count as the tools set it (tool::ThreadLimit): a limit on TBB's arena
+      // while the job runs.
+      std::unique_ptr<tbb::global_control> limit;
+      if (threads > 0)
+        limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(threads));
+      work(progress);
     } catch (...) {
       error = std::current_exception();
     }
-    {
-      std::lock_guard<std::mutex> lock(mutex);
-      finished = true;
-    }
+    std::lock_guard<std::mutex> lock(mutex);
+    finished = true;
     done_cv.notify_all();
   });
   PendingError pending;
@@ -128,10 +197,6 @@ void run_job(int threads, const py::object& callback, const std::function<void(P
       request_cancel();
     }
     report(false);
-  }
-  {
-    py::gil_scoped_release release;
-    worker.join();
   }
   reset_cancel();
   if (pending.set()) pending.raise();

@@ -140,13 +140,6 @@ struct Renderer {
         cache = std::make_unique<RenderCache>();
         new_cache = true;
       }
-      if (load) {
-        medium.reset();
-        medium_id.clear();
-        medium = std::make_unique<Medium>(s.volume, need_direction);
-        medium_id = mid;
-        ++medium_loads;
-      }
       if (build) {
         geometry.reset();
         geometry_id.clear();
@@ -154,8 +147,15 @@ struct Renderer {
         geometry_id = gid;
         ++geometry_builds;
       }
+      if (load) {
+        medium.reset();
+        medium_id.clear();
+        medium = std::make_unique<Medium>(s.volume, need_direction);
+        medium_id = mid;
+        ++medium_loads;
+      }
       out->frame = shaft::render(s, *medium, *geometry, p, region, cache.get());
-    });
+    }, true);
     out->medium = medium->info();
     out->inputs.clear();
     if (!out->scene_file.empty()) out->inputs.push_back(out->scene_file);
