@@ -161,6 +161,11 @@ if(SHAFT_BUILD_TESTS)
            ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME layering_self_test COMMAND Python3::Interpreter
            ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_layers.py --self-test)
+  # No tracked text file holds merge-conflict markers or cites a file the repository lacks.
+  add_test(NAME no_conflict_markers COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_text.py
+           ${CMAKE_CURRENT_SOURCE_DIR})
+  add_test(NAME no_conflict_markers_self_test COMMAND Python3::Interpreter
+           ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_text.py --self-test)
   # Every doc picture's command is still shown in its doc and still runs (small, coarse):
   # docs/make_pictures.py; its own CTest test, so the ASan pass does not repeat it.
   if(TARGET shaft-bake AND TARGET shaft-render)
@@ -185,6 +190,11 @@ if(SHAFT_BUILD_TESTS)
   add_test(NAME foreign_grids COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/foreign_grids.py
            $<TARGET_FILE_DIR:shaft-bake>)
   set_tests_properties(foreign_grids PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # The --schema dumps against an independent validator (python3-jsonschema): every bundled
+  # scene and recipe is valid, what the tools refuse is refused.
+  add_test(NAME schema_validates COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/schema_check.py
+           $<TARGET_FILE_DIR:shaft-bake> ${CMAKE_CURRENT_SOURCE_DIR})
+  set_tests_properties(schema_validates PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
   # The Python module's tests (tests/python, docs/python.md): pytest on /usr/bin/python3 with
   # the build tree's module, one CTest test per file.
   if(TARGET _shaft)
@@ -229,9 +239,9 @@ if(SHAFT_FUZZ)
   # A target compiles only the modules it drives (instrumenting the whole library under
   # ASan takes long, and coverage outside them only dilutes the fuzzer's feedback); a
   # target without a list links the whole library.
-  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene render/keys core/params)
-  set(SHAFT_FUZZ_MODULES_fuzz_specs render/scene render/keys render/region core/frames core/params)
-  set(SHAFT_FUZZ_MODULES_fuzz_recipe bake/recipe core/params)
+  set(SHAFT_FUZZ_MODULES_fuzz_scene render/scene render/keys core/params core/schema)
+  set(SHAFT_FUZZ_MODULES_fuzz_specs render/scene render/keys render/region core/frames core/params core/schema)
+  set(SHAFT_FUZZ_MODULES_fuzz_recipe bake/recipe core/params core/schema)
   set(SHAFT_FUZZ_MODULES_fuzz_vdb io/vdb_io core/output_file core/progress)
   file(GLOB SHAFT_FUZZ_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
   foreach(src ${SHAFT_FUZZ_SOURCES})

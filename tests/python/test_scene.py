@@ -22,8 +22,9 @@ def test_keys_come_from_the_resolved_scene(scene_file):
     for k in keys:
         assert k in s
         s[k]  # every key reads
-    documented = {d["key"] for d in s.key_docs}
-    assert "model.k_c" in documented and "render.step" in documented
+    schema = shaft.scene_schema()  # shaft-render --schema
+    assert "\"k_c\"" in json.dumps(schema) and "\"fov\"" in json.dumps(schema)
+    assert "mu" in json.dumps(shaft.recipe_schema())
 
 
 def test_item_and_attribute_access(scene_file):

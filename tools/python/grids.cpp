@@ -15,7 +15,6 @@
 #include "shaft/core/output_file.h"
 #include "shaft/core/version.h"
 #include "shaft/io/vdb_io.h"
-#include "tool_common.h"
 
 namespace shaft::python {
 namespace {
@@ -398,7 +397,7 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
     }
     double max_memory = 0;
     if (py::isinstance<py::str>(max_memory_obj))
-      max_memory = tool::parse_memory_size(max_memory_obj.cast<std::string>(), "max_memory");
+      max_memory = parse_memory_size(max_memory_obj.cast<std::string>(), "max_memory");
     else if (!max_memory_obj.is_none())
       max_memory = positive_number(max_memory_obj, "max_memory");
     auto g = std::make_shared<Grids>();
@@ -408,7 +407,7 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
       Json doc = to_json(recipe_obj, "recipe");
       for (const auto& o : overrides) apply_override(doc, o);
       if (seed) doc["seed"] = *seed;
-      g->recipe = parse_recipe(doc, "(recipe dict)", nullptr, overrides);
+      g->recipe = parse_recipe(doc, "(recipe dict)", overrides);
     } else {
       g->recipe = load_recipe(path_arg(recipe_obj, "recipe"), overrides, seed ? &*seed : nullptr);
     }

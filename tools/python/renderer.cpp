@@ -17,11 +17,14 @@
 #include "common.h"
 #include "scene_obj.h"
 #include "shaft/core/error.h"
+#include "shaft/core/file_hash.h"
 #include "shaft/core/frames.h"
+#include "shaft/core/version.h"
 #include "shaft/core/output_file.h"
 #include "shaft/io/image_io.h"
+#include "shaft/render/diagnostics.h"
 #include "shaft/render/fingerprint.h"
-#include "shaft/render/frame_header.h"
+#include "shaft/render/sequence.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/medium.h"
 #include "shaft/render/region.h"
@@ -157,6 +160,9 @@ struct Renderer {
       out->frame = shaft::render(s, *medium, *geometry, p, region, cache.get());
     }, true);
     out->medium = medium->info();
+    if (load || build)  // shaft-render's warnings before a render (a dark light, one that misses the dust, ...)
+      for (const std::string& w : render_warnings(s, *medium))
+        if (PyErr_WarnEx(PyExc_RuntimeWarning, w.c_str(), 1) != 0) throw py::error_already_set();
     out->inputs.clear();
     if (!out->scene_file.empty()) out->inputs.push_back(out->scene_file);
     out->inputs.push_back(s.volume.path);
@@ -204,12 +210,17 @@ void write_exr_file(const FrameObj& f, const std::string& path, const std::strin
   refuse_output_over_input(path, f.inputs, "path");
   if (!preview.empty()) refuse_output_over_input(preview, f.inputs, "preview");
   const RenderFingerprint fp = fingerprint(f.scene);
-  const std::string hashes = input_sha256_json(f.inputs);
-  FrameHeaderRun run;
-  run.scene_file = f.scene_file;
-  run.command_line = command_line;
-  run.region = f.region;
-  write_frame_exr(path, f.frame, frame_header(f.scene, f.frame, f.medium, fp, hashes, run));
+  Json hashes = Json::object();  // shaft:input_hashes, as shaft-render's digests make it
+  for (const auto& in : f.inputs)
+    hashes[std::filesystem::absolute(in).lexically_normal().string()] = file_sha256(in);
+  RenderJob job;  // what the header records of the run
+  job.scene_file = f.scene_file;
+  job.tool = "shaft-render " + version();
+  job.command_line = command_line;
+  const std::map<std::string, std::array<double, 16>> matrices{{"worldToCamera", world_to_camera(f.scene.camera)},
+                                                                 {"worldToNDC", world_to_ndc(f.scene.camera)}};
+  write_exr(path, f.frame, frame_attributes(f.scene, f.frame.stats, job, fp, hashes.dump(), f.region), matrices,
+            f.scene.camera.pixel_aspect);
   if (!preview.empty())
     write_preview(preview, f.frame, f.scene.render.exposure_auto ? auto_exposure(f.frame) : f.scene.render.exposure);
 }

@@ -7,7 +7,9 @@
 
 #include "common.h"
 #include "scene_obj.h"
+#include "shaft/bake/recipe.h"
 #include "shaft/core/error.h"
+#include "shaft/core/schema.h"
 
 namespace shaft::python {
 namespace {
@@ -184,26 +186,13 @@ raises InputError (with shaft-render's message) without changing it when the val
                              "The document with the changes applied (what a scene file would hold).")
       .def_property_readonly("file", [](const SceneObj& s) { return s.from_file ? py::object(py::str(s.file)) : py::object(py::none()); })
       .def_property_readonly("base_dir", [](const SceneObj& s) { return s.base_dir; })
-      .def_property_readonly("key_docs", [](const SceneObj& s) {
-        ParamDocs docs;
-        SceneOptions o = s.options;
-        o.docs = &docs;
-        (void)parse_scene(s.doc, s.file, s.base_dir, o);
-        py::list out;
-        for (const auto& d : docs) {
-          py::dict e;
-          e["key"] = d.path;
-          e["type"] = d.type;
-          e["default"] = d.fallback;
-          e["unit"] = d.unit;
-          e["doc"] = d.doc;
-          out.append(e);
-        }
-        return out;
-      }, "The declared keys this scene reads (key, type, default, unit, doc), as --help-scene documents them.")
       .def("_get", [](const SceneObj& s, const std::string& key) { return value_of(s, key); })
       .def("__repr__", [](const SceneObj& s) { return "<shaft.Scene " + s.file + ">"; });
   m.def("scene_reference", &scene_reference, "The scene key reference (shaft-render --help-scene).");
+  m.def("scene_schema", [] { return from_json(json_schema_document(scene_schema(), "urn:shaft:scene:1", "shaft-render scene")); },
+        "The JSON Schema of scene files (shaft-render --schema), from the library's declarations.");
+  m.def("recipe_schema", [] { return from_json(json_schema_document(recipe_schema(), "urn:shaft:recipe:1", "shaft-bake recipe")); },
+        "The JSON Schema of recipes (shaft-bake --schema), from the library's declarations.");
   m.def("preset_names", &preset_names);
 }
 

@@ -167,15 +167,15 @@ LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& 
   return rig;
 }
 
-// What the shadowing of the lights depends on, as text: the lights as scene_to_json resolves
-// them (every field a LightModel is built from; a field missing there is missing from the
-// scene's replay too; ShadowFit.CacheKeyCoversEveryLightField changes each resolved field in
-// turn), the visibility options, the voxel size and the active clusters each map is fitted
-// to (fit_key).
+// What the shadowing of the lights depends on, as text: the scene's values declared as
+// feeding the shadows (scene_key(kFeedsShadows): every light field, the shadow options;
+// derived from the declarations, so a new light field is in the key by being declared),
+// the neighbour reach, the volume's bounds and voxel size, the ray offset and the active
+// clusters each map is fitted to (fit_key).
 std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
                     const VisibilityOptions& vo) {
   const MediumInfo& info = medium.info();
-  std::string k = scene_to_json(scene)["lights"].dump() + ";";
+  std::string k = scene_key(scene, kFeedsShadows).dump() + ";";
   char buf[64];
   auto num = [&](double v) {
     std::snprintf(buf, sizeof buf, "%.17g,", v);
@@ -186,9 +186,6 @@ std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& ge
     num(v.y);
     num(v.z);
   };
-  num(double(int(scene.render.shadow)));
-  num(scene.render.shadow_map_size);
-  num(scene.render.shadow_pcf);
   num(neighbour_reach(scene.model, info.voxel_size, particle_unit(scene.model, info)));
   vec(info.world_min);
   vec(info.world_max);
@@ -341,7 +338,8 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     own = build_lights(scene, medium, geometry, vo, progress, frame.stats.shadow);
   }
   const LightRig& rig = *rig_ptr;
-  const Integrator integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
+  const std::unique_ptr<Integrator> model = make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
+  const Integrator& integrator = *model;
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
     frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
@@ -391,16 +389,14 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
 
   RenderStats& st = frame.stats;
   st.pixels = np;
+  MarchStats march;
   for (const auto& td : tls) {
     st.camera_rays += td.rays;
     st.surface_hits += td.hits;
     st.nonfinite += td.bad;
-    st.steps += td.state.stats.steps;
-    st.shadow_queries += td.state.stats.shadow_queries;
-    st.neighbours += td.state.stats.neighbours;
-    st.segment_queries += td.state.stats.segment_queries;
-    st.cached_voxels += td.state.stats.cached_voxels;
+    march.add(td.state.stats);
   }
+  march.add_to(st);
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   st.peak_memory = peak_memory_bytes();
   return frame;

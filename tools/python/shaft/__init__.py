@@ -17,11 +17,12 @@ of shaft-bake and shaft-render. docs/python.md has the reference and a worked ex
 """
 from . import _shaft
 from ._shaft import (Cancelled, Error, Frame, Grids, InputError, RuntimeFailure, bake, library_versions,
-                     preset_names, read, recipe_reference, scene_reference)
+                     preset_names, read, recipe_reference, recipe_schema, scene_reference, scene_schema)
 
 __version__ = _shaft.__version__
 __all__ = ["Cancelled", "Error", "Frame", "Grids", "InputError", "Renderer", "RuntimeFailure", "Scene", "bake",
-           "library_versions", "preset_names", "read", "recipe_reference", "scene_reference"]
+           "library_versions", "preset_names", "read", "recipe_reference", "recipe_schema", "scene_reference",
+           "scene_schema"]
 
 Scene = _shaft.Scene
 
