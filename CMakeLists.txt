@@ -89,7 +89,6 @@ set_target_properties(shaft PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(shaft_tool_common STATIC tools/common/tool_common.cpp)
 target_include_directories(shaft_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools/common)
 target_link_libraries(shaft_tool_common PUBLIC shaft CLI11::CLI11 PRIVATE shaft_warnings)
-set_target_properties(shaft_tool_common PROPERTIES POSITION_INDEPENDENT_CODE ON)  # also in the Python module
 
 foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
   file(GLOB _tool_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/${tool}/*.cpp)
