@@ -98,6 +98,35 @@ foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
   endif()
 endforeach()
 
+# ---- the Python module (tools/python, docs/python.md) ----------------------------
+# Against Debian's /usr/bin/python3 (3.11), the interpreter Debian's Blender embeds; not
+# another python3 on PATH. On by default when pybind11 (pybind11-dev) is found.
+set(SHAFT_PYTHON_EXECUTABLE /usr/bin/python3 CACHE FILEPATH "The Python the shaft module is built for")
+set(_py_found OFF)
+if(EXISTS ${SHAFT_PYTHON_EXECUTABLE} AND NOT SHAFT_SANITIZE AND NOT SHAFT_FUZZ)
+  set(Python_EXECUTABLE ${SHAFT_PYTHON_EXECUTABLE})
+  find_package(Python 3.11 EXACT QUIET COMPONENTS Interpreter Development.Module)
+  if(Python_FOUND)
+    find_package(pybind11 CONFIG QUIET)
+    set(_py_found ${pybind11_FOUND})
+  endif()
+endif()
+# AUTO (the default) looks again at every configure, so that a build tree configured before
+# pybind11-dev was installed picks the module up.
+set(SHAFT_BUILD_PYTHON AUTO CACHE STRING "Build the shaft Python module: ON, OFF or AUTO (on when pybind11-dev is found)")
+set_property(CACHE SHAFT_BUILD_PYTHON PROPERTY STRINGS AUTO ON OFF)
+if(SHAFT_BUILD_PYTHON STREQUAL "AUTO")
+  set(_py_build ${_py_found})
+else()
+  set(_py_build ${SHAFT_BUILD_PYTHON})
+endif()
+if(_py_build)
+  if(NOT pybind11_FOUND)
+    find_package(pybind11 CONFIG REQUIRED)
+  endif()
+  add_subdirectory(tools/python)
+endif()
+
 # ---- tests ---------------------------------------------------------------------
 if(SHAFT_BUILD_TESTS)
   enable_testing()
@@ -165,6 +194,18 @@ if(SHAFT_BUILD_TESTS)
   add_test(NAME schema_validates COMMAND ${SHAFT_SYSTEM_PYTHON} ${CMAKE_CURRENT_SOURCE_DIR}/tests/tools/schema_check.py
            $<TARGET_FILE_DIR:shaft-bake> ${CMAKE_CURRENT_SOURCE_DIR})
   set_tests_properties(schema_validates PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300)
+  # The Python module's tests (tests/python, docs/python.md): pytest on /usr/bin/python3 with
+  # the build tree's module, one CTest test per file.
+  if(TARGET _shaft)
+    file(GLOB SHAFT_PYTHON_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tests/python/test_*.py)
+    foreach(script ${SHAFT_PYTHON_TESTS})
+      get_filename_component(name ${script} NAME_WE)
+      string(REPLACE "test_" "python." name ${name})
+      add_test(NAME ${name} COMMAND ${SHAFT_PYTHON_EXECUTABLE} -m pytest -q -p no:cacheprovider ${script})
+      set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT
+        "PYTHONPATH=${SHAFT_PYTHON_DIR};SHAFT_BUILD_DIR=${CMAKE_CURRENT_BINARY_DIR};SHAFT_CACHE_DIR=${CMAKE_CURRENT_BINARY_DIR}/test-cache")
+    endforeach()
+  endif()
   # Blender tests (docs/blender.md): scripts run headless by Blender 3.4, each its own CTest
   # test, outside the gtest binary (so the ASan pass does not run them again). An uncaught
   # exception in a script fails its test (--python-exit-code; without it Blender exits 0).
