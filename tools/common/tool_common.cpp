@@ -121,4 +121,9 @@ void prefer_huge_pages() {
 #endif
 }
 
+int print_schema(const SchemaNode& node, const std::string& id, const std::string& title) {
+  std::printf("%s\n", json_schema_document(node, id, title).dump(1).c_str());
+  return kExitOk;
+}
+
 }  // namespace shaft::tool

@@ -10,6 +10,8 @@
 #include <CLI/CLI.hpp>
 #include <tbb/global_control.h>
 
+#include "shaft/core/schema.h"
+
 namespace shaft::tool {
 
 /// Runs `body` and returns the process exit code. Errors are printed as one line
@@ -24,6 +26,9 @@ std::optional<int> parse_command_line(CLI::App& app, int argc, char** argv, cons
 /// Prints a library job's lines (core/progress.h MessageSink) on stderr as "TOOL: LINE";
 /// a line that starts with a space (a summary's row) as it is.
 std::function<void(const std::string&)> stderr_messages(const char* tool);
+
+/// `--schema`: prints the JSON Schema 2020-12 document of `node` to stdout; returns kExitOk.
+int print_schema(const SchemaNode& node, const std::string& id, const std::string& title);
 
 /// Limits TBB to `threads` workers for the rest of the process (0: all cores).
 class ThreadLimit {

@@ -17,7 +17,7 @@
 #include "common.h"
 #include "scene_obj.h"
 #include "shaft/core/error.h"
-#include "shaft/core/file_hash.h"
+#include "shaft/core/file_digest.h"
 #include "shaft/core/frames.h"
 #include "shaft/core/version.h"
 #include "shaft/core/output_file.h"

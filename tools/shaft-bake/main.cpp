@@ -55,11 +55,7 @@ int run(int argc, char** argv) {
     std::printf("%s", shaft::recipe_reference().c_str());
     return 0;
   }
-  if (opt.schema) {
-    const shaft::Json doc = shaft::json_schema_document(shaft::recipe_schema(), "urn:shaft:recipe:1", "shaft-bake recipe");
-    std::printf("%s\n", doc.dump(1).c_str());
-    return 0;
-  }
+  if (opt.schema) return shaft::tool::print_schema(shaft::recipe_schema(), "urn:shaft:recipe:1", "shaft-bake recipe");
   const shaft::tool::ThreadLimit limit(opt.threads);
   if (opt.seed < -1) throw shaft::InputError("--seed: expected a non-negative integer");
   const uint64_t seed = uint64_t(opt.seed);

@@ -102,11 +102,7 @@ int main(int argc, char** argv) {
     app.add_flag("--schema", o.schema, "print the scene format as JSON Schema 2020-12 (units, presets) and exit");
     app.set_version_flag("--version", "shaft-render " + shaft::version() + " (" + shaft::library_versions() + ")");
     if (const auto done = shaft::tool::parse_command_line(app, argc, argv, "shaft-render")) return *done;
-    if (o.schema) {
-      const shaft::Json doc = shaft::json_schema_document(shaft::scene_schema(), "urn:shaft:scene:1", "shaft-render scene");
-      std::printf("%s\n", doc.dump(1).c_str());
-      return shaft::kExitOk;
-    }
+    if (o.schema) return shaft::tool::print_schema(shaft::scene_schema(), "urn:shaft:scene:1", "shaft-render scene");
     if (o.help_scene) {
       std::fputs(shaft::scene_reference().c_str(), stdout);
       return shaft::kExitOk;
