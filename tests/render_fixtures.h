@@ -56,6 +56,19 @@ openvdb::Vec3s hashed_direction(int x, int y, int z);
 /// for the whole suite instead of in every test file (half of each one's compile time).
 void write_grid(const std::string& path, const GridSpec& s);
 
+/// A test whose folder dir_ holds box.vdb: the default GridSpec's box with a striped d̄ in
+/// {0, 0.1, ..., 1} (neighbouring voxels differ, so any change of lookup shows).
+class StripedBoxTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = test_dir();
+    GridSpec g;
+    g.field = [](const openvdb::Coord& c) { return float(((c.x() * 7 + c.y() * 13 + c.z() * 5) % 11) / 10.0); };
+    write_grid(dir_ + "/box.vdb", g);
+  }
+  std::string dir_;
+};
+
 /// Renders a scene document in-process (relative paths resolve against `dir`).
 inline shaft::Frame render_doc(const shaft::Json& doc, const std::string& dir, shaft::Scene* out_scene = nullptr) {
   const shaft::Scene scene = shaft::parse_scene(doc, dir + "/scene.json", dir);

@@ -104,16 +104,7 @@ void expect_same_pixels(const shaft::Frame& full, const shaft::Frame& part, cons
   EXPECT_EQ(differing, 0u) << what;
 }
 
-class RegionRender : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = test_dir();
-    GridSpec g;
-    g.field = [](const openvdb::Coord& c) { return float(((c.x() * 7 + c.y() * 13 + c.z() * 5) % 11) / 10.0); };
-    write_grid(dir_ + "/box.vdb", g);
-  }
-  std::string dir_;
-};
+class RegionRender : public StripedBoxTest {};
 
 TEST_F(RegionRender, BitIdenticalToTheFullRenderForBothModelsAndEveryPreset) {
   for (const char* model : {"shaft", "physical"})

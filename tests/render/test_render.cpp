@@ -133,16 +133,7 @@ Json full_scene(const std::string& shadow) {
           {"render", {{"step", 1.0}, {"spp", 2}, {"shadow", shadow}}}};
 }
 
-class RenderFull : public ::testing::Test {
- protected:
-  void SetUp() override {
-    dir_ = test_dir();
-    GridSpec g;
-    g.field = [](const openvdb::Coord& c) { return float(((c.x() * 7 + c.y() * 13 + c.z() * 5) % 11) / 10.0); };
-    write_grid(dir_ + "/box.vdb", g);
-  }
-  std::string dir_;
-};
+class RenderFull : public StripedBoxTest {};
 
 TEST_F(RenderFull, BitIdenticalForOneAndTwoThreads) {
   for (const char* mode : {"shadow_map", "exact"}) {

@@ -502,31 +502,30 @@ class GridDriver : public Driver {
  public:
   explicit GridDriver(const DriverSpec& s) : s_(s), grid_(read_float_grid(s.file, s.grid_name)) {}
   void fill(const Coord& o, double vs, const bool* covered, double* u) const override {
-    openvdb::FloatGrid::ConstAccessor acc = grid_->getConstAccessor();
-    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
-        acc, grid_->transform());
-    const double inv = 1.0 / (s_.grid_max - s_.grid_min);
-    for (int n = 0; n < kLeafVoxels; ++n) {
-      if (!covered[n]) continue;
+    sample(covered, u, [&](int n) {
       int x, y, z;
       local_coord(n, x, y, z);
-      const double v = sampler.wsSample(openvdb::Vec3d((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs));
-      u[n] = std::clamp((v - s_.grid_min) * inv, 0.0, 1.0);
-    }
+      return openvdb::Vec3d((o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs);
+    });
   }
   void fill_at(const Vec3d* at, const bool* covered, double* u) const override {
-    openvdb::FloatGrid::ConstAccessor acc = grid_->getConstAccessor();
-    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
-        acc, grid_->transform());
-    const double inv = 1.0 / (s_.grid_max - s_.grid_min);
-    for (int n = 0; n < kLeafVoxels; ++n) {
-      if (!covered[n]) continue;
-      const double v = sampler.wsSample(openvdb::Vec3d(at[n][0], at[n][1], at[n][2]));
-      u[n] = std::clamp((v - s_.grid_min) * inv, 0.0, 1.0);
-    }
+    sample(covered, u, [&](int n) { return openvdb::Vec3d(at[n][0], at[n][1], at[n][2]); });
   }
 
  private:
+  // u at the covered voxels n: the grid's value at world point `where(n)`, remapped to [0, 1].
+  template <class Where>
+  void sample(const bool* covered, double* u, Where&& where) const {
+    openvdb::FloatGrid::ConstAccessor acc = grid_->getConstAccessor();
+    openvdb::tools::GridSampler<openvdb::FloatGrid::ConstAccessor, openvdb::tools::BoxSampler> sampler(
+        acc, grid_->transform());
+    const double inv = 1.0 / (s_.grid_max - s_.grid_min);
+    for (int n = 0; n < kLeafVoxels; ++n) {
+      if (!covered[n]) continue;
+      u[n] = std::clamp((sampler.wsSample(where(n)) - s_.grid_min) * inv, 0.0, 1.0);
+    }
+  }
+
   DriverSpec s_;
   openvdb::FloatGrid::Ptr grid_;
 };
