@@ -1,4 +1,5 @@
-"""shaft for Blender: export a Blender shot as a shaft scene, import a shaft scene.
+"""shaft for Blender: the SHAFT render engine (F12 renders the dust in process), export a
+Blender shot as a shaft scene, import a shaft scene.
 
 Install: Edit > Preferences > Add-ons > Install… and pick a zip of this folder
 (`shaft_blender/`), or copy the folder into Blender's `scripts/addons/`. Then
@@ -11,9 +12,10 @@ bl_info = {
     "author": "shaft",
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
-    "location": "File > Export > shaft scene, File > Import > shaft scene",
-    "description": "Export cameras, lights, meshes and the dust volume to a shaft-render scene; import them back",
-    "category": "Import-Export",
+    "location": "Render Properties > Render Engine > shaft; File > Export / Import > shaft scene",
+    "description": "Render the dust with shaft (render engine SHAFT); export cameras, lights, meshes and the dust "
+                   "volume to a shaft-render scene; import them back",
+    "category": "Render",
 }
 
 try:
@@ -62,7 +64,20 @@ if bpy is not None:
     def _menu_import(self, context):
         self.layout.operator(SHAFT_OT_import.bl_idname, text="shaft scene (.json)")
 
+    class SHAFT_AP_preferences(bpy.types.AddonPreferences):
+        bl_idname = __package__
+        build_dir: StringProperty(name="shaft build folder", subtype="DIR_PATH",
+                                  description="shaft's build tree (its python/ holds the shaft module, its "
+                                              "shaft-render the fallback); empty: the module must be importable")
+
+        def draw(self, context):
+            self.layout.prop(self, "build_dir")
+
     def register():
+        from . import dust_pass, engine
+        bpy.utils.register_class(SHAFT_AP_preferences)
+        engine.register()
+        dust_pass.register()
         bpy.utils.register_class(SHAFT_OT_export)
         bpy.utils.register_class(SHAFT_OT_import)
         bpy.types.TOPBAR_MT_file_export.append(_menu_export)
@@ -73,3 +88,7 @@ if bpy is not None:
         bpy.types.TOPBAR_MT_file_export.remove(_menu_export)
         bpy.utils.unregister_class(SHAFT_OT_import)
         bpy.utils.unregister_class(SHAFT_OT_export)
+        from . import dust_pass, engine
+        dust_pass.unregister()
+        engine.unregister()
+        bpy.utils.unregister_class(SHAFT_AP_preferences)

@@ -49,18 +49,32 @@ def _fit_name(stem, suffix):
     return "%s~%s%s" % (cut, digest, suffix)
 
 
-def _atomic_write(path, text):
+def _atomic_write(path, text, keep_identical=False):
+    if keep_identical:  # an unchanged file keeps its inode and mtime (the module's renderer then keeps it)
+        try:
+            with open(path, encoding="utf-8") as f:
+                if f.read() == text:
+                    return
+        except (OSError, UnicodeDecodeError):
+            pass
     d = os.path.dirname(os.path.abspath(path))
     # The temporary's name: the file's (cut to leave room for mkstemp's part) so that a
     # leftover is recognisable, never over NAME_MAX.
     prefix = "." + os.fsencode(os.path.basename(path))[:NAME_MAX - 40].decode("utf-8", "ignore") + "."
-    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=d)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=".tmp", dir=d)
+    except OSError as e:  # the message names the user's file, not the temporary
+        raise ExportError("cannot write %s: %s" % (path, e.strerror or e))
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as e:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise ExportError("cannot write %s: %s" % (path, e.strerror or e))
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -77,7 +91,8 @@ def _safe_name(name):
 
 
 class _Exporter:
-    def __init__(self, scene, depsgraph, out_path, skip_unsupported, log):
+    def __init__(self, scene, depsgraph, out_path, skip_unsupported, log, animation=True, absolute_paths=False,
+                 refuse_hint=" (or export with --skip-unsupported)", keep_identical=False):
         self.scene = scene
         self.depsgraph = depsgraph
         self.out_path = os.path.abspath(out_path)
@@ -87,12 +102,20 @@ class _Exporter:
         self.log = log
         self.used_names = set()
         self.pending = []  # (path, text) written after everything converted
+        self.sample_animation = animation  # False: the depsgraph's frame only (the render engine)
+        self.absolute_paths = absolute_paths
+        self.refuse_hint = refuse_hint
+        self.keep_identical = keep_identical
+
+    def ev(self, ob):
+        """`ob` as the depsgraph evaluated it (a render's depsgraph is at the rendered frame)."""
+        return ob.evaluated_get(self.depsgraph)
 
     def refuse(self, what):
         if self.skip:
             self.log("warning: " + what + " (skipped)")
             return
-        raise ExportError(what + " (or export with --skip-unsupported)")
+        raise ExportError(what + self.refuse_hint)
 
     # ---- camera --------------------------------------------------------------------------
     def camera_now(self):
@@ -100,7 +123,7 @@ class _Exporter:
         ob = self.scene.camera
         if ob is None:
             raise ExportError("the scene has no active camera: set one (Scene properties > Camera)")
-        cam = ob.data
+        cam = self.ev(ob).data
         if cam.type != "PERSP":
             raise ExportError("camera \"%s\": type %s; shaft's camera is a perspective pinhole (set Type to Perspective)"
                               % (ob.name, cam.type))
@@ -111,7 +134,7 @@ class _Exporter:
         w, h = convert.effective_resolution(r.resolution_x, r.resolution_y, r.resolution_percentage)
         fov = convert.blender_vertical_fov(cam.lens, cam.sensor_width, cam.sensor_height, cam.sensor_fit,
                                            w, h, r.pixel_aspect_x, r.pixel_aspect_y)
-        m = ob.matrix_world
+        m = self.ev(ob).matrix_world
         loc, rot, scale = m.decompose()
         R = rot.to_matrix()
         fwd = R @ Vector((0, 0, -1))
@@ -127,8 +150,8 @@ class _Exporter:
 
     # ---- lights --------------------------------------------------------------------------
     def light(self, ob):
-        L = ob.data
-        m = ob.matrix_world
+        L = self.ev(ob).data
+        m = self.ev(ob).matrix_world
         pos = m.to_translation()
         axis = (m.to_3x3() @ Vector((0, 0, -1))).normalized()
         color = _v(L.color)
@@ -229,6 +252,8 @@ class _Exporter:
     def rel(self, path):
         """A path relative to the scene file where it can be (shaft resolves it from there)."""
         path = os.path.abspath(path)
+        if self.absolute_paths:
+            return path
         try:
             return os.path.relpath(path, self.out_dir)
         except ValueError:
@@ -246,6 +271,26 @@ class _Exporter:
                 return {"density_scale": ds, "absorption": ab, "g": float(n.inputs["Anisotropy"].default_value)}
         return {}
 
+    @staticmethod
+    def sequence_file(ob, vol):
+        """The file of a volume sequence at the evaluated frame. `grids.frame_filepath` is
+        empty until Blender loads the grids (a render's depsgraph has not), so the file is
+        made from `grids.frame` (the sequence frame after start, offset and mode) as Blender
+        does: the last run of digits of the file name replaced by the frame, zero-padded."""
+        if vol.grids.frame_filepath:
+            return vol.grids.frame_filepath
+        frame = vol.grids.frame
+        if frame < 0:
+            raise ExportError("volume \"%s\": no file of its sequence at this frame (frames %d-%d; set the "
+                              "sequence mode to Extend or Repeat, or change the frame range)"
+                              % (ob.name, vol.frame_start, vol.frame_start + vol.frame_duration - 1))
+        d, name = os.path.split(vol.filepath)
+        m = list(re.finditer(r"\d+", name))
+        if not m:
+            return vol.filepath
+        m = m[-1]
+        return os.path.join(d, name[:m.start()] + str(frame).zfill(len(m.group())) + name[m.end():])
+
     def volume(self, objects):
         vols = [ob for ob in objects if ob.type == "VOLUME"]
         if len(vols) > 1:
@@ -253,14 +298,14 @@ class _Exporter:
                               % (len(vols), ", ".join('"%s"' % o.name for o in vols)))
         if vols:
             ob = vols[0]
-            vol = ob.data
+            vol = self.ev(ob).data
             path = vol.filepath
-            if vol.is_sequence and vol.grids.frame_filepath:
-                path = vol.grids.frame_filepath  # the file of the current frame
+            if vol.is_sequence:
+                path = self.sequence_file(ob, vol)
             path = bpy.path.abspath(path)
             if not path:
                 raise ExportError("volume \"%s\" has no file (set its OpenVDB file)" % ob.name)
-            translate, scale = self.placement(ob.matrix_world, "volume \"%s\"" % ob.name)
+            translate, scale = self.placement(self.ev(ob).matrix_world, "volume \"%s\"" % ob.name)
             out = {"path": self.rel(path), "translate": translate, "scale": scale}
             return out, self.volume_material(ob)
         for ob in objects:
@@ -429,10 +474,16 @@ class _Exporter:
             doc["model"] = model
         if "shaft_render" in sc:
             doc["render"] = json.loads(sc["shaft_render"])
-        self.animation(doc, light_obs)
+        if self.sample_animation:
+            self.animation(doc, light_obs)
+        try:
+            os.makedirs(self.out_dir, exist_ok=True)  # the output folder, as shaft-render makes its own
+        except OSError as e:
+            why = "a file of that name is in the way" if os.path.isfile(self.out_dir) else (e.strerror or e)
+            raise ExportError("cannot create the output folder %s: %s" % (self.out_dir, why))
         for path, text in self.pending:
-            _atomic_write(path, text)
-        _atomic_write(self.out_path, json.dumps(doc, indent=2) + "\n")
+            _atomic_write(path, text, self.keep_identical)
+        _atomic_write(self.out_path, json.dumps(doc, indent=2) + "\n", self.keep_identical)
         self.log("wrote %s: %d lights, %d geometry items (%d OBJ files), volume %s"
                  % (self.out_path, len(doc["lights"]), len(doc["geometry"]), len(self.pending), vol["path"]))
         return doc
