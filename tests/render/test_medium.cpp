@@ -743,3 +743,37 @@ TEST(Medium, ConcurrentLoadIsTheSerialLoad) {
     EXPECT_NE(e.find("grid \"direction\": expected a Vec3SGrid, found float grid"), std::string::npos) << e;
   }
 }
+
+// A model that does not read directions (the physical model, model.is_gain=0) does not load
+// the direction grid: three times the density's bytes (issue 29). The file still says it has
+// one, and a broken direction grid it never reads does not stop it.
+TEST(Medium, DirectionGridIsLoadedOnlyWhenTheModelReadsIt) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.hi = openvdb::Coord(63);  // 512 leaves: their values outweigh the internal nodes
+  write_grid(dir + "/withdir.vdb", g);
+  shaft::VolumeDesc vd;
+  vd.path = dir + "/withdir.vdb";
+  const shaft::Medium with(vd, true), without(vd, false);
+  EXPECT_TRUE(with.info().has_direction);
+  EXPECT_TRUE(with.info().direction_in_file);
+  EXPECT_FALSE(without.info().has_direction);
+  EXPECT_TRUE(without.info().direction_in_file);
+  EXPECT_EQ(without.info().direction_bytes, 0.0);
+  // Vec3f against float values over the same leaves.
+  EXPECT_GT(with.info().direction_bytes, 2.5 * with.info().density_bytes);
+  EXPECT_EQ(with.info().density_bytes, without.info().density_bytes);
+  bool active = false;
+  const auto s = without.make_sampler();
+  const shaft::dvec3 p = s->voxel_centre({3, 4, 5});
+  EXPECT_EQ(s->density(p, true, active), with.make_sampler()->density(p, true, active));
+  EXPECT_EQ(s->direction(p, {0, 0, 0}), shaft::dvec3(0.0));
+  EXPECT_NE(with.make_sampler()->direction(p, {0, 0, 0}), shaft::dvec3(0.0));
+  ForeignGrids f;
+  f.direction = [](const openvdb::Coord& c) {
+    return c.x() == 2 ? openvdb::Vec3s(0, std::numeric_limits<float>::infinity(), 0) : openvdb::Vec3s(1, 0, 0);
+  };
+  f.write(dir + "/dirinf_unread.vdb");
+  EXPECT_EQ(medium_error(dir + "/dirinf_unread.vdb", false), "");
+  EXPECT_NE(medium_error(dir + "/dirinf_unread.vdb", true).find("non-finite vector"), std::string::npos);
+}

@@ -252,7 +252,7 @@ TEST(PhysicalLightVolume, PlannedBytesAreWhatTheVolumeHolds) {
       vo.cell = 0.05;
       vo.max_bytes = cap;
       const shaft::LightModel model(l, 0.05);
-      const double planned = shaft::LightVolume::planned_bytes(model, medium.info(), vo);
+      const double planned = shaft::LightVolume::planned_bytes(model, medium, vo);
       const shaft::LightVolume volume(model, medium, vo, shaft::null_progress());
       EXPECT_EQ(planned, 4.0 * double(volume.nodes())) << volume.describe();
       EXPECT_LE(planned, cap) << volume.describe();

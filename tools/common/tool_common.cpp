@@ -1,11 +1,13 @@
 #include "tool_common.h"
 
+#include <atomic>
 #include <cctype>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstdint>
+#include <exception>
 #include <new>
 
 #if defined(__GLIBC__)
@@ -25,6 +27,44 @@ namespace {
 
 extern "C" void on_signal(int) { request_cancel(); }
 
+// Memory kept back for destructors that allocate while an exception unwinds. OpenVDB's
+// Tree::clear() (every tree's destructor) allocates node lists; when a read runs out of
+// memory (bad_alloc under `ulimit -v` / `prlimit --as`), the half-read tree is destroyed during
+// the unwinding, that allocation fails too and the second throw from a destructor was
+// std::terminate (SIGABRT) instead of exit 3. The new-handler hands these blocks back one at
+// a time to an allocation made while this thread unwinds (then operator new retries), and
+// fails any other allocation as usual. Never touched: address space, not resident memory.
+constexpr int kReserveBlocks = 4;
+constexpr size_t kReserveBlockBytes = size_t(16) << 20;
+std::atomic<void*> reserve[kReserveBlocks] = {};
+
+void* reserve_block() {
+#if defined(__GLIBC__)
+  void* p = mmap(nullptr, kReserveBlockBytes, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS | MAP_NORESERVE, -1, 0);
+  return p == MAP_FAILED ? nullptr : p;
+#else
+  return std::malloc(kReserveBlockBytes);
+#endif
+}
+
+void release_block(void* p) {
+#if defined(__GLIBC__)
+  munmap(p, kReserveBlockBytes);
+#else
+  std::free(p);
+#endif
+}
+
+void on_out_of_memory() {
+  if (std::uncaught_exceptions() > 0)
+    for (auto& block : reserve)
+      if (void* p = block.exchange(nullptr)) {
+        release_block(p);
+        return;  // operator new retries
+      }
+  throw std::bad_alloc();
+}
+
 }  // namespace
 
 int run(const char* tool, const std::function<int()>& body) {
@@ -36,6 +76,9 @@ int run(const char* tool, const std::function<int()>& body) {
   // Over a file size limit (ulimit -f, set by some schedulers) write() fails with EFBIG
   // and the output's writer reports it; the default SIGXFSZ would kill without a word.
   std::signal(SIGXFSZ, SIG_IGN);
+  for (auto& block : reserve)
+    if (!block.load()) block.store(reserve_block());
+  std::set_new_handler(on_out_of_memory);
   try {
     return body();
   } catch (const Cancelled&) {

@@ -1,6 +1,9 @@
 #include "shaft/core/output_file.h"
 
 #include <dirent.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 #include <fcntl.h>
 #include <sys/file.h>
 #include <sys/resource.h>
@@ -15,6 +18,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <streambuf>
 #include <sstream>
@@ -250,13 +254,76 @@ double available_memory_bytes() {
   return 8.0 * 1024 * 1024 * 1024;  // unknown: assume a modest machine
 }
 
+namespace {
+
+double read_number_file(const std::string& path) {  // < 0 when missing, unreadable or "max"
+  std::ifstream in(path);
+  std::string text;
+  if (!(in >> text) || text == "max") return -1;
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  return end && *end == 0 && v >= 0 ? v : -1;
+}
+
+// This process's cgroup v2 directory under /sys/fs/cgroup ("0::/path" in /proc/self/cgroup).
+std::string cgroup_dir() {
+  std::ifstream in("/proc/self/cgroup");
+  std::string line;
+  while (std::getline(in, line))
+    if (line.rfind("0::", 0) == 0) return "/sys/fs/cgroup" + (line.size() > 3 ? line.substr(3) : std::string());
+  return "/sys/fs/cgroup";
+}
+
+}  // namespace
+
+std::vector<MemoryLimit> memory_limits() {
+  std::vector<MemoryLimit> out;
+  out.push_back({available_memory_bytes(), "machine's available memory of"});
+  struct rlimit rl {};
+  if (getrlimit(RLIMIT_AS, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY) {
+    // The headroom: the limit less the address space this process already maps.
+    std::ifstream statm("/proc/self/statm");
+    double pages = 0;
+    statm >> pages;
+    double used = pages * double(sysconf(_SC_PAGESIZE));
+#if defined(__GLIBC__) && (__GLIBC__ > 2 || (__GLIBC__ == 2 && __GLIBC_MINOR__ >= 33))
+    // Free chunks malloc already maps are reused without mapping more.
+    used = std::max(0.0, used - double(mallinfo2().fordblks));
+#endif
+    out.push_back({std::max(0.0, double(rl.rlim_cur) - used),
+                   "address-space limit (ulimit -v) of " + format_bytes(double(rl.rlim_cur)) + " less the " +
+                       format_bytes(used) + " in use, that is"});
+  }
+  // The innermost cgroup limit on the way up (a container's memory.max, a systemd slice's).
+  for (std::filesystem::path dir = cgroup_dir(); dir.string().size() >= std::string("/sys/fs/cgroup").size();
+       dir = dir.parent_path()) {
+    const double max = read_number_file((dir / "memory.max").string());
+    if (max >= 0) {
+      const double current = std::max(0.0, read_number_file((dir / "memory.current").string()));
+      out.push_back({std::max(0.0, max - current), "cgroup memory limit (" + (dir / "memory.max").string() + ") of " +
+                                                       format_bytes(max) + " less the " + format_bytes(current) +
+                                                       " in use, that is"});
+      break;
+    }
+    if (dir == dir.parent_path() || dir.string() == "/sys/fs/cgroup") break;
+  }
+  return out;
+}
+
 void check_memory(double bytes, double limit_bytes, const std::string& what, const std::string& hint) {
-  const bool explicit_limit = limit_bytes > 0;
-  const double limit = explicit_limit ? limit_bytes : available_memory_bytes();
-  if (bytes > limit)
-    throw InputError(what + " would need about " + format_bytes(bytes) + " of memory, more than the " +
-                     (explicit_limit ? "--max-memory limit of " : "machine's available ") + format_bytes(limit) +
-                     "; " + hint);
+  // The smallest of --max-memory and what the machine lets this process have.
+  MemoryLimit least{std::numeric_limits<double>::infinity(), ""};
+  bool machine = true;
+  if (limit_bytes > 0) least = {limit_bytes, "--max-memory limit of"}, machine = false;
+  for (const MemoryLimit& m : memory_limits())
+    if (m.bytes < least.bytes) least = m, machine = true;
+  if (!(bytes > least.bytes)) return;
+  const std::string message = what + " would need about " + format_bytes(bytes) + " of memory, more than the " +
+                              least.what + " " + format_bytes(least.bytes) + "; " + hint;
+  // Over the user's own --max-memory: an input error (exit 2); over what the machine
+  // allows: a runtime failure (exit 3), as an allocation failure would be.
+  if (machine) throw RuntimeFailure(message);
+  throw InputError(message);
 }
 
 double peak_memory_bytes() {

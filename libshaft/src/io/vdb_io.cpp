@@ -334,6 +334,12 @@ BufferedVdb::~BufferedVdb() {
   if (impl_->fd >= 0) ::close(impl_->fd);
 }
 
+void release_tree_serially(openvdb::GridBase& grid) {
+  // RootNode::clear() deletes its children, which delete theirs: no allocation.
+  if (auto* f = dynamic_cast<openvdb::FloatGrid*>(&grid)) f->tree().root().clear();
+  else if (auto* v = dynamic_cast<openvdb::Vec3SGrid*>(&grid)) v->tree().root().clear();
+}
+
 openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name) const {
   if (!impl_->offsets) return nullptr;
   const openvdb::io::GridDescriptor* found = nullptr;
@@ -353,6 +359,10 @@ openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name) const {
     grid->setSaveFloatAsHalf(found->saveFloatAsHalf());
     found->seekToGrid(is);
     VdbArchive::readGrid(grid, *found, is);
+  } catch (const std::bad_alloc&) {
+    if (grid) release_tree_serially(*grid);
+    grid.reset();
+    throw RuntimeFailure(impl_->path + ": grid \"" + name + "\": out of memory reading it");
   } catch (const std::exception& e) {
     throw InputError(impl_->path + ": grid \"" + name + "\": cannot read (" + e.what() + "); truncated or corrupted file?");
   }

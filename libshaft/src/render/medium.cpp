@@ -183,20 +183,24 @@ using medium_detail::build_direction_table;
 using medium_detail::build_leaf_table;
 using medium_detail::build_span_table;
 
-Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_unique<Impl>()) {
+// Out of memory anywhere in the load (a read, a scan, a table): a RuntimeFailure naming the
+// file, the half-built grids already released.
+Medium::Medium(const VolumeDesc& desc, bool need_direction) try : impl_(std::make_unique<Impl>()) {
   // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
   // missing, truncated or corrupted file is an InputError, never a crash or a hang).
   openvdb::io::File file = open_vdb(desc.path);
   // The grids are parsed through BufferedVdb (no system calls per leaf node); a grid it
   // leaves to File (an instance, a shared name) goes through `file`.
   const BufferedVdb buffered(desc.path);
-  // The two grids are read concurrently: the direction grid (three times the density's
-  // bytes) as a TBB task (a second core when --threads allows one; with one thread it runs
+  // The direction grid is read only when the model reads it (the I_s term): the physical
+  // model and model.is_gain=0 never look at it, and it holds three times the density's bytes.
+  // The two grids are read concurrently: the direction grid as a TBB task (a second core when --threads allows one; with one thread it runs
   // in turn at the wait). Every error is kept and rethrown after both reads in the order of
   // a serial load: the density's first.
   tbb::task_group group;
   try {
-    const bool has_direction = file.hasGrid(desc.direction_grid);
+    info_.direction_in_file = file.hasGrid(desc.direction_grid);
+    const bool has_direction = need_direction && info_.direction_in_file;
     openvdb::GridBase::Ptr dbase, vbase;
     std::exception_ptr derr, verr;
     if (has_direction)
@@ -230,7 +234,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
       if (!impl_->direction)
         throw InputError(desc.path + ": grid \"" + desc.direction_grid + "\": expected a Vec3SGrid, found " +
                          vbase->valueType() + " grid");
-    } else if (need_direction) {
+    } else if (need_direction && !info_.direction_in_file) {
       throw InputError(desc.path + ": no grid named \"" + desc.direction_grid +
                        "\" (needed by the I_s term; set model.is_gain=0 to render without it); the file holds " +
                        type_list(file));
@@ -314,9 +318,41 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) : impl_(std::make_un
   group.wait();
   if (direction_error) std::rethrow_exception(direction_error);
   build_direction_table(*impl_);
+  info_.density_bytes = double(dg.memUsage());
+  info_.direction_bytes = impl_->direction ? double(impl_->direction->memUsage()) : 0.0;
+  info_.table_bytes = double(impl_->leaf_table.capacity() * sizeof(Impl::LeafEntry) +
+                             impl_->direction_table.capacity() * sizeof(Impl::DirectionEntry) +
+                             impl_->span_table.capacity()) +
+                      (impl_->span_mask ? double(impl_->span_mask->memUsage()) : 0.0);
+} catch (const std::bad_alloc&) {
+  throw RuntimeFailure(desc.path + ": out of memory loading grid \"" + desc.density_grid + "\"" +
+                       (need_direction ? " and grid \"" + desc.direction_grid + "\"" : std::string()) +
+                       "; use a coarser grid, a model that reads less (the physical model does not read "
+                       "directions) or raise the memory limit");
 }
 
 Medium::~Medium() = default;
+
+Medium::Impl::~Impl() {
+  if (std::uncaught_exceptions() == 0) return;  // the trees' own (parallel) clear
+  intersector.reset();
+  for (openvdb::GridBase* g : {static_cast<openvdb::GridBase*>(density.get()), static_cast<openvdb::GridBase*>(direction.get())})
+    if (g) release_tree_serially(*g);
+  if (span_mask) span_mask->tree().root().clear();
+}
+
+void Medium::for_each_leaf_box(const std::function<void(const dvec3& lo, const dvec3& hi)>& f) const {
+  const openvdb::FloatGrid& g = *impl_->density;
+  for (auto it = g.tree().cbeginLeaf(); it; ++it) {
+    const openvdb::Vec3d o = it->origin().asVec3d() - openvdb::Vec3d(0.5);
+    dvec3 lo(std::numeric_limits<double>::infinity()), hi(-std::numeric_limits<double>::infinity());
+    for (int i = 0; i < 8; ++i) {
+      const openvdb::Vec3d w = g.indexToWorld(o + openvdb::Vec3d(i & 1 ? 8 : 0, i & 2 ? 8 : 0, i & 4 ? 8 : 0));
+      for (int k = 0; k < 3; ++k) lo[k] = std::min(lo[k], w[k]), hi[k] = std::max(hi[k], w[k]);
+    }
+    f(lo, hi);
+  }
+}
 
 double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
   double bytes = 0;
@@ -324,8 +360,8 @@ double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
   for (const GridInfo& g : read_grid_infos(desc.path)) {
     if (g.name != desc.density_grid && !(need_direction && g.name == desc.direction_grid)) continue;
     const double value_bytes = g.name == desc.density_grid ? 4.0 : 12.0;
-    if (g.mem_bytes > 0)
-      bytes += double(g.mem_bytes);
+    if (g.mem_bytes > 0)  // active tiles become voxels on loading: every active value is stored
+      bytes += std::max(double(g.mem_bytes), double(g.active_voxels) * value_bytes);
     else if (g.active_voxels > 0)
       bytes += 2.0 * double(g.active_voxels) * value_bytes;  // leaf nodes at least half full
     else

@@ -17,6 +17,7 @@ using Intersector = openvdb::tools::VolumeRayIntersector<openvdb::MaskGrid, 0>;
 using VdbRay = openvdb::math::Ray<double>;
 
 struct Medium::Impl {
+  ~Impl();  // on an out-of-memory path, frees the trees without allocating
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
   openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans), without a span table

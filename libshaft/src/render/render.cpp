@@ -295,12 +295,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   const double eps = 2e-5 * extent;
 
   // Physical model: a light volume per light, sized as LightVolume will size it.
-  double volume_bytes = 0;
-  if (scene.model.kind == ModelKind::kPhysical && scene.render.transmittance == LightTransmittance::kVolume) {
-    const LightVolumeOptions vo = light_volume_options(scene.render, info);
-    for (const Light& l : scene.lights)
-      if (l.type != LightType::kAmbient) volume_bytes += LightVolume::planned_bytes(LightModel(l, info.voxel_size), info, vo);
-  }
+  const double volume_bytes = estimate_light_volume_memory(scene, medium);
   check_memory(estimate_frame_memory(scene, R) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
   Frame frame;

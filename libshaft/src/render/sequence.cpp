@@ -18,6 +18,7 @@
 #include "shaft/render/diagnostics.h"
 #include "shaft/render/geometry.h"
 #include "shaft/render/integrator.h"
+#include "shaft/render/light_volume.h"
 #include "shaft/render/medium.h"
 #include "shaft/render/render.h"
 #include "shaft/sun05/sun05.h"
@@ -143,14 +144,35 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   const Medium& medium = *loaded;
   clock.lap("load");
   const MediumInfo& mi = medium.info();
+  // Once loaded, the physical model's light volumes (sized from the loaded grid): against
+  // --max-memory with everything this render holds, and against what the machine still
+  // gives (the frame and shadow maps were checked with the grids before the load).
+  if (const double volume_bytes = estimate_light_volume_memory(scene, medium); volume_bytes > 0) {
+    const double held = mi.density_bytes + mi.direction_bytes + mi.table_bytes;
+    const std::string what = o.scene_file + ": this render (grids " + format_bytes(held) + " loaded, frame and " +
+                             "shadow map(s) " + format_bytes(frame_bytes) + ", light volume(s) " +
+                             format_bytes(volume_bytes) + ")";
+    const std::string hint = "raise render.light_volume_cell, use render.transmittance=march or a coarser grid";
+    if (max_memory > 0 && held + frame_bytes + volume_bytes > max_memory)
+      throw InputError(what + " would need about " + format_bytes(held + frame_bytes + volume_bytes) +
+                       " of memory, more than the --max-memory limit of " + format_bytes(max_memory) + "; " + hint);
+    check_memory(volume_bytes, 0, o.scene_file + ": the light volume(s) of this render (" + format_bytes(volume_bytes) +
+                                      ")", hint);
+  }
+  const std::string direction_text = mi.has_direction       ? mi.direction_grid
+                                     : mi.direction_in_file ? mi.direction_grid + " (not read: this model does not use it)"
+                                                            : std::string("none");
   if (report)
     say(format_text("loaded %s: grid \"%s\": %llu active voxels, voxel %g, world bounds "
-                    "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s; particle cell %g (%s)",
+                    "(%g, %g, %g) .. (%g, %g, %g), values [%g, %g]; direction grid: %s; particle cell %g (%s); "
+                    "held: density %s, direction %s, tables %s",
                     mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.active_voxels, mi.voxel_size,
                     mi.world_min.x, mi.world_min.y, mi.world_min.z, mi.world_max.x, mi.world_max.y, mi.world_max.z,
-                    mi.value_min, mi.value_max, mi.has_direction ? mi.direction_grid.c_str() : "none",
+                    mi.value_min, mi.value_max, direction_text.c_str(),
                     particle_unit(scene.model, mi),
-                    scene.model.unit > 0 ? "model.unit" : mi.unit_voxels > 0 ? "recorded in the grid" : "the voxel size"));
+                    scene.model.unit > 0 ? "model.unit" : mi.unit_voxels > 0 ? "recorded in the grid" : "the voxel size",
+                    format_bytes(mi.density_bytes).c_str(), format_bytes(mi.direction_bytes).c_str(),
+                    format_bytes(mi.table_bytes).c_str()));
   if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
     say(format_text("warning: %s: grid \"%s\": %llu active voxels hold d̄ outside [0, 1] (range [%g, %g]); %s",
                     mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,

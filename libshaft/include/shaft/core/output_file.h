@@ -73,8 +73,20 @@ void refuse_output_over_input(const std::string& output, const std::vector<std::
 /// Memory the machine can still give (MemAvailable from /proc/meminfo), in bytes.
 double available_memory_bytes();
 
-/// Throws InputError naming `what` and both sizes when `bytes` exceeds `limit_bytes`
-/// (limit ≤ 0: the machine's available memory); `hint` says how to need less.
+/// A limit on this process's memory: bytes it may still allocate, and a name for messages.
+struct MemoryLimit {
+  double bytes = 0;
+  std::string what;
+};
+/// What the machine lets this process still allocate: MemAvailable, the address-space
+/// limit (RLIMIT_AS, `ulimit -v`, `prlimit --as`) less the address space already mapped,
+/// and the cgroup v2 memory.max less memory.current (when set).
+std::vector<MemoryLimit> memory_limits();
+
+/// Checks `bytes` against the smallest of `limit_bytes` (--max-memory; ≤ 0: none) and
+/// memory_limits(). Over `limit_bytes`: InputError (exit 2); over a machine limit:
+/// RuntimeFailure (exit 3). The message names `what`, both sizes and the limit; `hint`
+/// says how to need less.
 void check_memory(double bytes, double limit_bytes, const std::string& what,
                   const std::string& hint = "reduce the domain or raise voxel_size");
 

@@ -28,6 +28,13 @@ openvdb::io::File open_vdb(const std::string& path);
 /// a stream buffer of 1 MiB windows filled by pread(): std::ifstream makes a system call of
 /// every tellg and seekg and drops its buffer on each seek, two or three calls per leaf node
 /// (55 k for the default dust). Thread-safe: each read_grid() has its own window.
+/// Frees the nodes of a FloatGrid's or Vec3SGrid's tree (other types: nothing) one by one,
+/// allocating nothing. Tree::clear() (every tree's destructor) allocates node lists and
+/// runs TBB tasks: once memory is exhausted (bad_alloc under `ulimit -v`) that throws again
+/// from a destructor, and the process terminates. Call it on a half-built grid before it
+/// is destroyed on an out-of-memory path.
+void release_tree_serially(openvdb::GridBase& grid);
+
 class BufferedVdb {
  public:
   /// Opens `path`; throws InputError when it cannot be opened or its descriptors not read.

@@ -5,6 +5,7 @@
 // This module samples the field only; what the medium does with light is integrator.h.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -18,7 +19,8 @@ namespace shaft {
 /// What was loaded, for the tool's report and for checks.
 struct MediumInfo {
   std::string path, density_grid, direction_grid;
-  bool has_direction = false;
+  bool has_direction = false;      ///< the direction grid was loaded (only when the model reads it)
+  bool direction_in_file = false;  ///< the file holds a grid named direction_grid (loaded or not)
   uint64_t active_voxels = 0;
   dvec3 world_min{0}, world_max{0};  ///< bounds of the active voxels (cell edges), world units
   double value_min = 0, value_max = 0;  ///< of the active density values (before clamping)
@@ -27,6 +29,8 @@ struct MediumInfo {
   /// The particle cell recorded by shaft-bake (grid or file metadata "shaft:unit" /
   /// "shaft:domain.unit"), in voxels: 0 when the file records none (then it is the voxel).
   double unit_voxels = 0;
+  /// Bytes held once loaded (OpenVDB's memUsage of each tree, the tables' vectors).
+  double density_bytes = 0, direction_bytes = 0, table_bytes = 0;
 };
 
 /// A ray interval [t0, t1] in world units along a unit-direction ray.
@@ -47,6 +51,11 @@ class Medium {
   Medium& operator=(const Medium&) = delete;
 
   const MediumInfo& info() const { return info_; }
+
+  /// Calls f(lo, hi) with the world-space bounds of each of the density's leaf nodes (the
+  /// cell edges of its 8³ voxels, active or not, through the grid's transform), in the
+  /// tree's order. Every active voxel lies in one of them.
+  void for_each_leaf_box(const std::function<void(const dvec3& lo, const dvec3& hi)>& f) const;
 
   /// Per-thread lookups (ValueAccessors are not thread-safe: one Sampler per thread).
   class Sampler {

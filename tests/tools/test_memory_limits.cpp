@@ -1,0 +1,131 @@
+// Honest limits (issue 29): under an address-space limit (`prlimit --as`, `ulimit -v`) both
+// tools either finish or stop with exit 3 and one line, never std::terminate (SIGABRT,
+// exit 134) nor a half-written output; --max-memory refuses the physical model whose light
+// volume would not fit, before building it.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <filesystem>
+
+#include "render_fixtures.h"
+#include "tool_runner.h"
+
+#if defined(SHAFT_RENDER_EXE) && defined(SHAFT_BAKE_EXE)
+
+namespace {
+
+using shaft::Json;
+using namespace shaft_test;
+namespace fs = std::filesystem;
+
+Json scene_doc(const std::string& model, int width, int height) {
+  Json j = {{"version", 1},
+            {"camera", {{"from", {1.6, -5.0, 1.6}}, {"to", {1.6, 1.6, 1.6}}, {"fov", 45}, {"resolution", {width, height}}}},
+            {"lights", Json::array({{{"type", "spot"}, {"position", {1.6, 1.6, 8.0}}, {"direction", {0, 0, -1}},
+                                     {"cone_angle", 25}, {"intensity", 20}}})},
+            {"volume", {{"path", "dust.vdb"}}},
+            {"render", {{"shadow_map_size", 64}}}};
+  if (model == "physical") j["model"] = {{"name", "physical"}};
+  else j["model"] = {{"is_gain", 1.0}};
+  return j;
+}
+
+bool one_error_line(const RunResult& r, const std::string& tool) {
+  return line_count(r.err) == 1 && r.err.rfind(tool + ": error: ", 0) == 0;
+}
+
+class MemoryLimits : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = scratch_dir("memory_limits");
+    GridSpec g;
+    g.hi = openvdb::Coord(63);  // 64³: 1 MiB of density, 3 MiB of directions
+    write_grid(dir_ + "/dust.vdb", g);
+  }
+  RunResult render_under(const std::string& as, const std::string& scene, const std::string& out,
+                         const std::string& extra = "") {
+    return run("prlimit", "--as=" + as + " -- '" + std::string(SHAFT_RENDER_EXE) + "' '" + scene + "' -o '" + out +
+                              "' --quiet " + extra);
+  }
+  std::string dir_;
+};
+
+// A frame far beyond a 600 MiB address space: refused before anything large is allocated,
+// naming the limit; exit 3 (the machine's limit, not the input's fault).
+TEST_F(MemoryLimits, AddressSpaceLimitIsExit3WithOneLine) {
+  for (const std::string model : {"shaft", "physical"}) {
+    SCOPED_TRACE(model);
+    const std::string scene = dir_ + "/big_" + model + ".json", out = dir_ + "/big_" + model + ".exr";
+    write_text(scene, scene_doc(model, 8000, 6000).dump());  // 48 M pixels: over 2 GiB of frame
+    const RunResult r = render_under("629145600", scene, out);
+    EXPECT_EQ(r.exit_code, 3) << r.err;
+    EXPECT_TRUE(one_error_line(r, "shaft-render")) << r.err;
+    EXPECT_NE(r.err.find("address-space limit"), std::string::npos) << r.err;
+    EXPECT_FALSE(fs::exists(out));
+  }
+}
+
+// Limits swept from too small to start up to enough: every run either writes its image
+// (exit 0) or stops with exit 3 and one line and no output; none dies on a signal.
+TEST_F(MemoryLimits, EverySweptLimitFinishesOrFailsCleanly) {
+  // Below what the dynamic loader needs to map the libraries nothing of shaft runs (exit 127
+  // from ld.so): start where `--version` does.
+  int start = 100;
+  while (start < 2000 && run("prlimit", "--as=" + std::to_string(uint64_t(start) << 20) + " -- '" +
+                                            std::string(SHAFT_RENDER_EXE) + "' --version")
+                                 .exit_code != 0)
+    start += 25;
+  int ok = 0, refused = 0;
+  for (const std::string model : {"shaft", "physical"}) {
+    const std::string scene = dir_ + "/sweep_" + model + ".json";
+    write_text(scene, scene_doc(model, 320, 240).dump());
+    for (int mib = start; mib <= start + 600; mib += 40) {
+      SCOPED_TRACE(model + " under " + std::to_string(mib) + " MiB");
+      const std::string out = dir_ + "/sweep_" + model + "_" + std::to_string(mib) + ".exr";
+      const RunResult r = render_under(std::to_string(uint64_t(mib) << 20), scene, out);  // bytes (prlimit has no suffixes)
+      ASSERT_TRUE(r.exit_code == 0 || r.exit_code == 3) << "exit " << r.exit_code << ": " << r.err;
+      if (r.exit_code == 0) {
+        ++ok;
+        EXPECT_TRUE(fs::exists(out));
+      } else {
+        ++refused;
+        EXPECT_TRUE(one_error_line(r, "shaft-render")) << r.err;
+        EXPECT_FALSE(fs::exists(out));
+      }
+    }
+  }
+  EXPECT_GT(ok, 0);
+  EXPECT_GT(refused, 0);
+}
+
+// shaft-bake under the same kind of limit: a domain of 3e8 voxels is refused with exit 3.
+TEST_F(MemoryLimits, BakeUnderAddressSpaceLimitIsExit3) {
+  const std::string out = dir_ + "/baked.vdb";
+  const RunResult r = run("prlimit", "--as=629145600 -- '" + std::string(SHAFT_BAKE_EXE) +
+                                         "' --set domain.voxel_size=0.005 -q -o '" + out + "'");
+  EXPECT_EQ(r.exit_code, 3) << r.err;
+  EXPECT_TRUE(one_error_line(r, "shaft-bake")) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+// --max-memory counts the physical model's light volume (sized once the grid is loaded): a
+// cell of a quarter voxel (about 70 MiB for the 64³ grid) is refused under 40M, a cell of
+// one voxel (about 1 MiB) renders.
+TEST_F(MemoryLimits, MaxMemoryCountsThePhysicalLightVolume) {
+  const std::string scene = dir_ + "/phys.json", out = dir_ + "/phys.exr";
+  write_text(scene, scene_doc("physical", 32, 24).dump());
+  RunResult r = run(SHAFT_RENDER_EXE, "'" + scene + "' -o '" + out +
+                                          "' --quiet --max-memory 40M --set render.light_volume_cell=0.25");
+  EXPECT_EQ(r.exit_code, 2) << r.err;  // the user's own limit: as every --max-memory refusal
+  EXPECT_TRUE(one_error_line(r, "shaft-render")) << r.err;
+  EXPECT_NE(r.err.find("light volume(s) "), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("more than the --max-memory limit of 40.0 MiB"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(out));
+  r = run(SHAFT_RENDER_EXE, "'" + scene + "' -o '" + out + "' --quiet --max-memory 40M --set render.light_volume_cell=1");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_TRUE(fs::exists(out));
+}
+
+}  // namespace
+
+#endif
