@@ -1,0 +1,95 @@
+#!/usr/bin/python3
+"""Production-size grids (issue 29): bake, load and render time and peak memory against the
+active voxel count, both models.
+
+    /usr/bin/python3 bench/scale.py [--sizes 1e6,1e7,1e8] [--runs 3] [--res 640x360] [--bin build]
+
+For each size the default dust recipe (grids/default.recipe.json) is baked on its box with
+only domain.voxel_size changed so that the box holds about that many voxels; then
+grids/default_scene.json renders it with the paper's model and with the physical model
+(--runs times each, interleaved). Prints one table row per size and model: medians of the
+bake's and the renders' wall time, the load phase (shaft-render's "time:" line), the peak
+resident memory (/usr/bin/time -v) and bytes per active voxel, with the grid bytes held
+after loading (shaft-render's "held:" report: density, direction, tables). The grids go to
+a temporary directory (--keep DIR to keep them); 1e8 takes about 1.7 GB of disk.
+"""
+import argparse
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+BOX_VOLUME = 4.0 * 3.0 * 2.6  # grids/default.recipe.json's domain
+
+
+def timed(cmd):
+    """Runs cmd under /usr/bin/time -v: (stderr text, peak RSS bytes, wall seconds)."""
+    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if p.returncode != 0:
+        sys.exit("scale.py: %s failed (exit %d): %s" % (cmd[0], p.returncode, p.stderr.strip()[-500:]))
+    rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1)) * 1024
+    m = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (?:(\d+):)?(\d+):([\d.]+)", p.stderr)
+    wall = int(m.group(1) or 0) * 3600 + int(m.group(2)) * 60 + float(m.group(3))
+    return p.stderr, rss, wall
+
+
+def size_bytes(text):
+    num, unit = text.split()
+    return float(num) * {"B": 1, "KiB": 2**10, "MiB": 2**20, "GiB": 2**30, "TiB": 2**40}[unit]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", default="1e6,1e7,1e8")
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--res", default="640x360")
+    ap.add_argument("--bin", default=os.path.join(ROOT, "build"))
+    ap.add_argument("--keep", default="")
+    a = ap.parse_args()
+    w, h = a.res.split("x")
+    work = a.keep or tempfile.mkdtemp(prefix="shaft_scale_")
+    os.makedirs(work, exist_ok=True)
+    print("| target voxels | active voxels | model | bake s / peak GB | file GB | render s (load s) | peak GB "
+          "| bytes/voxel | held: density / direction / tables MiB |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n in [float(s) for s in a.sizes.split(",")]:
+        voxel = (BOX_VOLUME / n) ** (1.0 / 3.0)
+        grid = os.path.join(work, "dust_%.0e.vdb" % n)
+        bakes = []
+        for _ in range(a.runs if not os.path.exists(grid) else 0):
+            err, rss, wall = timed([os.path.join(a.bin, "shaft-bake"), os.path.join(ROOT, "grids/default.recipe.json"),
+                                    "--set", "domain.voxel_size=%.6g" % voxel, "-q", "-o", grid])
+            bakes.append((wall, rss))
+        bake = "%.1f / %.2f" % (statistics.median(b[0] for b in bakes), statistics.median(b[1] for b in bakes) / 1e9) \
+            if bakes else "(kept)"
+        file_gb = os.path.getsize(grid) / 1e9
+        rows = {}
+        for _ in range(a.runs):
+            for model in ("shaft", "physical"):
+                err, rss, wall = timed([os.path.join(a.bin, "shaft-render"), os.path.join(ROOT, "grids/default_scene.json"),
+                                        "--set", "volume.path=" + grid, "--set", "camera.resolution=[%s,%s]" % (w, h),
+                                        "--set", "model.name=" + model, "-o", os.path.join(work, "out.exr")])
+                load = float(re.search(r"time: load ([\d.]+) s", err).group(1))
+                voxels = int(re.search(r"grid \"density\": (\d+) active voxels", err).group(1))
+                held = re.search(r"held: density ([\d.]+ \w+), direction ([\d.]+ \w+), tables ([\d.]+ \w+)", err)
+                rows.setdefault(model, []).append((wall, load, rss, voxels, [size_bytes(held.group(i)) for i in (1, 2, 3)]))
+        for model, rs in rows.items():
+            wall = statistics.median(r[0] for r in rs)
+            load = statistics.median(r[1] for r in rs)
+            rss = statistics.median(r[2] for r in rs)
+            voxels = rs[0][3]
+            held = rs[0][4]
+            print("| %.0e | %d | %s | %s | %.2f | %.2f (%.2f) | %.2f | %.1f | %.0f / %.0f / %.0f |" % (
+                n, voxels, "paper" if model == "shaft" else model, bake, file_gb, wall, load, rss / 1e9,
+                rss / voxels, held[0] / 2**20, held[1] / 2**20, held[2] / 2**20))
+        sys.stdout.flush()
+        if not a.keep:
+            os.remove(grid)
+
+
+if __name__ == "__main__":
+    main()
