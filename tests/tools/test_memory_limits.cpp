@@ -37,7 +37,8 @@ bool one_error_line(const RunResult& r, const std::string& tool) {
 class MemoryLimits : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = scratch_dir("memory_limits");
+    // One directory per test: ctest runs them in parallel processes.
+    dir_ = scratch_dir(std::string("memory_limits_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
     GridSpec g;
     g.hi = openvdb::Coord(63);  // 64³: 1 MiB of density, 3 MiB of directions
     write_grid(dir_ + "/dust.vdb", g);

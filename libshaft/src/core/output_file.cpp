@@ -292,7 +292,7 @@ std::vector<MemoryLimit> memory_limits() {
 #endif
     out.push_back({std::max(0.0, double(rl.rlim_cur) - used),
                    "address-space limit (ulimit -v) of " + format_bytes(double(rl.rlim_cur)) + " less the " +
-                       format_bytes(used) + " in use, that is"});
+                       format_bytes(used) + " in use, that is", true});
   }
   // The innermost cgroup limit on the way up (a container's memory.max, a systemd slice's).
   for (std::filesystem::path dir = cgroup_dir(); dir.string().size() >= std::string("/sys/fs/cgroup").size();
@@ -302,7 +302,7 @@ std::vector<MemoryLimit> memory_limits() {
       const double current = std::max(0.0, read_number_file((dir / "memory.current").string()));
       out.push_back({std::max(0.0, max - current), "cgroup memory limit (" + (dir / "memory.max").string() + ") of " +
                                                        format_bytes(max) + " less the " + format_bytes(current) +
-                                                       " in use, that is"});
+                                                       " in use, that is", true});
       break;
     }
     if (dir == dir.parent_path() || dir.string() == "/sys/fs/cgroup") break;
@@ -312,17 +312,16 @@ std::vector<MemoryLimit> memory_limits() {
 
 void check_memory(double bytes, double limit_bytes, const std::string& what, const std::string& hint) {
   // The smallest of --max-memory and what the machine lets this process have.
-  MemoryLimit least{std::numeric_limits<double>::infinity(), ""};
-  bool machine = true;
-  if (limit_bytes > 0) least = {limit_bytes, "--max-memory limit of"}, machine = false;
+  MemoryLimit least{std::numeric_limits<double>::infinity(), "", false};
+  if (limit_bytes > 0) least = {limit_bytes, "--max-memory limit of", false};
   for (const MemoryLimit& m : memory_limits())
-    if (m.bytes < least.bytes) least = m, machine = true;
+    if (m.bytes < least.bytes) least = m;
   if (!(bytes > least.bytes)) return;
   const std::string message = what + " would need about " + format_bytes(bytes) + " of memory, more than the " +
                               least.what + " " + format_bytes(least.bytes) + "; " + hint;
-  // Over the user's own --max-memory: an input error (exit 2); over what the machine
-  // allows: a runtime failure (exit 3), as an allocation failure would be.
-  if (machine) throw RuntimeFailure(message);
+  // Over --max-memory or the machine's memory: an input error (exit 2); over a limit set on
+  // this process (ulimit -v, a cgroup): a runtime failure (exit 3), as the allocation would be.
+  if (least.runtime) throw RuntimeFailure(message);
   throw InputError(message);
 }
 

@@ -77,6 +77,7 @@ double available_memory_bytes();
 struct MemoryLimit {
   double bytes = 0;
   std::string what;
+  bool runtime = false;  ///< a limit set on the process (ulimit -v, cgroup): over it is exit 3
 };
 /// What the machine lets this process still allocate: MemAvailable, the address-space
 /// limit (RLIMIT_AS, `ulimit -v`, `prlimit --as`) less the address space already mapped,
@@ -84,8 +85,9 @@ struct MemoryLimit {
 std::vector<MemoryLimit> memory_limits();
 
 /// Checks `bytes` against the smallest of `limit_bytes` (--max-memory; ≤ 0: none) and
-/// memory_limits(). Over `limit_bytes`: InputError (exit 2); over a machine limit:
-/// RuntimeFailure (exit 3). The message names `what`, both sizes and the limit; `hint`
+/// memory_limits(). Over `limit_bytes` or the machine's available memory: InputError
+/// (exit 2, as before); over the address-space or cgroup limit: RuntimeFailure (exit 3, as the
+/// allocation failing under it would be). The message names `what`, both sizes and the limit; `hint`
 /// says how to need less.
 void check_memory(double bytes, double limit_bytes, const std::string& what,
                   const std::string& hint = "reduce the domain or raise voxel_size");
