@@ -36,6 +36,17 @@ def args():
     return out
 
 
+
+def engine_setup():
+    """The engine tests' start: args(), the build tree's module and a Sun05 cache of its own
+    for the engine ($SHAFT_BUILD_DIR, $SHAFT_CACHE_DIR), the add-on registered. (out, build)."""
+    a = args()
+    os.environ["SHAFT_BUILD_DIR"] = a["build"]
+    os.environ.setdefault("SHAFT_CACHE_DIR", os.path.join(a["build"], "test-cache"))
+    import shaft_blender
+    shaft_blender.register()
+    return a["out"], a["build"]
+
 def empty_scene():
     bpy.ops.wm.read_factory_settings(use_empty=True)
     sc = bpy.context.scene

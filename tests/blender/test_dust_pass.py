@@ -13,15 +13,8 @@ import blender_fixtures as fx  # noqa: E402
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-A = fx.args()
-OUT, BUILD = A["out"], A["build"]
+OUT, BUILD = fx.engine_setup()
 check = fx.check
-os.environ["SHAFT_BUILD_DIR"] = BUILD
-os.environ.setdefault("SHAFT_CACHE_DIR", os.path.join(BUILD, "test-cache"))
-
-import shaft_blender  # noqa: E402
-
-shaft_blender.register()
 VDB = fx.bake_box_dust(BUILD, os.path.join(OUT, "dust.vdb"), (-0.6, -0.6, 0.0), (0.6, 0.6, 1.2), voxel=0.06)
 
 sc = fx.empty_scene()

@@ -13,16 +13,9 @@ import blender_fixtures as fx  # noqa: E402
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-A = fx.args()
-OUT, BUILD = A["out"], A["build"]
+OUT, BUILD = fx.engine_setup()
 check = fx.check
-os.environ["SHAFT_BUILD_DIR"] = BUILD
-os.environ.setdefault("SHAFT_CACHE_DIR", os.path.join(BUILD, "test-cache"))
-
-import shaft_blender  # noqa: E402
 from shaft_blender import engine, exporter, schema_props  # noqa: E402
-
-shaft_blender.register()
 shaft = engine.find_module()
 schema = shaft.scene_schema()
 
