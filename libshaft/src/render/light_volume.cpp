@@ -128,6 +128,22 @@ uint64_t brick_key(int64_t bi, int64_t bj, int64_t bk) {
   return (uint64_t(bi) << (2 * kKeyBits)) | (uint64_t(bj) << kKeyBits) | uint64_t(bk);
 }
 uint64_t column_key(int64_t bi, int64_t bj) { return (uint64_t(bi) << kKeyBits) | uint64_t(bj); }
+
+// The optical depth of the column o + t·d (|d| = 1) over the cell [c0, c0 + ds]: `sub`
+// midpoint samples of σ_t·d̄, h apart; 0, without a lookup, when no span of active voxels
+// reaches the cell. `si` walks `spans` forward: cells come in increasing c0.
+double cell_depth(Medium::Sampler& sampler, const std::vector<Span>& spans, size_t& si, const dvec3& o,
+                  const dvec3& d, double c0, double ds, int sub, double h, const LightVolumeOptions& opt) {
+  while (si < spans.size() && spans[si].t1 < c0) ++si;
+  if (!(si < spans.size() && spans[si].t0 <= c0 + ds)) return 0.0;
+  double sum = 0;
+  for (int j = 0; j < sub; ++j) {
+    bool active = false;
+    const float dv = sampler.density(o + (c0 + (j + 0.5) * h) * d, opt.trilinear, active);
+    if (active) sum += dv;
+  }
+  return opt.sigma_t * sum * h;
+}
 }  // namespace
 
 bool LightVolume::light_box(const dvec3& lo, const dvec3& hi, double r[6]) const {
@@ -295,18 +311,7 @@ LightVolume::LightVolume(const LightModel& light, const Medium& medium, const Li
       double tau = 0;
       size_t si = 0;
       for (int k = 1; k < ns_; ++k) {
-        const double c0 = (k - 1) * ds_;
-        // Skip whole cells between spans: no active voxel there.
-        while (si < spans.size() && spans[si].t1 < c0) ++si;
-        if (si < spans.size() && spans[si].t0 <= c0 + ds_) {
-          double sum = 0;
-          for (int j = 0; j < sub; ++j) {
-            bool active = false;
-            const float dv = sampler.density(o + (c0 + (j + 0.5) * h) * d, opt.trilinear, active);
-            if (active) sum += dv;
-          }
-          tau += opt.sigma_t * sum * h;
-        }
+        tau += cell_depth(sampler, spans, si, o, d, (k - 1) * ds_, ds_, sub, h, opt);
         col[k] = float(tau);
       }
     }
@@ -366,19 +371,7 @@ void LightVolume::build_sparse(const Medium& medium, const LightVolumeOptions& o
               col[0] = float(tau);
               for (int m = 0; m < kB; ++m) {
                 const int64_t k = int64_t(bc.ks[q]) * kB + m;  // the cell from node k to k + 1
-                if (k < ns_ - 1) {
-                  const double c0 = double(k) * ds_;
-                  while (si < spans.size() && spans[si].t1 < c0) ++si;
-                  if (si < spans.size() && spans[si].t0 <= c0 + ds_) {
-                    double sum = 0;
-                    for (int j = 0; j < sub; ++j) {
-                      bool active = false;
-                      const float dv = sampler.density(o + (c0 + (j + 0.5) * h) * d, opt.trilinear, active);
-                      if (active) sum += dv;
-                    }
-                    tau += opt.sigma_t * sum * h;
-                  }
-                }
+                if (k < ns_ - 1) tau += cell_depth(sampler, spans, si, o, d, double(k) * ds_, ds_, sub, h, opt);
                 col[m + 1] = float(tau);
               }
             }
