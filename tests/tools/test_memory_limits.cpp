@@ -12,6 +12,15 @@
 
 #if defined(SHAFT_RENDER_EXE) && defined(SHAFT_BAKE_EXE)
 
+// AddressSanitizer reserves terabytes of shadow address space as a process starts, so the
+// sanitizer build's tools cannot start under an address-space limit at all: these limits
+// are tested in the plain build (scripts/test.sh runs that suite first).
+#if defined(__SANITIZE_ADDRESS__)
+#define SKIP_UNDER_ASAN() GTEST_SKIP() << "an ASan build cannot start under prlimit --as"
+#else
+#define SKIP_UNDER_ASAN() (void)0
+#endif
+
 namespace {
 
 using shaft::Json;
@@ -54,6 +63,7 @@ class MemoryLimits : public ::testing::Test {
 // A frame far beyond a 600 MiB address space: refused before anything large is allocated,
 // naming the limit; exit 3 (the machine's limit, not the input's fault).
 TEST_F(MemoryLimits, AddressSpaceLimitIsExit3WithOneLine) {
+  SKIP_UNDER_ASAN();
   for (const std::string model : {"shaft", "physical"}) {
     SCOPED_TRACE(model);
     const std::string scene = dir_ + "/big_" + model + ".json", out = dir_ + "/big_" + model + ".exr";
@@ -69,6 +79,7 @@ TEST_F(MemoryLimits, AddressSpaceLimitIsExit3WithOneLine) {
 // Limits swept from too small to start up to enough: every run either writes its image
 // (exit 0) or stops with exit 3 and one line and no output; none dies on a signal.
 TEST_F(MemoryLimits, EverySweptLimitFinishesOrFailsCleanly) {
+  SKIP_UNDER_ASAN();
   // Below what the dynamic loader needs to map the libraries nothing of shaft runs (exit 127
   // from ld.so): start where `--version` does.
   int start = 100;
@@ -101,6 +112,7 @@ TEST_F(MemoryLimits, EverySweptLimitFinishesOrFailsCleanly) {
 
 // shaft-bake under the same kind of limit: a domain of 3e8 voxels is refused with exit 3.
 TEST_F(MemoryLimits, BakeUnderAddressSpaceLimitIsExit3) {
+  SKIP_UNDER_ASAN();
   const std::string out = dir_ + "/baked.vdb";
   const RunResult r = run("prlimit", "--as=629145600 -- '" + std::string(SHAFT_BAKE_EXE) +
                                          "' --set domain.voxel_size=0.005 -q -o '" + out + "'");
