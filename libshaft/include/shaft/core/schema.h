@@ -316,7 +316,6 @@ class Schema : public SchemaNode {
             for (auto& e : holder.object_array(k, doc)) (t.*m).push_back(sub.parse(e, ctx));
             return;
           }
-          if (r.has(k) && r.json()[k].is_array() && r.json()[k].size() < min_items) r.fail(k, min_msg);
           for (auto& e : r.object_array(k, doc)) (t.*m).push_back(sub.parse(e, ctx));
           if ((t.*m).size() < min_items) r.fail(k, min_msg);
         },
