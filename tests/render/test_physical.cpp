@@ -94,6 +94,51 @@ TEST_F(PhysicalBox, SingleScatteringMatchesClosedFormInside) {
   }
 }
 
+// model.units radiometric: the paper model's I_o is single scattering without extinction,
+// σ_s/(4π)·E per unit length with σ_s = density_scale·d̄, so along the horizontal middle row
+// of the inside view L = σ_s E ℓ/(4π) exactly (the lattice sum of a constant integrand is
+// exact up to the straddling end sample, < one step of ℓ); in paper units it is io_gain·E·ℓ.
+// I_s is scaled by σ_s(io_reference)/(4π) = density_scale·io_reference/(4π), per channel.
+TEST(PaperUnits, RadiometricIoIsThinSingleScattering) {
+  const std::string dir = test_dir();
+  write_grid(dir + "/box.vdb", GridSpec{});
+  const double z0 = 1.6, E = 2.0, d = 0.5, step = 0.25 * 0.1;
+  const glm::dvec3 ds(0.6, 0.3, 1.2);
+  const Json cam = {{"from", {1.6, 0.4, z0}}, {"to", {1.6, 2.0, z0}}, {"fov", 30}, {"resolution", {9, 5}}};
+  auto doc = [&](const std::string& units, double is_gain) {
+    return Json{{"version", 1}, {"camera", cam},
+                {"lights", Json::array({{{"type", "directional"}, {"direction", {0, 0, -1}}, {"intensity", E}}})},
+                {"volume", {{"path", "box.vdb"}}},
+                {"geometry", Json::array({{{"type", "quad"}, {"corner", {-1, 3.0, -1}}, {"u", {5, 0, 0}}, {"v", {0, 0, 5}},
+                                           {"casts_shadow", false}}})},
+                {"model", {{"units", units}, {"is_gain", is_gain}, {"density_scale", {ds.x, ds.y, ds.z}}}},
+                {"render", {{"step", 0.25}, {"spp", 1}, {"density_filter", "nearest"}, {"light_cache", "off"}}}};
+  };
+  const shaft::Frame radio = render_doc(doc("radiometric", 0.0), dir);
+  const shaft::Frame paper = render_doc(doc("paper", 0.0), dir);
+  const double tan_half = std::tan(15 * kPi / 180), aspect = 9.0 / 5.0;
+  for (int x = 0; x < 9; ++x) {
+    const double u = (2.0 * (x + 0.5) / 9 - 1.0) * tan_half * aspect;
+    const double ell = (3.0 - 0.4) / glm::normalize(glm::dvec3(u, 1.0, 0.0)).y;
+    for (int c = 0; c < 3; ++c) {
+      const size_t i = (size_t(2) * 9 + x) * 3 + c;
+      const double expect = ds[c] * d / (4 * kPi) * E * ell;
+      EXPECT_NEAR(radio.io[i], expect, expect * step / ell + 1e-6) << "x=" << x << " c=" << c;
+      EXPECT_NEAR(paper.io[i], E * ell, E * step + 1e-5) << "x=" << x << " c=" << c;
+    }
+  }
+  // I_s: the same neighbour term, scaled per channel.
+  const shaft::Frame radio_s = render_doc(doc("radiometric", 1.0), dir);
+  const shaft::Frame paper_s = render_doc(doc("paper", 1.0), dir);
+  double checked = 0;
+  for (size_t i = 0; i < paper_s.is.size(); ++i) {
+    const double k = ds[i % 3] * 0.5 / (4 * kPi);
+    EXPECT_NEAR(radio_s.is[i], paper_s.is[i] * k, 1e-5 * paper_s.is[i] * k + 1e-12) << i;
+    checked += paper_s.is[i] > 0;
+  }
+  EXPECT_GT(checked, paper_s.is.size() / 2);
+}
+
 // Camera outside, a perspective view over the whole box: the closed form per pixel ray
 // (entry s_in, exit s_out, height z(s) = o_z + s·d_z):
 //   L = σ_s E/(4π) · e^{−σ_t (z_top − o_z − s_in)} · [e^{−k s_in} − e^{−k s_out}] / k,  k = σ_t (1 − d_z)

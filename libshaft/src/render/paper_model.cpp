@@ -12,6 +12,7 @@
 
 #include "shaft/core/error.h"
 #include "shaft/core/hash.h"
+#include "shaft/core/math.h"
 
 namespace shaft {
 
@@ -202,6 +203,9 @@ PaperIntegrator::PaperIntegrator(const ModelParams& model, const RenderParams& r
                                  std::vector<LitLight> lights, const Geometry* occluders)
     : Integrator(model, render, medium, std::move(lights), 1.f) {
   reach_ = neighbour_reach(model_, voxel_size_, unit_);
+  // Radiometric units: σ_s(io_reference)/(4π), isotropic scattering per unit solid angle.
+  radiometric_ = model_.units == ModelUnits::kRadiometric;
+  sigma_ref_ = model_.density_scale * (model_.io_reference / (4.0 * kPi));
   has_boundary_ = medium.info().boundary_falloff > 0;
   // The Sun05 evaluator with the Phong exponents whose G_n tables are built up front
   // (lock-free lookups).
@@ -294,9 +298,10 @@ void PaperIntegrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, 
     io += a * v;
   }
   io *= model_.io_gain;
+  if (radiometric_) io *= sigma_ref_;
   // Paper §7: I_o weighted by the local dust's single-scattering coefficient σ_s ∝ d̄,
-  // relative to that of d̄ = io_reference (docs/render.md).
-  if (model_.io_weight == IoWeight::kDensity && (terms & kIoWeight)) io *= dbar / model_.io_reference;
+  // relative to that of d̄ = io_reference (docs/render.md); radiometric units are σ_s itself.
+  if ((model_.io_weight == IoWeight::kDensity || radiometric_) && (terms & kIoWeight)) io *= dbar / model_.io_reference;
   if (!scatter) return;
 
   // Step 3, second half: what each particle reflects toward R.
@@ -355,6 +360,7 @@ void PaperIntegrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, 
       }
     }
   }
+  if (radiometric_) is *= sigma_ref_;
   is *= model_.is_gain * w / double(n);
 }
 

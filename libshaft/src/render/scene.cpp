@@ -242,6 +242,10 @@ const Schema<ModelParams>& model_schema() {
               "a neighbour particle behind a shadow caster does not light R_i");
     m.number("is_gain", &ModelParams::is_gain, 1.0, "", "constant multiplying I_s; 0 turns the term off",
              Range::non_negative());
+    m.choice<ModelUnits>("units", &ModelParams::units,
+                         {{"paper", ModelUnits::kPaper}, {"radiometric", ModelUnits::kRadiometric}}, "paper",
+                         "brightness scale: paper (Eq. 1 times the gains) or radiometric (I_o = sigma_s E/(4 pi), "
+                         "sigma_s = density_scale d̄: a host renderer's volume in the thin limit; I_s scaled alike)");
     m.choice<TspForm>("t_sp", &ModelParams::t_sp, {{"paper", TspForm::kPaper}, {"sun05", TspForm::kSun05}}, "paper",
                       "T_sp: paper App. A d̄/|C_i - R_i| (units) or Sun05 β D_sp");
     m.number("t_sp_min", &ModelParams::t_sp_min, 1e-2, "", "lower clamp of T_sp (the paper form → 0 as d̄ → 0)",

@@ -79,6 +79,12 @@ enum class ModelKind { kShaft, kPhysical };
 /// single-scattering coefficient σ_s(d̄) ∝ d̄ relative to that of d̄ = io_reference.
 enum class IoWeight { kConstant, kDensity };
 
+/// The paper model's brightness scale. `kPaper`: I_o and I_s as Eq. 1 has them, times io_gain
+/// and is_gain. `kRadiometric`: I_o is single scattering in the optically thin limit,
+/// σ_s·E/(4π) with σ_s = density_scale·d̄ (the physical model's scale, a host renderer's
+/// volume), and I_s is scaled by the same σ_s(io_reference)/(4π) (docs/model.md "Units").
+enum class ModelUnits { kPaper, kRadiometric };
+
 /// The model constants: the paper's (§4, Eq. 1, 3–5, 9; docs/model.md) and the physical model's.
 /// Lengths of the paper's unit space are in particle cells (`unit`, docs/model.md "Units and spaces").
 struct ModelParams {
@@ -95,6 +101,7 @@ struct ModelParams {
   IoWeight io_weight = IoWeight::kConstant;
   double io_reference = 0.5; ///< io_weight density: the d̄ whose I_o weight is 1
   double is_gain = 1.0;      ///< 0 turns the I_s term off
+  ModelUnits units = ModelUnits::kPaper;
   bool neighbour_occlusion = true;  ///< a neighbour behind a shadow caster does not light R_i
   TspForm t_sp = TspForm::kPaper;
   double t_sp_min = 1e-2, t_sp_max = 50.0;  ///< clamp of T_sp (docs/model.md: the paper form diverges)
