@@ -182,7 +182,7 @@ class Schema : public SchemaNode {
   FieldInfo& path(const char* key, std::string T::*m, const char* doc) {
     FieldInfo& f = add(key, "string", Json(), "", doc);
     f.required = true;
-    f.schema = {{"type", "string"}, {"minLength", 1}};
+    f.schema = {{"type", "string"}, {"minLength", 1}, {"format", "path"}};  // "path": editors offer a file picker
     const std::string k = key;
     bind([=](ParamReader& r, T& t, const ReadContext& ctx) { t.*m = resolve_path(r.required_string(k, doc), ctx); },
          [=](const T& t) { return Json(t.*m); });
