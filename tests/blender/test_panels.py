@@ -32,7 +32,8 @@ for group, name in ((pm, "model"), (pr, "render")):
         if ident not in rna:
             missing.append(key)
             continue
-        r, v, d = rna[ident], getattr(group, ident), p["default"]
+        r, v = rna[ident], getattr(group, ident)
+        d = schema_props.HOST_DEFAULTS.get(name, {}).get(key, p["default"])  # Blender's units
         kind = {"FLOAT": float, "INT": int, "BOOLEAN": bool, "ENUM": str}[r.type]
         lo = p.get("minimum", p.get("exclusiveMinimum"))
         for b in p.get("anyOf", []):

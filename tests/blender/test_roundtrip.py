@@ -123,7 +123,7 @@ def compare_scenes(a, pa, b, pb):
             diffs.append("volume.%s %s vs %s" % (k, va[k], vb[k]))
     ma, mb = a.get("model", {}), b.get("model", {})
     for k in set(ma) | set(mb):
-        if k not in ma or k not in mb or not close(ma[k], mb[k]):
+        if k not in ma or k not in mb or not (ma[k] == mb[k] if isinstance(ma[k], str) else close(ma[k], mb[k])):
             diffs.append("model.%s %s vs %s" % (k, ma.get(k), mb.get(k)))
     return diffs
 

@@ -73,4 +73,41 @@ s2 = fx.shaft_render(A["build"], scene, os.path.join(OUT, "shaft2.exr"), "--pres
                      "--set", "render.spp=4")["R"]
 check(abs(c[mask].mean() / s2[mask].mean() - 1) > 0.1, "doubling density_scale is detected (ratio %.3f)"
       % (c[mask].mean() / s2[mask].mean()))
+
+# Blender's units for the paper model (model.units radiometric, the exporter's default): in the
+# optically thin limit its I_o is the single scattering Cycles renders. A thin box (Density
+# D_THIN: optical depth ~0.02 across it, so Cycles' extinction is a ~2 % effect) rendered by
+# Cycles and by the paper model (I_o only: the neighbour term has no Cycles counterpart); in
+# the library's paper units the same dust is far brighter.
+D_THIN = 0.02
+pv.inputs["Density"].default_value = D_THIN
+thin = os.path.join(OUT, "thin.json")
+doc = exporter.export_scene(thin, log=lambda m: None)
+check(doc["model"]["units"] == "radiometric", "export: a Blender scene renders in radiometric units")
+sc.render.engine = "CYCLES"
+sc.cycles.samples = 128
+thin_imgs = []
+for seed in (0, 1):
+    sc.cycles.seed = seed
+    thin_imgs.append(fx.channel(fx.render_cycles(os.path.join(OUT, "cycles_thin_%d.exr" % seed)), "ViewLayer.Combined.R"))
+ct = 0.5 * (thin_imgs[0] + thin_imgs[1])
+io = fx.shaft_render(A["build"], thin, os.path.join(OUT, "paper_thin.exr"), "--preset", "final",
+                     "--set", "model.is_gain=0")["Io.R"]
+# The extinction the paper model leaves out, from shaft's physical model of the same dust.
+phys = fx.shaft_render(A["build"], thin, os.path.join(OUT, "physical_thin.exr"), "--preset", "reference",
+                       "--set", "render.spp=4", "--set", "model.name=physical")["R"]
+m = io > 0.1 * io.max()
+ratio = ct[m].mean() / io[m].mean()
+expected = phys[m].mean() / io[m].mean()
+thin_noise = abs(thin_imgs[0][m].mean() - thin_imgs[1][m].mean()) / ct[m].mean()
+print("thin: Cycles seed-to-seed difference of the mean: %.2e" % thin_noise, file=sys.stderr)
+# Tolerance: at this density Cycles renders 2.0 % below shaft's physical model (measured;
+# 0.3 % at Density 0.6 above), its seed-to-seed noise is 0.3 %.
+check(m.sum() > 200 and abs(ratio / expected - 1) < 0.03,
+      "thin dust (Density %g): Cycles / paper-model I_o over %d pixels = %.4f; the physical model's extinction "
+      "predicts %.4f (relative difference %.2e)" % (D_THIN, m.sum(), ratio, expected, abs(ratio / expected - 1)))
+paper = fx.shaft_render(A["build"], thin, os.path.join(OUT, "paper_units.exr"), "--preset", "final",
+                        "--set", "model.is_gain=0", "--set", "model.units=paper")["Io.R"]
+check(paper[m].mean() / io[m].mean() > 50, "in paper units the same dust is %.0fx brighter"
+      % (paper[m].mean() / io[m].mean()))
 fx.finish(failures)

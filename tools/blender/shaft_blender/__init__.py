@@ -12,7 +12,8 @@ bl_info = {
     "author": "shaft",
     "version": (0, 1, 0),
     "blender": (3, 4, 0),
-    "location": "Render Properties > Render Engine > shaft; File > Export / Import > shaft scene",
+    "location": "Render Properties > Render Engine > shaft; Volume Properties > shaft dust recipe; "
+                "File > Export / Import > shaft scene",
     "description": "Render the dust with shaft (render engine SHAFT); export cameras, lights, meshes and the dust "
                    "volume to a shaft-render scene; import them back",
     "category": "Render",
@@ -74,10 +75,11 @@ if bpy is not None:
             self.layout.prop(self, "build_dir")
 
     def register():
-        from . import dust_pass, engine
+        from . import dust_bake, dust_pass, engine
         bpy.utils.register_class(SHAFT_AP_preferences)
         engine.register()
         dust_pass.register()
+        dust_bake.register()
         bpy.utils.register_class(SHAFT_OT_export)
         bpy.utils.register_class(SHAFT_OT_import)
         bpy.types.TOPBAR_MT_file_export.append(_menu_export)
@@ -88,7 +90,8 @@ if bpy is not None:
         bpy.types.TOPBAR_MT_file_export.remove(_menu_export)
         bpy.utils.unregister_class(SHAFT_OT_import)
         bpy.utils.unregister_class(SHAFT_OT_export)
-        from . import dust_pass, engine
+        from . import dust_bake, dust_pass, engine
+        dust_bake.unregister()
         dust_pass.unregister()
         engine.unregister()
         bpy.utils.unregister_class(SHAFT_AP_preferences)

@@ -31,6 +31,7 @@ from mathutils import Matrix, Vector
 
 from . import convert
 from . import keys as shaft_keys
+from . import schema_props
 
 
 class ExportError(Exception):
@@ -470,8 +471,12 @@ class _Exporter:
         doc["volume"] = vol
         model = dict(json.loads(sc["shaft_model"])) if "shaft_model" in sc else {}
         model.update(medium)  # the volume's material, as Cycles renders it, wins over the stored keys
-        if model:
-            doc["model"] = model
+        # Dust in Blender's units: the paper model's I_o is the single scattering Cycles renders
+        # for the volume's Principled Volume in the thin limit (docs/blender.md "Brightness").
+        # A scene imported from shaft keeps the units it was written in.
+        for key, value in schema_props.HOST_DEFAULTS["model"].items():
+            model.setdefault(key, value)
+        doc["model"] = model
         if "shaft_render" in sc:
             doc["render"] = json.loads(sc["shaft_render"])
         if self.sample_animation:

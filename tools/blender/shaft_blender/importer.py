@@ -302,8 +302,9 @@ def import_scene(path, scene=None, clear=True, log=print):
         vob.data.materials.append(_volume_material(doc.get("model", {})))
         coll.objects.link(vob)
     tracks = _animate(doc, sc, cob, cam_doc, light_objects)
-    if "model" in doc:
-        sc["shaft_model"] = json.dumps(doc["model"])
+    model = dict(doc.get("model", {}))
+    model.setdefault("units", "paper")  # the scene's own units, kept on export (not Blender's)
+    sc["shaft_model"] = json.dumps(model)
     if "render" in doc:
         sc["shaft_render"] = json.dumps(doc["render"])
     log("imported %s: camera, %d lights, %d geometry items%s%s" % (

@@ -10,6 +10,9 @@ PropertyGroup (`scene.shaft_model_knobs`, `scene.shaft_render_knobs`):
   * "boolean" -> BoolProperty;
   * a string with an enum -> EnumProperty.
 A key whose default is not of its property's kind (render.exposure's "auto") is left out.
+HOST_DEFAULTS are the keys whose default in Blender is not the library's: a scene made in
+Blender renders its dust in Blender's units (the exporter writes them unless the scene came from
+shaft, and the panel shows them as the property's default).
 Only the properties a user has set (`is_property_set`) become overrides (`--set key=value`),
 so an untouched property leaves the scene's own value (the volume material's, the preset's).
 """
@@ -17,6 +20,7 @@ so an untouched property leaves the scene's own value (the volume material's, th
 import json
 
 INT_MAX = 2 ** 31 - 1
+HOST_DEFAULTS = {"model": {"units": "radiometric"}}
 RESERVED = {"name", "rna_type"}  # PropertyGroup's own attributes
 
 
@@ -74,9 +78,13 @@ def knob(key, p):
 
 
 def knobs(schema, name):
-    """[(key, kind, spec)] of section `name` in the schema's order (sorted keys)."""
+    """[(key, kind, spec)] of section `name` in the schema's order (sorted keys), with Blender's
+    HOST_DEFAULTS in place of the library's defaults."""
     out = []
+    host = HOST_DEFAULTS.get(name, {})
     for key, p in section(schema, name)["properties"].items():
+        if key in host:
+            p = dict(p, default=host[key])
         k = knob(key, p)
         if k is not None:
             out.append((key, k[0], k[1]))
