@@ -171,7 +171,10 @@ check([os.path.basename(p) for p in paths] == ["dust.0002.vdb", "dust.0004.vdb"]
 
 # A bad recipe: a grid driver whose file is missing. One-line error, the volume unchanged.
 before = ob.data.filepath
-g = rec.density.drivers.add()
+# The panel's + button (the operator the panel draws, on the path it draws it with).
+check(bpy.ops.shaft.recipe_item_add(data_path=rec.density.path_from_id(), collection="drivers") == {"FINISHED"}
+      and len(rec.density.drivers) == 3, "the + button adds a driver")
+g = rec.density.drivers[2]
 g.type = "grid"
 g.file = os.path.join(OUT, "missing.vdb")
 try:
@@ -188,4 +191,7 @@ check(r == {"CANCELLED"} and "missing.vdb" in (msg or "") and len(msg.splitlines
       "the failed bake is one line in the report (%s) and leaves the volume's file and the folder as they "
       "were (%s)" % (msg, sorted(os.listdir(folder))))
 
+check(bpy.ops.shaft.recipe_item_remove(data_path=rec.density.path_from_id(), collection="drivers", index=2)
+      == {"FINISHED"} and [d.type for d in rec.density.drivers] == ["radial", "white"],
+      "the x button removes that driver")
 fx.finish(fx.failures)

@@ -170,30 +170,34 @@ class SHAFT_OT_bake_dust(bpy.types.Operator):
         return {"FINISHED"}
 
 
-class SHAFT_OT_recipe_item_add(bpy.types.Operator):
+class _RecipeArray:
+    """An operator on a recipe array: `collection` of the group at `data_path` (from the volume)."""
+    bl_options = {"UNDO", "INTERNAL"}
+    data_path: StringProperty()
+    collection: StringProperty()
+
+    def items(self, context):
+        return getattr(context.object.data.path_resolve(self.data_path), self.collection)
+
+
+class SHAFT_OT_recipe_item_add(_RecipeArray, bpy.types.Operator):
     """Add an element (a driver) to a recipe array"""
     bl_idname = "shaft.recipe_item_add"
     bl_label = "Add"
-    bl_options = {"UNDO", "INTERNAL"}
-    data_path: StringProperty()
-    collection: StringProperty()
 
     def execute(self, context):
-        getattr(context.object.data.path_resolve(self.data_path), self.collection).add()
+        self.items(context).add()
         return {"FINISHED"}
 
 
-class SHAFT_OT_recipe_item_remove(bpy.types.Operator):
+class SHAFT_OT_recipe_item_remove(_RecipeArray, bpy.types.Operator):
     """Remove this element from the recipe array"""
     bl_idname = "shaft.recipe_item_remove"
     bl_label = "Remove"
-    bl_options = {"UNDO", "INTERNAL"}
-    data_path: StringProperty()
-    collection: StringProperty()
     index: IntProperty()
 
     def execute(self, context):
-        getattr(context.object.data.path_resolve(self.data_path), self.collection).remove(self.index)
+        self.items(context).remove(self.index)
         return {"FINISHED"}
 
 

@@ -73,8 +73,8 @@ def _ident(key, cond, used):
 def make_groups(bpy, node, name, classes):
     """The PropertyGroup class of object schema `node` (children first into `classes`, the
     order to register them in) and its Layout."""
-    from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, FloatVectorProperty,
-                           IntProperty, PointerProperty, StringProperty)
+    from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatVectorProperty, PointerProperty,
+                           StringProperty)
     ann, layout, used = {}, Layout(), set()
     for key, p, cond in fields(node):
         if key == "version":  # the recipe format's, not the dust's
@@ -120,16 +120,7 @@ def make_groups(bpy, node, name, classes):
             k = schema_props.knob(key, p)
             if k is None:
                 continue
-            kind, spec = k
-            if kind == "float":
-                ann[ident] = FloatProperty(name=label, precision=4, step=1, **spec)
-            elif kind == "int":
-                ann[ident] = IntProperty(name=label, **spec)
-            elif kind == "bool":
-                ann[ident] = BoolProperty(name=label, **spec)
-            else:
-                ann[ident] = EnumProperty(name=label, items=[(v, v, "") for v in spec["items"]],
-                                          default=spec["default"], description=spec["description"])
+            ann[ident] = schema_props.make_property(k[0], k[1], label)
             layout.add(ident, key, "value", cond)
     cls = type("SHAFT_PG_" + name, (bpy.types.PropertyGroup,), {"__annotations__": ann, "shaft_layout": layout})
     classes.append(cls)

@@ -95,25 +95,27 @@ def identifier(key):
     return key + "_" if key in RESERVED else key
 
 
+def make_property(kind, spec, label):
+    """The Blender property of a knob (kind, spec)."""
+    from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
+    if kind == "float":
+        return FloatProperty(name=label, precision=4, step=1, **spec)
+    if kind == "int":
+        return IntProperty(name=label, **spec)
+    if kind == "bool":
+        return BoolProperty(name=label, **spec)
+    return EnumProperty(name=label, items=[(v, v, "") for v in spec["items"]], default=spec["default"],
+                        description=spec["description"])
+
+
 def make_group(bpy, schema, name):
     """A PropertyGroup class for section `name` with one property per knob; its
     `shaft_keys` maps property identifiers to schema keys."""
-    from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty
     ann, keys = {}, {}
     for key, kind, spec in knobs(schema, name):
         ident = identifier(key)
         keys[ident] = key
-        label = key.replace("_", " ")
-        if kind == "float":
-            ann[ident] = FloatProperty(name=label, precision=4, step=1, **spec)
-        elif kind == "int":
-            ann[ident] = IntProperty(name=label, **spec)
-        elif kind == "bool":
-            ann[ident] = BoolProperty(name=label, **spec)
-        else:
-            items = [(v, v, "") for v in spec["items"]]
-            ann[ident] = EnumProperty(name=label, items=items, default=spec["default"],
-                                      description=spec["description"])
+        ann[ident] = make_property(kind, spec, key.replace("_", " "))
     cls = type("SHAFT_PG_" + name, (bpy.types.PropertyGroup,), {"__annotations__": ann, "shaft_keys": keys,
                                                                  "shaft_section": name})
     return cls
