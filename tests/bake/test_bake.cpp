@@ -264,6 +264,7 @@ TEST(Bake, UnreadableOrWrongGridDriverInputIsAnInputError) {
       FAIL() << file;
     } catch (const shaft::InputError& e) {
       EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("r.json: density.drivers[0].file: "), std::string::npos) << e.what();
     }
   }
 }

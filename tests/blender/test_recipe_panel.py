@@ -183,7 +183,8 @@ try:
     message = None
 except shaft.InputError as e:
     message = str(e)
-check(message is not None and "\n" not in message.strip() and "missing.vdb" in message,
+check(message is not None and "\n" not in message.strip() and "density.drivers[2].file: " in message
+      and "missing.vdb" in message,
       "a missing driver file is a one-line InputError naming it: %s" % message)
 r, msg = bake_dust()
 check(r == {"CANCELLED"} and "missing.vdb" in (msg or "") and len(msg.splitlines()) == 1 and ob.data.filepath == before

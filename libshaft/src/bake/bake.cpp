@@ -556,7 +556,11 @@ class DensityField {
     } else {
       bool all_white = true;
       for (size_t i = 0; i < spec_.drivers.size(); ++i) {
-        drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i, r.domain.unit_voxels(), particle_unit(r)));
+        try {
+          drivers_.push_back(make_driver(spec_.drivers[i], r.seed, i, r.domain.unit_voxels(), particle_unit(r)));
+        } catch (const InputError& e) {  // a grid driver's file: say which key named it
+          throw InputError(r.source + ": density.drivers[" + std::to_string(i) + "].file: " + e.what());
+        }
         whites_.push_back(dynamic_cast<const WhiteDriver*>(drivers_.back().get()));
         if (whites_.back()) interpolate_ = true;
         else all_white = false;
