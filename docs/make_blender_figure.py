@@ -2,7 +2,7 @@
 Blender's panel and rendered by the SHAFT engine over Cycles on F12, beside Cycles' own volume
 render of the same grid.
 
-Run inside Blender (docs/blender.md, "Walk-through"):
+Run inside Blender (docs/blender.md, the picture at the top and "Brightness"):
 
     blender -b --factory-startup --python docs/make_blender_figure.py -- [--build build] [--out DIR] [--quick]
 
