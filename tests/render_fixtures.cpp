@@ -42,6 +42,19 @@ void write_grid(const std::string& path, const GridSpec& s) {
   }
   openvdb::GridPtrVec grids{density};
   if (s.with_direction) grids.push_back(dir);
+  if (s.velocity) {
+    auto vel = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.f));
+    vel->setName("velocity");
+    vel->setTransform(xf);
+    auto ua = vel->getAccessor();
+    for (int x = s.velocity_lo.x(); x <= s.velocity_hi.x(); ++x)
+      for (int y = s.velocity_lo.y(); y <= s.velocity_hi.y(); ++y)
+        for (int z = s.velocity_lo.z(); z <= s.velocity_hi.z(); ++z) {
+          const openvdb::Coord c(x, y, z);
+          ua.setValue(c, s.velocity(c));
+        }
+    grids.push_back(vel);
+  }
   openvdb::io::File(path).write(grids);
 }
 

@@ -46,6 +46,9 @@ struct GridSpec {
   std::function<openvdb::Vec3s(const openvdb::Coord&)> direction_field;
   /// Further active voxels outside the box (d̄ = `density`, direction +z).
   std::vector<openvdb::Coord> extra;
+  /// A `velocity` Vec3SGrid (world units/s), active over [velocity_lo, velocity_hi], when set.
+  std::function<openvdb::Vec3s(const openvdb::Coord&)> velocity;
+  openvdb::Coord velocity_lo{0, 0, 0}, velocity_hi{0, 0, 0};
 };
 
 /// A unit vector uniform on the sphere from the hash of the voxel (z = 2u − 1, φ = 2πv).
@@ -72,7 +75,7 @@ class StripedBoxTest : public ::testing::Test {
 /// Renders a scene document in-process (relative paths resolve against `dir`).
 inline shaft::Frame render_doc(const shaft::Json& doc, const std::string& dir, shaft::Scene* out_scene = nullptr) {
   const shaft::Scene scene = shaft::parse_scene(doc, dir + "/scene.json", dir);
-  const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
+  const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model), scene.camera.shutter_is_open());
   const shaft::Geometry geometry(scene.geometry);
   if (out_scene) *out_scene = scene;
   return shaft::render(scene, medium, geometry, shaft::null_progress());

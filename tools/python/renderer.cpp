@@ -65,7 +65,8 @@ std::string num(double v) {
 std::string medium_key(const Scene& s) {
   const VolumeDesc& v = s.volume;
   return file_state(v.path) + v.density_grid + ";" + v.direction_grid + ";" + num(v.translate.x) + num(v.translate.y) +
-         num(v.translate.z) + num(v.scale) + (needs_direction(s.model) ? "dir" : "nodir");
+         num(v.translate.z) + num(v.scale) + (needs_direction(s.model) ? "dir" : "nodir") +
+         (s.camera.shutter_is_open() ? ";velocity:" + v.velocity_grid : "");
 }
 
 // What the Embree geometry depends on: the resolved items and the OBJ files' content.
@@ -153,7 +154,7 @@ struct Renderer {
       if (load) {
         medium.reset();
         medium_id.clear();
-        medium = std::make_unique<Medium>(s.volume, need_direction);
+        medium = std::make_unique<Medium>(s.volume, need_direction, s.camera.shutter_is_open());
         medium_id = mid;
         ++medium_loads;
       }

@@ -126,8 +126,30 @@ void document_keys(ParamDocs& docs) {
                   "lights.N.color"});
 }
 
+bool Keys::moves_camera() const {
+  for (const KeyTrack& k : tracks)
+    if (k.target.compare(0, 7, "camera.") == 0) return true;
+  return false;
+}
+
+Camera camera_at(const Scene& s, double shutter) {
+  Camera c = s.camera;
+  if (!s.keys.applied) return c;
+  const double t = s.keys.time_of(s.keys.frame) + shutter / s.keys.fps;
+  for (const KeyTrack& k : s.keys.tracks) {
+    if (k.target.compare(0, 7, "camera.") != 0) continue;
+    const std::vector<double> v = k.at(t);
+    if (k.target == "camera.from") c.from = dvec3(v[0], v[1], v[2]);
+    else if (k.target == "camera.to") c.to = dvec3(v[0], v[1], v[2]);
+    else c.fov_deg = v[0];
+  }
+  return c;
+}
+
 void apply_keys(Scene& s, int64_t frame) {
   if (s.keys.empty()) return;
+  s.keys.frame = frame;
+  s.keys.applied = true;
   const double t = s.keys.time_of(frame);
   for (const KeyTrack& k : s.keys.tracks) {
     const std::vector<double> v = k.at(t);

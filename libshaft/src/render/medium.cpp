@@ -67,6 +67,25 @@ void check_same_transform(const openvdb::GridBase& density, const openvdb::GridB
                    vec_text(density.indexToWorld(openvdb::Vec3d(0))) + "); they must match voxel for voxel");
 }
 
+// The velocity grid (motion blur), placed as the volume is: positions by the scene's scale
+// and translation, velocities by its scale. Null when the file holds no such grid.
+openvdb::Vec3SGrid::Ptr read_velocity(openvdb::io::File& file, const VolumeDesc& d) {
+  if (d.velocity_grid.empty() || !file.hasGrid(d.velocity_grid)) return nullptr;
+  const openvdb::GridBase::Ptr base = file.readGrid(d.velocity_grid);
+  openvdb::Vec3SGrid::Ptr v = openvdb::gridPtrCast<openvdb::Vec3SGrid>(base);
+  if (!v)
+    throw InputError(d.path + ": grid \"" + d.velocity_grid + "\": expected a Vec3SGrid of velocities, found " +
+                     base->valueType() + " grid");
+  v->setTransform(place(v->transform(), d, d.velocity_grid));
+  for (auto it = v->beginValueAll(); it; ++it) {
+    const openvdb::Vec3s u = it.getValue();
+    if (!std::isfinite(u[0]) || !std::isfinite(u[1]) || !std::isfinite(u[2]))
+      throw InputError(d.path + ": grid \"" + d.velocity_grid + "\": a non-finite velocity");
+    if (d.scale != 1.0) it.setValue(u * float(d.scale));
+  }
+  return v;
+}
+
 std::string coord_text(const openvdb::Coord& c) {
   return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")";
 }
@@ -185,7 +204,7 @@ using medium_detail::build_span_table;
 
 // Out of memory anywhere in the load (a read, a scan, a table): a RuntimeFailure naming the
 // file, the half-built grids already released.
-Medium::Medium(const VolumeDesc& desc, bool need_direction) try : impl_(std::make_unique<Impl>()) {
+Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) try : impl_(std::make_unique<Impl>()) {
   // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
   // missing, truncated or corrupted file is an InputError, never a crash or a hang).
   openvdb::io::File file = open_vdb(desc.path);
@@ -264,6 +283,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) try : impl_(std::mak
   } catch (const openvdb::Exception& e) {
     throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
   }
+  if (need_velocity) impl_->velocity = read_velocity(file, desc);
   file.close();
 
   auto& dg = *impl_->density;
@@ -279,6 +299,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction) try : impl_(std::mak
   info_.density_grid = desc.density_grid;
   info_.direction_grid = desc.direction_grid;
   info_.has_direction = bool(impl_->direction);
+  info_.has_velocity = bool(impl_->velocity);
   if (impl_->boundary) info_.boundary_falloff = impl_->boundary_falloff * impl_->voxel_size / impl_->file_voxel;
   info_.voxel_size = impl_->voxel_size;
   info_.active_voxels = dg.activeVoxelCount();

@@ -22,6 +22,7 @@ struct Medium::Impl {
   ~Impl();  // on an out-of-memory path, frees the trees without allocating
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
+  openvdb::Vec3SGrid::Ptr velocity;          // an open shutter and a velocity grid in the file: world units/s
   openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans), without a span table
   std::unique_ptr<Intersector> intersector;  // its master; samplers hold shallow copies
   double voxel_size = 1;

@@ -29,6 +29,10 @@ class VdbSampler final : public Medium::Sampler {
       span_table_.flags = m.span_table.data();
       for (int i = 0; i < 3; ++i) span_table_.dim[i] = m.span_dim[i], span_table_.lo[i] = m.span_lo[i];
     }
+    if (m.velocity) {
+      velocity_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(m.velocity->getConstAccessor());
+      uinv_ = m.velocity->transform().baseMap()->getAffineMap()->getMat4().inverse();
+    }
     if (m.boundary) {
       boundary_ = &*m.boundary;
       boundary_falloff_ = m.boundary_falloff;
@@ -63,9 +67,18 @@ class VdbSampler final : public Medium::Sampler {
     return openvdb::Coord(int(std::floor(x[0] + 0.5)), int(std::floor(x[1] + 0.5)), int(std::floor(x[2] + 0.5)));
   }
 
-  float density(const dvec3& p, bool trilinear, bool& active) override {
+  void set_time(double seconds) override { seconds_ = velocity_ ? seconds : 0.0; }
+
+  // Where the dust at p was `seconds_` ago: p − v·seconds_, v at p's voxel of the velocity grid.
+  dvec3 moved(const dvec3& p) const {
+    const openvdb::Vec3s v = velocity_->getValue(nearest(uinv_.transform(openvdb::Vec3d(p.x, p.y, p.z))));
+    return p - dvec3(v[0], v[1], v[2]) * seconds_;
+  }
+
+  float density(const dvec3& p_frame, bool trilinear, bool& active) override {
+    const dvec3 p = seconds_ != 0.0 ? moved(p_frame) : p_frame;
     const openvdb::Vec3d x = to_index(p);
-    last_p_ = p;
+    last_p_ = p_frame;
     last_voxel_ = nearest(x);
     float v = 0.f;
     if (!trilinear) {
@@ -134,7 +147,8 @@ class VdbSampler final : public Medium::Sampler {
     if (!vacc_) return dvec3(0);
     // Density and direction share one transform (checked on load), so the voxel of the
     // last density lookup at p is the one this would compute.
-    const openvdb::Coord c = (p == last_p_ ? last_voxel_ : nearest(dinv_.transform(openvdb::Vec3d(p.x, p.y, p.z))))
+    const dvec3 q = p == last_p_ || seconds_ == 0.0 ? p : moved(p);
+    const openvdb::Coord c = (p == last_p_ ? last_voxel_ : nearest(dinv_.transform(openvdb::Vec3d(q.x, q.y, q.z))))
                                  .offsetBy(off.x, off.y, off.z);
     const openvdb::Vec3s v = direction_value(c);
     const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
@@ -143,7 +157,7 @@ class VdbSampler final : public Medium::Sampler {
   }
 
   glm::ivec3 voxel(const dvec3& p) const override {
-    const openvdb::Coord c = p == last_p_ ? last_voxel_ : nearest(to_index(p));
+    const openvdb::Coord c = p == last_p_ ? last_voxel_ : nearest(to_index(seconds_ != 0.0 ? moved(p) : p));
     return {c.x(), c.y(), c.z()};
   }
 
@@ -201,6 +215,9 @@ class VdbSampler final : public Medium::Sampler {
   openvdb::FloatGrid::ConstAccessor dacc_;
   const openvdb::Vec3SGrid* direction_;
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
+  std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> velocity_;  // with a loaded velocity grid
+  openvdb::Mat4d uinv_;  // its world → index map
+  double seconds_ = 0;   // set_time
   std::optional<Intersector> inter_;  // without a span table only
   double voxel_size_;
   const DomainShape* boundary_ = nullptr;  // the recorded soft boundary, if any

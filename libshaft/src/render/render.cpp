@@ -27,15 +27,29 @@ namespace {
 struct CameraFrame {
   dvec3 origin, fwd, right, up;
   double tan_half, aspect;
+  double aperture, focus;  ///< thin lens: radius, distance to the plane in focus (world units)
   int width, height;
 
   explicit CameraFrame(const Camera& c)
-      : origin(c.from), width(c.width), height(c.height) {
+      : origin(c.from), aperture(c.aperture), width(c.width), height(c.height) {
     fwd = glm::normalize(c.to - c.from);
     right = glm::normalize(glm::cross(fwd, c.up));
     up = glm::cross(right, fwd);
     tan_half = std::tan(c.fov_deg * kPi / 360.0);
     aspect = double(c.width) * c.pixel_aspect / double(c.height);
+    focus = c.focus_distance > 0 ? c.focus_distance : glm::length(c.to - c.from);
+  }
+  // The thin lens's ray through image position (x, y) from lens point (lu, lv) ∈ [0, 1)²:
+  // the pinhole ray meets the plane in focus (distance `focus` along fwd) at P; the ray
+  // leaves the lens disc at radius aperture·√lu (uniform in area), angle 2π·lv, toward P.
+  void lens_ray(double x, double y, double lu, double lv, dvec3& o, dvec3& d) const {
+    d = ray(x, y);
+    o = origin;
+    if (!(aperture > 0)) return;
+    const dvec3 p = origin + d * (focus / glm::dot(d, fwd));
+    const double r = aperture * std::sqrt(lu), phi = 2.0 * kPi * lv;
+    o = origin + (r * std::cos(phi)) * right + (r * std::sin(phi)) * up;
+    d = glm::normalize(p - o);
   }
   // Direction through image position (x, y) in pixels from the top-left corner.
   dvec3 ray(double x, double y) const {
@@ -195,7 +209,11 @@ struct ThreadData {
 
 // What every pixel needs, shared read-only by the threads.
 struct PixelContext {
+  const Scene& scene;
   const CameraFrame& cam;
+  bool lens;             ///< a thin lens, a moving camera or moving dust: samples draw PixelSampler::lens
+  bool dust_moves;       ///< an open shutter and a velocity grid: the sampler moves the dust per sample
+  double fps;            ///< frames per second of the shutter's frames (keys.fps)
   const Geometry& geometry;
   const Integrator& integrator;
   const std::vector<LitLight>& lights;
@@ -205,6 +223,26 @@ struct PixelContext {
   dvec3 sky;             ///< Σ ambient colour · intensity: the uniform sky's radiance
   dvec3 sky_medium;      ///< physical: σ_s/σ_t per channel, the medium's ambient in-scatter per unit (1 − T); else 0
 };
+
+// Sample s's camera ray through image position (x, y); returns its time in the shutter
+// (frames from the frame). The pinhole's at the frame, unless the camera has an aperture or
+// something moves during an open shutter: then the lens point and the shutter time come
+// from the sample's hash and the camera is the keyed one at that time.
+double camera_ray(const PixelContext& c, const PixelSampler& sampler, int s, double x, double y, dvec3& o, dvec3& d) {
+  if (!c.lens) {
+    o = c.cam.origin;
+    d = c.cam.ray(x, y);
+    return 0.0;
+  }
+  const LensSample ls = sampler.lens(s);
+  const Camera& k = c.scene.camera;
+  const double t = k.shutter_is_open() ? k.shutter_open + ls.time * (k.shutter_close - k.shutter_open) : 0.0;
+  if (k.shutter_is_open() && c.scene.keys.moves_camera())
+    CameraFrame(camera_at(c.scene, t)).lens_ray(x, y, ls.lu, ls.lv, o, d);
+  else
+    c.cam.lens_ray(x, y, ls.lu, ls.lv, o, d);
+  return t;
+}
 
 // One pixel, all its samples: a pure function of (pixel, scene, seed).
 void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& frame) {
@@ -216,22 +254,24 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
   const PixelSampler sampler(key, c.spp, c.seed);
   for (int s = 0; s < c.spp; ++s) {
     const PixelSample ps = sampler(s);
-    const dvec3 d = c.cam.ray(x + ps.sx, y + ps.sy);
+    dvec3 o, d;
+    const double t = camera_ray(c, sampler, s, x + ps.sx, y + ps.sy, o, d);
+    if (c.dust_moves) td.state.sampler->set_time(t / c.fps);
     ++td.rays;
     double t_end = std::numeric_limits<double>::infinity();
     SurfaceHit hit;
     dvec3 s_rad(0);
-    if (c.geometry.intersect(c.cam.origin, d, 0.0, t_end, hit)) {
+    if (c.geometry.intersect(o, d, 0.0, t_end, hit)) {
       t_end = hit.t;
       ++td.hits;
-      s_rad = surface_radiance(hit, c.cam.origin + hit.t * d, c.lights, c.eps, c.integrator, td.state, ps.jitter);
+      s_rad = surface_radiance(hit, o + hit.t * d, c.lights, c.eps, c.integrator, td.state, ps.jitter);
       // A uniform, unshadowed sky of radiance L: irradiance π·L, so albedo·L leaves the surface.
       s_rad += hit.albedo * c.sky;
       depth += hit.t;
       coverage += 1;
     }
     RayResult r;
-    c.integrator.march(td.state, c.cam.origin, d, t_end, ps.jitter, r);
+    c.integrator.march(td.state, o, d, t_end, ps.jitter, r);
     surf += s_rad * r.transmittance;  // seen through the medium (1 in the paper's model)
     io += r.io;
     // Physical model, ambient light in the medium: σ_s/σ_t is the same at every point (both
@@ -287,6 +327,11 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   const auto t_start = std::chrono::steady_clock::now();
   check_camera_sees_volume(scene, medium.info());
   const MediumInfo& info = medium.info();
+  // The light cache holds one value per voxel, of the frame's dust: moving dust has none.
+  if (scene.camera.shutter_is_open() && info.has_velocity && scene.render.light_cache &&
+      scene.model.kind == ModelKind::kShaft)
+    throw InputError(scene.file + ": render.light_cache: expected \"off\" with camera.shutter open on a volume with " +
+                     "a velocity grid (the cache holds the light of still dust)");
 
   // The whole frame is checked, not the region: a tile of empty sky is a valid tile.
   // A length that sets ray offsets: Embree works in float, so offsets scale with the scene.
@@ -356,7 +401,10 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   dvec3 sky_medium(0);
   if (scene.model.kind == ModelKind::kPhysical)
     for (int k = 0; k < 3; ++k) sky_medium[k] = sigma_t[k] > 0 ? scene.model.density_scale[k] / sigma_t[k] : 0.0;
-  const PixelContext ctx{cam, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed, sky, sky_medium};
+  const bool dust_moves = scene.camera.shutter_is_open() && info.has_velocity;
+  const bool lens =
+      scene.camera.aperture > 0 || (scene.camera.shutter_is_open() && (scene.keys.moves_camera() || dust_moves));
+  const PixelContext ctx{scene, cam, lens, dust_moves, scene.keys.fps, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed, sky, sky_medium};
   tbb::enumerable_thread_specific<ThreadData> tls([&] { return ThreadData{integrator.make_state()}; });
   progress.begin("rendering", uint64_t(tiles));
   // Tiles in any order on any thread: each pixel is written once, from its own samples.

@@ -48,7 +48,7 @@ PresetValues presets(Json draft, Json preview, Json final_, Json reference) {
 
 const Schema<Camera>& camera_schema() {
   static const Schema<Camera> s = [] {
-    Schema<Camera> c("the pinhole camera");
+    Schema<Camera> c("the camera: a pinhole, or a thin lens");
     c.vec3("from", &Camera::from, {0, -5, 1}, "world units", "camera position", world_range());
     c.vec3("to", &Camera::to, {0, 0, 1}, "world units", "point the camera looks at", world_range());
     c.vec3("up", &Camera::up, {0, 0, 1}, "", "up vector (Z up by convention)", world_range());
@@ -73,6 +73,29 @@ const Schema<Camera>& camera_schema() {
         [](const Camera& cam) { return Json::array({cam.width, cam.height}); });
     c.number("pixel_aspect", &Camera::pixel_aspect, 1.0, "", "pixel width / pixel height (Blender: pixel aspect X / Y)",
              Range::closed(1e-3, 1e3));
+    c.number("aperture", &Camera::aperture, 0.0, "world units",
+             "thin lens: radius of the aperture (0: pinhole; focal length F at f-stop N: F / (2N))",
+             Range::closed(0.0, 1e6));
+    c.number("focus_distance", &Camera::focus_distance, 0.0, "world units",
+             "thin lens: distance to the plane in focus along the view (0: the distance to camera.to)",
+             Range::closed(0.0, 1e15));
+    c.custom(
+        "shutter", "array", Json::array({0.0, 0.0}), "frames",
+        "[open, close] around the frame (Blender: centred, length L is [-L/2, L/2]); camera keys and the "
+        "volume's velocity grid are sampled over it; equal ends: no motion blur",
+        {{"type", "array"}, {"items", number_schema(Range::closed(-1, 1))}, {"minItems", 2}, {"maxItems", 2}},
+        [](ParamReader& r, Camera& cam, const ReadContext&) {
+          if (!r.has("shutter")) return;
+          const Json& v = r.json()["shutter"];
+          const std::string expected = "an array [open, close] of frames in [-1, 1] with open <= close";
+          if (!v.is_array() || v.size() != 2 || !v[0].is_number() || !v[1].is_number()) r.fail("shutter", expected);
+          const double a = v[0].get<double>(), b = v[1].get<double>();
+          if (!(a >= -1 && a <= b && b <= 1)) r.fail("shutter", expected);
+          cam.shutter_open = a;
+          cam.shutter_close = b;
+        },
+        [](const Camera& cam) { return Json::array({cam.shutter_open, cam.shutter_close}); })
+        .feeding(kFeedsGrids);  // an open shutter loads the velocity grid
     c.check([](ParamReader& r, const Camera& cam) {
       if (glm::length(cam.to - cam.from) < 1e-12) r.fail("to", "a point different from camera.from");
       const dvec3 fwd = glm::normalize(cam.to - cam.from);
@@ -189,6 +212,9 @@ const Schema<VolumeDesc>& volume_schema() {
     v.path("path", &VolumeDesc::path, ".vdb file written by shaft-bake, relative to the scene file");
     v.string("density_grid", &VolumeDesc::density_grid, "density", "name of the FloatGrid of d̄");
     v.string("direction_grid", &VolumeDesc::direction_grid, "direction", "name of the Vec3SGrid of neighbour directions");
+    v.string("velocity_grid", &VolumeDesc::velocity_grid, "velocity",
+             "name of the Vec3SGrid of velocities (world units/s, shaft-bake --velocity) moving the dust over "
+             "camera.shutter; read only with the shutter open; not in the file: the dust is still");
     v.vec3("translate", &VolumeDesc::translate, {0, 0, 0}, "world units", "moves the volume, applied after scale",
            world_range());
     v.number("scale", &VolumeDesc::scale, 1.0, "", "uniform scale of the volume about the origin", Range::positive());

@@ -136,7 +136,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   InputDigests digests(scene, j.inputs);
   std::optional<Medium> loaded;
   try {
-    loaded.emplace(scene.volume, need_direction);
+    loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open());
   } catch (...) {
     digests.wait();  // the load's error wins; the digests' (if any) are dropped
     throw;

@@ -89,6 +89,29 @@ def blender_vertical_fov(lens_mm, sensor_width, sensor_height, sensor_fit, res_x
     return math.degrees(2.0 * math.atan(half))
 
 
+# A thin lens: Blender states the f-stop N of the focal length F (mm); the aperture's radius
+# is F / (2N), in metres (1e-3 F), and in Blender units divided by the scene's unit scale
+# (scale_length: metres per Blender unit).
+
+
+def fstop_to_aperture(lens_mm, fstop, scale_length=1.0):
+    """shaft's camera.aperture (a radius, world units) of a lens of lens_mm at f-stop fstop."""
+    return 1e-3 * lens_mm / (2.0 * max(fstop, 1e-5)) / (scale_length or 1.0)
+
+
+# The shutter: Blender states its length L in frames and where it lies against the frame
+# (Cycles' motion_blur_position): CENTER [-L/2, L/2], START [0, L], END [-L, 0].
+
+
+def blender_shutter(length, position):
+    """shaft's camera.shutter [open, close] in frames around the frame."""
+    if position == "START":
+        return [0.0, float(length)]
+    if position == "END":
+        return [-float(length), 0.0]
+    return [-0.5 * length, 0.5 * length]
+
+
 def effective_resolution(res_x, res_y, percentage):
     """Blender renders res * percentage / 100, truncated."""
     return max(1, int(res_x * percentage / 100)), max(1, int(res_y * percentage / 100))

@@ -1,7 +1,10 @@
 """Blender scene -> shaft scene (JSON + world-space OBJ files beside it).
 
 What is exported (docs/blender.md has every rule):
-  * the scene's active camera (perspective only, no lens shift);
+  * the scene's active camera (perspective only, no lens shift), its depth of field
+    (dof.use_dof: aperture_fstop -> camera.aperture, focus_distance or focus_object ->
+    camera.focus_distance) and the scene's motion blur (render.use_motion_blur:
+    motion_blur_shutter and Cycles' motion_blur_position -> camera.shutter);
   * lights: SUN -> directional, SPOT -> spot, POINT -> point (AREA lights are refused);
   * visible mesh objects (and curves, text, metaballs: anything that evaluates to a mesh)
     with their modifiers applied, in world space, one OBJ per object and material;
@@ -146,6 +149,34 @@ class _Exporter:
     def camera(self):
         out, fwd, up = self.camera_now()
         out["up"] = _v(up)
+        out.update(self.lens_and_shutter(fwd))
+        return out
+
+    def lens_and_shutter(self, fwd):
+        """Depth of field (camera.aperture, camera.focus_distance) and motion blur
+        (camera.shutter) at the current frame, when Blender's are on."""
+        ob = self.scene.camera
+        cam = self.ev(ob).data
+        out = {}
+        if cam.dof.use_dof:
+            out["aperture"] = convert.fstop_to_aperture(cam.lens, cam.dof.aperture_fstop,
+                                                        self.scene.unit_settings.scale_length)
+            focus = cam.dof.focus_distance
+            if cam.dof.focus_object is not None:  # Cycles: the object's depth along the view
+                d = self.ev(cam.dof.focus_object).matrix_world.to_translation() - self.ev(ob).matrix_world.to_translation()
+                focus = abs(d.dot(fwd.normalized()))
+            out["focus_distance"] = max(float(focus), 1e-6)  # shaft's 0 means "the distance to camera.to"
+            if cam.dof.aperture_blades >= 3 or abs(cam.dof.aperture_ratio - 1.0) > 1e-9:
+                self.log("warning: camera \"%s\": shaft's aperture is a round disc (aperture blades and ratio "
+                         "are not exported)" % ob.name)
+        r = self.scene.render
+        if r.use_motion_blur:
+            shutter = convert.blender_shutter(r.motion_blur_shutter, self.scene.cycles.motion_blur_position)
+            if shutter[0] < -1 or shutter[1] > 1:
+                raise ExportError("motion blur: shutter %g frames at %s spans [%g, %g]; shaft's camera.shutter lies "
+                                  "within [-1, 1] frames (shorten the shutter)"
+                                  % (r.motion_blur_shutter, self.scene.cycles.motion_blur_position, *shutter))
+            out["shutter"] = shutter
         return out
 
     # ---- lights --------------------------------------------------------------------------

@@ -53,6 +53,7 @@ enum class Channel : uint64_t {
   kPixelJitter = 6,
   kNeighbour = 7,
   kPixelSample = 8,
+  kLensTime = 9,
 };
 
 /// The hash of (cell, channel, seed): the standard way to draw a number in shaft.

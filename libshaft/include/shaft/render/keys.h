@@ -28,7 +28,13 @@ struct Keys {
   double fps = 24.0;           ///< frames per second: frame f is at (f − start_frame)/fps
   int64_t start_frame = 1;
   std::vector<KeyTrack> tracks;
+  /// The frame apply_keys evaluated the tracks at (set by it; motion blur samples the
+  /// camera tracks around it).
+  int64_t frame = 0;
+  bool applied = false;
   bool empty() const { return tracks.empty(); }
+  /// True when a track animates the camera (camera.from, camera.to or camera.fov).
+  bool moves_camera() const;
   double time_of(int64_t frame) const { return double(frame - start_frame) / fps; }
 };
 

@@ -21,6 +21,7 @@ struct MediumInfo {
   std::string path, density_grid, direction_grid;
   bool has_direction = false;      ///< the direction grid was loaded (only when the model reads it)
   bool direction_in_file = false;  ///< the file holds a grid named direction_grid (loaded or not)
+  bool has_velocity = false;       ///< the velocity grid was loaded (an open shutter and one in the file)
   uint64_t active_voxels = 0;
   dvec3 world_min{0}, world_max{0};  ///< bounds of the active voxels (cell edges), world units
   double value_min = 0, value_max = 0;  ///< of the active density values (before clamping)
@@ -49,7 +50,9 @@ class Medium {
   /// non-uniform voxels, density and direction transforms that differ, NaN/Inf values
   /// (active or background), no active voxels. Mirrored and rotated transforms are fine;
   /// d̄ outside [0, 1] is counted in info().out_of_range and clamped when sampled.
-  Medium(const VolumeDesc& desc, bool need_direction);
+  /// `need_velocity` (an open shutter): the grid named velocity_grid is loaded when the file
+  /// has one (then the samplers can move the dust, Sampler::set_time).
+  Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity = false);
   ~Medium();
   Medium(const Medium&) = delete;
   Medium& operator=(const Medium&) = delete;
@@ -65,6 +68,11 @@ class Medium {
   class Sampler {
    public:
     virtual ~Sampler() = default;
+    /// Motion blur: from now on density(p) (and the direction and voxel of p) is looked up at
+    /// p − v(p)·seconds, v the velocity grid's value at p's voxel (0 outside its active
+    /// voxels: that dust stays), the Eulerian lookup of dust moved for `seconds`. 0 (the
+    /// start): the frame's dust, bit for bit. No effect without a velocity grid.
+    virtual void set_time(double seconds) = 0;
     /// d̄ at p, clamped to [0, max_value] (NaN → 0; max_value 1 unless the sampler was made
     /// with another). `active`: the voxel containing p is active.
     virtual float density(const dvec3& p, bool trilinear, bool& active) = 0;

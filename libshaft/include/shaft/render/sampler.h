@@ -14,6 +14,12 @@ struct PixelSample {
   double sx, sy, jitter;
 };
 
+/// A camera sample's point on the thin lens (lu, lv in [0, 1)²) and its time in the shutter
+/// (time in [0, 1)).
+struct LensSample {
+  double lu, lv, time;
+};
+
 /// Draws the pixel's samples. One sample per pixel goes through the pixel centre with a
 /// hashed jitter. More follow a rank-1 Kronecker sequence: Roberts' R2 over the pixel
 /// (increments 1/p, 1/p² with p³ = p + 1, the plastic number) and the golden ratio for the
@@ -24,11 +30,20 @@ struct PixelSample {
 /// samples (tests/render/test_sampler.cpp measures both).
 class PixelSampler {
  public:
-  PixelSampler(uint64_t pixel, int spp, uint64_t seed) : spp_(spp) {
+  PixelSampler(uint64_t pixel, int spp, uint64_t seed) : spp_(spp), pixel_(pixel), seed_(seed) {
     const uint64_t h = cell_hash(pixel, Channel::kPixelSample, seed);
     shift_[0] = unit_double(h);
     shift_[1] = unit_double(mix64(h));
     shift_[2] = unit_double(cell_hash(pixel, Channel::kPixelJitter, seed));
+  }
+
+  /// The lens point and shutter time of sample s: three independent uniform numbers from
+  /// the hash of (pixel, sample, seed), drawn only by a camera with an aperture or an open
+  /// shutter (the pinhole's samples above are unchanged).
+  LensSample lens(int s) const {
+    const uint64_t h = cell_hash(hash_words(pixel_, uint64_t(s)), Channel::kLensTime, seed_);
+    const uint64_t h2 = mix64(h);
+    return {unit_double(h), unit_double(h2), unit_double(mix64(h2))};
   }
 
   PixelSample operator()(int s) const {
@@ -47,6 +62,7 @@ class PixelSampler {
     return f < 1.0 ? f : 0.0;
   }
   int spp_;
+  uint64_t pixel_, seed_;
   double shift_[3];
 };
 

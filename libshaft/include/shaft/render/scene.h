@@ -17,7 +17,7 @@
 
 namespace shaft {
 
-/// A pinhole camera. `fov_deg` is the VERTICAL field of view.
+/// A pinhole camera, or a thin lens (aperture > 0). `fov_deg` is the VERTICAL field of view.
 struct Camera {
   dvec3 from{0, -5, 1}, to{0, 0, 1}, up{0, 0, 1};
   double fov_deg = 40.0;
@@ -25,6 +25,16 @@ struct Camera {
   /// Width of a pixel over its height (Blender's pixel aspect X / Y): the image spans
   /// width · pixel_aspect / height times the vertical extent horizontally.
   double pixel_aspect = 1.0;
+  /// Thin lens: the aperture's radius, world units (0: a pinhole, everything sharp). A
+  /// lens of focal length F at f-stop N has radius F / (2N).
+  double aperture = 0.0;
+  /// Distance from the lens to the plane in focus along the viewing direction, world
+  /// units; 0: the distance to `to` (which keys may move).
+  double focus_distance = 0.0;
+  /// Shutter interval in frames around the frame (Blender's convention: centred, length
+  /// 0.5 is [-0.25, 0.25]). Equal ends: an instant (no motion blur).
+  double shutter_open = 0.0, shutter_close = 0.0;
+  bool shutter_is_open() const { return shutter_close > shutter_open; }
 };
 
 /// kAmbient: a uniform sky of radiance colour·intensity from every direction, unshadowed
@@ -65,6 +75,7 @@ struct VolumeDesc {
   std::string path;               ///< absolute path of the .vdb
   std::string density_grid = "density";
   std::string direction_grid = "direction";
+  std::string velocity_grid = "velocity";  ///< read only with an open shutter; absent: still dust
   dvec3 translate{0, 0, 0};
   double scale = 1.0;
 };
@@ -158,6 +169,11 @@ struct Scene {
 /// Sets the keyed camera and light values of `frame` (keys.h) and re-resolves the scene.
 /// Throws InputError naming the frame when a keyed value is invalid there.
 void apply_keys(Scene& scene, int64_t frame);
+
+/// The camera at `shutter` frames from the frame apply_keys applied (motion blur): the
+/// camera tracks evaluated at that fractional frame; the scene's camera when no key was
+/// applied or no track moves the camera.
+Camera camera_at(const Scene& scene, double shutter);
 
 /// The names of the presets, coarse to fine.
 const std::vector<std::string>& preset_names();

@@ -1,0 +1,91 @@
+"""Blender's depth of field and motion blur exported to shaft's camera.
+
+A 50 mm camera at f/2.8 focused by distance, then by a focus object (its depth along the view,
+not its distance); the shutter at each of Cycles' three positions; a shutter beyond shaft's
+[-1, 1] frames is refused; DOF and motion blur off export a pinhole with a closed shutter
+(no keys at all: bit-identical to before). The exported scene renders with shaft-render.
+
+Usage: blender -b --factory-startup --python tests/blender/test_lens.py -- --build BUILD
+"""
+
+import json
+import math
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import blender_fixtures as fx  # noqa: E402
+
+import bpy  # noqa: E402
+from mathutils import Vector  # noqa: E402
+
+from shaft_blender import exporter  # noqa: E402
+
+A = fx.args()
+OUT = A["out"]
+check = fx.check
+
+
+def export(name):
+    p = os.path.join(OUT, name, "scene.json")
+    os.makedirs(os.path.dirname(p), exist_ok=True)
+    return exporter.export_scene(p, log=lambda m: print(m, file=sys.stderr)), p
+
+
+fx.bake_box_dust(A["build"], os.path.join(OUT, "dust.vdb"), (-0.5, -0.5, 0), (0.5, 0.5, 1), voxel=0.1)
+fx.empty_scene()
+fx.light("POINT", (1, -1, 2.5), energy=75.0)
+cam_ob = fx.camera((0, -4, 0.5), (0, 0, 0.5), lens=50.0, res=(48, 32))
+fx.volume(os.path.join(OUT, "dust.vdb"))
+sc = bpy.context.scene
+
+# Off: no lens keys, no shutter.
+doc, _ = export("off")
+check(not any(k in doc["camera"] for k in ("aperture", "focus_distance", "shutter")),
+      "DOF and motion blur off: a pinhole, no shutter (%s)" % sorted(doc["camera"]))
+
+# Focus by distance: radius F / (2N) = 50 mm / 5.6 = 8.93 mm.
+cam = cam_ob.data
+cam.dof.use_dof = True
+cam.dof.aperture_fstop = 2.8
+cam.dof.focus_distance = 3.25
+doc, p = export("distance")
+check(math.isclose(doc["camera"]["aperture"], 0.05 / 5.6, rel_tol=1e-9),
+      "aperture = 50 mm / (2 * 2.8) = %.6g m (%s)" % (0.05 / 5.6, doc["camera"]["aperture"]))
+check(math.isclose(doc["camera"]["focus_distance"], 3.25, rel_tol=1e-6),
+      "focus_distance 3.25 (%s)" % doc["camera"]["focus_distance"])
+fx.shaft_render(A["build"], p, os.path.join(OUT, "distance.exr"), "--set", "render.spp=2")
+
+# A scene unit of 1 cm: the same lens is 100 times larger in Blender units.
+sc.unit_settings.scale_length = 0.01
+doc, _ = export("centimetres")
+check(math.isclose(doc["camera"]["aperture"], 5.0 / 5.6, rel_tol=1e-9),
+      "unit scale 0.01: aperture %.6g Blender units (%s)" % (5.0 / 5.6, doc["camera"]["aperture"]))
+sc.unit_settings.scale_length = 1.0
+
+# Focus object: 3 units ahead and 1 to the side -> its depth along the view, 3.
+target = bpy.data.objects.new("focus", None)
+target.location = (1.0, -1.0, 0.5)
+sc.collection.objects.link(target)
+cam.dof.focus_object = target
+doc, _ = export("object")
+check(math.isclose(doc["camera"]["focus_distance"], 3.0, rel_tol=1e-6),
+      "focus object: depth along the view 3 (%s)" % doc["camera"]["focus_distance"])
+
+# Motion blur: Cycles' shutter positions.
+sc.render.use_motion_blur = True
+sc.render.motion_blur_shutter = 0.5
+for position, want in (("CENTER", [-0.25, 0.25]), ("START", [0.0, 0.5]), ("END", [-0.5, 0.0])):
+    sc.cycles.motion_blur_position = position
+    doc, _ = export("shutter_" + position.lower())
+    check(all(math.isclose(a, b, abs_tol=1e-7) for a, b in zip(doc["camera"]["shutter"], want)),
+          "shutter 0.5 at %s: %s (%s)" % (position, want, doc["camera"]["shutter"]))
+sc.cycles.motion_blur_position = "START"
+sc.render.motion_blur_shutter = 1.5
+try:
+    export("long_shutter")
+    check(False, "a shutter of 1.5 frames from the frame start is refused")
+except exporter.ExportError as e:
+    check("within [-1, 1] frames" in str(e), "a shutter beyond [-1, 1] frames is refused: %s" % e)
+
+fx.finish(fx.failures)

@@ -1,0 +1,332 @@
+// The thin lens and the shutter against closed forms: a small bright cluster of dust blurs
+// by the circle of confusion (a uniform disc of radius A·|d − f|/(d·f) in the image's tan
+// plane: its per-axis second moment R²/4 adds to the sharp spot's), a camera translating
+// during the shutter smears it by a box (L²/12), a turning camera along the path its
+// projection predicts; an aperture of 0 and an open shutter on a still camera change no bit.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+#include <optional>
+
+#include <glm/geometric.hpp>
+
+#include "render_fixtures.h"
+#include "shaft/core/error.h"
+
+namespace {
+
+using shaft::Json;
+using namespace shaft_test;
+
+constexpr double kFov = 20.0;
+constexpr int kSize = 64;
+
+// A 3³-voxel cluster (voxel 0.02: world [−0.03, 0.03]³ about the origin), lit by a point
+// light above it; physical model, isotropic, optically thin: its image is the projection of
+// its in-scatter, and there is nothing else in the frame (every other pixel is exactly 0).
+Json cluster_scene(int spp) {
+  return {{"version", 1},
+          {"camera",
+           {{"from", {0.0, -2.0, 0.0}}, {"to", {0.0, 0.0, 0.0}}, {"fov", kFov}, {"resolution", {kSize, kSize}}}},
+          {"lights", Json::array({{{"type", "point"}, {"position", {0.0, 0.0, 1.0}}, {"intensity", 1.0}}})},
+          {"volume", {{"path", "cluster.vdb"}}},
+          {"model", {{"name", "physical"}, {"density_scale", 1.0}}},
+          {"render", {{"spp", spp}}}};
+}
+
+// The spot's luminance-weighted centroid and second central moments, pixel units.
+struct Moments {
+  double x = 0, y = 0, xx = 0, yy = 0, xy = 0, total = 0;
+};
+
+Moments moments(const shaft::Frame& f) {
+  Moments m;
+  auto each = [&](const std::function<void(double w, double x, double y)>& g) {
+    for (int j = 0; j < f.height; ++j)
+      for (int i = 0; i < f.width; ++i) g(f.rgba[(size_t(j) * f.width + i) * 4], i + 0.5, j + 0.5);
+  };
+  each([&](double w, double x, double y) {
+    m.total += w;
+    m.x += w * x;
+    m.y += w * y;
+  });
+  m.x /= m.total;
+  m.y /= m.total;
+  each([&](double w, double x, double y) {
+    m.xx += w * (x - m.x) * (x - m.x) / m.total;
+    m.yy += w * (y - m.y) * (y - m.y) / m.total;
+    m.xy += w * (x - m.x) * (y - m.y) / m.total;
+  });
+  return m;
+}
+
+// No light on the frame's border: the whole spot is inside the measured moments.
+void expect_dark_border(const shaft::Frame& f) {
+  double border = 0;
+  for (int i = 0; i < f.width; ++i)
+    border += f.rgba[size_t(i) * 4] + f.rgba[(size_t(f.height - 1) * f.width + i) * 4];
+  for (int j = 0; j < f.height; ++j)
+    border += f.rgba[size_t(j) * f.width * 4] + f.rgba[(size_t(j) * f.width + f.width - 1) * 4];
+  EXPECT_EQ(border, 0.0);
+}
+
+bool identical(const shaft::Frame& a, const shaft::Frame& b) {
+  return a.rgba == b.rgba && a.io == b.io && a.is == b.is && a.depth == b.depth && a.steps == b.steps;
+}
+
+// The pinhole projection of world point p, pixel units from the top-left corner, written
+// out from the camera's definition (docs/render.md), independently of render.cpp.
+glm::dvec2 project(const glm::dvec3& from, const glm::dvec3& to, const glm::dvec3& p) {
+  const glm::dvec3 fwd = glm::normalize(to - from), right = glm::normalize(glm::cross(fwd, glm::dvec3(0, 0, 1)));
+  const glm::dvec3 up = glm::cross(right, fwd), q = p - from;
+  const double t = std::tan(kFov * M_PI / 360.0), z = glm::dot(q, fwd);
+  return {(glm::dot(q, right) / z / t + 1.0) * kSize / 2, (1.0 - glm::dot(q, up) / z / t) * kSize / 2};
+}
+
+class Lens : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = test_dir();
+    GridSpec g;
+    g.voxel_size = 0.02;
+    g.lo = openvdb::Coord(-1);
+    g.hi = openvdb::Coord(1);
+    g.with_direction = false;
+    write_grid(dir_ + "/cluster.vdb", g);
+  }
+  // Renders the scene at `frame` (keys applied) or as written.
+  shaft::Frame render_at(const Json& doc, int64_t frame = -1, const std::optional<shaft::PixelRegion>& region = {}) {
+    shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+    if (frame >= 0) shaft::apply_keys(scene, frame);
+    const shaft::Medium medium(scene.volume, false, scene.camera.shutter_is_open());
+    const shaft::Geometry geometry(scene.geometry);
+    return shaft::render(scene, medium, geometry, shaft::null_progress(), region);
+  }
+  std::string dir_;
+};
+
+// Circle of confusion: the lens point l (|l| ≤ A) sees the point at depth d where the
+// pinhole sees it shifted by l·(d − f)/(d·f) in the tan plane (the ray from l through the
+// focus-plane point P = u·f meets depth d at l·(1 − d/f) + u·d). Uniform over the disc, so
+// the per-axis variance R²/4 with R = A·|d − f|/(d·f) · H/(2 tan(fov/2)) pixels adds to the
+// sharp spot's. Behind and in front of the plane in focus, and in it (no blur).
+TEST_F(Lens, DepthOfFieldBlursByTheCircleOfConfusion) {
+  const int spp = 256;
+  const Moments sharp = moments(render_at(cluster_scene(spp)));
+  const double d = 2.0, tan_half = std::tan(kFov * M_PI / 360.0);
+  struct Case {
+    double aperture, focus;
+  };
+  for (const Case& c : {Case{0.04, 1.0}, Case{0.08, 4.0}, Case{0.04, 2.0}}) {
+    SCOPED_TRACE("aperture " + std::to_string(c.aperture) + ", focus " + std::to_string(c.focus));
+    Json doc = cluster_scene(spp);
+    doc["camera"]["aperture"] = c.aperture;
+    doc["camera"]["focus_distance"] = c.focus;
+    const shaft::Frame f = render_at(doc);
+    expect_dark_border(f);
+    const Moments m = moments(f);
+    const double R = c.aperture * std::fabs(d - c.focus) / (d * c.focus) * kSize / (2 * tan_half);
+    const double add = R * R / 4;
+    // The added variance within 3 % of the disc's (256 hashed lens points per pixel over
+    // ~50 lit pixels: ~1 % noise); in focus, the sharp spot's within 0.02 px².
+    EXPECT_NEAR(m.xx - sharp.xx, add, 0.03 * add + 0.02);
+    EXPECT_NEAR(m.yy - sharp.yy, add, 0.03 * add + 0.02);
+    EXPECT_NEAR(m.x, sharp.x, 0.05);
+    EXPECT_NEAR(m.y, sharp.y, 0.05);
+    // The lens spreads the light, it does not lose it: the disc's rays see the same dust.
+    EXPECT_NEAR(m.total, sharp.total, 0.01 * sharp.total);
+  }
+}
+
+// A lens focused at camera.to by default (focus_distance 0), and aperture 0 is the pinhole
+// bit for bit.
+TEST_F(Lens, ApertureZeroIsThePinholeAndFocusDefaultsToTheTarget) {
+  Json doc = cluster_scene(4);
+  const shaft::Frame pinhole = render_at(doc);
+  doc["camera"]["aperture"] = 0.0;
+  doc["camera"]["focus_distance"] = 3.0;
+  EXPECT_TRUE(identical(render_at(doc), pinhole));
+  doc["camera"]["aperture"] = 0.05;
+  doc["camera"]["focus_distance"] = 0.0;
+  const shaft::Frame at_target = render_at(doc);
+  doc["camera"]["focus_distance"] = 2.0;  // |to − from|
+  EXPECT_TRUE(identical(render_at(doc), at_target));
+}
+
+Json moving_scene(const Json& from0, const Json& from2, const Json& to0, const Json& to2) {
+  Json doc = cluster_scene(256);
+  doc["keys"] = {{"camera.from", Json::array({{{"frame", 0}, {"value", from0}}, {{"frame", 2}, {"value", from2}}})},
+                 {"camera.to", Json::array({{{"frame", 0}, {"value", to0}}, {{"frame", 2}, {"value", to2}}})}};
+  return doc;
+}
+
+// A camera translating sideways by 0.2 world units per frame: over a shutter of 0.5 frames
+// the spot slides uniformly by L = 0.1/(d·tan(fov/2))·H/2 pixels, a box of variance L²/12
+// along x and none along y; centred shutter, same centroid.
+TEST_F(Lens, TranslatingCameraBlursToTheBoxProfile) {
+  Json doc = moving_scene({-0.2, -2, 0}, {0.2, -2, 0}, {-0.2, 0, 0}, {0.2, 0, 0});
+  const Moments still = moments(render_at(doc, 1));
+  doc["camera"]["shutter"] = {-0.25, 0.25};
+  const shaft::Frame f = render_at(doc, 1);
+  expect_dark_border(f);
+  const Moments m = moments(f);
+  const double L = 0.1 / (2.0 * std::tan(kFov * M_PI / 360.0)) * kSize / 2;
+  EXPECT_NEAR(m.xx - still.xx, L * L / 12, 0.03 * L * L / 12);
+  EXPECT_NEAR(m.yy, still.yy, 0.02);
+  EXPECT_NEAR(m.x, still.x, 0.05);
+  EXPECT_NEAR(m.total, still.total, 0.01 * still.total);
+}
+
+// A camera turning (camera.to swept sideways and down, above the cluster): the spot moves
+// along the path p(τ) its projection gives, τ over the shutter [0, 0.5] (not centred: the
+// centroid moves). Predicted: centroid shift = mean p(τ) − p(0), covariance added =
+// Cov p(τ) (quadrature over 2000 times), x, y and xy.
+TEST_F(Lens, TurningCameraSmearsAlongThePredictedPath) {
+  const glm::dvec3 from(0, -2, 0), to0(-0.4, 0, 0.25), to2(0.4, 0, 0.05);
+  Json doc = moving_scene({0, -2, 0}, {0, -2, 0}, {to0.x, to0.y, to0.z}, {to2.x, to2.y, to2.z});
+  const Moments still = moments(render_at(doc, 1));
+  doc["camera"]["shutter"] = {0.0, 0.5};
+  const shaft::Frame f = render_at(doc, 1);
+  expect_dark_border(f);
+  const Moments m = moments(f);
+  const int n = 2000;
+  glm::dvec2 mean(0), p0 = project(from, 0.5 * (to0 + to2), glm::dvec3(0));
+  std::vector<glm::dvec2> path;
+  for (int i = 0; i < n; ++i) {
+    const double frame = 1.0 + 0.5 * (i + 0.5) / n;
+    path.push_back(project(from, to0 + (to2 - to0) * (frame / 2.0), glm::dvec3(0)));
+    mean += path.back() / double(n);
+  }
+  double cxx = 0, cyy = 0, cxy = 0;
+  for (const glm::dvec2& p : path) {
+    cxx += (p.x - mean.x) * (p.x - mean.x) / n;
+    cyy += (p.y - mean.y) * (p.y - mean.y) / n;
+    cxy += (p.x - mean.x) * (p.y - mean.y) / n;
+  }
+  ASSERT_GT(cxx, 4.0);       // a real smear, several pixels long
+  ASSERT_GT(std::fabs(cxy), 0.1);  // and tilted: the path is not along an image axis
+  EXPECT_NEAR(m.x - still.x, mean.x - p0.x, 0.05 * std::fabs(mean.x - p0.x) + 0.05);
+  EXPECT_NEAR(m.y - still.y, mean.y - p0.y, 0.05 * std::fabs(mean.y - p0.y) + 0.05);
+  EXPECT_NEAR(m.xx - still.xx, cxx, 0.04 * cxx);
+  EXPECT_NEAR(m.yy - still.yy, cyy, 0.04 * cxx);
+  EXPECT_NEAR(m.xy - still.xy, cxy, 0.04 * cxx);
+}
+
+// When nothing moves nothing changes: an open shutter with keys on a light only, or with no
+// keys, is the closed shutter bit for bit (with a lens too); a motion-blurred region is the
+// same pixels of the full frame.
+TEST_F(Lens, StillSceneWithOpenShutterIsBitIdenticalAndTilesAgree) {
+  Json doc = cluster_scene(4);
+  doc["keys"] = {{"lights.0.intensity", Json::array({{{"frame", 0}, {"value", 1.0}}, {{"frame", 2}, {"value", 2.0}}})}};
+  for (double aperture : {0.0, 0.03}) {
+    doc["camera"]["aperture"] = aperture;
+    doc["camera"]["shutter"] = {0.0, 0.0};
+    const shaft::Frame closed = render_at(doc, 1), closed_unkeyed = render_at(doc);
+    doc["camera"]["shutter"] = {-0.5, 0.5};
+    EXPECT_TRUE(identical(render_at(doc, 1), closed));
+    EXPECT_TRUE(identical(render_at(doc), closed_unkeyed));
+  }
+  Json moving = moving_scene({-0.2, -2, 0}, {0.2, -2, 0}, {-0.2, 0, 0}, {0.2, 0, 0});
+  moving["camera"]["shutter"] = {-0.25, 0.25};
+  moving["camera"]["aperture"] = 0.03;
+  moving["render"]["spp"] = 3;
+  const shaft::Frame full = render_at(moving, 1);
+  const shaft::PixelRegion r{20, 24, 45, 41};
+  const shaft::Frame tile = render_at(moving, 1, r);
+  for (int y = r.y0; y < r.y1; ++y)
+    for (int x = r.x0; x < r.x1; ++x)
+      for (int k = 0; k < 4; ++k)
+        ASSERT_EQ(tile.rgba[(size_t(y - r.y0) * tile.width + (x - r.x0)) * 4 + k],
+                  full.rgba[(size_t(y) * full.width + x) * 4 + k]);
+}
+
+// A box of dust moving at a constant velocity (a hand-built velocity grid, 1.44 world
+// units/s along x, active well beyond the box): over a shutter of one frame at 24 fps the
+// Eulerian lookup d̄(x − v·t) slides it by L = 0.06 world units, so its image is the still
+// one convolved with a box of L·H/(2·d·tan(fov/2)) pixels: variance + L²/12 along x, none
+// along y, the same centroid (centred shutter) and the same light. A velocity grid of zeros
+// with the shutter open is the closed shutter bit for bit.
+TEST_F(Lens, DustMovedByItsVelocityGridBlursToTheBoxProfile) {
+  for (const double speed : {1.44, 0.0}) {
+    SCOPED_TRACE("speed " + std::to_string(speed));
+    GridSpec g;
+    g.voxel_size = 0.02;
+    g.lo = openvdb::Coord(0, -1, -1);
+    g.hi = openvdb::Coord(3, 1, 1);
+    g.with_direction = false;
+    g.velocity = [speed](const openvdb::Coord&) { return openvdb::Vec3s(float(speed), 0.f, 0.f); };
+    g.velocity_lo = openvdb::Coord(-8);
+    g.velocity_hi = openvdb::Coord(15, 7, 7);
+    write_grid(dir_ + "/cluster.vdb", g);
+    Json doc = cluster_scene(512);
+    doc["camera"]["from"] = {0.03, -2.0, 0.0};
+    doc["camera"]["to"] = {0.03, 0.0, 0.0};
+    const shaft::Frame still = render_at(doc);
+    doc["camera"]["shutter"] = {-0.5, 0.5};
+    const shaft::Frame f = render_at(doc);
+    if (speed == 0.0) {
+      EXPECT_TRUE(identical(f, still));
+      continue;
+    }
+    expect_dark_border(f);
+    const Moments s = moments(still), m = moments(f);
+    const double L = 0.06 / (2.0 * std::tan(kFov * M_PI / 360.0)) * kSize / 2;
+    EXPECT_NEAR(m.xx - s.xx, L * L / 12, 0.05 * L * L / 12);
+    EXPECT_NEAR(m.yy, s.yy, 0.03);
+    EXPECT_NEAR(m.x, s.x, 0.05);
+    EXPECT_NEAR(m.total, s.total, 0.01 * s.total);
+  }
+}
+
+// The paper model's light cache holds the light of the frame's dust per voxel: with moving
+// dust it is refused (one line naming the key), not silently wrong.
+TEST_F(Lens, LightCacheWithMovingDustIsRefused) {
+  GridSpec g;
+  g.voxel_size = 0.02;
+  g.lo = openvdb::Coord(-1);
+  g.hi = openvdb::Coord(1);
+  g.with_direction = false;
+  g.velocity = [](const openvdb::Coord&) { return openvdb::Vec3s(1.f, 0.f, 0.f); };
+  g.velocity_lo = openvdb::Coord(-2);
+  g.velocity_hi = openvdb::Coord(2);
+  write_grid(dir_ + "/cluster.vdb", g);
+  Json doc = cluster_scene(1);
+  doc["model"] = {{"name", "shaft"}, {"is_gain", 0.0}};
+  doc["render"]["light_cache"] = "voxels";
+  doc["camera"]["shutter"] = {-0.25, 0.25};
+  try {
+    (void)render_at(doc);
+    ADD_FAILURE() << "rendered";
+  } catch (const shaft::InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("render.light_cache: expected \"off\" with camera.shutter open"),
+              std::string::npos)
+        << e.what();
+  }
+  doc["camera"]["shutter"] = {0.0, 0.0};  // closed: the velocity grid is not even read
+  EXPECT_NO_THROW((void)render_at(doc));
+}
+
+// Bad values: one line naming the key and what it expects.
+TEST_F(Lens, BadLensAndShutterValuesNameTheKey) {
+  const std::vector<std::pair<Json, std::string>> cases{
+      {{{"aperture", -1}}, "camera.aperture: expected a number in [0, 1e+06]"},
+      {{{"focus_distance", -2}}, "camera.focus_distance: expected a number in [0, 1e+15]"},
+      {{{"shutter", {0.25, -0.25}}}, "camera.shutter: expected an array [open, close] of frames in [-1, 1] with open <= close"},
+      {{{"shutter", {0, 2}}}, "camera.shutter: expected an array [open, close]"},
+      {{{"shutter", 0.5}}, "camera.shutter: expected an array [open, close]"}};
+  for (const auto& [camera, message] : cases) {
+    Json doc = cluster_scene(1);
+    for (const auto& item : camera.items()) doc["camera"][item.key()] = item.value();
+    try {
+      (void)shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+      ADD_FAILURE() << "accepted " << camera.dump();
+    } catch (const shaft::InputError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(message), std::string::npos) << what;
+      EXPECT_EQ(what.find('\n'), std::string::npos) << what;
+    }
+  }
+}
+
+}  // namespace
