@@ -19,7 +19,7 @@ import blender_fixtures as fx  # noqa: E402
 import bpy  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
-from shaft_blender import exporter  # noqa: E402
+from shaft_blender import exporter, importer  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
@@ -87,5 +87,18 @@ try:
     check(False, "a shutter of 1.5 frames from the frame start is refused")
 except exporter.ExportError as e:
     check("within [-1, 1] frames" in str(e), "a shutter beyond [-1, 1] frames is refused: %s" % e)
+
+# Export -> import -> export keeps the lens and the shutter.
+sc.render.motion_blur_shutter = 0.5
+sc.cycles.motion_blur_position = "CENTER"
+cam.dof.focus_object = None
+a, _ = export("before_import")
+importer.import_scene(os.path.join(OUT, "before_import", "scene.json"))
+b, _ = export("after_import")
+for k in ("aperture", "focus_distance", "shutter"):
+    va, vb = a["camera"][k], b["camera"][k]
+    same = all(math.isclose(x, y, rel_tol=1e-5, abs_tol=1e-7) for x, y in zip(va, vb)) if isinstance(va, list) \
+        else math.isclose(va, vb, rel_tol=1e-5)
+    check(same, "export -> import -> export: camera.%s %s == %s" % (k, va, vb))
 
 fx.finish(fx.failures)

@@ -280,10 +280,10 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
                          "domain shaft-bake records (" + e.what() + ")");
       }
     }
+    if (need_velocity) impl_->velocity = read_velocity(file, desc);
   } catch (const openvdb::Exception& e) {
     throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
   }
-  if (need_velocity) impl_->velocity = read_velocity(file, desc);
   file.close();
 
   auto& dg = *impl_->density;

@@ -94,6 +94,25 @@ def _look_at(frm, to, up):
     return m
 
 
+
+def _import_lens(sc, cam, cam_doc):
+    """camera.aperture, focus_distance and shutter as Blender's depth of field and motion
+    blur (the exporter's inverse: f-stop F / (2 A); a shutter starting or ending at the frame
+    as START or END, any other as CENTER, the only positions Blender has)."""
+    a = float(cam_doc.get("aperture", 0.0))
+    if a > 0:
+        cam.dof.use_dof = True
+        cam.dof.aperture_fstop = 1e-3 * cam.lens / (2.0 * a) / (sc.unit_settings.scale_length or 1.0)
+        f = float(cam_doc.get("focus_distance", 0.0))
+        if f <= 0:  # shaft's default: the distance to camera.to
+            f = (Vector(cam_doc.get("to", (0, 0, 1))) - Vector(cam_doc.get("from", (0, -5, 1)))).length
+        cam.dof.focus_distance = f
+    lo, hi = cam_doc.get("shutter", (0.0, 0.0))
+    if hi > lo:
+        sc.render.use_motion_blur = True
+        sc.render.motion_blur_shutter = hi - lo
+        sc.cycles.motion_blur_position = "START" if lo == 0 else "END" if hi == 0 else "CENTER"
+
 def _aim(direction):
     """Rotation whose -Z is `direction`."""
     d = Vector(direction).normalized()
@@ -247,6 +266,7 @@ def import_scene(path, scene=None, clear=True, log=print):
     sc.render.resolution_percentage = 100
     pa = float(cam_doc.get("pixel_aspect", 1.0))
     sc.render.pixel_aspect_x, sc.render.pixel_aspect_y = (pa, 1.0) if pa >= 1 else (1.0, 1.0 / pa)
+    _import_lens(sc, cam, cam_doc)
 
     light_objects = []
     for i, l in enumerate(doc.get("lights", [])):
