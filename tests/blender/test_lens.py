@@ -44,13 +44,13 @@ doc, _ = export("off")
 check(not any(k in doc["camera"] for k in ("aperture", "focus_distance", "shutter")),
       "DOF and motion blur off: a pinhole, no shutter (%s)" % sorted(doc["camera"]))
 
-# Focus by distance: radius F / (2N) = 50 mm / 5.6 = 8.93 mm.
+# Focus by distance: radius F / (2N) = 50 mm / 5.6 = 8.93 mm (Blender holds lens and f-stop as float32).
 cam = cam_ob.data
 cam.dof.use_dof = True
 cam.dof.aperture_fstop = 2.8
 cam.dof.focus_distance = 3.25
 doc, p = export("distance")
-check(math.isclose(doc["camera"]["aperture"], 0.05 / 5.6, rel_tol=1e-9),
+check(math.isclose(doc["camera"]["aperture"], 0.05 / 5.6, rel_tol=1e-6),
       "aperture = 50 mm / (2 * 2.8) = %.6g m (%s)" % (0.05 / 5.6, doc["camera"]["aperture"]))
 check(math.isclose(doc["camera"]["focus_distance"], 3.25, rel_tol=1e-6),
       "focus_distance 3.25 (%s)" % doc["camera"]["focus_distance"])
@@ -59,7 +59,7 @@ fx.shaft_render(A["build"], p, os.path.join(OUT, "distance.exr"), "--set", "rend
 # A scene unit of 1 cm: the same lens is 100 times larger in Blender units.
 sc.unit_settings.scale_length = 0.01
 doc, _ = export("centimetres")
-check(math.isclose(doc["camera"]["aperture"], 5.0 / 5.6, rel_tol=1e-9),
+check(math.isclose(doc["camera"]["aperture"], 5.0 / 5.6, rel_tol=1e-6),
       "unit scale 0.01: aperture %.6g Blender units (%s)" % (5.0 / 5.6, doc["camera"]["aperture"]))
 sc.unit_settings.scale_length = 1.0
 
