@@ -2,13 +2,14 @@
 # The motion-blur and depth-of-field pictures of docs/animation.md: frame 2 of the drifting
 # dust (grids/drift.recipe.json baked with --velocity) in the default scene's room, the
 # camera panning (camera.to keyed across frames 1-3), rendered sharp, with a shutter of half
-# a frame, and with a lens focused at camera.to; docs/anim/lens_{sharp,blur,dof}.png.
-#   bash scripts/make_lens_pictures.sh [SPP (default 16)] [VOXEL (default 0.03)] [APERTURE (default 0.05)]
+# a frame, and with a wide lens focused on the near dust; docs/anim/lens_{sharp,blur,dof}.png.
+#   bash scripts/make_lens_pictures.sh [SPP (default 16)] [VOXEL (default 0.03)] [APERTURE (default 0.15)] [FOCUS (default 2)]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 spp=${1:-16}
 voxel=${2:-0.03}
-aperture=${3:-0.05}
+aperture=${3:-0.15}
+focus=${4:-2}
 build=${SHAFT_BUILD:-$root/build}
 work=$(mktemp -d /tmp/shaft-lens.XXXXXX)
 trap 'rm -rf "$work"' EXIT
@@ -31,7 +32,7 @@ mkdir -p "$root/docs/anim"
 for look in sharp blur dof; do
   extra=()
   [ "$look" = blur ] && extra=(--set 'camera.shutter=[-0.25,0.25]')
-  [ "$look" = dof ] && extra=(--set "camera.aperture=$aperture")
+  [ "$look" = dof ] && extra=(--set "camera.aperture=$aperture" --set "camera.focus_distance=$focus")
   "$build/shaft-render" "$work/scene.json" -o "$work/$look.####.exr" --preview "$work/$look.####.png" \
     --frames 2 --quiet --set render.spp="$spp" "${extra[@]}"
   cp "$work/$look.0002.png" "$root/docs/anim/lens_$look.png"
