@@ -7,14 +7,14 @@ room and light) at frame 2, rendered
   sharp    the pinhole, closed shutter (the preview preset: 1 spp),
   blur     camera.shutter [-0.25, 0.25] with the camera panning (camera.to keyed across
            the frames) and the dust moved by its velocity grid,
-  dof      camera.aperture APERTURE focused at camera.to (the near dust out of focus),
+  dof      camera.aperture APERTURE focused at FOCUS (the near dust sharp, the window not),
 
-each at spp 1, 2, 4, ... against a converged render of the same case (REF spp, another
+the pictures of docs/animation.md at a smaller size, each at spp 1, 2, 3, 4, 6, 8, ... against a converged render of the same case (REF spp, another
 seed). Noise = RMS(render - reference) / mean(reference) over the beauty. For each blurred
 case the script prints the smallest spp whose noise is at most the sharp preview's, and the
 median (of REPEAT runs) wall time of that render over the sharp preview's: the goal is <= 2.
 
-    /usr/bin/python3 bench/lens_noise.py [--build build] [--res 160x90] [--ref 32] [--repeat 3]
+    /usr/bin/python3 bench/lens_noise.py [--build build] [--res 160x90] [--ref 64] [--repeat 3]
 """
 import argparse
 import json
@@ -46,7 +46,7 @@ def beauty(path):
     return ch["R"] + ch["G"] + ch["B"]
 
 
-def scene(case, res, aperture):
+def scene(case, res, aperture, focus):
     s = json.load(open(os.path.join(ROOT, "grids", "default_scene.json")))
     s["camera"]["resolution"] = res
     s["volume"] = {"path": "dust.####.vdb"}
@@ -60,6 +60,7 @@ def scene(case, res, aperture):
         cam["shutter"] = [-0.25, 0.25]
     if case == "dof":
         cam["aperture"] = aperture
+        cam["focus_distance"] = focus
     return s
 
 
@@ -67,11 +68,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--build", default=os.path.join(ROOT, "build"))
     ap.add_argument("--res", default="160x90")
-    ap.add_argument("--ref", type=int, default=32, help="spp of the converged reference")
+    ap.add_argument("--ref", type=int, default=64, help="spp of the converged reference")
     ap.add_argument("--max-spp", type=int, default=16)
     ap.add_argument("--repeat", type=int, default=3, help="timed runs of the compared renders (median)")
     ap.add_argument("--voxel", type=float, default=0.04)
-    ap.add_argument("--aperture", type=float, default=0.04)
+    ap.add_argument("--aperture", type=float, default=0.15)
+    ap.add_argument("--focus", type=float, default=2.0)
     ap.add_argument("--out", default="")
     a = ap.parse_args()
     res = [int(v) for v in a.res.split("x")]
@@ -83,7 +85,7 @@ def main():
 
     def render_case(case, spp, seed=0, tag=""):
         sp = os.path.join(work, f"{case}.json")
-        json.dump(scene(case, res, a.aperture), open(sp, "w"))
+        json.dump(scene(case, res, a.aperture, a.focus), open(sp, "w"))
         out = os.path.join(work, f"{case}_{spp}{tag}.####.exr")
         t = run([render, sp, "-o", out, "--frames", "2", "--quiet", "--set", f"render.spp={spp}",
                  "--set", f"render.seed={seed}"])
@@ -97,12 +99,10 @@ def main():
     for case in ("sharp", "blur", "dof"):
         ref, _ = render_case(case, a.ref, seed=1, tag="_ref")
         rows = []
-        spp = 1
-        while spp <= (1 if case == "sharp" else a.max_spp):
+        for spp in [1] if case == "sharp" else [s for s in (1, 2, 3, 4, 6, 8, 12, 16, 24, 32) if s <= a.max_spp]:
             img, t = render_case(case, spp)
             rows.append((spp, float(np.sqrt(np.mean((img - ref) ** 2)) / np.mean(ref)), t))
             print(f"  {case:5s} spp {spp:3d}: noise {rows[-1][1]:.4f}  ({t:.2f} s)")
-            spp *= 2
         results[case] = rows
     sharp_noise = results["sharp"][0][1]
     t_sharp = timed("sharp", 1)
