@@ -171,7 +171,10 @@ check([os.path.basename(p) for p in paths] == ["dust.0002.vdb", "dust.0004.vdb"]
 
 # A bad recipe: a grid driver whose file is missing. One-line error, the volume unchanged.
 before = ob.data.filepath
-g = rec.density.drivers.add()
+# The panel's + button (the operator the panel draws, on the path it draws it with).
+check(bpy.ops.shaft.recipe_item_add(data_path=rec.density.path_from_id(), collection="drivers") == {"FINISHED"}
+      and len(rec.density.drivers) == 3, "the + button adds a driver")
+g = rec.density.drivers[2]
 g.type = "grid"
 g.file = os.path.join(OUT, "missing.vdb")
 try:
@@ -180,7 +183,8 @@ try:
     message = None
 except shaft.InputError as e:
     message = str(e)
-check(message is not None and "\n" not in message.strip() and "missing.vdb" in message,
+check(message is not None and "\n" not in message.strip() and "density.drivers[2].file: " in message
+      and "missing.vdb" in message,
       "a missing driver file is a one-line InputError naming it: %s" % message)
 r, msg = bake_dust()
 check(r == {"CANCELLED"} and "missing.vdb" in (msg or "") and len(msg.splitlines()) == 1 and ob.data.filepath == before
@@ -188,4 +192,7 @@ check(r == {"CANCELLED"} and "missing.vdb" in (msg or "") and len(msg.splitlines
       "the failed bake is one line in the report (%s) and leaves the volume's file and the folder as they "
       "were (%s)" % (msg, sorted(os.listdir(folder))))
 
+check(bpy.ops.shaft.recipe_item_remove(data_path=rec.density.path_from_id(), collection="drivers", index=2)
+      == {"FINISHED"} and [d.type for d in rec.density.drivers] == ["radial", "white"],
+      "the x button removes that driver")
 fx.finish(fx.failures)
