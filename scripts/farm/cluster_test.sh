@@ -4,7 +4,9 @@
 # starts dies with the namespace. It renders 3 frames × 4 tiles of a small shot through
 # scripts/farm/shaft-farm with one task failing once (SHAFT_FARM_FAIL_ONCE), and checks that
 # Slurm requeued that task, that every merge started after its frame's four tasks ended,
-# and that every merged frame equals a single-process render bit for bit.
+# and that every merged frame equals a single-process render bit for bit. Then it bakes a
+# turbulent 6-frame sequence with `shaft-farm bake` (3 chunks, one failing once) and checks
+# each frame against the same frame baked alone.
 # Usage (as root): cluster_test.sh BUILD_DIR [WORK_DIR]
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -19,7 +21,7 @@ if [ "${1:-}" != "--inside" ]; then
   rm -rf "$work" && mkdir -p "$work"
   # PID 1 of the namespace is the inner shell: when it exits, the kernel kills every daemon;
   # --kill-child: when timeout stops unshare, that shell goes too.
-  exec timeout -k 5 170 unshare --net --pid --fork --mount-proc --kill-child bash "$0" --inside "$build" "$work"
+  exec timeout -k 5 240 unshare --net --pid --fork --mount-proc --kill-child bash "$0" --inside "$build" "$work"
 fi
 
 build=$2 work=$3
@@ -185,4 +187,42 @@ done
 found=$(find "$work" / -maxdepth 1 -name 'PWNED*' 2>/dev/null; find "$work" -name 'PWNED*')
 [ -z "$found" ] || fail "a shell evaluated a name: $found"
 note "hostile names through Slurm: logs and frame where asked"
+
+# ---- a turbulent sequence bake through Slurm: 6 frames in 3 chunks, the second chunk
+# failing once; every frame equals the same frame baked alone, bit for bit.
+cat >"$work/swirl.recipe.json" <<'EOF'
+{ "version": 1, "seed": 5,
+  "domain": { "min": [0, 0, 0], "max": [0.3, 0.3, 0.3], "voxel_size": 0.02 },
+  "direction": { "model": "uniform" },
+  "motion": { "fps": 12, "wind": [0.05, 0, 0], "checkpoint": 0.1,
+              "turbulence": { "amplitude": 0.1, "length_scale": 0.3 } } }
+EOF
+mkdir -p "$work/grids"
+export SHAFT_FARM_FAIL_ONCE=3:bake
+sub=$("$farm" bake "$work/swirl.recipe.json" -o "$work/grids/swirl.####.vdb" --frames 1-6 --frames-per-task 2 \
+  --bin "$build" --sbatch-args "-c 1")
+unset SHAFT_FARM_FAIL_ONCE
+array=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["array"])' "$sub")
+deadline=$(( $(date +%s) + 60 ))
+while [ "$(squeue -h | wc -l)" != 0 ]; do
+  [ "$(date +%s)" -lt "$deadline" ] || fail "bake jobs still queued after 60 s: $(squeue -o '%i %T %r')"
+  for j in $(squeue -h -t pending -o '%i %r' | awk '$2 == "BeginTime" { print $1 }'); do
+    scontrol update jobid="$j" StartTime=now 2>/dev/null || true
+  done
+  sleep 0.3
+done
+for i in 0 1 2; do
+  info=$(jobinfo "${array}_$i")
+  [ "$(field "$info" JobState)" = COMPLETED ] || fail "bake task $i: $(field "$info" JobState)"
+  want=0; [ "$i" = 1 ] && want=1
+  [ "$(field "$info" Restarts)" = $want ] || fail "bake task $i was requeued $(field "$info" Restarts) times, expected $want"
+done
+grep -q 'bake frames 3..4: injected transient failure' "$work/grids/farm/logs/bake-${array}_1.out" ||
+  fail "bake task 1's log lacks the injected failure"
+for f in 1 2 3 4 5 6; do
+  "$build/shaft-bake" "$work/swirl.recipe.json" -q -o "$work/alone.####.vdb" --frames $f
+  # Bit for bit past the file's random UUID (bytes 21..56 of an OpenVDB header).
+  cmp -i 57 "$work/grids/swirl.000$f.vdb" "$work/alone.000$f.vdb" || fail "farm-baked frame $f differs from it baked alone"
+done
+note "6 farm-baked frames (one chunk retried) bit-identical to frames baked alone"
 note "PASS"

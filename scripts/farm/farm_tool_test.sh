@@ -95,6 +95,43 @@ expect_rc 0 "$farm" submit "$shot/shot.####.json" -o "$shot/out/io.####.exr" --f
 SLURM_RESTART_COUNT=1 expect_rc 75 "$farm" task "$work/io/plan.json" --index 0
 SLURM_RESTART_COUNT=2 expect_rc 3 "$farm" task "$work/io/plan.json" --index 0
 
+# ---- shaft-farm bake: one array of frame chunks; a chunk's task bakes its frames in order,
+# skips the finished ones on a rerun, and each frame equals the same frame baked alone.
+cat >"$shot/swirl.recipe.json" <<'EOF'
+{ "version": 1, "seed": 5,
+  "domain": { "min": [0, 0, 0], "max": [0.3, 0.3, 0.3], "voxel_size": 0.02 },
+  "direction": { "model": "uniform" },
+  "motion": { "fps": 12, "wind": [0.05, 0, 0], "checkpoint": 0.1,
+              "turbulence": { "amplitude": 0.1, "length_scale": 0.3 } } }
+EOF
+mkdir -p "$shot/grids"
+expect_rc 0 "$farm" bake "$shot/swirl.recipe.json" -o "$shot/grids/swirl.####.vdb" --frames 1-5 --frames-per-task 2 \
+  --bin "$build" --dry-run
+grep -q -- '--array=0-2 .*--job-name=shaft-bake' "$work/last.out" || fail "bake array: $(cat "$work/last.out")"
+bplan=$shot/grids/farm/bake-plan.json
+export SHAFT_FARM_FAIL_ONCE=3:bake
+expect_rc 75 "$farm" task "$bplan" --index 1
+grep -q 'bake frames 3..4: injected transient failure' "$work/last.err" || fail "$(cat "$work/last.err")"
+for i in 0 1 2; do expect_rc 0 "$farm" task "$bplan" --index "$i"; done
+unset SHAFT_FARM_FAIL_ONCE
+expect_rc 0 "$farm" task "$bplan" --index 1
+grep -q '0 frame(s) written, 2 skipped' "$work/last.err" || fail "a bake rerun baked again: $(cat "$work/last.err")"
+expect_rc 2 "$farm" task "$bplan" --index 3
+for f in 4 5; do
+  "$build/shaft-bake" "$shot/swirl.recipe.json" -q -o "$shot/alone.####.vdb" --frames $f
+  # Bit for bit past the file's random UUID (bytes 21..56 of an OpenVDB header).
+  cmp -i 57 "$shot/grids/swirl.000$f.vdb" "$shot/alone.000$f.vdb" || fail "farm-baked frame $f differs from it baked alone"
+done
+expect_rc 2 "$farm" bake "$shot/swirl.recipe.json" -o "$shot/grids/swirl.vdb" --frames 1-5 --bin "$build" --dry-run
+grep -q "expected one run of '#'" "$work/last.err" || fail "$(cat "$work/last.err")"
+expect_rc 2 "$farm" bake "$shot/nothing.json" -o "$shot/grids/swirl.####.vdb" --bin "$build" --dry-run
+grep -q "nothing.json: recipe does not exist" "$work/last.err" || fail "$(cat "$work/last.err")"
+printf '{ "version": 1, "domain": { "voxel_size": -1 } }\n' >"$shot/bad.recipe.json"
+expect_rc 0 "$farm" bake "$shot/bad.recipe.json" -o "$shot/grids/bad.####.vdb" --bin "$build" --farm-dir "$work/badbake" \
+  --dry-run
+expect_rc 2 "$farm" task "$work/badbake/bake-plan.json" --index 0
+grep -q 'bad input (exit 2); not retried' "$work/last.err" || fail "$(cat "$work/last.err")"
+
 # ---- names that bite (issue 17), bake -> render -> tiles -> merge: spaces, quotes, ';',
 # $(...), backticks, non-ASCII, '%' (Slurm's log-name patterns), '#' in a directory, a
 # leading '-', and an output name so long that its tile names pass NAME_MAX. The sbatch --wrap commands of a dry run are run through

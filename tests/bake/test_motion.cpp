@@ -13,6 +13,7 @@
 #include <tbb/global_control.h>
 
 #include "shaft/bake/bake.h"
+#include "shaft/bake/flow_map.h"
 #include "shaft/bake/lognormal.h"
 #include "shaft/bake/motion.h"
 #include "shaft/bake/recipe.h"
@@ -318,6 +319,49 @@ TEST(MotionBake, FrameIsAPureFunctionOfRecipeAndFrame) {
     ASSERT_EQ(*it, one.velocity->tree().getValue(it.getCoord()));
 }
 
+void expect_same_grids(const shaft::BakedGrids& a, const shaft::BakedGrids& b) {
+  ASSERT_EQ(a.density->activeVoxelCount(), b.density->activeVoxelCount());
+  for (auto it = a.density->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.density->tree().getValue(it.getCoord()));
+  for (auto it = a.direction->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.direction->tree().getValue(it.getCoord()));
+  if (a.velocity)
+    for (auto it = a.velocity->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.velocity->tree().getValue(it.getCoord()));
+}
+
+// A turbulent sequence carries its flow-map checkpoint from frame to frame (flow_map.h):
+// frames 13 and 30 of it equal the same frames baked alone (each building its checkpoints
+// from t = 0) and on one thread, bit for bit; a frame before the first checkpoint is the
+// direct trace's (a checkpoint longer than the shot).
+TEST(MotionBake, CheckpointedSequenceEqualsFramesBakedAlone) {
+  const std::string m = R"({"fps": 24, "wind": [0.05, 0, 0], "settle": 0.01, "velocity": true,
+      "turbulence": {"amplitude": 0.2, "length_scale": 0.2}, "checkpoint": )";
+  const shaft::Recipe r = recipe_from(moving(m + "0.05}", "{}", R"({"model": "uniform"})", kSmallBox));
+  shaft::BakeCarry carry;
+  shaft::BakedGrids seq2, seq13, seq30;
+  for (int f = 1; f <= 30; ++f) {
+    shaft::BakedGrids g = shaft::bake_frame(r, f, carry);
+    if (f == 2) seq2 = std::move(g);
+    if (f == 13) seq13 = std::move(g);
+    if (f == 30) seq30 = std::move(g);
+  }
+  ASSERT_TRUE(carry.checkpoints);
+  EXPECT_EQ(carry.checkpoints->level(), 24);  // t = 29/24 s over checkpoints of 0.05 s
+  expect_same_grids(seq30, shaft::bake_frame(r, 30));
+  expect_same_grids(seq13, shaft::bake_frame(r, 13));
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    expect_same_grids(seq30, shaft::bake_frame(r, 30));
+  }
+  // Backwards through the carry: rebuilt from t = 0, still the same.
+  expect_same_grids(seq13, shaft::bake_frame(r, 13, carry));
+  const shaft::Recipe direct = recipe_from(moving(m + "1e6}", "{}", R"({"model": "uniform"})", kSmallBox));
+  expect_same_grids(seq2, shaft::bake_frame(direct, 2));
+  // Past the first checkpoint the composed map differs from the direct trace (a little).
+  const auto d30 = shaft::bake_frame(direct, 30);
+  size_t differ = 0;
+  for (auto it = seq30.density->cbeginValueOn(); it; ++it) differ += *it != d30.density->tree().getValue(it.getCoord());
+  EXPECT_GT(differ, 0u);
+}
+
 // The velocity grid holds the flow: for wind and settle, the constant drift.
 TEST(MotionBake, VelocityGridHoldsTheFlow) {
   const shaft::Recipe r = recipe_from(moving(R"({"wind": [0.1, 0.2, 0.3], "settle": 0.05, "velocity": true})"));
@@ -366,6 +410,7 @@ TEST(MotionRecipe, BadValuesAreRefused) {
   EXPECT_NE(message(R"({"fps": 0})").find("motion.fps"), std::string::npos);
   EXPECT_NE(message(R"({"fps": -24})").find("motion.fps"), std::string::npos);
   EXPECT_NE(message(R"({"trace_spacing": 3})").find("trace_spacing"), std::string::npos);
+  EXPECT_NE(message(R"({"checkpoint": -1})").find("motion.checkpoint"), std::string::npos);
   EXPECT_NE(message(R"({"turbulence": {"amplitude": -1}})").find("amplitude"), std::string::npos);
   EXPECT_NE(message(R"({"wnd": [1, 0, 0]})").find("wind"), std::string::npos);  // nearest key named
 }
@@ -373,6 +418,8 @@ TEST(MotionRecipe, BadValuesAreRefused) {
 TEST(MotionRecipe, TooManyTraceStepsIsBadInputNotAHang) {
   const shaft::Recipe r = recipe_from(moving(R"({"step": 1e-9, "turbulence": {"amplitude": 0.1}})"));
   EXPECT_THROW(shaft::bake_frame(r, 100), shaft::InputError);
+  const shaft::Recipe tiny = recipe_from(moving(R"({"checkpoint": 1e-9, "turbulence": {"amplitude": 0.1}})"));
+  EXPECT_THROW(shaft::bake_frame(tiny, 100), shaft::InputError);
   const shaft::Recipe far = recipe_from(moving(R"({"wind": [1e6, 0, 0]})"));
   EXPECT_THROW(shaft::bake_frame(far, 1000000), shaft::InputError);
 }

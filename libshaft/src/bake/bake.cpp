@@ -12,6 +12,7 @@
 #include <tbb/parallel_for.h>
 
 #include "shaft/bake/directions.h"
+#include "shaft/bake/flow_map.h"
 #include "shaft/bake/lognormal.h"
 #include "shaft/bake/motion.h"
 #include "shaft/core/error.h"
@@ -892,17 +893,20 @@ void activate(LeafT& leaf, const bool* covered, int count) {
 }
 
 // World points at t = 0 of the dust now (time t) at the covered voxels of the leaf at o.
-// A uniform flow is a shift, exact per voxel. Turbulence is traced at every `spacing`-th
-// voxel of the leaf (the leaf's far faces included, so that neighbouring leaves agree
-// there) and the displacement interpolated trilinearly between: the flow varies over
-// length_scale, many voxels, so this costs little accuracy (docs/bake.md).
-void trace_leaf(const Flow& flow, double t, const Coord& o, double vs, int spacing, const bool* covered, Vec3d* at) {
+// A uniform flow is a shift, exact per voxel. Turbulence is traced (through the current
+// checkpoint `cp`, flow_map.h) at every `spacing`-th voxel of the leaf (the leaf's far faces
+// included, so that neighbouring leaves agree there) and the displacement interpolated
+// trilinearly between: the flow varies over length_scale, many voxels, so this costs little
+// accuracy (docs/bake.md).
+void trace_leaf(const Flow& flow, const FlowCheckpoints* cp, double t, const Coord& o, double vs, int spacing,
+                const bool* covered, Vec3d* at) {
+  auto origin = [&](const Vec3d& p) { return cp ? cp->origin(p, t) : flow.trace_back(p, t); };
   if (flow.uniform() || spacing <= 1) {
     for (int n = 0; n < kLeafVoxels; ++n) {
       if (!covered[n]) continue;
       int x, y, z;
       local_coord(n, x, y, z);
-      at[n] = flow.trace_back({(o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs}, t);
+      at[n] = origin({(o.x() + x) * vs, (o.y() + y) * vs, (o.z() + z) * vs});
     }
     return;
   }
@@ -912,7 +916,7 @@ void trace_leaf(const Flow& flow, double t, const Coord& o, double vs, int spaci
     for (int b = 0; b < m; ++b)
       for (int c = 0; c < m; ++c) {
         const Vec3d p{(o.x() + a * spacing) * vs, (o.y() + b * spacing) * vs, (o.z() + c * spacing) * vs};
-        const Vec3d q = flow.trace_back(p, t);
+        const Vec3d q = origin(p);
         disp[(a * m + b) * m + c] = {q[0] - p[0], q[1] - p[1], q[2] - p[2]};
       }
   const double inv = 1.0 / spacing;
@@ -973,6 +977,45 @@ BakedGrids bake(const Recipe& recipe, Progress& progress, double max_memory_byte
 }
 
 BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress, double max_memory_bytes) {
+  BakeCarry carry;
+  return bake_frame(recipe, frame, carry, progress, max_memory_bytes);
+}
+
+namespace {
+
+// The automatic trace lattice: the largest power of two ≤ length_scale / 10 voxels (the
+// curl's features are ~length_scale/4: at 20 voxels per length_scale, 2 voxels cost
+// 0.2% of the motion in density error, 8 voxels several per cent; test_motion.cpp).
+int trace_spacing(const MotionSpec& motion, double vs) {
+  int spacing = int(motion.trace_spacing);
+  if (spacing == 0) {
+    spacing = 1;
+    while (spacing < 8 && 2 * spacing * 10.0 * vs <= motion.length_scale) spacing *= 2;
+  }
+  return spacing;
+}
+
+// A turbulent frame's checkpoint, carried or built (nullptr for a still or uniform flow).
+const FlowCheckpoints* checkpoint_for(const Recipe& recipe, const Flow& flow, double time, int64_t frame,
+                                      const std::vector<Coord>& origins, int spacing, BakeCarry& carry) {
+  if (!recipe.motion.enabled || flow.uniform()) return nullptr;
+  if (std::fabs(time) / flow.checkpoint_seconds() > 1e6)
+    throw InputError(recipe.source + ": motion.checkpoint: frame " + std::to_string(frame) + " (t = " +
+                     std::to_string(time) + " s) would need more than 10^6 checkpoints of " +
+                     std::to_string(flow.checkpoint_seconds()) + " s; raise motion.checkpoint or leave it 0");
+  if (!carry.checkpoints) try {
+      carry.checkpoints = std::make_shared<FlowCheckpoints>(flow, origins, recipe.domain.voxel_size, spacing);
+    } catch (const InputError& e) {
+      throw InputError(recipe.source + ": " + e.what());
+    }
+  carry.checkpoints->advance_to(carry.checkpoints->level_of(time));
+  return carry.checkpoints.get();
+}
+
+}  // namespace
+
+BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Progress& progress,
+                      double max_memory_bytes) {
   init_openvdb();
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<Coord> origins;
@@ -994,14 +1037,8 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress, d
     throw InputError(recipe.source + ": motion.step: frame " + std::to_string(frame) + " (t = " +
                      std::to_string(time) + " s) would take more than 10^6 back-trace steps of " +
                      std::to_string(flow.step_seconds()) + " s; raise motion.step or leave it 0 (automatic)");
-  // The automatic trace lattice: the largest power of two ≤ length_scale / 10 voxels (the
-  // curl's features are ~length_scale/4: at 20 voxels per length_scale, 2 voxels cost
-  // 0.2% of the motion in density error, 8 voxels several per cent; test_motion.cpp).
-  int spacing = int(motion.trace_spacing);
-  if (spacing == 0) {
-    spacing = 1;
-    while (spacing < 8 && 2 * spacing * 10.0 * vs <= motion.length_scale) spacing *= 2;
-  }
+  const int spacing = trace_spacing(motion, vs);
+  const FlowCheckpoints* cp = checkpoint_for(recipe, flow, time, frame, origins, spacing, carry);
 
   std::vector<std::unique_ptr<FloatLeaf>> dleaves(origins.size());
   std::vector<std::unique_ptr<VecLeaf>> vleaves(with_direction ? origins.size() : 0);
@@ -1028,7 +1065,7 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress, d
         std::unique_ptr<Vec3d[]> at;
         if (motion.enabled) {
           at.reset(new Vec3d[kLeafVoxels]);
-          trace_leaf(flow, time, o, vs, spacing, covered, at.get());
+          trace_leaf(flow, cp, time, o, vs, spacing, covered, at.get());
           density.fill_at(at.get(), covered, values);
         } else {
           density.fill(o, vs, covered, values);

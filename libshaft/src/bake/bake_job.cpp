@@ -53,6 +53,7 @@ void bake_job(const Recipe& recipe, const BakeJob& job, Progress& progress, cons
   AtomicOutput::probe(paths.front());  // fail on an unwritable path before the bake, not after
 
   size_t done = 0, skipped = 0;
+  BakeCarry carry;  // a turbulent flow's checkpoint, carried from frame to frame
   const auto start = std::chrono::steady_clock::now();
   for (size_t i = 0; i < frames.size(); ++i) {
     if (job.skip_existing && std::filesystem::exists(paths[i])) {
@@ -64,7 +65,7 @@ void bake_job(const Recipe& recipe, const BakeJob& job, Progress& progress, cons
                       recipe.motion.enabled ? recipe.motion.time_of(frames[i]) : 0.0, paths[i].c_str()));
     // Each frame is written through a temporary name and renamed: an interrupted sequence
     // leaves the finished frames and no partial one.
-    const BakedGrids grids = bake_frame(recipe, frames[i], progress, max_memory);
+    const BakedGrids grids = bake_frame(recipe, frames[i], carry, progress, max_memory);
     const auto t0 = std::chrono::steady_clock::now();
     write_baked(recipe, grids, paths[i]);
     const double write_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

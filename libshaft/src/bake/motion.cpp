@@ -97,14 +97,15 @@ Vec3d Flow::velocity(const Vec3d& p, double t) const {
   return {drift_[0] + v[0], drift_[1] + v[1], drift_[2] + v[2]};
 }
 
-Vec3d Flow::trace_back(const Vec3d& p, double t) const {
+Vec3d Flow::trace(const Vec3d& p, double from, double to) const {
+  const double t = from - to;
   if (uniform()) return {p[0] - drift_[0] * t, p[1] - drift_[1] * t, p[2] - drift_[2] * t};
   if (t == 0.0) return p;
-  // dx/ds = v(x, s) from s = t back to s = 0 in n equal steps (RK4).
+  // dx/ds = v(x, s) from s = from to s = to in n equal steps (RK4).
   const int64_t n = std::max<int64_t>(1, int64_t(std::ceil(std::fabs(t) / step_ - 1e-9)));
-  const double h = -t / double(n);
+  const double h = (to - from) / double(n);
   Vec3d x = p;
-  double s = t;
+  double s = from;
   auto add = [](const Vec3d& a, const Vec3d& b, double c) { return Vec3d{a[0] + c * b[0], a[1] + c * b[1], a[2] + c * b[2]}; };
   for (int64_t i = 0; i < n; ++i) {
     const Vec3d k1 = velocity(x, s);
@@ -112,7 +113,7 @@ Vec3d Flow::trace_back(const Vec3d& p, double t) const {
     const Vec3d k3 = velocity(add(x, k2, 0.5 * h), s + 0.5 * h);
     const Vec3d k4 = velocity(add(x, k3, h), s + h);
     for (int j = 0; j < 3; ++j) x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
-    s = t + h * double(i + 1);
+    s = from + h * double(i + 1);
   }
   return x;
 }

@@ -239,6 +239,10 @@ const Schema<MotionSpec>& motion_schema() {
     m.group("turbulence", turbulence_schema(), "divergence-free curl-noise flow added to the wind");
     m.number("step", &MotionSpec::step, 0.0, "s", "back-trace step (0: min(time_scale, length_scale/amplitude)/8)",
              Range::closed(0, 1e9));
+    m.number("checkpoint", &MotionSpec::checkpoint, 0.0, "s",
+             "turbulence: interval of the flow-map checkpoints a frame traces back to (0: the back-trace step; "
+             "longer than the shot: every frame traces to t = 0)",
+             Range::closed(0, 1e9));
     m.custom(
         "trace_spacing", "integer", 0, kVoxels,
         "turbulence: positions traced every N voxels, interpolated between (1, 2, 4, 8; 0: the largest with N <= "

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 
 #include <openvdb/openvdb.h>
@@ -56,6 +57,20 @@ BakedGrids bake(const Recipe& recipe, Progress& progress = null_progress(), doub
 /// frame): frame N baked alone is bit-identical to frame N of a sequence. Without motion
 /// every frame is the still bake. bake() is bake_frame(recipe, motion.start_frame).
 BakedGrids bake_frame(const Recipe& recipe, int64_t frame, Progress& progress = null_progress(),
+                      double max_memory_bytes = 0);
+
+class FlowCheckpoints;
+
+/// What a sequence carries from frame to frame: a turbulent flow's latest checkpoint
+/// (flow_map.h). Empty at the start; bake_frame fills it and moves it forward.
+struct BakeCarry {
+  std::shared_ptr<FlowCheckpoints> checkpoints;
+};
+
+/// bake_frame through `carry`: a turbulent frame starts from the carried checkpoint when it
+/// lies on the way (frames in increasing order), else builds its checkpoints from t = 0.
+/// The grids are the same bit for bit either way; only the time differs.
+BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Progress& progress = null_progress(),
                       double max_memory_bytes = 0);
 
 /// Writes the grids and the recipe's metadata (creator, shaft:* keys) to `path` through a

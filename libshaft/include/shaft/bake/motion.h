@@ -24,6 +24,7 @@ struct MotionSpec {
   double time_scale = 2.0;       ///< time over which the eddies renew, s
   double step = 0.0;             ///< integration step of the back-trace, s (0: automatic)
   double trace_spacing = 0.0;    ///< lattice of the traced positions, voxels (1: every voxel, 0: automatic)
+  double checkpoint = 0.0;       ///< interval of the turbulent flow-map checkpoints, s (0: automatic, the step)
   bool velocity = false;         ///< also write a `velocity` Vec3SGrid (world units/s)
 
   /// The time of a frame, seconds: (frame − start_frame) / fps.
@@ -54,11 +55,18 @@ class Flow {
   /// Where the air at p at time t was at t = 0 (t may be negative). Exact for a uniform
   /// flow (wind and settle only); otherwise fourth-order Runge–Kutta in equal steps no
   /// longer than step_seconds().
-  Vec3d trace_back(const Vec3d& p, double t) const;
+  Vec3d trace_back(const Vec3d& p, double t) const { return trace(p, t, 0.0); }
+  /// Where the air at p at time `from` is at time `to`: the same integration as
+  /// trace_back (which is trace(p, t, 0)), over [to, from] in equal steps.
+  Vec3d trace(const Vec3d& p, double from, double to) const;
   /// True when the flow is uniform in space and time (trace_back is a shift).
   bool uniform() const { return !(spec_.turbulence > 0.0); }
   /// The back-trace step: the recipe's, or min(time_scale, length_scale/turbulence)/8.
   double step_seconds() const { return step_; }
+  /// The checkpoint interval of a turbulent flow (flow_map.h): the recipe's, or the step.
+  double checkpoint_seconds() const { return spec_.checkpoint > 0.0 ? spec_.checkpoint : step_; }
+  /// wind + (0, 0, −settle), world units/s.
+  const Vec3d& drift() const { return drift_; }
   const MotionSpec& spec() const { return spec_; }
 
  private:
