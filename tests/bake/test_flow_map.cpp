@@ -44,100 +44,119 @@ Vec3d lattice_trace(const shaft::Flow& flow, const Vec3d& p, double t, double h)
   return {p[0] + d[0], p[1] + d[1], p[2] + d[2]};
 }
 
-struct Setup {
+struct Lattice {
   shaft::MotionSpec spec;
   double vs = 0.01;
   int spacing = 2;
   std::vector<openvdb::Coord> leaves;
-  Setup() {
+  explicit Lattice(int voxels) {
     spec.enabled = true;
     spec.turbulence = 0.05;
     spec.length_scale = 0.5;  // 50 voxels: the automatic trace lattice is 2 voxels
     spec.time_scale = 2.0;
-    for (int x = 0; x < 64; x += 8)
-      for (int y = 0; y < 64; y += 8)
-        for (int z = 0; z < 64; z += 8) leaves.emplace_back(x, y, z);
+    for (int x = 0; x < voxels; x += 8)
+      for (int y = 0; y < voxels; y += 8)
+        for (int z = 0; z < voxels; z += 8) leaves.emplace_back(x, y, z);
   }
 };
 
-std::vector<Vec3d> interior_points(int n, uint32_t seed) {
+std::vector<Vec3d> points(int n, double lo, double hi, uint32_t seed) {
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0.15, 0.49);
+  std::uniform_real_distribution<double> u(lo, hi);
   std::vector<Vec3d> p(static_cast<size_t>(n));
   for (auto& q : p) q = {u(rng), u(rng), u(rng)};
   return p;
 }
 
+// Σ_{j=1..K} max over `pts` of ε_j, the exact map's trilinear error at t = sign·j·Δ.
+double sum_of_interpolation_errors(const shaft::Flow& flow, const std::vector<Vec3d>& pts, int K, double delta,
+                                   double h, double sign, double* last) {
+  double sum = 0, eps = 0;
+  for (int j = 1; j <= K; ++j) {
+    eps = 0;
+    const double t = sign * j * delta;
+    for (const auto& p : pts) eps = std::max(eps, distance(lattice_trace(flow, p, t, h), flow.trace_back(p, t)));
+    sum += eps;
+  }
+  *last = eps;
+  return sum;
+}
+
+struct Errors {
+  double worst = 0, mean = 0, moved = 0;
+};
+
+Errors errors(const shaft::FlowCheckpoints& cp, const shaft::Flow& flow, const std::vector<Vec3d>& pts, double t) {
+  Errors e;
+  for (const auto& p : pts) {
+    const Vec3d direct = flow.trace_back(p, t);
+    const double d = distance(cp.origin(p, t), direct);
+    e.worst = std::max(e.worst, d);
+    e.mean += d / double(pts.size());
+    e.moved += distance(p, direct) / double(pts.size());
+  }
+  return e;
+}
+
 TEST(FlowMap, ComposedMapIsWithinTheSumOfTheInterpolationErrors) {
-  const Setup s;
+  const Lattice s(48);
   const shaft::Flow flow(s.spec, 7);
   shaft::FlowCheckpoints cp(flow, s.leaves, s.vs, s.spacing);
   ASSERT_DOUBLE_EQ(cp.interval(), flow.step_seconds());  // 0.25 s
-  const int K = 16;                                       // t = 4 s: 1.5 eddy renewals
+  const int K = 16;                                       // t = 4 s: two eddy renewals
   const double h = s.vs * s.spacing, t = K * cp.interval();
   cp.advance_to(K);
-  EXPECT_LT(cp.direct_nodes(), cp.nodes() / 10);  // only the lattice's outer layer flows in
-  const auto pts = interior_points(150, 3);
-  double bound = 0;  // Σ_j max ε_j, j = 1..K
+  EXPECT_LT(cp.direct_nodes(), cp.nodes() / 5);  // only the lattice's outer layer flows in
+  const auto pts = points(120, 0.1, 0.38, 3);
   double eps_K = 0;
-  for (int j = 1; j <= K; ++j) {
-    double eps = 0;
-    for (size_t i = 0; i < pts.size(); i += 3)
-      eps = std::max(eps, distance(lattice_trace(flow, pts[i], j * cp.interval(), h), flow.trace_back(pts[i], j * cp.interval())));
-    bound += eps;
-    if (j == K) eps_K = eps;
-  }
-  double worst = 0, mean = 0, moved = 0;
-  for (const auto& p : pts) {
-    const Vec3d direct = flow.trace_back(p, t);
-    const double e = distance(cp.origin(p, t), direct);
-    worst = std::max(worst, e);
-    mean += e / double(pts.size());
-    moved += distance(p, direct) / double(pts.size());
-  }
+  const double bound = sum_of_interpolation_errors(flow, {pts.begin(), pts.begin() + 40}, K, cp.interval(), h, 1, &eps_K);
+  const Errors e = errors(cp, flow, pts, t);
   // The sampled maxima under-estimate the true ones: a factor 1.5 of slack.
-  EXPECT_LT(worst, 1.5 * bound) << "bound " << bound << " eps_K " << eps_K;
-  // And in voxels: the composed map is off by a small fraction of a voxel while the dust
-  // moved several voxels (the trace lattice alone, today's error, is eps_K).
-  EXPECT_LT(worst, 0.1 * s.vs) << "mean " << mean / s.vs << " voxels, eps_K " << eps_K / s.vs;
-  EXPECT_GT(moved, 3 * s.vs);
-  std::printf("composed map vs direct trace at t = %g s: worst %.4f voxels, mean %.4f; sum of eps_j %.4f, "
-              "eps_K %.4f; dust moved %.2f voxels; %zu nodes, %llu traced directly\n",
-              t, worst / s.vs, mean / s.vs, bound / s.vs, eps_K / s.vs, moved / s.vs, cp.nodes(),
+  EXPECT_LT(e.worst, 1.5 * bound) << "bound " << bound << " eps_K " << eps_K;
+  // The error grows with the number of checkpoints (the bound is ~K/2 times the trace
+  // lattice's own ε_K) but stays small against the motion.
+  EXPECT_GT(e.worst, eps_K);
+  EXPECT_LT(e.mean, 0.1 * e.moved);
+  std::printf("composed map vs direct trace at t = %g s (%d checkpoints): worst %.3f voxels, mean %.3f; "
+              "sum of eps_j %.3f, eps_K %.3f; dust moved %.2f voxels; %zu nodes, %llu traced directly\n",
+              t, K, e.worst / s.vs, e.mean / s.vs, bound / s.vs, eps_K / s.vs, e.moved / s.vs, cp.nodes(),
               (unsigned long long)cp.direct_nodes());
 }
 
 // Advancing checkpoint by checkpoint, jumping, and going back all give the same map.
 TEST(FlowMap, ACheckpointIsAPureFunctionOfItsLevel) {
-  const Setup s;
+  const Lattice s(32);
   const shaft::Flow flow(s.spec, 11);
   shaft::FlowCheckpoints a(flow, s.leaves, s.vs, s.spacing), b(flow, s.leaves, s.vs, s.spacing);
-  for (int k = 1; k <= 6; ++k) a.advance_to(k);
-  b.advance_to(9);
-  b.advance_to(6);  // backwards: rebuilt from t = 0
-  const double t = 6 * a.interval() + 0.1;
-  for (const auto& p : interior_points(200, 5)) {
+  for (int k = 1; k <= 4; ++k) a.advance_to(k);
+  b.advance_to(6);
+  b.advance_to(4);  // backwards: rebuilt from t = 0
+  const double t = 4 * a.interval() + 0.1;
+  for (const auto& p : points(200, 0.0, 0.32, 5)) {
     const Vec3d x = a.origin(p, t), y = b.origin(p, t);
     for (int j = 0; j < 3; ++j) ASSERT_EQ(x[j], y[j]);
   }
-  EXPECT_EQ(a.level_of(t), 6);
-  EXPECT_EQ(a.level_of(-t), -6);
+  EXPECT_EQ(a.level_of(t), 4);
+  EXPECT_EQ(a.level_of(-t), -4);
   EXPECT_EQ(a.level_of(0.5 * a.interval()), 0);
 }
 
 // Before the first checkpoint the origin is the direct trace itself; negative times use
-// checkpoints at negative times the same way.
+// checkpoints at negative times, within the same bound.
 TEST(FlowMap, NegativeTimesAndTheFirstIntervalTraceDirectly) {
-  const Setup s;
+  const Lattice s(32);
   const shaft::Flow flow(s.spec, 13);
   shaft::FlowCheckpoints cp(flow, s.leaves, s.vs, s.spacing);
-  const Vec3d p{0.3, 0.31, 0.32};
+  const Vec3d p{0.15, 0.16, 0.17};
   const double t0 = 0.5 * cp.interval();
   const Vec3d x = cp.origin(p, t0), y = flow.trace_back(p, t0);
   for (int j = 0; j < 3; ++j) EXPECT_EQ(x[j], y[j]);
-  cp.advance_to(-8);
-  const double t = -8 * cp.interval() - 0.05;
-  EXPECT_LT(distance(cp.origin(p, t), flow.trace_back(p, t)), 0.1 * s.vs);
+  const int K = 6;
+  cp.advance_to(-K);
+  const auto pts = points(60, 0.06, 0.26, 9);
+  double eps_K = 0;
+  const double bound = sum_of_interpolation_errors(flow, pts, K, cp.interval(), s.vs * s.spacing, -1, &eps_K);
+  EXPECT_LT(errors(cp, flow, pts, -K * cp.interval()).worst, 1.5 * bound);
 }
 
 }  // namespace

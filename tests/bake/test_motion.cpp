@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -323,8 +324,8 @@ void expect_same_grids(const shaft::BakedGrids& a, const shaft::BakedGrids& b) {
   ASSERT_EQ(a.density->activeVoxelCount(), b.density->activeVoxelCount());
   for (auto it = a.density->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.density->tree().getValue(it.getCoord()));
   for (auto it = a.direction->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.direction->tree().getValue(it.getCoord()));
-  if (a.velocity)
-    for (auto it = a.velocity->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.velocity->tree().getValue(it.getCoord()));
+  if (!a.velocity) return;
+  for (auto it = a.velocity->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.velocity->tree().getValue(it.getCoord()));
 }
 
 // A turbulent sequence carries its flow-map checkpoint from frame to frame (flow_map.h):
@@ -377,25 +378,32 @@ TEST(MotionBake, VelocityGridHoldsTheFlow) {
 }
 
 // With turbulence, the automatic trace lattice (every 2nd voxel at length_scale = 20
-// voxels, interpolated) stays close to the per-voxel trace; 8 voxels is visibly worse.
+// voxels, interpolated) stays close to the per-voxel trace; 8 voxels is visibly worse (all
+// traced to t = 0 directly: a checkpoint longer than the shot). Through the default
+// checkpoints (12 of them by t = 3 s, flow_map.h) the interpolation error compounds: still
+// a small part of the motion.
 TEST(MotionBake, TraceLatticeApproximatesThePerVoxelTrace) {
   const std::string m = R"({"fps": 1, "turbulence": {"amplitude": 0.02, "length_scale": 0.2}, "trace_spacing": )";
   const char* none = R"({"model": "none"})";
-  const auto a = shaft::bake_frame(recipe_from(moving(m + "1}", kSmooth, none, kSmallBox)), 4);
-  const auto b = shaft::bake_frame(recipe_from(moving(m + "0}", kSmooth, none, kSmallBox)), 4);
-  const auto coarse = shaft::bake_frame(recipe_from(moving(m + "8}", kSmooth, none, kSmallBox)), 4);
-  double coarse_diff = 0;
-  for (auto it = a.density->cbeginValueOn(); it; ++it)
-    coarse_diff += std::fabs(*it - coarse.density->tree().getValue(it.getCoord()));
-  const auto c = shaft::bake_frame(recipe_from(moving(m + "1}", kSmooth, none, kSmallBox)), 1);
-  double diff = 0, moved = 0;
+  auto frame = [&](const std::string& spacing, const std::string& checkpoint, int f) {
+    return shaft::bake_frame(recipe_from(moving(m + spacing + R"(, "checkpoint": )" + checkpoint + "}", kSmooth, none, kSmallBox)), f);
+  };
+  const auto a = frame("1", "1e9", 4), b = frame("0", "1e9", 4), coarse = frame("8", "1e9", 4);
+  const auto composed = frame("0", "0", 4), c = frame("1", "1e9", 1);
+  double diff = 0, moved = 0, coarse_diff = 0, composed_diff = 0;
   size_t n = 0;
   for (auto it = a.density->cbeginValueOn(); it; ++it, ++n) {
     diff += std::fabs(*it - b.density->tree().getValue(it.getCoord()));
     moved += std::fabs(*it - c.density->tree().getValue(it.getCoord()));
+    coarse_diff += std::fabs(*it - coarse.density->tree().getValue(it.getCoord()));
+    composed_diff += std::fabs(*it - composed.density->tree().getValue(it.getCoord()));
   }
   EXPECT_GT(moved, 20 * diff) << "lattice error " << diff / n << " vs motion " << moved / n;
   EXPECT_GT(coarse_diff, 4 * diff);
+  EXPECT_GT(moved, 10 * composed_diff) << "composed error " << composed_diff / n << " vs motion " << moved / n;
+  std::printf("density error vs the per-voxel direct trace, in %% of the motion's change: trace lattice %.2f%%, "
+              "through 12 checkpoints %.2f%%, 8-voxel lattice %.2f%%\n",
+              100 * diff / moved, 100 * composed_diff / moved, 100 * coarse_diff / moved);
 }
 
 TEST(MotionRecipe, BadValuesAreRefused) {

@@ -995,19 +995,28 @@ int trace_spacing(const MotionSpec& motion, double vs) {
   return spacing;
 }
 
-// A turbulent frame's checkpoint, carried or built (nullptr for a still or uniform flow).
+// A turbulent frame's checkpoint, carried or built; nullptr for a still or uniform flow and
+// before the first checkpoint (|t| < Δ: the frame traces to t = 0 directly, as before).
 const FlowCheckpoints* checkpoint_for(const Recipe& recipe, const Flow& flow, double time, int64_t frame,
-                                      const std::vector<Coord>& origins, int spacing, BakeCarry& carry) {
-  if (!recipe.motion.enabled || flow.uniform()) return nullptr;
+                                      const std::vector<Coord>& origins, int spacing, double grid_bytes,
+                                      double max_memory_bytes, BakeCarry& carry) {
+  if (!recipe.motion.enabled || flow.uniform() || std::fabs(time) < flow.checkpoint_seconds()) return nullptr;
   if (std::fabs(time) / flow.checkpoint_seconds() > 1e6)
     throw InputError(recipe.source + ": motion.checkpoint: frame " + std::to_string(frame) + " (t = " +
                      std::to_string(time) + " s) would need more than 10^6 checkpoints of " +
                      std::to_string(flow.checkpoint_seconds()) + " s; raise motion.checkpoint or leave it 0");
-  if (!carry.checkpoints) try {
+  if (!carry.checkpoints) {
+    // Two maps of 3 doubles per node, a node every `spacing` voxels, ~30% for the margin.
+    const double nodes = 1.3 * double(origins.size()) * std::pow(double(kLeafDim / spacing), 3);
+    check_memory(grid_bytes + 2.0 * sizeof(Vec3d) * nodes, max_memory_bytes,
+                 recipe.source + ": this bake (" + std::to_string(origins.size()) +
+                     " leaf nodes and the flow's checkpoints)");
+    try {
       carry.checkpoints = std::make_shared<FlowCheckpoints>(flow, origins, recipe.domain.voxel_size, spacing);
     } catch (const InputError& e) {
       throw InputError(recipe.source + ": " + e.what());
     }
+  }
   carry.checkpoints->advance_to(carry.checkpoints->level_of(time));
   return carry.checkpoints.get();
 }
@@ -1038,7 +1047,8 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
                      std::to_string(time) + " s) would take more than 10^6 back-trace steps of " +
                      std::to_string(flow.step_seconds()) + " s; raise motion.step or leave it 0 (automatic)");
   const int spacing = trace_spacing(motion, vs);
-  const FlowCheckpoints* cp = checkpoint_for(recipe, flow, time, frame, origins, spacing, carry);
+  const FlowCheckpoints* cp =
+      checkpoint_for(recipe, flow, time, frame, origins, spacing, est.bytes * 1.1, max_memory_bytes, carry);
 
   std::vector<std::unique_ptr<FloatLeaf>> dleaves(origins.size());
   std::vector<std::unique_ptr<VecLeaf>> vleaves(with_direction ? origins.size() : 0);

@@ -14,7 +14,7 @@
 namespace shaft {
 namespace {
 
-constexpr int kBlock = 4;  // nodes per block edge
+constexpr int kBlock = 1;  // nodes per block edge (1: the lattice is exactly the nodes marked)
 constexpr int kBlockNodes = kBlock * kBlock * kBlock;
 
 int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
@@ -25,13 +25,15 @@ FlowCheckpoints::FlowCheckpoints(const Flow& flow, const std::vector<openvdb::Co
     : flow_(flow), delta_(flow.checkpoint_seconds()), h_(vs * spacing) {
   // A frame's lattice point p is at p − drift·τ + (turbulent displacement) at its
   // checkpoint, τ < Δ: the lattice reaches that far upstream of the leaves, and 4 RMS
-  // turbulent speeds each way (one node more for the stencil). A point beyond it is traced
-  // to t = 0 directly: exact, only slower.
+  // turbulent speeds each way, at most 64 nodes (a stencil's far node has weight 0 when the
+  // point is on the last node plane). A point beyond it is traced to t = 0 directly: exact,
+  // only slower.
   int64_t lo_margin[3], hi_margin[3];
+  auto nodes = [&](double distance) { return int64_t(std::min(64.0, std::ceil(distance / h_))); };
   for (int i = 0; i < 3; ++i) {
     const double turb = 4.0 * flow.spec().turbulence * delta_;
-    lo_margin[i] = int64_t(std::ceil((std::max(0.0, flow.drift()[i]) * delta_ + turb) / h_)) + 1;
-    hi_margin[i] = int64_t(std::ceil((std::max(0.0, -flow.drift()[i]) * delta_ + turb) / h_)) + 1;
+    lo_margin[i] = nodes(std::max(0.0, flow.drift()[i]) * delta_ + turb);
+    hi_margin[i] = nodes(std::max(0.0, -flow.drift()[i]) * delta_ + turb);
   }
   const int64_t per_leaf = 8 / spacing;  // a leaf spans nodes o/s .. o/s + 8/s
   int64_t lo[3] = {INT64_MAX, INT64_MAX, INT64_MAX}, hi[3] = {INT64_MIN, INT64_MIN, INT64_MIN};
@@ -41,9 +43,9 @@ FlowCheckpoints::FlowCheckpoints(const Flow& flow, const std::vector<openvdb::Co
       hi[i] = std::max<int64_t>(hi[i], floor_div(o[i] / spacing + per_leaf + hi_margin[i], kBlock));
     }
   const double cells = double(hi[0] - lo[0] + 1) * double(hi[1] - lo[1] + 1) * double(hi[2] - lo[2] + 1);
-  if (leaves.empty() || !(cells < 1e9))
-    throw InputError("motion.checkpoint: the flow-map lattice would span " + std::to_string(cells) +
-                     " blocks; raise motion.trace_spacing or domain.voxel_size");
+  if (leaves.empty() || !(cells < 2e8))
+    throw InputError("motion.checkpoint: the flow-map lattice's box would hold " + std::to_string(cells) +
+                     " nodes (at most 2e8); raise motion.trace_spacing or domain.voxel_size");
   lo_ = openvdb::Coord(int(lo[0]), int(lo[1]), int(lo[2]));
   dims_ = openvdb::Coord(int(hi[0] - lo[0] + 1), int(hi[1] - lo[1] + 1), int(hi[2] - lo[2] + 1));
   block_of_.assign(size_t(cells), -1);
@@ -120,7 +122,7 @@ void FlowCheckpoints::step_level(int64_t k) {
   const double tk = time_of(k), tp = time_of(prev);
   next_.resize(cur_.size());
   std::atomic<uint64_t> direct{0};
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, blocks_.size(), 1), [&](const tbb::blocked_range<size_t>& r) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, blocks_.size(), 256), [&](const tbb::blocked_range<size_t>& r) {
     uint64_t here = 0;
     for (size_t b = r.begin(); b != r.end(); ++b) {
       const openvdb::Coord& bc = blocks_[b];

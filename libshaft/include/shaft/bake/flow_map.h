@@ -18,9 +18,9 @@ namespace shaft {
 
 class FlowCheckpoints {
  public:
-  /// The maps live on nodes every `spacing` voxels (index space, voxel size `vs`), on the
-  /// blocks of 4³ nodes that the leaves at `leaves` touch, dilated by how far a frame's
-  /// point travels back to its checkpoint. `flow` must not be uniform.
+  /// The maps live on nodes every `spacing` voxels (index space, voxel size `vs`): the
+  /// nodes of the leaves at `leaves`, dilated by how far a frame's point travels back to its
+  /// checkpoint. `flow` must not be uniform.
   FlowCheckpoints(const Flow& flow, const std::vector<openvdb::Coord>& leaves, double vs, int spacing);
 
   /// The checkpoint a frame at time t traces back to: the k ≥ 0 with k·Δ ≤ |t| < (k+1)·Δ
@@ -50,9 +50,9 @@ class FlowCheckpoints {
   Flow flow_;
   double delta_;
   double h_;                          // node spacing, world units
-  openvdb::Coord lo_, dims_;          // block bounding box (block coordinates) and its size
-  std::vector<int32_t> block_of_;     // dense block index over the box; −1: no block
-  std::vector<openvdb::Coord> blocks_;  // block coordinates, in a fixed order
+  openvdb::Coord lo_, dims_;          // the nodes' bounding box (node coordinates) and its size
+  std::vector<int32_t> block_of_;     // dense index over the box; −1: not a node of the lattice
+  std::vector<openvdb::Coord> blocks_;  // the nodes' coordinates, in the box's (x, y, z) order
   std::vector<Vec3d> cur_, next_;     // displacement origin − node of checkpoint level_
   int64_t level_ = 0;
   uint64_t direct_ = 0;
