@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <random>
 #include <vector>
 
@@ -13,6 +14,7 @@
 #include <tbb/global_control.h>
 
 #include "shaft/bake/bake.h"
+#include "shaft/bake/flow_map.h"
 #include "shaft/bake/lognormal.h"
 #include "shaft/bake/motion.h"
 #include "shaft/bake/recipe.h"
@@ -318,6 +320,49 @@ TEST(MotionBake, FrameIsAPureFunctionOfRecipeAndFrame) {
     ASSERT_EQ(*it, one.velocity->tree().getValue(it.getCoord()));
 }
 
+void expect_same_grids(const shaft::BakedGrids& a, const shaft::BakedGrids& b) {
+  ASSERT_EQ(a.density->activeVoxelCount(), b.density->activeVoxelCount());
+  for (auto it = a.density->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.density->tree().getValue(it.getCoord()));
+  for (auto it = a.direction->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.direction->tree().getValue(it.getCoord()));
+  if (!a.velocity) return;
+  for (auto it = a.velocity->cbeginValueOn(); it; ++it) ASSERT_EQ(*it, b.velocity->tree().getValue(it.getCoord()));
+}
+
+// A turbulent sequence carries its flow-map checkpoint from frame to frame (flow_map.h):
+// frames 13 and 30 of it equal the same frames baked alone (each building its checkpoints
+// from t = 0) and on one thread, bit for bit; a frame before the first checkpoint is the
+// direct trace's (a checkpoint longer than the shot).
+TEST(MotionBake, CheckpointedSequenceEqualsFramesBakedAlone) {
+  const std::string m = R"({"fps": 24, "wind": [0.05, 0, 0], "settle": 0.01, "velocity": true,
+      "turbulence": {"amplitude": 0.2, "length_scale": 0.2}, "checkpoint": )";
+  const shaft::Recipe r = recipe_from(moving(m + "0.05}", "{}", R"({"model": "uniform"})", kSmallBox));
+  shaft::BakeCarry carry;
+  shaft::BakedGrids seq2, seq13, seq30;
+  for (int f = 1; f <= 30; ++f) {
+    shaft::BakedGrids g = shaft::bake_frame(r, f, carry);
+    if (f == 2) seq2 = std::move(g);
+    if (f == 13) seq13 = std::move(g);
+    if (f == 30) seq30 = std::move(g);
+  }
+  ASSERT_TRUE(carry.checkpoints);
+  EXPECT_EQ(carry.checkpoints->level(), 24);  // t = 29/24 s over checkpoints of 0.05 s
+  expect_same_grids(seq30, shaft::bake_frame(r, 30));
+  expect_same_grids(seq13, shaft::bake_frame(r, 13));
+  {
+    tbb::global_control c(tbb::global_control::max_allowed_parallelism, 1);
+    expect_same_grids(seq30, shaft::bake_frame(r, 30));
+  }
+  // Backwards through the carry: rebuilt from t = 0, still the same.
+  expect_same_grids(seq13, shaft::bake_frame(r, 13, carry));
+  const shaft::Recipe direct = recipe_from(moving(m + "1e6}", "{}", R"({"model": "uniform"})", kSmallBox));
+  expect_same_grids(seq2, shaft::bake_frame(direct, 2));
+  // Past the first checkpoint the composed map differs from the direct trace (a little).
+  const auto d30 = shaft::bake_frame(direct, 30);
+  size_t differ = 0;
+  for (auto it = seq30.density->cbeginValueOn(); it; ++it) differ += *it != d30.density->tree().getValue(it.getCoord());
+  EXPECT_GT(differ, 0u);
+}
+
 // The velocity grid holds the flow: for wind and settle, the constant drift.
 TEST(MotionBake, VelocityGridHoldsTheFlow) {
   const shaft::Recipe r = recipe_from(moving(R"({"wind": [0.1, 0.2, 0.3], "settle": 0.05, "velocity": true})"));
@@ -333,25 +378,32 @@ TEST(MotionBake, VelocityGridHoldsTheFlow) {
 }
 
 // With turbulence, the automatic trace lattice (every 2nd voxel at length_scale = 20
-// voxels, interpolated) stays close to the per-voxel trace; 8 voxels is visibly worse.
+// voxels, interpolated) stays close to the per-voxel trace; 8 voxels is visibly worse (all
+// traced to t = 0 directly: a checkpoint longer than the shot). Through the default
+// checkpoints (12 of them by t = 3 s, flow_map.h) the interpolation error compounds: still
+// a small part of the motion.
 TEST(MotionBake, TraceLatticeApproximatesThePerVoxelTrace) {
   const std::string m = R"({"fps": 1, "turbulence": {"amplitude": 0.02, "length_scale": 0.2}, "trace_spacing": )";
   const char* none = R"({"model": "none"})";
-  const auto a = shaft::bake_frame(recipe_from(moving(m + "1}", kSmooth, none, kSmallBox)), 4);
-  const auto b = shaft::bake_frame(recipe_from(moving(m + "0}", kSmooth, none, kSmallBox)), 4);
-  const auto coarse = shaft::bake_frame(recipe_from(moving(m + "8}", kSmooth, none, kSmallBox)), 4);
-  double coarse_diff = 0;
-  for (auto it = a.density->cbeginValueOn(); it; ++it)
-    coarse_diff += std::fabs(*it - coarse.density->tree().getValue(it.getCoord()));
-  const auto c = shaft::bake_frame(recipe_from(moving(m + "1}", kSmooth, none, kSmallBox)), 1);
-  double diff = 0, moved = 0;
+  auto frame = [&](const std::string& spacing, const std::string& checkpoint, int f) {
+    return shaft::bake_frame(recipe_from(moving(m + spacing + R"(, "checkpoint": )" + checkpoint + "}", kSmooth, none, kSmallBox)), f);
+  };
+  const auto a = frame("1", "1e9", 4), b = frame("0", "1e9", 4), coarse = frame("8", "1e9", 4);
+  const auto composed = frame("0", "0", 4), c = frame("1", "1e9", 1);
+  double diff = 0, moved = 0, coarse_diff = 0, composed_diff = 0;
   size_t n = 0;
   for (auto it = a.density->cbeginValueOn(); it; ++it, ++n) {
     diff += std::fabs(*it - b.density->tree().getValue(it.getCoord()));
     moved += std::fabs(*it - c.density->tree().getValue(it.getCoord()));
+    coarse_diff += std::fabs(*it - coarse.density->tree().getValue(it.getCoord()));
+    composed_diff += std::fabs(*it - composed.density->tree().getValue(it.getCoord()));
   }
   EXPECT_GT(moved, 20 * diff) << "lattice error " << diff / n << " vs motion " << moved / n;
   EXPECT_GT(coarse_diff, 4 * diff);
+  EXPECT_GT(moved, 10 * composed_diff) << "composed error " << composed_diff / n << " vs motion " << moved / n;
+  std::printf("density error vs the per-voxel direct trace, in %% of the motion's change: trace lattice %.2f%%, "
+              "through 12 checkpoints %.2f%%, 8-voxel lattice %.2f%%\n",
+              100 * diff / moved, 100 * composed_diff / moved, 100 * coarse_diff / moved);
 }
 
 TEST(MotionRecipe, BadValuesAreRefused) {
@@ -366,6 +418,7 @@ TEST(MotionRecipe, BadValuesAreRefused) {
   EXPECT_NE(message(R"({"fps": 0})").find("motion.fps"), std::string::npos);
   EXPECT_NE(message(R"({"fps": -24})").find("motion.fps"), std::string::npos);
   EXPECT_NE(message(R"({"trace_spacing": 3})").find("trace_spacing"), std::string::npos);
+  EXPECT_NE(message(R"({"checkpoint": -1})").find("motion.checkpoint"), std::string::npos);
   EXPECT_NE(message(R"({"turbulence": {"amplitude": -1}})").find("amplitude"), std::string::npos);
   EXPECT_NE(message(R"({"wnd": [1, 0, 0]})").find("wind"), std::string::npos);  // nearest key named
 }
@@ -373,6 +426,8 @@ TEST(MotionRecipe, BadValuesAreRefused) {
 TEST(MotionRecipe, TooManyTraceStepsIsBadInputNotAHang) {
   const shaft::Recipe r = recipe_from(moving(R"({"step": 1e-9, "turbulence": {"amplitude": 0.1}})"));
   EXPECT_THROW(shaft::bake_frame(r, 100), shaft::InputError);
+  const shaft::Recipe tiny = recipe_from(moving(R"({"checkpoint": 1e-9, "turbulence": {"amplitude": 0.1}})"));
+  EXPECT_THROW(shaft::bake_frame(tiny, 100), shaft::InputError);
   const shaft::Recipe far = recipe_from(moving(R"({"wind": [1e6, 0, 0]})"));
   EXPECT_THROW(shaft::bake_frame(far, 1000000), shaft::InputError);
 }
