@@ -8,8 +8,12 @@ temporary directory) at its own 640x360 preview, on --threads threads. After the
 frame, each round makes four changes in turn, each once in this process (a Renderer kept
 across frames) and once as the command line would (fresh processes), interleaved so that
 both see the same (noisy, shared) machine:
-  * camera moved     camera.from shifted: shaft-render once; and the coarse first image of
-                     a camera move in process (render(scale=0.25): 160x90, no CLI counterpart)
+  * camera moved     camera.from shifted: shaft-render once; and in process a progressive
+                     render of a camera move (render(progressive=f)): the time to its first,
+                     coarse image (160x90, f called) and to the refined frame, the plain
+                     render's bits (no CLI counterpart)
+  * camera, cache    the same move with render.light_cache=voxels (the module keeps the
+                     per-voxel light cache across camera moves; the CLI computes it anew)
   * light moved      lights[0].direction turned: shaft-render once
   * model knob       model.c2 and model.io_gain changed: shaft-render once
   * recipe knob      density.mu changed: re-bake + write + frame; shaft-bake then shaft-render
@@ -81,8 +85,11 @@ def main():
     r = shaft.Renderer(scene, threads=args.threads)
     r.render()
     cam0, light0 = base["camera"]["from"], base["lights"][0]["direction"]
-    times = {k: [] for k in ("camera moved", "coarse 1/4", "light moved", "model knob", "recipe knob", "first frame",
-                             "write exr")}
+    lc_scene = shaft.Scene(scene_path, overrides=["render.light_cache=voxels"])
+    lc = shaft.Renderer(lc_scene, threads=args.threads)
+    lc.render()
+    times = {k: [] for k in ("camera moved", "first image", "refined", "camera, cache", "light moved", "model knob",
+                             "recipe knob", "first frame", "write exr")}
     cli = {k: [] for k in times}
     rebuilt = {}
     setup = {k: [] for k in times}  # the library's set-up part of the frame (shadow maps, light volumes)
@@ -97,16 +104,30 @@ def main():
         rebuilt["camera moved"] = f.stats["rebuilt"]
         setup["camera moved"].append(f.stats["setup_seconds"])
         cli["camera moved"].append(cli_render([f"camera.from={json.dumps(cam)}"], tmp / "cli.exr"))
-        # the coarse first image of a camera move: a quarter of the resolution (160x90)
+        # a progressive render of a camera move: its first (coarse) image, then the refined one
         scene["camera.from"] = [cam0[0] + 0.03 * sgn, cam0[1], cam0[2]]
+        seen = []
         t = time.perf_counter()
-        f = r.render(scale=0.25)
-        times["coarse 1/4"].append(time.perf_counter() - t)
-        rebuilt["coarse 1/4"] = f.stats["rebuilt"]
-        setup["coarse 1/4"].append(f.stats["setup_seconds"])
+        f = r.render(progressive=lambda c: seen.append((time.perf_counter(), c)))
+        times["refined"].append(time.perf_counter() - t)
+        times["first image"].append(seen[0][0] - t)
+        rebuilt["first image"] = seen[0][1].stats["rebuilt"]
+        rebuilt["refined"] = f.stats["rebuilt"]
+        setup["first image"].append(seen[0][1].stats["setup_seconds"])
+        setup["refined"].append(f.stats["setup_seconds"])
         t = time.perf_counter()
         f.write_exr(tmp / "module.exr")
         times["write exr"].append(time.perf_counter() - t)
+        # a camera move with the light cache on, to a place not seen before
+        lc_cam = [cam0[0] + 0.04 * (i + 1) * sgn, cam0[1], cam0[2]]
+        lc_scene["camera.from"] = lc_cam
+        t = time.perf_counter()
+        f = lc.render()
+        times["camera, cache"].append(time.perf_counter() - t)
+        rebuilt["camera, cache"] = f.stats["rebuilt"]
+        setup["camera, cache"].append(f.stats["setup_seconds"])
+        cli["camera, cache"].append(cli_render([f"camera.from={json.dumps(lc_cam)}", "render.light_cache=voxels"],
+                                               tmp / "cli.exr"))
         # light moved
         light = [light0[0], light0[1] + 0.05 * sgn, light0[2]]
         scene["lights[0].direction"] = light

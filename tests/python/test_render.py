@@ -303,3 +303,126 @@ shaft.bake({str(SOURCE / 'grids/fog.recipe.json')!r}, seed=7, threads=2).write({
     for name in ("a.exr", "b.exr", "c.exr"):
         code, err = run_tool(tool("shaft-diff"), "--exact", d / "cli.exr", d / name, check=False)
         assert code == 0, (name, err)
+
+
+# render.light_cache (the paper model's per-voxel diffuse I_s) kept across renders:
+# (name, change, whether the light cache is kept). Every row is compared with a fresh
+# Renderer bit for bit, so a cache wrongly kept shows as a different image.
+LIGHT_CACHE = SMALL + ["render.light_cache=voxels"]
+LIGHT_CACHE_CASES = [
+    ("camera fov", {"camera.fov": 45}, True),
+    ("camera moved", {"camera.from": [-1.85, -1.3, 1.2]}, True),
+    ("render spp", {"render.spp": 2}, True),
+    ("render seed", {"render.seed": 3}, True),
+    ("model io_gain", {"model.io_gain": 2.0}, True),
+    ("model io_weight", {"model.io_weight": "density"}, True),
+    ("model k_s (specular: per sample)", {"model.k_s": 0.5}, True),
+    ("model c2", {"model.c2": 0.05}, False),
+    ("model c1", {"model.c1": 0.2}, False),
+    ("model is_gain", {"model.is_gain": 0.5}, False),
+    ("model k_d", {"model.k_d": 0.5}, False),
+    ("model exponent", {"model.exponent": 0.6}, False),
+    ("model k_c", {"model.k_c": 4}, False),
+    ("model neighbours", {"model.neighbours": 3}, False),
+    ("model t_sp_max", {"model.t_sp_max": 2.0}, False),
+    ("model t_sp", {"model.t_sp": "sun05"}, False),
+    ("light intensity", {"lights[0].intensity": 2.0}, False),
+    ("light moved", {"lights[0].direction": [-0.7, 0.3, -0.6]}, False),
+    ("volume moved", {"volume.translate": [0.05, 0, 0]}, False),
+]
+
+
+@pytest.mark.parametrize("name,change,kept", LIGHT_CACHE_CASES, ids=[c[0] for c in LIGHT_CACHE_CASES])
+def test_light_cache_kept_or_rebuilt(scene_file, name, change, kept):
+    scene = shaft.Scene(scene_file, overrides=LIGHT_CACHE)
+    r = shaft.Renderer(scene, threads=2)
+    first = r.render()
+    assert first.stats["rebuilt"]["light_cache"] and first.stats["cached_voxels"] > 0
+    scene.update(change)
+    again = r.render()
+    fresh = shaft.Renderer(scene.copy(), threads=2).render()
+    assert_same(again, fresh)
+    assert not all(np.array_equal(first.layers[k], again.layers[k]) for k in first.layers), "the change changed nothing"
+    assert again.stats["rebuilt"]["light_cache"] == (not kept), again.stats["rebuilt"]
+    if kept:  # only the entries the first frame did not need are computed
+        assert again.stats["cached_voxels"] < fresh.stats["cached_voxels"]
+    else:
+        assert again.stats["cached_voxels"] == fresh.stats["cached_voxels"]
+
+
+def test_light_cache_kept_across_camera_moves_and_back(scene_file):
+    """A camera there and back: the frame back is the first frame's, bit for bit, and needs
+    no new entry; a knob that feeds the cache and back rebuilds it (the same bits again)."""
+    scene = shaft.Scene(scene_file, overrides=LIGHT_CACHE)
+    r = shaft.Renderer(scene, threads=2)
+    first = r.render()
+    cam = scene["camera.from"]
+    scene["camera.from"] = [cam[0] + 0.1, cam[1] - 0.1, cam[2]]
+    moved = r.render()
+    assert_same(moved, shaft.Renderer(scene.copy(), threads=2).render())
+    scene["camera.from"] = cam
+    back = r.render()
+    assert_same(back, first)
+    assert back.stats["cached_voxels"] == 0 and not back.stats["rebuilt"]["light_cache"]
+    scene["model.c2"] = 0.05
+    r.render()
+    scene["model.c2"] = 0.03
+    again = r.render()
+    assert again.stats["rebuilt"]["light_cache"]
+    assert_same(again, first)
+    assert r.counts["light_cache_reused"] >= 1
+
+
+# The physical model's light volumes kept across renders: (name, change, kept).
+LIGHT_VOLUME_CASES = [
+    ("camera moved", {"camera.from": [-1.85, -1.3, 1.2]}, True),
+    ("model g (phase)", {"model.g": 0.4}, True),
+    ("render min_transmittance", {"render.min_transmittance": 0.05}, True),
+    ("model density_scale", {"model.density_scale": 3.0}, False),
+    ("model absorption", {"model.absorption": 1.0}, False),
+    ("render light_volume_cell", {"render.light_volume_cell": 1.0}, False),
+    ("render density_filter", {"render.density_filter": "nearest"}, False),
+    ("light moved", {"lights[0].direction": [-0.7, 0.3, -0.6]}, False),
+]
+
+
+@pytest.mark.parametrize("name,change,kept", LIGHT_VOLUME_CASES, ids=[c[0] for c in LIGHT_VOLUME_CASES])
+def test_light_volumes_kept_or_rebuilt(scene_file, name, change, kept):
+    scene = shaft.Scene(scene_file, overrides=SMALL + ["model.name=physical", "model.density_scale=2"])
+    r = shaft.Renderer(scene, threads=2)
+    first = r.render()
+    assert first.stats["rebuilt"]["light_volumes"]
+    scene.update(change)
+    again = r.render()
+    assert_same(again, shaft.Renderer(scene.copy(), threads=2).render())
+    assert not all(np.array_equal(first.layers[k], again.layers[k]) for k in first.layers), "the change changed nothing"
+    assert again.stats["rebuilt"]["light_volumes"] == (not kept), again.stats["rebuilt"]
+
+
+@pytest.mark.parametrize("extra", [[], ["render.light_cache=voxels"]], ids=["exact", "light cache"])
+def test_progressive_render(scene_file, extra):
+    """render(progressive=f): f gets the coarse frame (a render at that resolution), and the
+    frame returned is the plain render's, bit for bit."""
+    scene = shaft.Scene(scene_file, overrides=["camera.resolution=[320,180]"] + extra)
+    got = []
+    r = shaft.Renderer(scene, threads=2)
+    refined = r.render(progressive=got.append)
+    assert len(got) == 1 and got[0].beauty.shape == (45, 80, 4)
+    assert_same(refined, shaft.Renderer(scene.copy(), threads=2).render())
+    small = shaft.Scene(scene_file, overrides=["camera.resolution=[80,45]"] + extra)
+    assert_same(got[0], shaft.Renderer(small, threads=2).render())
+    half = []
+    r.render(progressive=half.append, coarse=0.5)
+    assert half[0].beauty.shape == (90, 160, 4)
+    with pytest.raises(TypeError, match="progressive"):
+        r.render(progressive=3)
+    with pytest.raises(shaft.InputError, match="coarse"):
+        r.render(progressive=got.append, coarse=1.0)
+    with pytest.raises(shaft.InputError, match="progressive and scale"):
+        r.render(progressive=got.append, scale=0.5)
+
+    def stop(frame):
+        raise RuntimeError("changed")
+
+    with pytest.raises(RuntimeError, match="changed"):
+        r.render(progressive=stop)

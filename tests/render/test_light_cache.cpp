@@ -16,6 +16,7 @@
 #include "shaft/render/paper_model.h"
 #include "shaft/render/lights.h"
 #include "shaft/render/region.h"
+#include "shaft/render/render.h"
 #include "shaft/render/visibility.h"
 
 namespace {
@@ -201,6 +202,52 @@ TEST_F(LightCacheTest, ThePhysicalModelIgnoresIt) {
   const shaft::Frame fa = render_doc(a, dir_), fb = render_doc(b, dir_);
   EXPECT_TRUE(fa.rgba == fb.rgba);
   EXPECT_EQ(fb.stats.cached_voxels, 0u);
+}
+
+// RenderCache::keep_medium_light (an interactive session's renderer): the cache is taken
+// over by the next render while the Medium and the keys that feed it are the same, so a
+// camera move computes only the entries it did not have; every frame equals a fresh
+// render's bits. A knob that feeds the cache, another Medium, or a cache without
+// keep_medium_light (shaft-render's sequences) computes them anew.
+TEST_F(LightCacheTest, KeptAcrossRendersWhileItsInputsStay) {
+  Json doc = scene_doc("voxels", 0.4, "constant");
+  auto fresh = [&](const Json& d) { return render_doc(d, dir_); };
+  auto same = [](const shaft::Frame& a, const shaft::Frame& b) { return a.rgba == b.rgba && a.is == b.is && a.io == b.io; };
+  shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+  const shaft::Medium medium(scene.volume, true);
+  const shaft::Geometry geometry(scene.geometry);
+  shaft::RenderCache cache, plain;
+  cache.keep_medium_light = true;
+  auto render = [&](const Json& d, shaft::RenderCache& c, const shaft::Medium& m) {
+    return shaft::render(shaft::parse_scene(d, dir_ + "/scene.json", dir_), m, geometry, shaft::null_progress(),
+                         std::nullopt, &c);
+  };
+  const shaft::Frame first = render(doc, cache, medium);
+  EXPECT_TRUE(same(first, fresh(doc)));
+  doc["camera"]["from"] = {1.7, -3.9, 2.0};
+  const shaft::Frame moved = render(doc, cache, medium), moved_fresh = fresh(doc);
+  EXPECT_TRUE(same(moved, moved_fresh));
+  EXPECT_FALSE(same(moved, first));
+  EXPECT_EQ(cache.reused, 1u);  // the shadow maps were kept: so is the light cache
+  EXPECT_EQ(cache.light_cache_reused, 1u);
+  EXPECT_LT(moved.stats.cached_voxels, moved_fresh.stats.cached_voxels);
+  EXPECT_TRUE(same(render(doc, plain, medium), moved_fresh));
+  EXPECT_EQ(render(doc, plain, medium).stats.cached_voxels, moved_fresh.stats.cached_voxels);
+  EXPECT_EQ(plain.light_cache_reused, 0u);
+
+  doc["model"]["io_gain"] = 2.0;  // I_o only: kept
+  EXPECT_TRUE(same(render(doc, cache, medium), fresh(doc)));
+  EXPECT_EQ(cache.light_cache_reused, 2u);
+  doc["model"]["c2"] = 0.06;  // β: rebuilt
+  const shaft::Frame knob = render(doc, cache, medium), knob_fresh = fresh(doc);
+  EXPECT_TRUE(same(knob, knob_fresh));
+  EXPECT_EQ(knob.stats.cached_voxels, knob_fresh.stats.cached_voxels);
+  EXPECT_EQ(cache.light_cache_reused, 2u);
+
+  const shaft::Medium again(scene.volume, true);  // the same file, another Medium: rebuilt
+  EXPECT_NE(again.serial(), medium.serial());
+  EXPECT_EQ(render(doc, cache, again).stats.cached_voxels, knob_fresh.stats.cached_voxels);
+  EXPECT_EQ(cache.light_cache_reused, 2u);
 }
 
 }  // namespace

@@ -76,6 +76,14 @@ std::string geometry_key(const Scene& s) {
   return k;
 }
 
+// The renderer's cache: the shadow maps, and (keep_medium_light) the light cache and the
+// light volumes, kept across renders while what feeds them stays the same.
+std::unique_ptr<RenderCache> fresh_cache() {
+  auto c = std::make_unique<RenderCache>();
+  c->keep_medium_light = true;
+  return c;
+}
+
 struct Renderer {
   std::shared_ptr<SceneObj> scene;
   int threads = 0;
@@ -84,7 +92,7 @@ struct Renderer {
   std::string medium_id;
   std::unique_ptr<Geometry> geometry;
   std::string geometry_id;
-  std::unique_ptr<RenderCache> cache = std::make_unique<RenderCache>();
+  std::unique_ptr<RenderCache> cache = fresh_cache();
   size_t medium_loads = 0, geometry_builds = 0;
   bool busy = false;  // a render in progress (guarded by the GIL)
 
@@ -127,7 +135,8 @@ struct Renderer {
     const Scene& s = out->scene;
     const std::string mid = medium_key(s), gid = geometry_key(s);
     const bool load = !medium || mid != medium_id, build = !geometry || gid != geometry_id;
-    const size_t built_before = cache->built;
+    const size_t built_before = cache->built, lc_before = cache->light_cache_reused,
+                 lv_before = cache->light_volumes_reused;
     bool new_cache = false;
     run_job(threads, progress, [&](Progress& p) {
       const bool need_direction = needs_direction(s.model);
@@ -140,7 +149,7 @@ struct Renderer {
                        format_bytes(frame_bytes) + ", grids " + format_bytes(grid_bytes) + ")",
                    "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
       if (load || build) {  // the maps were of other grids or geometry
-        cache = std::make_unique<RenderCache>();
+        cache = fresh_cache();
         new_cache = true;
       }
       if (build) {
@@ -171,6 +180,12 @@ struct Renderer {
     out->rebuilt["medium"] = load;
     out->rebuilt["geometry"] = build;
     out->rebuilt["shadow_maps"] = new_cache ? cache->built > 0 : cache->built != built_before;
+    // What the model built from the grids and lights (where it builds one): rebuilt unless
+    // it took the one of an earlier render over.
+    if (s.model.kind == ModelKind::kShaft && s.render.light_cache)
+      out->rebuilt["light_cache"] = new_cache || cache->light_cache_reused == lc_before;
+    if (s.model.kind == ModelKind::kPhysical && s.render.transmittance == LightTransmittance::kVolume)
+      out->rebuilt["light_volumes"] = new_cache || cache->light_volumes_reused == lv_before;
     return out;
   }
 };
@@ -295,6 +310,7 @@ Frame stays alive while a view does), row 0 the top of the image.)")
         d["shadow_queries"] = s.shadow_queries;
         d["neighbours"] = s.neighbours;
         d["segment_queries"] = s.segment_queries;
+        d["cached_voxels"] = s.cached_voxels;
         d["nonfinite"] = s.nonfinite;
         d["seconds"] = s.seconds;
         d["setup_seconds"] = s.setup_seconds;
@@ -333,13 +349,26 @@ bounds, neighbour reach, ray offset). Images are bit-identical to a fresh Render
              return r;
            }),
            py::arg("scene"), py::kw_only(), py::arg("threads") = py::none(), py::arg("progress") = py::none())
-      .def("render", [](Renderer& r, const py::handle& region, const std::optional<int64_t>& frame, double scale) {
-        return r.render(region_arg(r.scene->scene, region), frame, scale);
+      .def("render", [](Renderer& r, const py::handle& region, const std::optional<int64_t>& frame, double scale,
+                        const py::object& progressive, double coarse) {
+        const std::optional<PixelRegion> reg = region_arg(r.scene->scene, region);
+        if (!progressive.is_none()) {
+          // A progressive render: a coarse frame to the callback first, then the frame
+          // itself (the plain render's bits: the coarse one only fills what both share).
+          if (!PyCallable_Check(progressive.ptr())) throw py::type_error("progressive: expected a callable(frame)");
+          if (scale != 1.0 || reg) raise_input_error("progressive and scale or region: give one of them");
+          if (!(coarse > 0 && coarse < 1))
+            raise_input_error("coarse " + std::to_string(coarse) + ": expected a number in (0, 1)");
+          progressive(r.render(std::nullopt, frame, coarse));
+        }
+        return r.render(reg, frame, scale);
       }, py::arg("region") = py::none(), py::kw_only(), py::arg("frame") = py::none(), py::arg("scale") = 1.0,
+         py::arg("progressive") = py::none(), py::arg("coarse") = 0.25,
            "Renders the scene as it is now (the whole frame, or region (x0, y0, x1, y1)); returns a Frame. frame=N: "
            "frame N of a sequence, as shaft-render --frames N (volume.path's '#' run, keys). scale < 1: a coarse frame "
-           "at that fraction of the resolution. The GIL is released; Ctrl-C raises shaft.Cancelled (a "
-           "KeyboardInterrupt).")
+           "at that fraction of the resolution. progressive=f: f(coarse_frame) is called with the frame at `coarse` "
+           "of the resolution first, then the full frame is rendered and returned (the same bits as without "
+           "progressive). The GIL is released; Ctrl-C raises shaft.Cancelled (a KeyboardInterrupt).")
       .def_property_readonly("scene", [](const Renderer& r) { return r.scene; })
       .def_property("threads", [](const Renderer& r) { return r.threads > 0 ? py::object(py::int_(r.threads)) : py::object(py::none()); },
                     [](Renderer& r, const py::handle& t) { r.threads = threads_arg(t); })
@@ -351,11 +380,13 @@ bounds, neighbour reach, ray offset). Images are bit-identical to a fresh Render
         d["geometry_builds"] = r.geometry_builds;
         d["shadow_maps_built"] = r.cache->built;
         d["shadow_maps_reused"] = r.cache->reused;
+        d["light_cache_reused"] = r.cache->light_cache_reused;
+        d["light_volumes_reused"] = r.cache->light_volumes_reused;
         return d;
       }, "How often the grids were loaded, the geometry built, and the shadow maps built or reused (since the last "
          "load or build).")
       .def("clear", [](Renderer& r) {
-        r.cache = std::make_unique<RenderCache>();
+        r.cache = fresh_cache();
         r.medium.reset();
         r.geometry.reset();
         r.medium_id.clear();

@@ -30,6 +30,7 @@ std::vector<std::string> feeds_names(unsigned feeds) {
   if (feeds & kFeedsGeometry) out.push_back("geometry");
   if (feeds & kFeedsShadows) out.push_back("shadows");
   if (feeds & kFeedsLightVolume) out.push_back("light_volume");
+  if (feeds & kFeedsLightCache) out.push_back("light_cache");
   return out;
 }
 

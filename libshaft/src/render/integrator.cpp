@@ -48,14 +48,14 @@ std::vector<std::string> Integrator::describe_transmittance() const { return {};
 
 std::unique_ptr<Integrator> make_integrator(const ModelParams& model, const RenderParams& render,
                                             const Medium& medium, std::vector<LitLight> lights,
-                                            Progress* progress, const Geometry* occluders) {
+                                            Progress* progress, const Geometry* occluders, IntegratorKeep* keep) {
   switch (model.kind) {
     case ModelKind::kPhysical:
-      return std::make_unique<PhysicalIntegrator>(model, render, medium, std::move(lights), progress);
+      return std::make_unique<PhysicalIntegrator>(model, render, medium, std::move(lights), progress, keep);
     case ModelKind::kShaft:
       break;
   }
-  return std::make_unique<PaperIntegrator>(model, render, medium, std::move(lights), occluders);
+  return std::make_unique<PaperIntegrator>(model, render, medium, std::move(lights), occluders, keep);
 }
 
 }  // namespace shaft

@@ -4,6 +4,7 @@
 #include "shaft/render/medium.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstring>
 #include <exception>
@@ -186,6 +187,8 @@ using medium_detail::build_span_table;
 // Out of memory anywhere in the load (a read, a scan, a table): a RuntimeFailure naming the
 // file, the half-built grids already released.
 Medium::Medium(const VolumeDesc& desc, bool need_direction) try : impl_(std::make_unique<Impl>()) {
+  static std::atomic<uint64_t> count{0};
+  serial_ = ++count;
   // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
   // missing, truncated or corrupted file is an InputError, never a crash or a hang).
   openvdb::io::File file = open_vdb(desc.path);

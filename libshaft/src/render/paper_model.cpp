@@ -93,6 +93,8 @@ class LightCache {
   tbb::concurrent_unordered_map<glm::ivec3, Block*, KeyHash> blocks_;
 };
 
+double light_cache_bytes(const LightCache& cache) { return double(cache.blocks()) * sizeof(LightCache::Block); }
+
 namespace {
 
 // The 26 cells around a voxel: the k-th neighbour particle (k ≥ 1) takes its direction
@@ -199,7 +201,7 @@ std::vector<double> specular_exponents(const ModelParams& m) {
 }  // namespace
 
 PaperIntegrator::PaperIntegrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-                                 std::vector<LitLight> lights, const Geometry* occluders)
+                                 std::vector<LitLight> lights, const Geometry* occluders, IntegratorKeep* keep)
     : Integrator(model, render, medium, std::move(lights), 1.f) {
   reach_ = neighbour_reach(model_, voxel_size_, unit_);
   has_boundary_ = medium.info().boundary_falloff > 0;
@@ -217,8 +219,15 @@ PaperIntegrator::PaperIntegrator(const ModelParams& model, const RenderParams& r
       sun_.emplace(render_.sun05 == Sun05Mode::kExact ? sun05::Mode::exact : sun05::Mode::table, specular);
     }
   }
-  if (render_.light_cache)
-    light_cache_ = std::make_unique<LightCache>(model_.exponent, model_.k_c, model_.t_sp_min, model_.t_sp_max);
+  if (render_.light_cache) {
+    if (keep && keep->light_cache) {
+      light_cache_ = keep->light_cache;
+      ++keep->light_cache_reused;
+    } else {
+      light_cache_ = std::make_shared<LightCache>(model_.exponent, model_.k_c, model_.t_sp_min, model_.t_sp_max);
+      if (keep) keep->light_cache = light_cache_;
+    }
+  }
   // No light through walls: the segment R → C is tested where a caster lies within the
   // neighbour distance (k_c units) of R; the grid of such places makes the test free elsewhere.
   if (needs_direction(model_) && model_.neighbour_occlusion && occluders && occluders->has_casters() &&

@@ -48,7 +48,7 @@ double PhysicalIntegrator::hg_phase(double g, double cos_theta) {
 }
 
 PhysicalIntegrator::PhysicalIntegrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-                                       std::vector<LitLight> lights, Progress* progress)
+                                       std::vector<LitLight> lights, Progress* progress, IntegratorKeep* keep)
     // The physical model reads densities as they are (a fog grid from elsewhere may exceed 1).
     : Integrator(model, render, medium, std::move(lights), std::numeric_limits<float>::max()) {
   sigma_s_ = model_.density_scale;
@@ -63,7 +63,13 @@ PhysicalIntegrator::PhysicalIntegrator(const ModelParams& model, const RenderPar
   Progress& p = progress ? *progress : null_progress();
   LightVolumeOptions vo = light_volume_options(render_, medium_.info());
   vo.sigma_t = sigma_ref_;
-  for (const auto& l : lights_) light_volumes_.push_back(std::make_unique<LightVolume>(*l.model, medium_, vo, p));
+  if (keep && !keep->light_volumes.empty() && keep->light_volumes.size() == lights_.size()) {
+    light_volumes_ = keep->light_volumes;
+    ++keep->light_volumes_reused;
+    return;
+  }
+  for (const auto& l : lights_) light_volumes_.push_back(std::make_shared<const LightVolume>(*l.model, medium_, vo, p));
+  if (keep) keep->light_volumes = light_volumes_;
 }
 
 PhysicalIntegrator::~PhysicalIntegrator() = default;

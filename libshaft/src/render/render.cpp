@@ -259,13 +259,53 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
 
 }  // namespace
 
+namespace {
+
+// RenderCache::keep_medium_light: the integrator's parts built from one Medium and the
+// rig's lights, with the keys of the scene values that fed them.
+struct MediumLightKeep {
+  uint64_t medium = 0;  // Medium::serial()
+  std::string light_cache_key, light_volume_key;
+  IntegratorKeep parts;
+};
+
+// A kept light cache larger than this is dropped before the next render rather than grown
+// further (its entries are recomputed where needed: the same bits).
+constexpr double kKeptLightCacheBytes = 1024.0 * 1024 * 1024;
+
+}  // namespace
+
 struct RenderCache::Impl {
   std::string key;
   LightRig rig;
   std::vector<std::string> descriptions;
+  MediumLightKeep kept;  // valid for `rig`: a new rig starts a new Impl
 };
 RenderCache::RenderCache() = default;
 RenderCache::~RenderCache() = default;
+
+namespace {
+
+// The parts of `kept` this render may take over: those built from another Medium, from
+// other values of the keys that feed them, or (light cache) grown past its bound are
+// dropped first, so that their memory is free before new ones are built.
+IntegratorKeep* reusable_parts(MediumLightKeep& kept, const Scene& scene, const Medium& medium) {
+  if (kept.medium != medium.serial()) kept = MediumLightKeep{medium.serial(), {}, {}, {}};
+  IntegratorKeep& p = kept.parts;
+  const std::string lc = scene_key(scene, kFeedsLightCache).dump();
+  if (lc != kept.light_cache_key || (p.light_cache && light_cache_bytes(*p.light_cache) > kKeptLightCacheBytes)) {
+    p.light_cache.reset();
+    kept.light_cache_key = lc;
+  }
+  const std::string lv = scene_key(scene, kFeedsLightVolume).dump();
+  if (lv != kept.light_volume_key) {
+    p.light_volumes.clear();
+    kept.light_volume_key = lv;
+  }
+  return &p;
+}
+
+}  // namespace
 
 double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region) {
   // The frame's 12 float layers, and per light a cube of 6 float maps, four layers each
@@ -325,7 +365,14 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     own = build_lights(scene, medium, geometry, vo, progress, frame.stats.shadow);
   }
   const LightRig& rig = *rig_ptr;
-  const std::unique_ptr<Integrator> model = make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
+  IntegratorKeep* keep = cache && cache->keep_medium_light ? reusable_parts(cache->impl->kept, scene, medium) : nullptr;
+  const size_t lc_before = keep ? keep->light_cache_reused : 0, lv_before = keep ? keep->light_volumes_reused : 0;
+  const std::unique_ptr<Integrator> model =
+      make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry, keep);
+  if (keep) {
+    cache->light_cache_reused += keep->light_cache_reused - lc_before;
+    cache->light_volumes_reused += keep->light_volumes_reused - lv_before;
+  }
   const Integrator& integrator = *model;
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)

@@ -87,8 +87,8 @@ const Schema<Camera>& camera_schema() {
 const Schema<Light>& light_schema() {
   static const Schema<Light> s = [] {
     Schema<Light> l("a light source");
-    // Everything a light states shapes its shadowing and the light volume.
-    l.feeds_all(kFeedsShadows | kFeedsLightVolume);
+    // Everything a light states shapes its shadowing, the light volume and the light cache.
+    l.feeds_all(kFeedsShadows | kFeedsLightVolume | kFeedsLightCache);
     l.choice<LightType>("type", &Light::type,
                         {{"spot", LightType::kSpot}, {"point", LightType::kPoint},
                          {"directional", LightType::kDirectional}, {"ambient", LightType::kAmbient}},
@@ -139,7 +139,7 @@ const Schema<Light>& light_schema() {
 const Schema<GeometryItem>& geometry_schema() {
   static const Schema<GeometryItem> s = [] {
     Schema<GeometryItem> g("an occluder or receiving surface");
-    g.feeds_all(kFeedsGeometry);
+    g.feeds_all(kFeedsGeometry | kFeedsLightCache);  // casters block neighbour segments (the light cache)
     g.choice<GeometryKind>("type", &GeometryItem::kind,
                            {{"obj", GeometryKind::kObj}, {"quad", GeometryKind::kQuad}, {"box", GeometryKind::kBox}},
                            "box", "geometry type");
@@ -185,7 +185,7 @@ const Schema<GeometryItem>& geometry_schema() {
 const Schema<VolumeDesc>& volume_schema() {
   static const Schema<VolumeDesc> s = [] {
     Schema<VolumeDesc> v("the dust grids");
-    v.feeds_all(kFeedsGrids);
+    v.feeds_all(kFeedsGrids | kFeedsLightVolume | kFeedsLightCache);
     v.path("path", &VolumeDesc::path, ".vdb file written by shaft-bake, relative to the scene file");
     v.string("density_grid", &VolumeDesc::density_grid, "density", "name of the FloatGrid of d̄");
     v.string("direction_grid", &VolumeDesc::direction_grid, "direction", "name of the Vec3SGrid of neighbour directions");
@@ -201,12 +201,14 @@ const Schema<ModelParams>& model_schema() {
   static const Schema<ModelParams> s = [] {
     Schema<ModelParams> m("the rendering model and its constants");
     m.choice<ModelKind>("name", &ModelParams::kind, {{"shaft", ModelKind::kShaft}, {"physical", ModelKind::kPhysical}},
-                        "shaft", "the rendering model: the paper's, or single scattering (docs/physical.md)");
+                        "shaft", "the rendering model: the paper's, or single scattering (docs/physical.md)")
+        .feeding(kFeedsLightCache);
     // A knob of the paper's model that belongs to the speed/accuracy trade, so the presets
     // set it (the physical model ignores it).
     m.integer("neighbours", &ModelParams::neighbours, 1, "",
               "neighbour particles per step (paper §5: first and second closest)", 1, 8)
-        .preset(presets(1, 2, 4, 4));
+        .preset(presets(1, 2, 4, 4))
+        .feeding(kFeedsLightCache);
     // Both models' keys are read whatever the name, so that one scene renders with either
     // (`--set model.name=physical`); each model uses its own.
     m.rgb("density_scale", &ModelParams::density_scale, 1.0, "1/world unit",
@@ -219,19 +221,25 @@ const Schema<ModelParams>& model_schema() {
              Range::open(-1.0, 1.0));
     m.number("unit", &ModelParams::unit, 0.0, "world units",
              "particle cell, the paper's unit space (0: the value the grid records, else its voxel size)",
-             Range::closed(0, 1e9));
+             Range::closed(0, 1e9))
+        .feeding(kFeedsLightCache);
     m.number("k_c", &ModelParams::k_c, 7.0, "units", "neighbour distance scale, D_i = k_c (1 - d̄) (Eq. 3)",
-             Range::non_negative());
-    m.number("c1", &ModelParams::c1, 0.05, "", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative());
+             Range::non_negative())
+        .feeding(kFeedsLightCache);
+    m.number("c1", &ModelParams::c1, 0.05, "", "β = ((1 - d̄) + c1) c2 (Eq. 5)", Range::non_negative())
+        .feeding(kFeedsLightCache);
     m.rgb("c2", &ModelParams::c2, 0.03, "1/unit",
-          "β = ((1 - d̄) + c1) c2 (Eq. 5); a number or [r, g, b] (coloured scattering)", Range::non_negative());
+          "β = ((1 - d̄) + c1) c2 (Eq. 5); a number or [r, g, b] (coloured scattering)", Range::non_negative())
+        .feeding(kFeedsLightCache);
     m.number("k_d", &ModelParams::k_d, 1.0, "", "diffuse coefficient of the particle radiance L_p (Eq. 9)",
-             Range::non_negative());
+             Range::non_negative())
+        .feeding(kFeedsLightCache);
     m.number("k_s", &ModelParams::k_s, 0.0, "", "specular coefficient of L_p (Eq. 8, dropped by the paper: 0)",
              Range::non_negative());
     m.number("phong_n", &ModelParams::phong_n, 10.0, "", "Phong exponent of the specular lobe (Sun's G_n)",
              Range::closed(1, 1000));
-    m.number("exponent", &ModelParams::exponent, 0.4, "", "Eq. 1 weight 1 - (1 - d̄)^exponent", Range::positive());
+    m.number("exponent", &ModelParams::exponent, 0.4, "", "Eq. 1 weight 1 - (1 - d̄)^exponent", Range::positive())
+        .feeding(kFeedsLightCache);
     m.number("io_gain", &ModelParams::io_gain, 1.0, "", "constant multiplying I_o (paper §7)", Range::non_negative());
     m.choice<IoWeight>("io_weight", &ModelParams::io_weight,
                        {{"constant", IoWeight::kConstant}, {"density", IoWeight::kDensity}}, "constant",
@@ -239,15 +247,20 @@ const Schema<ModelParams>& model_schema() {
     m.number("io_reference", &ModelParams::io_reference, 0.5, "", "io_weight density: the d̄ whose I_o weight is 1",
              Range::left_open(0, 1));
     m.boolean("neighbour_occlusion", &ModelParams::neighbour_occlusion, true,
-              "a neighbour particle behind a shadow caster does not light R_i");
+              "a neighbour particle behind a shadow caster does not light R_i")
+        .feeding(kFeedsLightCache);
     m.number("is_gain", &ModelParams::is_gain, 1.0, "", "constant multiplying I_s; 0 turns the term off",
-             Range::non_negative());
+             Range::non_negative())
+        .feeding(kFeedsLightCache);
     m.choice<TspForm>("t_sp", &ModelParams::t_sp, {{"paper", TspForm::kPaper}, {"sun05", TspForm::kSun05}}, "paper",
-                      "T_sp: paper App. A d̄/|C_i - R_i| (units) or Sun05 β D_sp");
+                      "T_sp: paper App. A d̄/|C_i - R_i| (units) or Sun05 β D_sp")
+        .feeding(kFeedsLightCache);
     m.number("t_sp_min", &ModelParams::t_sp_min, 1e-2, "", "lower clamp of T_sp (the paper form → 0 as d̄ → 0)",
-             Range::positive());
+             Range::positive())
+        .feeding(kFeedsLightCache);
     m.number("t_sp_max", &ModelParams::t_sp_max, 50.0, "", "upper clamp of T_sp (the paper form → ∞ as d̄ → 1)",
-             Range::positive());
+             Range::positive())
+        .feeding(kFeedsLightCache);
     m.check([](ParamReader& r, const ModelParams& p) {
       if (p.t_sp_max < p.t_sp_min) r.fail("t_sp_max", "a value >= t_sp_min");
     });
@@ -276,7 +289,7 @@ const Schema<RenderParams>& render_schema() {
                           {"exact", ShadowMode::kExact}, {"none", ShadowMode::kNone}},
                          "shadow_map", "shadowing; auto = shadow_map; no casters = no shadow work")
         .preset(presets("shadow_map", "shadow_map", "shadow_map", "exact"))
-        .feeding(kFeedsShadows);
+        .feeding(kFeedsShadows | kFeedsLightCache);
     r.integer("shadow_map_size", &RenderParams::shadow_map_size, 1024, "texels", "shadow map edge (per cube face)", 16,
               8192)
         .preset(presets(256, 512, 1024, 4096))
@@ -290,11 +303,13 @@ const Schema<RenderParams>& render_schema() {
     r.choice<Sun05Mode>("sun05", &RenderParams::sun05,
                         {{"table", Sun05Mode::kTable}, {"fine", Sun05Mode::kFine}, {"exact", Sun05Mode::kExact}},
                         "table", "Sun05 G0: default tables, 4x finer tables, or quadrature (ms per call)")
-        .preset(presets("table", "table", "table", "fine"));
+        .preset(presets("table", "table", "table", "fine"))
+        .feeding(kFeedsLightCache);
     r.choice<DensityFilter>("density_filter", &RenderParams::filter,
                             {{"nearest", DensityFilter::kNearest}, {"trilinear", DensityFilter::kTrilinear}},
                             "nearest", "density lookup")
-        .preset(presets("trilinear", "trilinear", "trilinear", "trilinear"));
+        .preset(presets("trilinear", "trilinear", "trilinear", "trilinear"))
+        .feeding(kFeedsLightVolume);
     r.integer("tile_size", &RenderParams::tile_size, 16, "pixels", "edge of a parallel work tile", 1, 1024);
     // A number of stops, or "auto" (default): the 99th percentile of the luminance goes to
     // the tone curve's knee (docs/render.md "Preview").
@@ -319,7 +334,8 @@ const Schema<RenderParams>& render_schema() {
     r.choice<bool>("light_cache", &RenderParams::light_cache, {{"off", false}, {"voxels", true}}, "off",
                    "paper model: I_o and diffuse I_s per voxel, computed once where needed and interpolated "
                    "(faster, slightly blurred; docs/render.md)")
-        .preset(presets("off", "off", "off", "off"));
+        .preset(presets("off", "off", "off", "off"))
+        .feeding(kFeedsLightCache);
     r.choice<LightTransmittance>("transmittance", &RenderParams::transmittance,
                                  {{"volume", LightTransmittance::kVolume}, {"march", LightTransmittance::kMarch}},
                                  "volume",

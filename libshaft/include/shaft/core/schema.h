@@ -32,6 +32,7 @@ enum Feeds : unsigned {
   kFeedsGeometry = 1u << 1,     ///< the Embree scene of occluders and receivers
   kFeedsShadows = 1u << 2,      ///< the lights' shadowing (shadow maps, their fit)
   kFeedsLightVolume = 1u << 3,  ///< the physical model's light-space transmittance volume
+  kFeedsLightCache = 1u << 4,   ///< the paper model's per-voxel diffuse I_s (render.light_cache)
 };
 
 /// The names of the Feeds bits, for the schema dump ("grids", "geometry", ...).

@@ -120,12 +120,33 @@ class Integrator {
   float density_limit_ = 1.f;
 };
 
+class LightCache;   // render.light_cache's per-voxel diffuse I_s (paper_model.cpp)
+class LightVolume;  // light_volume.h
+
+/// What an integrator built from the medium and the lights that a later integrator of the
+/// same inputs may take over (render.h's RenderCache keeps it across renders): the paper
+/// model's light cache (render.light_cache: its entries are pure functions of their voxel,
+/// not of the camera) and the physical model's light volumes. The caller empties a part
+/// whenever what built it changed (RenderCache: the keys in render.cpp); an integrator
+/// takes a part that is there and stores the one it builds.
+struct IntegratorKeep {
+  std::shared_ptr<LightCache> light_cache;
+  std::vector<std::shared_ptr<const LightVolume>> light_volumes;  ///< one per lit light
+  size_t light_cache_reused = 0, light_volumes_reused = 0;        ///< renders that took one over
+};
+
+/// The bytes a light cache holds (its blocks of 8³ voxels × 16 nodes).
+double light_cache_bytes(const LightCache& cache);
+
 /// The integrator of scene model `model.kind` (model.name): the paper's model or the
 /// physical one. The physical model's light volumes are built here (reporting through
 /// `progress`). `occluders`: the scene's geometry, whose shadow casters block the segment
 /// R_i → C_i of a neighbour particle (model.neighbour_occlusion); null: nothing blocks it.
+/// `keep`: the light cache or light volumes to take over and where to store new ones (null:
+/// built for this integrator alone).
 std::unique_ptr<Integrator> make_integrator(const ModelParams& model, const RenderParams& render,
                                             const Medium& medium, std::vector<LitLight> lights,
-                                            Progress* progress = nullptr, const Geometry* occluders = nullptr);
+                                            Progress* progress = nullptr, const Geometry* occluders = nullptr,
+                                            IntegratorKeep* keep = nullptr);
 
 }  // namespace shaft

@@ -5,6 +5,7 @@
 // This module samples the field only; what the medium does with light is integrator.h.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -55,6 +56,9 @@ class Medium {
   Medium& operator=(const Medium&) = delete;
 
   const MediumInfo& info() const { return info_; }
+  /// This Medium's number in the process (1, 2, …; never reused): what a cache built from
+  /// its voxels (RenderCache's light cache and light volumes) keys on.
+  uint64_t serial() const { return serial_; }
 
   /// Calls f(lo, hi) with the world-space bounds of each of the density's leaf nodes (the
   /// cell edges of its 8³ voxels, active or not, through the grid's transform), in the
@@ -99,6 +103,7 @@ class Medium {
  private:
   std::unique_ptr<Impl> impl_;
   MediumInfo info_;
+  uint64_t serial_ = 0;
 };
 
 /// Memory the grids of `desc` will take once loaded, from the file's grid descriptors

@@ -11,15 +11,15 @@
 
 namespace shaft {
 
-class LightCache;    // render.light_cache's per-voxel diffuse I_s (paper_model.cpp)
 class OccluderGrid;  // where shadow casters lie near the dust (paper_model.cpp)
 
 class PaperIntegrator final : public Integrator {
  public:
   /// `occluders`: the scene's geometry, whose shadow casters block the segment R_i → C_i
   /// of a neighbour particle (model.neighbour_occlusion); null: nothing blocks it.
+  /// `keep`: render.light_cache's cache is taken from it when there, else made and stored in it.
   PaperIntegrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-                  std::vector<LitLight> lights, const Geometry* occluders = nullptr);
+                  std::vector<LitLight> lights, const Geometry* occluders = nullptr, IntegratorKeep* keep = nullptr);
   ~PaperIntegrator() override;
 
   /// Samples t_k = (k + jitter)·Δ, k ≥ 0, restricted to active leaf nodes ∩ the lights'
@@ -62,8 +62,8 @@ class PaperIntegrator final : public Integrator {
   const Geometry* occluders_ = nullptr;
   /// Built only when the I_s term is on (table mode builds its tables on first use).
   std::optional<sun05::Evaluator> sun_;
-  /// render.light_cache "voxels": null when off.
-  std::unique_ptr<LightCache> light_cache_;
+  /// render.light_cache "voxels": null when off (shared with an IntegratorKeep).
+  std::shared_ptr<LightCache> light_cache_;
   /// Where the neighbour segment R → C needs an occlusion test (null: nowhere).
   std::unique_ptr<OccluderGrid> walls_;
 };

@@ -16,9 +16,10 @@ namespace shaft {
 class PhysicalIntegrator final : public Integrator {
  public:
   /// Builds one light volume per light when render.transmittance is "volume" (reporting
-  /// through `progress`).
+  /// through `progress`), or takes them from `keep` when it holds them (then stores the
+  /// ones it builds there).
   PhysicalIntegrator(const ModelParams& model, const RenderParams& render, const Medium& medium,
-                     std::vector<LitLight> lights, Progress* progress = nullptr);
+                     std::vector<LitLight> lights, Progress* progress = nullptr, IntegratorKeep* keep = nullptr);
   ~PhysicalIntegrator() override;
 
   /// Midpoint segments of length Δ at t_k = (k + jitter)·Δ over every active span, each
@@ -36,7 +37,7 @@ class PhysicalIntegrator final : public Integrator {
 
  private:
   /// One light volume per light (empty: no medium shadow work, or marched shadow rays).
-  std::vector<std::unique_ptr<LightVolume>> light_volumes_;
+  std::vector<std::shared_ptr<const LightVolume>> light_volumes_;
   dvec3 sigma_s_{0}, sigma_t_{0};  // per unit d̄, per channel
   bool grey_ = true;               // equal channels: one exp serves all three (bit-identical)
   // The light volumes hold τ for sigma_ref = the largest channel of σ_t; channel c is

@@ -32,14 +32,23 @@ double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion
 /// lights, the shadow options, the volume's bounds, the active clusters a directional
 /// light's map is fitted to and the ray offset stay the same (a
 /// keyed light or camera rebuilds them). One per sequence and geometry; not thread-safe.
+/// With `keep_medium_light`, also what the integrator computed from the medium and those
+/// lights: the paper model's light cache (render.light_cache) and the physical model's
+/// light volumes, reused while the same Medium object is rendered and the scene's keys that
+/// feed them (kFeedsLightCache, kFeedsLightVolume) stay the same, so that a camera move
+/// re-reads them (identical images: an entry or a volume is a function of those inputs
+/// alone). Their memory stays held between renders (an interactive session's choice).
 class RenderCache {
  public:
   RenderCache();
   ~RenderCache();
   RenderCache(const RenderCache&) = delete;
   RenderCache& operator=(const RenderCache&) = delete;
+  bool keep_medium_light = false;
   size_t reused = 0;  ///< frames whose lights were reused
   size_t built = 0;   ///< frames that built them
+  size_t light_cache_reused = 0;    ///< frames that took over the light cache of an earlier one
+  size_t light_volumes_reused = 0;  ///< frames that took over the light volumes of an earlier one
   struct Impl;
   std::unique_ptr<Impl> impl;
 };
