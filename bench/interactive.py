@@ -14,6 +14,8 @@ both see the same (noisy, shared) machine:
                      render's bits (no CLI counterpart)
   * camera, cache    the same move with render.light_cache=voxels (the module keeps the
                      per-voxel light cache across camera moves; the CLI computes it anew)
+  * camera, physical the same move with model.name=physical (the module keeps the light
+                     volumes; the CLI builds them anew)
   * light moved      lights[0].direction turned: shaft-render once
   * model knob       model.c2 and model.io_gain changed: shaft-render once
   * recipe knob      density.mu changed: re-bake + write + frame; shaft-bake then shaft-render
@@ -61,8 +63,15 @@ def main():
     cli_vdb = tmp / "cli/default_dust.vdb"
     cli_vdb.write_bytes(vdb.read_bytes())
 
-    def cli_render(sets, out):
-        cmd = [build / "shaft-render", cli_scene, "-o", out, "-q", "--threads", threads]
+    # The light-cache and physical rows' own scene and grids, never re-baked (the recipe knob
+    # rewrites the others' files): the module's renderers and the CLI read these.
+    (tmp / "fixed").mkdir()
+    fixed_scene = tmp / "fixed/scene.json"
+    fixed_scene.write_text(scene_path.read_text())
+    (tmp / "fixed/default_dust.vdb").write_bytes(vdb.read_bytes())
+
+    def cli_render(sets, out, scene_file=cli_scene):
+        cmd = [build / "shaft-render", scene_file, "-o", out, "-q", "--threads", threads]
         for s in sets:
             cmd += ["--set", s]
         t = time.perf_counter()
@@ -85,11 +94,14 @@ def main():
     r = shaft.Renderer(scene, threads=args.threads)
     r.render()
     cam0, light0 = base["camera"]["from"], base["lights"][0]["direction"]
-    lc_scene = shaft.Scene(scene_path, overrides=["render.light_cache=voxels"])
+    lc_scene = shaft.Scene(fixed_scene, overrides=["render.light_cache=voxels"])
     lc = shaft.Renderer(lc_scene, threads=args.threads)
     lc.render()
-    times = {k: [] for k in ("camera moved", "first image", "refined", "camera, cache", "light moved", "model knob",
-                             "recipe knob", "first frame", "write exr")}
+    ph_scene = shaft.Scene(fixed_scene, overrides=["model.name=physical"])
+    ph = shaft.Renderer(ph_scene, threads=args.threads)
+    ph.render()
+    times = {k: [] for k in ("camera moved", "first image", "refined", "camera, cache", "camera, physical",
+                             "light moved", "model knob", "recipe knob", "first frame", "write exr")}
     cli = {k: [] for k in times}
     rebuilt = {}
     setup = {k: [] for k in times}  # the library's set-up part of the frame (shadow maps, light volumes)
@@ -127,7 +139,16 @@ def main():
         rebuilt["camera, cache"] = f.stats["rebuilt"]
         setup["camera, cache"].append(f.stats["setup_seconds"])
         cli["camera, cache"].append(cli_render([f"camera.from={json.dumps(lc_cam)}", "render.light_cache=voxels"],
-                                               tmp / "cli.exr"))
+                                               tmp / "cli.exr", fixed_scene))
+        # a camera move with the physical model
+        ph_scene["camera.from"] = cam
+        t = time.perf_counter()
+        f = ph.render()
+        times["camera, physical"].append(time.perf_counter() - t)
+        rebuilt["camera, physical"] = f.stats["rebuilt"]
+        setup["camera, physical"].append(f.stats["setup_seconds"])
+        cli["camera, physical"].append(cli_render([f"camera.from={json.dumps(cam)}", "model.name=physical"],
+                                                  tmp / "cli.exr", fixed_scene))
         # light moved
         light = [light0[0], light0[1] + 0.05 * sgn, light0[2]]
         scene["lights[0].direction"] = light

@@ -305,6 +305,20 @@ IntegratorKeep* reusable_parts(MediumLightKeep& kept, const Scene& scene, const 
   return &p;
 }
 
+// The scene's integrator over the rig's lights; with cache->keep_medium_light, taking over
+// the light cache or light volumes the cache keeps for this medium and these keys.
+std::unique_ptr<Integrator> make_model(const Scene& scene, const Medium& medium, const Geometry& geometry,
+                                       const LightRig& rig, Progress& progress, RenderCache* cache) {
+  if (!cache || !cache->keep_medium_light)
+    return make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry);
+  IntegratorKeep* keep = reusable_parts(cache->impl->kept, scene, medium);
+  const size_t lc = keep->light_cache_reused, lv = keep->light_volumes_reused;
+  auto model = make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry, keep);
+  cache->light_cache_reused += keep->light_cache_reused - lc;
+  cache->light_volumes_reused += keep->light_volumes_reused - lv;
+  return model;
+}
+
 }  // namespace
 
 double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region) {
@@ -365,14 +379,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     own = build_lights(scene, medium, geometry, vo, progress, frame.stats.shadow);
   }
   const LightRig& rig = *rig_ptr;
-  IntegratorKeep* keep = cache && cache->keep_medium_light ? reusable_parts(cache->impl->kept, scene, medium) : nullptr;
-  const size_t lc_before = keep ? keep->light_cache_reused : 0, lv_before = keep ? keep->light_volumes_reused : 0;
-  const std::unique_ptr<Integrator> model =
-      make_integrator(scene.model, scene.render, medium, rig.lit, &progress, &geometry, keep);
-  if (keep) {
-    cache->light_cache_reused += keep->light_cache_reused - lc_before;
-    cache->light_volumes_reused += keep->light_volumes_reused - lv_before;
-  }
+  const std::unique_ptr<Integrator> model = make_model(scene, medium, geometry, rig, progress, cache);
   const Integrator& integrator = *model;
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
