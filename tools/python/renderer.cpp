@@ -1,5 +1,6 @@
 // shaft.Renderer and shaft.Frame: what a frame needs (the grids as a Medium, the Embree
-// geometry, the lights' shadow maps in a RenderCache; the Sun05 tables are per process),
+// geometry, the lights' shadow maps, light cache and light volumes in a RenderCache; the
+// Sun05 tables are per process),
 // kept across renders and rebuilt only when a change of the scene invalidates it.
 #include <sys/stat.h>
 
@@ -340,7 +341,9 @@ Frame stays alive while a view does), row 0 the top of the image.)")
 Kept across render() calls and rebuilt only when the scene's change invalidates it: the
 grids (volume.* or the .vdb file changes), the Embree geometry (geometry changes), the
 lights' shadow maps (the library's RenderCache key: lights, shadow knobs, the volume's
-bounds, neighbour reach, ray offset). Images are bit-identical to a fresh Renderer's.)")
+bounds, neighbour reach, ray offset), and with them the paper model's light cache
+(render.light_cache: voxels) and the physical model's light volumes (rebuilt when a key
+declared as feeding them changes). Images are bit-identical to a fresh Renderer's.)")
       .def(py::init([](const std::shared_ptr<SceneObj>& scene, const py::handle& threads, const py::object& progress) {
              auto r = std::make_shared<Renderer>();
              r->scene = scene;
