@@ -326,15 +326,26 @@ LIGHT_CACHE_CASES = [
     ("model neighbours", {"model.neighbours": 3}, False),
     ("model t_sp_max", {"model.t_sp_max": 2.0}, False),
     ("model t_sp", {"model.t_sp": "sun05"}, False),
+    ("model units", {"model.units": "radiometric"}, False),
     ("light intensity", {"lights[0].intensity": 2.0}, False),
     ("light moved", {"lights[0].direction": [-0.7, 0.3, -0.6]}, False),
     ("volume moved", {"volume.translate": [0.05, 0, 0]}, False),
 ]
 
 
-@pytest.mark.parametrize("name,change,kept", LIGHT_CACHE_CASES, ids=[c[0] for c in LIGHT_CACHE_CASES])
+# In radiometric units σ_s(io_reference) = density_scale·io_reference scales I_s too.
+LIGHT_CACHE_RADIOMETRIC = [
+    ("radiometric density_scale", {"model.density_scale": 2.0}, False),
+    ("radiometric io_reference", {"model.io_reference": 0.3}, False),
+    ("radiometric camera fov", {"camera.fov": 45}, True),
+]
+
+
+@pytest.mark.parametrize("name,change,kept", LIGHT_CACHE_CASES + LIGHT_CACHE_RADIOMETRIC,
+                         ids=[c[0] for c in LIGHT_CACHE_CASES + LIGHT_CACHE_RADIOMETRIC])
 def test_light_cache_kept_or_rebuilt(scene_file, name, change, kept):
-    scene = shaft.Scene(scene_file, overrides=LIGHT_CACHE)
+    units = ["model.units=radiometric"] if name.startswith("radiometric") else []
+    scene = shaft.Scene(scene_file, overrides=LIGHT_CACHE + units)
     r = shaft.Renderer(scene, threads=2)
     first = r.render()
     assert first.stats["rebuilt"]["light_cache"] and first.stats["cached_voxels"] > 0

@@ -213,7 +213,7 @@ const Schema<ModelParams>& model_schema() {
     // (`--set model.name=physical`); each model uses its own.
     m.rgb("density_scale", &ModelParams::density_scale, 1.0, "1/world unit",
           "physical: scattering coefficient σ_s = density_scale · d̄; a number or [r, g, b]", Range::non_negative())
-        .feeding(kFeedsLightVolume);
+        .feeding(kFeedsLightVolume | kFeedsLightCache);  // the paper model's radiometric units scale I_s by it
     m.rgb("absorption", &ModelParams::absorption, 0.0, "1/world unit",
           "physical: absorption coefficient σ_a = absorption · d̄; a number or [r, g, b]", Range::non_negative())
         .feeding(kFeedsLightVolume);
@@ -245,13 +245,19 @@ const Schema<ModelParams>& model_schema() {
                        {{"constant", IoWeight::kConstant}, {"density", IoWeight::kDensity}}, "constant",
                        "I_o times a constant (the paper) or times d̄ / io_reference (σ_s of the local dust)");
     m.number("io_reference", &ModelParams::io_reference, 0.5, "", "io_weight density: the d̄ whose I_o weight is 1",
-             Range::left_open(0, 1));
+             Range::left_open(0, 1))
+        .feeding(kFeedsLightCache);  // radiometric units: I_s times σ_s(io_reference)/4π
     m.boolean("neighbour_occlusion", &ModelParams::neighbour_occlusion, true,
               "a neighbour particle behind a shadow caster does not light R_i")
         .feeding(kFeedsLightCache);
     m.number("is_gain", &ModelParams::is_gain, 1.0, "", "constant multiplying I_s; 0 turns the term off",
              Range::non_negative())
         .feeding(kFeedsLightCache);
+    m.choice<ModelUnits>("units", &ModelParams::units,
+                         {{"paper", ModelUnits::kPaper}, {"radiometric", ModelUnits::kRadiometric}}, "paper",
+                         "brightness scale: paper (Eq. 1 times the gains) or radiometric (I_o = sigma_s E/(4 pi), "
+                         "sigma_s = density_scale d̄: a host renderer's volume in the thin limit; I_s scaled alike)")
+        .feeding(kFeedsLightCache);  // radiometric: I_s times σ_s(io_reference)/4π
     m.choice<TspForm>("t_sp", &ModelParams::t_sp, {{"paper", TspForm::kPaper}, {"sun05", TspForm::kSun05}}, "paper",
                       "T_sp: paper App. A d̄/|C_i - R_i| (units) or Sun05 β D_sp")
         .feeding(kFeedsLightCache);
