@@ -179,7 +179,7 @@ g.type = "grid"
 g.file = os.path.join(OUT, "missing.vdb")
 try:
     plan_doc, plan = dust_bake.bake_plan(sc, ob.data)
-    dust_bake.bake_one(shaft, plan_doc, plan[0][0], plan[0][1] + ".x", None, None)
+    dust_bake.bake_one(shaft.Baker(plan_doc), plan[0][0], plan[0][1] + ".x")
     message = None
 except shaft.InputError as e:
     message = str(e)

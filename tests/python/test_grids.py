@@ -30,6 +30,27 @@ def test_bake_dict_equals_bake_file():
     assert a.recipe["density"]["mu"] == 1.0 and a.recipe["seed"] == 3
 
 
+def test_baker_sequence_equals_frames_baked_alone():
+    """shaft.Baker carries a turbulent flow's checkpoint from frame to frame (as shaft-bake
+    --frames does): every frame equals shaft.bake of that frame alone, bit for bit, and past
+    the first checkpoint the carried checkpoint is what the frame started from."""
+    doc = {"domain": {"min": [-0.16, -0.16, -0.16], "max": [0.16, 0.16, 0.16], "voxel_size": 0.02},
+           "motion": {"fps": 24, "wind": [0.05, 0, 0], "checkpoint": 0.05,
+                      "turbulence": {"amplitude": 0.2, "length_scale": 0.2}}}
+    baker = shaft.Baker(doc, threads=2)
+    assert baker.recipe["motion"]["checkpoint"] == 0.05
+    seq = {f: baker.bake(f) for f in range(1, 9)}
+    for f in (2, 5, 8):
+        alone = shaft.bake(doc, frame=f, threads=1)
+        assert np.array_equal(seq[f].density_array(), alone.density_array()), f
+        assert np.array_equal(seq[f].direction_array(), alone.direction_array()), f
+    assert not np.array_equal(seq[2].density_array(), seq[8].density_array())
+    with pytest.raises(shaft.InputError, match="motion.checkpoint"):
+        shaft.Baker({"motion": {"checkpoint": -1}})
+    with pytest.raises(TypeError, match="frame: expected an integer"):
+        baker.bake(2.5)
+
+
 def test_read_matches_bake(dust):
     g = shaft.read(dust)
     assert g.has_direction and g.voxel_size == pytest.approx(0.02)

@@ -303,6 +303,61 @@ py::dict metadata(const Grids& g) {
   return out;
 }
 
+// A parsed recipe and what its sequence carries (shaft.bake, shaft.Baker).
+struct Baker {
+  Baker(const py::handle& recipe_obj, const py::handle& seed_obj, const std::vector<std::string>& overrides,
+        const py::handle& threads_obj, const py::handle& max_memory_obj)
+      : threads(threads_arg(threads_obj)) {
+    std::optional<uint64_t> seed;
+    if (!seed_obj.is_none()) {
+      if (!py::isinstance<py::int_>(seed_obj) || py::isinstance<py::bool_>(seed_obj))
+        throw py::type_error("seed: expected an integer");
+      long long v = -1;
+      try {
+        v = seed_obj.cast<long long>();
+      } catch (const py::cast_error&) {
+      }
+      if (v < 0 || v > (1LL << 53))
+        raise_input_error("seed " + py::str(seed_obj).cast<std::string>() + ": expected an integer in [0, 2^53]");
+      seed = uint64_t(v);
+    }
+    if (py::isinstance<py::str>(max_memory_obj))
+      max_memory = parse_memory_size(max_memory_obj.cast<std::string>(), "max_memory");
+    else if (!max_memory_obj.is_none())
+      max_memory = positive_number(max_memory_obj, "max_memory");
+    if (recipe_obj.is_none()) {
+      recipe = load_recipe("", overrides, seed ? &*seed : nullptr);
+    } else if (py::isinstance<py::dict>(recipe_obj)) {
+      Json doc = to_json(recipe_obj, "recipe");
+      for (const auto& o : overrides) apply_override(doc, o);
+      if (seed) doc["seed"] = *seed;
+      recipe = parse_recipe(doc, "(recipe dict)", overrides);
+    } else {
+      recipe = load_recipe(path_arg(recipe_obj, "recipe"), overrides, seed ? &*seed : nullptr);
+    }
+  }
+
+  std::shared_ptr<Grids> bake(const py::handle& frame_obj, const py::object& progress) {
+    int64_t frame = recipe.motion.start_frame;
+    if (!frame_obj.is_none()) {
+      if (!py::isinstance<py::int_>(frame_obj) || py::isinstance<py::bool_>(frame_obj))
+        throw py::type_error("frame: expected an integer");
+      frame = frame_obj.cast<int64_t>();
+    }
+    auto g = std::make_shared<Grids>();
+    g->recipe = recipe;
+    run_job(threads, progress, [&](Progress& p) { g->grids = bake_frame(recipe, frame, carry, p, max_memory); },
+            false);
+    g->source = recipe.source;
+    return g;
+  }
+
+  Recipe recipe;
+  BakeCarry carry;
+  int threads = 0;
+  double max_memory = 0;
+};
+
 }  // namespace
 
 void bind_grids(py::module_& m) {
@@ -381,52 +436,27 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
   m.def("bake", [](const py::handle& recipe_obj, const py::handle& frame_obj, const py::handle& seed_obj,
                    const std::vector<std::string>& overrides, const py::handle& threads_obj, const py::object& progress,
                    const py::handle& max_memory_obj) {
-    const int threads = threads_arg(threads_obj);
-    std::optional<uint64_t> seed;
-    if (!seed_obj.is_none()) {
-      if (!py::isinstance<py::int_>(seed_obj) || py::isinstance<py::bool_>(seed_obj))
-        throw py::type_error("seed: expected an integer");
-      long long s = -1;
-      try {
-        s = seed_obj.cast<long long>();
-      } catch (const py::cast_error&) {
-      }
-      if (s < 0 || s > (1LL << 53))
-        raise_input_error("seed " + py::str(seed_obj).cast<std::string>() + ": expected an integer in [0, 2^53]");
-      seed = uint64_t(s);
-    }
-    double max_memory = 0;
-    if (py::isinstance<py::str>(max_memory_obj))
-      max_memory = parse_memory_size(max_memory_obj.cast<std::string>(), "max_memory");
-    else if (!max_memory_obj.is_none())
-      max_memory = positive_number(max_memory_obj, "max_memory");
-    auto g = std::make_shared<Grids>();
-    if (recipe_obj.is_none()) {
-      g->recipe = load_recipe("", overrides, seed ? &*seed : nullptr);
-    } else if (py::isinstance<py::dict>(recipe_obj)) {
-      Json doc = to_json(recipe_obj, "recipe");
-      for (const auto& o : overrides) apply_override(doc, o);
-      if (seed) doc["seed"] = *seed;
-      g->recipe = parse_recipe(doc, "(recipe dict)", overrides);
-    } else {
-      g->recipe = load_recipe(path_arg(recipe_obj, "recipe"), overrides, seed ? &*seed : nullptr);
-    }
-    int64_t frame = g->recipe->motion.start_frame;
-    if (!frame_obj.is_none()) {
-      if (!py::isinstance<py::int_>(frame_obj) || py::isinstance<py::bool_>(frame_obj))
-        throw py::type_error("frame: expected an integer");
-      frame = frame_obj.cast<int64_t>();
-    }
-    const Recipe& recipe = *g->recipe;
-    run_job(threads, progress, [&](Progress& p) { g->grids = bake_frame(recipe, frame, p, max_memory); }, false);
-    g->source = recipe.source;
-    return g;
+    Baker baker(recipe_obj, seed_obj, overrides, threads_obj, max_memory_obj);
+    return baker.bake(frame_obj, progress);
   }, py::arg("recipe") = py::none(), py::kw_only(), py::arg("frame") = py::none(), py::arg("seed") = py::none(),
         py::arg("overrides") = std::vector<std::string>{}, py::arg("threads") = py::none(),
         py::arg("progress") = py::none(), py::arg("max_memory") = py::none(),
         R"(Bakes a recipe (a dict, a path, or None for the built-in default) as shaft-bake does:
 `overrides` are --set assignments ("density.mu=2"), `seed` is --seed, `frame` a frame of the
 recipe's motion. Returns Grids; grids.write(path) writes the file shaft-bake writes.)");
+  py::class_<Baker>(m, "Baker", R"(A recipe baked frame after frame, as shaft-bake --frames bakes a sequence: a
+turbulent flow's checkpoint is carried from one frame to the next (docs/bake.md), so the
+cost per frame does not grow along the shot. Each frame is bit-identical to shaft.bake of
+that frame alone.)")
+      .def(py::init<const py::handle&, const py::handle&, const std::vector<std::string>&, const py::handle&,
+                    const py::handle&>(),
+           py::arg("recipe") = py::none(), py::kw_only(), py::arg("seed") = py::none(),
+           py::arg("overrides") = std::vector<std::string>{}, py::arg("threads") = py::none(),
+           py::arg("max_memory") = py::none())
+      .def("bake", &Baker::bake, py::arg("frame") = py::none(), py::kw_only(), py::arg("progress") = py::none(),
+           "Bakes one frame (default: the recipe's motion.start_frame); returns Grids.")
+      .def_property_readonly("recipe", [](const Baker& b) { return from_json(b.recipe.resolved); },
+                             "The resolved recipe (a dict).");
   m.def("recipe_reference", &recipe_reference, "The recipe key reference (shaft-bake --help-recipe).");
 }
 

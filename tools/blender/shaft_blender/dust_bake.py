@@ -7,7 +7,9 @@ with the shaft module in Blender's process and points the volume at the result:
   * with motion: the scene's frame range, `//shaft_dust/<volume>.####.vdb`, the volume a
     sequence starting at the scene's first frame. Unless the recipe sets them, motion.fps is
     the scene's frame rate and motion.start_frame its first frame (t = 0 there).
-Each file is written by the module (a temporary name, then a rename), so a failed or
+The frames are baked in order by one `shaft.Baker`, which carries a turbulent flow's
+checkpoint from frame to frame (docs/bake.md), as `shaft-bake --frames` does. Each file is
+written by the module (a temporary name, then a rename), so a failed or
 cancelled bake leaves the files before it and no partial one, and the volume keeps its old
 file. Progress goes to the window manager's progress bar and the status bar; Esc (when run
 from the panel) stops after the frame being baked.
@@ -59,10 +61,10 @@ def point_volume(volume_data, plan, scene):
         volume_data.sequence_mode = "CLIP"
 
 
-def bake_one(shaft, doc, frame, path, threads, progress):
+def bake_one(baker, frame, path, progress=None):
+    """One frame of a shaft.Baker (which carries a turbulent flow's checkpoint to the next)."""
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    grids = shaft.bake(doc, frame=frame, threads=threads, progress=progress)
-    grids.write(path)
+    baker.bake(frame, progress=progress).write(path)
 
 
 def _module():
@@ -98,6 +100,7 @@ class SHAFT_OT_bake_dust(bpy.types.Operator):
         self.volume = context.object.data
         self.scene = context.scene
         self.doc, self.plan = bake_plan(self.scene, self.volume)
+        self.baker = self.shaft.Baker(self.doc, threads=_threads(self.scene))
         self.done = 0
         context.window_manager.progress_begin(0, len(self.plan))
 
@@ -114,7 +117,7 @@ class SHAFT_OT_bake_dust(bpy.types.Operator):
         def progress(phase, done, total):
             if total:
                 context.window_manager.progress_update(self.done + min(1.0, done / total))
-        bake_one(self.shaft, self.doc, frame, path, _threads(self.scene), progress)
+        bake_one(self.baker, frame, path, progress)
         self.done += 1
         context.window_manager.progress_update(self.done)
 

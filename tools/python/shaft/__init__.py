@@ -16,11 +16,11 @@ shaft.Cancelled (a KeyboardInterrupt: Ctrl-C during a bake or render), with the 
 of shaft-bake and shaft-render. docs/python.md has the reference and a worked example.
 """
 from . import _shaft
-from ._shaft import (Cancelled, Error, Frame, Grids, InputError, RuntimeFailure, bake, library_versions,
+from ._shaft import (Baker, Cancelled, Error, Frame, Grids, InputError, RuntimeFailure, bake, library_versions,
                      preset_names, read, recipe_reference, recipe_schema, scene_reference, scene_schema)
 
 __version__ = _shaft.__version__
-__all__ = ["Cancelled", "Error", "Frame", "Grids", "InputError", "Renderer", "RuntimeFailure", "Scene", "bake",
+__all__ = ["Baker", "Cancelled", "Error", "Frame", "Grids", "InputError", "Renderer", "RuntimeFailure", "Scene", "bake",
            "library_versions", "preset_names", "read", "recipe_reference", "recipe_schema", "scene_reference",
            "scene_schema"]
 
