@@ -333,10 +333,9 @@ LIGHT_CACHE_CASES = [
 ]
 
 
-# In radiometric units σ_s(io_reference) = density_scale·io_reference scales I_s too.
+# In radiometric units the local σ_s = density_scale·d̄ scales I_s too (io_reference cancels).
 LIGHT_CACHE_RADIOMETRIC = [
     ("radiometric density_scale", {"model.density_scale": 2.0}, False),
-    ("radiometric io_reference", {"model.io_reference": 0.3}, False),
     ("radiometric camera fov", {"camera.fov": 45}, True),
 ]
 

@@ -98,7 +98,8 @@ TEST_F(PhysicalBox, SingleScatteringMatchesClosedFormInside) {
 // σ_s/(4π)·E per unit length with σ_s = density_scale·d̄, so along the horizontal middle row
 // of the inside view L = σ_s E ℓ/(4π) exactly (the lattice sum of a constant integrand is
 // exact up to the straddling end sample, < one step of ℓ); in paper units it is io_gain·E·ℓ.
-// I_s is scaled by σ_s(io_reference)/(4π) = density_scale·io_reference/(4π), per channel.
+// I_s is scaled by the local σ_s(d̄)/(4π) = density_scale·d̄/(4π), per channel, whatever
+// io_reference is (here 0.2, so that a factor d̄/io_reference left out would show).
 TEST(PaperUnits, RadiometricIoIsThinSingleScattering) {
   const std::string dir = test_dir();
   write_grid(dir + "/box.vdb", GridSpec{});
@@ -111,7 +112,8 @@ TEST(PaperUnits, RadiometricIoIsThinSingleScattering) {
                 {"volume", {{"path", "box.vdb"}}},
                 {"geometry", Json::array({{{"type", "quad"}, {"corner", {-1, 3.0, -1}}, {"u", {5, 0, 0}}, {"v", {0, 0, 5}},
                                            {"casts_shadow", false}}})},
-                {"model", {{"units", units}, {"is_gain", is_gain}, {"density_scale", {ds.x, ds.y, ds.z}}}},
+                {"model", {{"units", units}, {"is_gain", is_gain}, {"density_scale", {ds.x, ds.y, ds.z}},
+                           {"io_reference", 0.2}}},
                 {"render", {{"step", 0.25}, {"spp", 1}, {"density_filter", "nearest"}, {"light_cache", "off"}}}};
   };
   const shaft::Frame radio = render_doc(doc("radiometric", 0.0), dir);
@@ -132,7 +134,7 @@ TEST(PaperUnits, RadiometricIoIsThinSingleScattering) {
   const shaft::Frame paper_s = render_doc(doc("paper", 1.0), dir);
   double checked = 0;
   for (size_t i = 0; i < paper_s.is.size(); ++i) {
-    const double k = ds[i % 3] * 0.5 / (4 * kPi);
+    const double k = ds[i % 3] * d / (4 * kPi);
     EXPECT_NEAR(radio_s.is[i], paper_s.is[i] * k, 1e-5 * paper_s.is[i] * k + 1e-12) << i;
     checked += paper_s.is[i] > 0;
   }

@@ -369,7 +369,9 @@ void PaperIntegrator::gather(State& st, const dvec3& R, double dbar, dvec3& io, 
       }
     }
   }
-  if (radiometric_) is *= sigma_ref_;
+  // Radiometric units: the neighbours' light is scattered toward the eye by the local dust,
+  // σ_s(d̄)/(4π), as I_o is.
+  if (radiometric_) is *= sigma_ref_ * (dbar / model_.io_reference);
   is *= model_.is_gain * w / double(n);
 }
 

@@ -272,7 +272,7 @@ const Schema<ModelParams>& model_schema() {
                        "I_o times a constant (the paper) or times d̄ / io_reference (σ_s of the local dust)");
     m.number("io_reference", &ModelParams::io_reference, 0.5, "", "io_weight density: the d̄ whose I_o weight is 1",
              Range::left_open(0, 1))
-        .feeding(kFeedsLightCache);  // radiometric units: I_s times σ_s(io_reference)/4π
+        .feeding(kFeedsLightCache);  // radiometric units: I_s times σ_s(io_reference)/4π · d̄/io_reference
     m.boolean("neighbour_occlusion", &ModelParams::neighbour_occlusion, true,
               "a neighbour particle behind a shadow caster does not light R_i")
         .feeding(kFeedsLightCache);

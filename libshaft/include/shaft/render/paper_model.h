@@ -58,7 +58,7 @@ class PaperIntegrator final : public Integrator {
   }
 
   double reach_;
-  bool radiometric_ = false;  ///< model.units radiometric: both terms times sigma_ref_
+  bool radiometric_ = false;  ///< model.units radiometric: both terms times sigma_ref_ · d̄/io_reference
   dvec3 sigma_ref_{1.0};      ///< σ_s(io_reference)/(4π), per channel
   bool has_boundary_ = false;  // the grid records a soft boundary: the constant I_o fades with it
   const Geometry* occluders_ = nullptr;

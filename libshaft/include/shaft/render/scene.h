@@ -93,7 +93,7 @@ enum class IoWeight { kConstant, kDensity };
 /// The paper model's brightness scale. `kPaper`: I_o and I_s as Eq. 1 has them, times io_gain
 /// and is_gain. `kRadiometric`: I_o is single scattering in the optically thin limit,
 /// σ_s·E/(4π) with σ_s = density_scale·d̄ (the physical model's scale, a host renderer's
-/// volume), and I_s is scaled by the same σ_s(io_reference)/(4π) (docs/model.md "Units").
+/// volume), and I_s is scaled by the same local σ_s(d̄)/(4π) (docs/model.md "Units").
 enum class ModelUnits { kPaper, kRadiometric };
 
 /// The model constants: the paper's (§4, Eq. 1, 3–5, 9; docs/model.md) and the physical model's.
