@@ -85,6 +85,11 @@ def _one_line(e):
     return text.splitlines()[0] if text else type(e).__name__
 
 
+def _volume_selected(context):
+    ob = context.object
+    return ob is not None and ob.type == "VOLUME"
+
+
 class SHAFT_OT_bake_dust(bpy.types.Operator):
     """Bake the volume's shaft recipe to OpenVDB beside the .blend and point the volume at it"""
     bl_idname = "shaft.bake_dust"
@@ -92,8 +97,7 @@ class SHAFT_OT_bake_dust(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        ob = context.object
-        return ob is not None and ob.type == "VOLUME"
+        return _volume_selected(context)
 
     def prepare(self, context):
         self.shaft = _module()
@@ -213,8 +217,7 @@ class SHAFT_PT_recipe(bpy.types.Panel):
 
     @classmethod
     def poll(cls, context):
-        ob = context.object
-        return ob is not None and ob.type == "VOLUME"
+        return _volume_selected(context)
 
     def draw(self, context):
         layout = self.layout
