@@ -4,17 +4,22 @@
 The drifting-dust shot (grids/drift.recipe.json baked with --velocity, the default scene's
 room and light) at frame 2, rendered
 
-  sharp    the pinhole, closed shutter (the preview preset: 1 spp),
+  sharp    the pinhole, closed shutter (at the preset's spp; preview: 1),
   blur     camera.shutter [-0.25, 0.25] with the camera panning (camera.to keyed across
            the frames) and the dust moved by its velocity grid,
   dof      camera.aperture APERTURE focused at FOCUS (the near dust sharp, the window not),
 
 the pictures of docs/animation.md at a smaller size, each at spp 1, 2, 3, 4, 6, 8, ... against a converged render of the same case (REF spp, another
 seed). Noise = RMS(render - reference) / mean(reference) over the beauty. For each blurred
-case the script prints the smallest spp whose noise is at most the sharp preview's, and the
-median (of REPEAT runs) wall time of that render over the sharp preview's: the goal is <= 2.
+case the script prints the smallest spp whose noise is at most the sharp frame's, and the
+median (of REPEAT runs) wall time of that render over the sharp frame's: the goal is <= 2.
 
     /usr/bin/python3 bench/lens_noise.py [--build build] [--res 160x90] [--ref 64] [--repeat 3]
+                                         [--preset preview] [--max-spp 16]
+
+Every render takes --preset (the sharp frame its spp); the blurred ones set render.spp and
+render.lens_spp to each swept value, so the smallest one found is what the preset's
+render.lens_spp should be.
 """
 import argparse
 import json
@@ -72,6 +77,7 @@ def main():
     ap.add_argument("--max-spp", type=int, default=16)
     ap.add_argument("--repeat", type=int, default=3, help="timed runs of the compared renders (median)")
     ap.add_argument("--voxel", type=float, default=0.04)
+    ap.add_argument("--preset", default="preview", help="the preset of every render (its spp for the sharp frame)")
     ap.add_argument("--aperture", type=float, default=0.15)
     ap.add_argument("--focus", type=float, default=2.0)
     ap.add_argument("--out", default="")
@@ -87,35 +93,42 @@ def main():
         sp = os.path.join(work, f"{case}.json")
         json.dump(scene(case, res, a.aperture, a.focus), open(sp, "w"))
         out = os.path.join(work, f"{case}_{spp}{tag}.####.exr")
-        t = run([render, sp, "-o", out, "--frames", "2", "--quiet", "--set", f"render.spp={spp}",
-                 "--set", f"render.seed={seed}"])
+        t = run([render, sp, "-o", out, "--frames", "2", "--quiet", "--preset", a.preset, "--set", f"render.spp={spp}",
+                 "--set", f"render.lens_spp={spp}", "--set", f"render.seed={seed}"])
         return beauty(out.replace("####", "0002")), t
 
     def timed(case, spp):
         return statistics.median(render_case(case, spp, tag="_t%d" % i)[1] for i in range(a.repeat))
 
-    print(f"{res[0]}x{res[1]}, reference {a.ref} spp (seed 1), noise = RMS(render - reference) / mean(reference)")
+    # The preset's own spp and lens_spp, as the schema declares them.
+    knobs = json.loads(subprocess.run([render, "--schema"], capture_output=True, text=True, check=True).stdout)
+    knobs = knobs["properties"]["render"]["properties"]
+    sharp_spp, lens_spp = knobs["spp"]["presets"][a.preset], knobs["lens_spp"]["presets"][a.preset]
+    print(f"{res[0]}x{res[1]}, preset {a.preset}, reference {a.ref} spp (seed 1), "
+          "noise = RMS(render - reference) / mean(reference)")
     results = {}
     for case in ("sharp", "blur", "dof"):
         ref, _ = render_case(case, a.ref, seed=1, tag="_ref")
         rows = []
-        for spp in [1] if case == "sharp" else [s for s in (1, 2, 3, 4, 6, 8, 12, 16, 24, 32) if s <= a.max_spp]:
+        sweep = [s for s in (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64) if sharp_spp <= s <= a.max_spp]
+        for spp in [sharp_spp] if case == "sharp" else sweep:
             img, t = render_case(case, spp)
             rows.append((spp, float(np.sqrt(np.mean((img - ref) ** 2)) / np.mean(ref)), t))
             print(f"  {case:5s} spp {spp:3d}: noise {rows[-1][1]:.4f}  ({t:.2f} s)")
         results[case] = rows
     sharp_noise = results["sharp"][0][1]
-    t_sharp = timed("sharp", 1)
-    print(f"sharp preview (1 spp): noise {sharp_noise:.4f}, median {t_sharp:.2f} s over {a.repeat} runs")
+    t_sharp = timed("sharp", sharp_spp)
+    print(f"sharp {a.preset} ({sharp_spp} spp): noise {sharp_noise:.4f}, median {t_sharp:.2f} s over {a.repeat} runs")
+    print(f"the {a.preset} preset's render.lens_spp: {lens_spp}")
     for case in ("blur", "dof"):
         ok = [r for r in results[case] if r[1] <= sharp_noise]
         if not ok:
-            print(f"{case}: no spp up to {a.max_spp} reaches the sharp preview's noise")
+            print(f"{case}: no spp up to {a.max_spp} reaches the sharp {a.preset}'s noise")
             continue
         spp = ok[0][0]
         t = timed(case, spp)
-        print(f"{case}: {spp} spp for the sharp preview's noise ({ok[0][1]:.4f}); median {t:.2f} s, "
-              f"{t / t_sharp:.2f}x the sharp preview")
+        print(f"{case}: {spp} spp for the sharp {a.preset}'s noise ({ok[0][1]:.4f}); median {t:.2f} s, "
+              f"{t / t_sharp:.2f}x the sharp {a.preset}")
 
 
 if __name__ == "__main__":

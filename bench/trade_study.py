@@ -54,6 +54,7 @@ SWEEPS_PHYSICAL = [
 QUICK_SWEEPS = {  # --quick: the ends of each sweep
     "render.step": [2, 0.5], "render.spp": [1, 4], "render.shadow_map_size": [256, 2048],
     "render.shadow_pcf": [0, 2], "render.light_volume_cell": [2, 1], "render.min_transmittance": [1e-2, 1e-4],
+    "render.lens_spp": [1, 4],
 }
 
 # The scenes: file, model, and how to make the grid it reads when it is missing.
@@ -71,6 +72,16 @@ SCENES = [
     {"name": "fog_physical", "scene": "bench/trade/fog_paper_scene.json", "model": "physical",
      "vdb": "WORK/fog_paper.vdb", "recipe": "bench/trade/fog_paper.recipe.json", "sets": ["model.name=physical"]},
 ]
+
+# Depth of field (issue 28): the aperture is a look, not an accuracy knob, so each aperture
+# is a scene of its own (its reference has the same lens), and its samples
+# (render.lens_spp, which the presets set) are swept on it. The default scene through a lens
+# focused on the near dust, at a narrow and a wide aperture (world units).
+for _a in (0.05, 0.15):
+    SCENES.append({"name": f"default_dof{_a:g}", "scene": "grids/default_scene.json", "model": "shaft",
+                   "vdb": "grids/default_dust.vdb", "recipe": "grids/default.recipe.json", "lens": True,
+                   "sets": [f"camera.aperture={_a}", "camera.focus_distance=2"]})
+SWEEPS_LENS = [("render.lens_spp", [1, 2, 4, 8, 16])]     # samples per pixel with a lens
 
 PRESETS = ["draft", "preview", "final"]
 CSV_FIELDS = ["scene", "model", "series", "value", "seconds_median", "seconds_all", "rel_rmse", "rel_bias",
@@ -186,6 +197,8 @@ class Study:
         if scene_has_shadow_casters(os.path.join(ROOT, sc["scene"])):
             sweeps += SWEEPS_SHADOW
         sweeps += SWEEPS_SHAFT if sc["model"] == "shaft" else SWEEPS_PHYSICAL
+        if sc.get("lens"):
+            sweeps += SWEEPS_LENS
         # Convergence in the step alone: every other knob at the reference's values.
         for v in ([1] if self.args.quick else [2, 1, 0.5]):
             yield ("convergence_step", v, "reference", self.reference_sets() + [f"render.step={v}"])

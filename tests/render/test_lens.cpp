@@ -5,9 +5,12 @@
 // projection predicts; an aperture of 0 and an open shutter on a still camera change no bit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <optional>
+#include <vector>
 
 #include <glm/geometric.hpp>
 #include <glm/vec2.hpp>
@@ -129,10 +132,11 @@ TEST_F(Lens, DepthOfFieldBlursByTheCircleOfConfusion) {
     const Moments m = moments(f);
     const double R = c.aperture * std::fabs(d - c.focus) / (d * c.focus) * kSize / (2 * tan_half);
     const double add = R * R / 4;
-    // The lens points are independent hashes, so the moments are Monte Carlo estimates:
-    // over seeds 0-5 at 256 spp (aperture 0.08, focus 4) the added variance scattered by
-    // 1.5 % (its mean within 0.3 % of R²/4), the centroid by 0.02 px, the total light by
-    // 1.1 %. At 512 spp that is ~1 %, 0.015 px and 0.8 %: tolerances of about 4 σ.
+    // The moments are Monte Carlo estimates: with independent (white) lens points, over
+    // seeds 0-5 at 256 spp (aperture 0.08, focus 4) the added variance scattered by 1.5 %
+    // (its mean within 0.3 % of R²/4), the centroid by 0.02 px, the total light by 1.1 %.
+    // At 512 spp that is ~1 %, 0.015 px and 0.8 %: tolerances of about 4 σ, which the
+    // stratified lens points (less scatter) keep.
     EXPECT_NEAR(m.xx - sharp.xx, add, 0.04 * add + 0.02);
     EXPECT_NEAR(m.yy - sharp.yy, add, 0.04 * add + 0.02);
     EXPECT_NEAR(m.x, sharp.x, 0.06);
@@ -216,12 +220,13 @@ TEST_F(Lens, TurningCameraSmearsAlongThePredictedPath) {
   EXPECT_NEAR(m.xy - still.xy, cxy, 0.04 * cxx);
 }
 
-// When nothing moves nothing changes: an open shutter with keys on a light only, or with no
-// keys, is the closed shutter bit for bit (with a lens too); a motion-blurred region is the
+// When nothing moves nothing changes: an open shutter with keys on a light that is still
+// during the shutter, or with no keys, is the closed shutter bit for bit (with a lens too); a motion-blurred region is the
 // same pixels of the full frame.
 TEST_F(Lens, StillSceneWithOpenShutterIsBitIdenticalAndTilesAgree) {
   Json doc = cluster_scene(4);
-  doc["keys"] = {{"lights.0.intensity", Json::array({{{"frame", 0}, {"value", 1.0}}, {{"frame", 2}, {"value", 2.0}}})}};
+  // Keyed, but still over the shutter of frame 1 (times up to frame 1.5; it moves from 2).
+  doc["keys"] = {{"lights.0.intensity", Json::array({{{"frame", 2}, {"value", 1.0}}, {{"frame", 3}, {"value", 2.0}}})}};
   for (double aperture : {0.0, 0.03}) {
     doc["camera"]["aperture"] = aperture;
     doc["camera"]["shutter"] = {0.0, 0.0};
@@ -280,6 +285,61 @@ TEST_F(Lens, DustMovedByItsVelocityGridBlursToTheBoxProfile) {
     EXPECT_NEAR(m.x, s.x, 0.05);
     EXPECT_NEAR(m.total, s.total, 0.03 * s.total);
   }
+}
+
+// A point light rising during the shutter: lights.0.position keyed z = 0.6 + 0.4·frame, so
+// over the shutter [0, 0.5] of frame 1 it climbs from z = 1 to 1.2. With 4 shutter slices
+// and 256 spp each slice's 64 samples (its time strata) see the light at the slice centre
+// z_k = 1.025, 1.075, 1.125, 1.175. The independent computation: four closed-shutter
+// renders of the unkeyed scene with the light placed at z_k. The open render's total light
+// is their mean (the same pixels sampled, a quarter of the samples each: measured within
+// 0.1 %; tolerance 0.5 %), and per pixel too (RMS within 2 % of the peak). The light held
+// at the frame (z = 1, before lights were sampled over the shutter) is 17 % brighter. The
+// optically thin cluster's light goes as 1/z²: the total against the frame's within 2 % of
+// mean_k(1/z_k²). Slices are capped by the samples per pixel, and none are built for a
+// light still over the shutter.
+TEST_F(Lens, MovingLightIsSampledOverTheShutterSlices) {
+  Json doc = cluster_scene(256);
+  doc["keys"] = {{"lights.0.position", Json::array({{{"frame", 0}, {"value", {0.0, 0.0, 0.6}}},
+                                                    {{"frame", 2}, {"value", {0.0, 0.0, 1.4}}}})}};
+  const shaft::Frame at_frame = render_at(doc, 1);
+  doc["camera"]["shutter"] = {0.0, 0.5};
+  const shaft::Frame open = render_at(doc, 1);
+  expect_dark_border(open);
+  Json still = cluster_scene(256);
+  std::vector<float> mean(open.rgba.size(), 0.f);
+  double mean_total = 0, inv_z2 = 0;
+  for (int k = 0; k < 4; ++k) {
+    const double z = 1.0 + 0.2 * (k + 0.5) / 4;
+    still["lights"][0]["position"] = {0.0, 0.0, z};
+    const shaft::Frame f = render_at(still);
+    for (size_t i = 0; i < mean.size(); ++i) mean[i] += f.rgba[i] / 4;
+    mean_total += moments(f).total / 4;
+    inv_z2 += 1 / (z * z) / 4;
+  }
+  const double total = moments(open).total, frame_total = moments(at_frame).total;
+  EXPECT_NEAR(total, mean_total, 0.005 * mean_total);
+  EXPECT_GT(frame_total, 1.1 * total);
+  EXPECT_NEAR(total / frame_total, inv_z2, 0.02 * inv_z2);
+  double peak = 0, sq = 0;
+  for (size_t i = 0; i < mean.size(); i += 4) {
+    peak = std::max(peak, double(mean[i]));
+    sq += (open.rgba[i] - mean[i]) * (open.rgba[i] - mean[i]);
+  }
+  EXPECT_LT(std::sqrt(sq / double(mean.size() / 4)), 0.02 * peak);
+  std::printf("open %.6g, mean of the slices %.6g (%+.3f %%), at the frame %.6g; 1/z^2 ratio %.4f vs %.4f; "
+              "per-pixel rms %.4f of the peak\n",
+              total, mean_total, 100 * (total / mean_total - 1), frame_total, total / frame_total, inv_z2,
+              std::sqrt(sq / double(mean.size() / 4)) / peak);
+  shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+  shaft::apply_keys(scene, 1);
+  EXPECT_EQ(shaft::shutter_slices(scene), 4);
+  scene.render.spp = 1;
+  scene.render.lens_spp = 2;
+  EXPECT_EQ(shaft::shutter_slices(scene), 2);
+  EXPECT_EQ(shaft::samples_per_pixel(scene, false), 2);
+  shaft::apply_keys(scene, 3);  // after the last key: held
+  EXPECT_EQ(shaft::shutter_slices(scene), 0);
 }
 
 // The paper model's light cache holds the light of the frame's dust per voxel: with moving

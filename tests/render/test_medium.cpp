@@ -540,6 +540,20 @@ TEST(Medium, GridMemoryEstimateFromDescriptors) {
   EXPECT_GT(d_only, 512.0 * 512 * 4);          // at least the leaf values
   EXPECT_LT(d_only, 2 * 512.0 * 512 * 4);
   EXPECT_GT(both, d_only + 512.0 * 512 * 12);  // plus the Vec3s leaves
+  // A velocity grid (motion blur) counts only when an open shutter loads it: 64 leaves of
+  // Vec3s values.
+  EXPECT_EQ(shaft::estimate_grid_memory(vd, false, true), d_only);  // none in the file
+  g.velocity = [](const openvdb::Coord&) { return openvdb::Vec3s(1.f, 0.f, 0.f); };
+  g.velocity_lo = openvdb::Coord(0);
+  g.velocity_hi = openvdb::Coord(31);
+  write_grid(dir + "/gv.vdb", g);
+  vd.path = dir + "/gv.vdb";
+  const double closed = shaft::estimate_grid_memory(vd, false), open = shaft::estimate_grid_memory(vd, false, true);
+  EXPECT_EQ(closed, d_only);
+  EXPECT_GT(open, closed + 64.0 * 512 * 12);
+  EXPECT_LT(open, closed + 3 * 64.0 * 512 * 12);  // with its tree's internal nodes
+  vd.velocity_grid.clear();  // no velocity grid named: still dust
+  EXPECT_EQ(shaft::estimate_grid_memory(vd, false, true), closed);
   vd.path = dir + "/none.vdb";
   EXPECT_NE(input_error_of([&] { shaft::estimate_grid_memory(vd, true); }).find("none.vdb"), std::string::npos);
 }

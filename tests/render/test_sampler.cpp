@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include "shaft/core/hash.h"
@@ -12,6 +13,7 @@
 
 namespace {
 
+using shaft::LensSample;
 using shaft::PixelSample;
 using shaft::PixelSampler;
 
@@ -124,6 +126,132 @@ TEST(Sampler, APureFunctionOfPixelSampleAndSeed) {
     EXPECT_EQ(x.jitter, y.jitter);
     differ_seed += x.sx != z.sx;
     differ_pixel += x.sx != w.sx;
+  }
+  EXPECT_EQ(differ_seed, 8);
+  EXPECT_EQ(differ_pixel, 8);
+}
+
+// The lens and time samples (LensSampler): each sample uniform over the lens square
+// and the shutter, the time strata a permutation, lens and time decorrelated.
+TEST(LensSampler, EverySampleIsUniformAndTheTimeStrataArePermuted) {
+  // As for the pixel samples: means 1/2 and quarters 1/4 across n pixels at samples k of
+  // spp 12 (not a power of two), tolerances 5 standard errors. (A cycle-walked hash
+  // permutation of [0, 12) tried first put sample 11's time in the first quarter 26.8 % of
+  // the time: 6 standard errors, caught here.)
+  const int n = 20000, spp = 12;
+  for (int k : {0, 5, 11}) {
+    double mean[3] = {0, 0, 0}, quarter[3] = {0, 0, 0}, both = 0;
+    for (int p = 0; p < n; ++p) {
+      const LensSample s = shaft::LensSampler(uint64_t(p), spp, 3)(k);
+      const double v[3] = {s.lu, s.lv, s.time};
+      for (int a = 0; a < 3; ++a) {
+        ASSERT_GE(v[a], 0.0);
+        ASSERT_LT(v[a], 1.0);
+        mean[a] += v[a] / n;
+        quarter[a] += (v[a] < 0.25) ? 1.0 / n : 0.0;
+      }
+      both += (s.lu < 0.5 && s.time < 0.5) ? 1.0 / n : 0.0;
+    }
+    for (int a = 0; a < 3; ++a) {
+      EXPECT_NEAR(mean[a], 0.5, 0.01) << "sample " << k << " axis " << a;
+      EXPECT_NEAR(quarter[a], 0.25, 0.016) << "sample " << k << " axis " << a;
+    }
+    // Independent lens and time: P(lu < ½, t < ½) = ¼ (the same stratum for both would give ½).
+    EXPECT_NEAR(both, 0.25, 0.016) << "sample " << k;
+  }
+  for (int spp2 : {1, 3, 6, 16, 100}) {
+    const shaft::LensSampler sampler(77, spp2, 1);
+    std::vector<int> seen(size_t(spp2), 0);
+    for (int k = 0; k < spp2; ++k) {
+      const LensSample s = sampler(k);
+      ASSERT_GE(s.stratum, 0);
+      ASSERT_LT(s.stratum, spp2);
+      ++seen[size_t(s.stratum)];
+      EXPECT_GE(s.time * spp2, s.stratum);
+      EXPECT_LT(s.time * spp2, s.stratum + 1.0);
+    }
+    for (int c : seen) EXPECT_EQ(c, 1) << spp2 << " spp";
+  }
+}
+
+// RMS over pixels of the spp-sample estimates of two integrals with known means against
+// their means: the fraction of the lens disc (the renderer's lens_disc mapping) left of
+// x = 0.3·radius (a circular segment: 1 − (acos(c) − c·√(1 − c²))/π at c = 0.3),
+// and the fraction of the shutter before 0.37 of it.
+struct LensRms {
+  double lens, time;
+};
+LensRms lens_rms(int spp, int pixels, uint64_t seed) {
+  const double c = 0.3, disc = 1.0 - (std::acos(c) - c * std::sqrt(1 - c * c)) / kPi;
+  double sl = 0, st = 0;
+  for (int p = 0; p < pixels; ++p) {
+    const shaft::LensSampler sampler(uint64_t(p), spp, seed);
+    int left = 0, early = 0;
+    for (int k = 0; k < spp; ++k) {
+      const LensSample s = sampler(k);
+      double x, y;
+      shaft::lens_disc(s.lu, s.lv, x, y);
+      left += x < c;
+      early += s.time < 0.37;
+    }
+    const double el = double(left) / spp - disc, et = double(early) / spp - 0.37;
+    sl += el * el;
+    st += et * et;
+  }
+  return {std::sqrt(sl / pixels), std::sqrt(st / pixels)};
+}
+
+TEST(LensSampler, StratifiedSamplesBeatIndependentOnesAtEqualSpp) {
+  // Independent uniform samples (the white hashes this sampler replaced) give the RMS
+  // error √(P(1 − P)/spp) for an indicator of probability P. The lens's hard edge through
+  // the disc must come out 1.5× below that at 4 and 6 spp (the noise benchmark's range) and
+  // 2× at 16 and 64. The time's error is that of the one sample in the stratum the edge
+  // cuts at fraction f = frac(0.37·spp): RMS √(f(1 − f))/spp exactly; within 10 % (the
+  // sampling error of a mean square over 4000 pixels is ~2 %).
+  const double c = 0.3, disc = 1.0 - (std::acos(c) - c * std::sqrt(1 - c * c)) / kPi;
+  for (int spp : {4, 6, 16, 64}) {
+    const LensRms r = lens_rms(spp, 4000, 13);
+    const double iid_lens = std::sqrt(disc * (1 - disc) / spp), iid_time = std::sqrt(0.37 * 0.63 / spp);
+    const double f = 0.37 * spp - std::floor(0.37 * spp), strata = std::sqrt(f * (1 - f)) / spp;
+    EXPECT_LT(r.lens, iid_lens / (spp <= 6 ? 1.5 : 2.0)) << spp << " spp";
+    EXPECT_NEAR(r.time, strata, 0.1 * strata) << spp << " spp";
+    EXPECT_LT(r.time, iid_time / 1.9) << spp << " spp";
+    std::printf("spp %d: lens rms %.4f (iid %.4f, %.2fx), time rms %.4f (iid %.4f, %.2fx)\n", spp, r.lens, iid_lens,
+                iid_lens / r.lens, r.time, iid_time, iid_time / r.time);
+  }
+}
+
+TEST(LensSampler, TheDiscMapIsUniformInArea) {
+  // A uniform grid of 400² square points mapped to the disc: every point inside it, and the
+  // fraction inside radius ρ is ρ² and in each quarter-turn sector ¼ (grid error ~1/400).
+  const int n = 400;
+  double inner = 0, sector[4] = {0, 0, 0, 0}, mx = 0, my = 0;
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      double x, y;
+      shaft::lens_disc((i + 0.5) / n, (j + 0.5) / n, x, y);
+      ASSERT_LE(x * x + y * y, 1.0 + 1e-12);
+      inner += (x * x + y * y < 0.49) ? 1.0 / (n * n) : 0.0;
+      sector[(std::atan2(y, x) < 0 ? 2 : 0) + (x * y < 0 ? 1 : 0)] += 1.0 / (n * n);
+      mx += x / (n * n);
+      my += y / (n * n);
+    }
+  EXPECT_NEAR(inner, 0.49, 0.005);
+  for (double f : sector) EXPECT_NEAR(f, 0.25, 0.005);
+  EXPECT_NEAR(mx, 0.0, 1e-9);
+  EXPECT_NEAR(my, 0.0, 1e-9);
+}
+
+TEST(LensSampler, APureFunctionOfPixelSampleAndSeed) {
+  const shaft::LensSampler a(4242, 8, 9), b(4242, 8, 9), other_seed(4242, 8, 10), other_pixel(4243, 8, 9);
+  int differ_seed = 0, differ_pixel = 0;
+  for (int k = 0; k < 8; ++k) {
+    const LensSample x = a(k), y = b(k), z = other_seed(k), w = other_pixel(k);
+    EXPECT_EQ(x.lu, y.lu);
+    EXPECT_EQ(x.lv, y.lv);
+    EXPECT_EQ(x.time, y.time);
+    differ_seed += x.lu != z.lu;
+    differ_pixel += x.lu != w.lu;
   }
   EXPECT_EQ(differ_seed, 8);
   EXPECT_EQ(differ_pixel, 8);

@@ -145,7 +145,7 @@ struct Renderer {
       // As shaft-render: the frame, the shadow maps and (when they are loaded) the grids
       // against the machine's available memory, before anything large is allocated.
       const double frame_bytes = estimate_frame_memory(s, region);
-      const double grid_bytes = load ? estimate_grid_memory(s.volume, need_direction) : 0.0;
+      const double grid_bytes = load ? estimate_grid_memory(s.volume, need_direction, s.camera.shutter_is_open()) : 0.0;
       check_memory(frame_bytes + grid_bytes, 0,
                    scene->file + ": this render (frame and " + std::to_string(s.lights.size()) + " shadow map(s) " +
                        format_bytes(frame_bytes) + ", grids " + format_bytes(grid_bytes) + ")",

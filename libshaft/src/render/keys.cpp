@@ -35,6 +35,28 @@ int arity_of(const std::string& target, size_t light_count, std::string& why) {
 
 double smoothstep(double x) { return x * x * (3.0 - 2.0 * x); }
 
+// Sets the field of the light a lights.N.field track animates to its value v (checked;
+// `where` names the track and frame in the error).
+void set_light(std::vector<Light>& lights, const std::string& target, const std::vector<double>& v, const std::string& where) {
+  const dvec3 v3 = v.size() == 3 ? dvec3(v[0], v[1], v[2]) : dvec3(0.0);
+  const size_t dot = target.find('.', 7);
+  Light& l = lights[std::stoul(target.substr(7, dot - 7))];
+  const std::string field = target.substr(dot + 1);
+  if (field == "intensity") {
+    if (!(v[0] >= 0)) throw InputError(where + ": intensity " + std::to_string(v[0]) + " is negative");
+    l.intensity = v[0];
+  } else if (field == "position") {
+    l.position = v3;
+  } else if (field == "color") {
+    if (!(v3.x >= 0 && v3.y >= 0 && v3.z >= 0)) throw InputError(where + ": a negative colour component");
+    l.color = v3;
+  } else {
+    const double n = glm::length(v3);
+    if (!(n > 1e-12)) throw InputError(where + ": the direction is (nearly) zero");
+    l.direction = v3 / n;
+  }
+}
+
 }  // namespace
 
 std::vector<double> KeyTrack::at(double time) const {
@@ -146,6 +168,22 @@ Camera camera_at(const Scene& s, double shutter) {
   return c;
 }
 
+std::vector<Light> lights_at(const Scene& s, double shutter) {
+  if (!s.keys.applied) return s.lights;
+  std::vector<Light> lights = s.lights;
+  const double t = s.keys.time_of(s.keys.frame) + shutter / s.keys.fps;
+  for (const KeyTrack& k : s.keys.tracks) {
+    if (k.target.compare(0, 7, "lights.") != 0) continue;
+    const std::vector<double> v = k.at(t);
+    for (double x : v)
+      if (!std::isfinite(x) || std::fabs(x) > 1e15)
+        throw InputError(s.file + ": keys." + k.target + " at shutter " + std::to_string(shutter) + ": the keyed value " +
+                         std::to_string(x) + " is not within [-1e15, 1e15]");
+    set_light(lights, k.target, v, s.file + ": keys." + k.target + " at shutter " + std::to_string(shutter));
+  }
+  return lights;
+}
+
 void apply_keys(Scene& s, int64_t frame) {
   if (s.keys.empty()) return;
   s.keys.frame = frame;
@@ -166,22 +204,7 @@ void apply_keys(Scene& s, int64_t frame) {
       if (!(v[0] > 0 && v[0] < 180)) throw InputError(where + ": fov " + std::to_string(v[0]) + " is not in (0, 180) degrees");
       s.camera.fov_deg = v[0];
     } else {
-      const size_t dot = k.target.find('.', 7);
-      Light& l = s.lights[std::stoul(k.target.substr(7, dot - 7))];
-      const std::string field = k.target.substr(dot + 1);
-      if (field == "intensity") {
-        if (!(v[0] >= 0)) throw InputError(where + ": intensity " + std::to_string(v[0]) + " is negative");
-        l.intensity = v[0];
-      } else if (field == "position") {
-        l.position = v3;
-      } else if (field == "color") {
-        if (!(v3.x >= 0 && v3.y >= 0 && v3.z >= 0)) throw InputError(where + ": a negative colour component");
-        l.color = v3;
-      } else {
-        const double n = glm::length(v3);
-        if (!(n > 1e-12)) throw InputError(where + ": the direction is (nearly) zero");
-        l.direction = v3 / n;
-      }
+      set_light(s.lights, k.target, v, where);
     }
   }
   const dvec3 fwd = s.camera.to - s.camera.from;

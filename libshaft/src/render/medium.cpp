@@ -393,11 +393,13 @@ void Medium::for_each_leaf_box(const std::function<void(const dvec3& lo, const d
   }
 }
 
-double estimate_grid_memory(const VolumeDesc& desc, bool need_direction) {
+double estimate_grid_memory(const VolumeDesc& desc, bool need_direction, bool need_velocity) {
   double bytes = 0;
   bool unknown = false;
   for (const GridInfo& g : read_grid_infos(desc.path)) {
-    if (g.name != desc.density_grid && !(need_direction && g.name == desc.direction_grid)) continue;
+    if (g.name != desc.density_grid && !(need_direction && g.name == desc.direction_grid) &&
+        !(need_velocity && !desc.velocity_grid.empty() && g.name == desc.velocity_grid))
+      continue;
     const double value_bytes = g.name == desc.density_grid ? 4.0 : 12.0;
     if (g.mem_bytes > 0)  // active tiles become voxels on loading: every active value is stored
       bytes += std::max(double(g.mem_bytes), double(g.active_voxels) * value_bytes);

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include <glm/geometric.hpp>
@@ -41,14 +42,16 @@ struct CameraFrame {
   }
   // The thin lens's ray through image position (x, y) from lens point (lu, lv) ∈ [0, 1)²:
   // the pinhole ray meets the plane in focus (distance `focus` along fwd) at P; the ray
-  // leaves the lens disc at radius aperture·√lu (uniform in area), angle 2π·lv, toward P.
+  // leaves the lens disc of radius `aperture` at the point lens_disc maps (lu, lv) to
+  // (uniform in area), toward P.
   void lens_ray(double x, double y, double lu, double lv, dvec3& o, dvec3& d) const {
     d = ray(x, y);
     o = origin;
     if (!(aperture > 0)) return;
     const dvec3 p = origin + d * (focus / glm::dot(d, fwd));
-    const double r = aperture * std::sqrt(lu), phi = 2.0 * kPi * lv;
-    o = origin + (r * std::cos(phi)) * right + (r * std::sin(phi)) * up;
+    double dx, dy;
+    lens_disc(lu, lv, dx, dy);
+    o = origin + (aperture * dx) * right + (aperture * dy) * up;
     d = glm::normalize(p - o);
   }
   // Direction through image position (x, y) in pixels from the top-left corner.
@@ -203,7 +206,7 @@ std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& ge
 }
 
 struct ThreadData {
-  Integrator::State state;
+  std::vector<Integrator::State> states;  ///< one per shutter slice
   uint64_t hits = 0, rays = 0, bad = 0;
 };
 
@@ -211,12 +214,14 @@ struct ThreadData {
 struct PixelContext {
   const Scene& scene;
   const CameraFrame& cam;
-  bool lens;             ///< a thin lens, a moving camera or moving dust: samples draw PixelSampler::lens
+  bool lens;             ///< a thin lens, or an open shutter moving something: samples draw a LensSampler
   bool dust_moves;       ///< an open shutter and a velocity grid: the sampler moves the dust per sample
   double fps;            ///< frames per second of the shutter's frames (keys.fps)
   const Geometry& geometry;
-  const Integrator& integrator;
-  const std::vector<LitLight>& lights;
+  /// Per shutter slice (one unless lights move during the shutter): the integrator and the
+  /// lights at the slice's time.
+  std::vector<const Integrator*> integrators;
+  std::vector<const std::vector<LitLight>*> lights;
   double eps;
   int spp;
   uint64_t seed;
@@ -226,15 +231,20 @@ struct PixelContext {
 
 // Sample s's camera ray through image position (x, y); returns its time in the shutter
 // (frames from the frame). The pinhole's at the frame, unless the camera has an aperture or
-// something moves during an open shutter: then the lens point and the shutter time come
-// from the sample's hash and the camera is the keyed one at that time.
-double camera_ray(const PixelContext& c, const PixelSampler& sampler, int s, double x, double y, dvec3& o, dvec3& d) {
+// something moves during an open shutter: then the lens point and the shutter time are the
+// sample's stratified ones (LensSampler) and the camera is the keyed one at that time.
+// `slice`: the shutter slice of the sample's time stratum (spp a multiple of the slices: the
+// strata of slice k are exactly the times in it).
+double camera_ray(const PixelContext& c, const LensSampler* lens, int s, double x, double y, dvec3& o, dvec3& d,
+                  size_t& slice) {
+  slice = 0;
   if (!c.lens) {
     o = c.cam.origin;
     d = c.cam.ray(x, y);
     return 0.0;
   }
-  const LensSample ls = sampler.lens(s);
+  const LensSample ls = (*lens)(s);
+  slice = size_t(ls.stratum) * c.integrators.size() / size_t(c.spp);
   const Camera& k = c.scene.camera;
   const double t = k.shutter_is_open() ? k.shutter_open + ls.time * (k.shutter_close - k.shutter_open) : 0.0;
   if (k.shutter_is_open() && c.scene.keys.moves_camera())
@@ -252,11 +262,15 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
   dvec3 surf(0), io(0), is(0);
   double depth = 0, coverage = 0, steps = 0;
   const PixelSampler sampler(key, c.spp, c.seed);
+  const std::optional<LensSampler> lens = c.lens ? std::optional<LensSampler>(LensSampler(key, c.spp, c.seed)) : std::nullopt;
   for (int s = 0; s < c.spp; ++s) {
     const PixelSample ps = sampler(s);
     dvec3 o, d;
-    const double t = camera_ray(c, sampler, s, x + ps.sx, y + ps.sy, o, d);
-    if (c.dust_moves) td.state.sampler->set_time(t / c.fps);
+    size_t k = 0;
+    const double t = camera_ray(c, lens ? &*lens : nullptr, s, x + ps.sx, y + ps.sy, o, d, k);
+    Integrator::State& state = td.states[k];
+    const Integrator& integrator = *c.integrators[k];
+    if (c.dust_moves) state.sampler->set_time(t / c.fps);
     ++td.rays;
     double t_end = std::numeric_limits<double>::infinity();
     SurfaceHit hit;
@@ -264,14 +278,14 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     if (c.geometry.intersect(o, d, 0.0, t_end, hit)) {
       t_end = hit.t;
       ++td.hits;
-      s_rad = surface_radiance(hit, o + hit.t * d, c.lights, c.eps, c.integrator, td.state, ps.jitter);
+      s_rad = surface_radiance(hit, o + hit.t * d, *c.lights[k], c.eps, integrator, state, ps.jitter);
       // A uniform, unshadowed sky of radiance L: irradiance π·L, so albedo·L leaves the surface.
       s_rad += hit.albedo * c.sky;
       depth += hit.t;
       coverage += 1;
     }
     RayResult r;
-    c.integrator.march(td.state, o, d, t_end, ps.jitter, r);
+    integrator.march(state, o, d, t_end, ps.jitter, r);
     surf += s_rad * r.transmittance;  // seen through the medium (1 in the paper's model)
     io += r.io;
     // Physical model, ambient light in the medium: σ_s/σ_t is the same at every point (both
@@ -361,6 +375,102 @@ std::unique_ptr<Integrator> make_model(const Scene& scene, const Medium& medium,
 
 }  // namespace
 
+namespace {
+
+bool same_light(const Light& a, const Light& b) {
+  return a.position == b.position && a.direction == b.direction && a.color == b.color && a.intensity == b.intensity;
+}
+
+// The centre of slice k of n over the open shutter, frames from the frame.
+double slice_time(const Camera& c, int k, int n) {
+  return c.shutter_open + (k + 0.5) / n * (c.shutter_close - c.shutter_open);
+}
+
+// The lights of an open shutter with their shadowing and integrator, at one slice's time.
+struct ShutterSlice {
+  LightRig rig;
+  std::unique_ptr<Integrator> model;
+};
+
+std::vector<ShutterSlice> build_slices(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
+                                       int n, Progress& progress, std::vector<std::string>& descriptions) {
+  std::vector<ShutterSlice> out(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    Scene at = scene;
+    at.lights = lights_at(scene, slice_time(scene.camera, k, n));
+    VisibilityOptions vo = visibility_options(at, medium, eps);
+    vo.fit_memo = make_fit_memo();
+    std::vector<std::string> d;
+    out[size_t(k)].rig = build_lights(at, medium, geometry, vo, progress, d);
+    out[size_t(k)].model = make_integrator(at.model, at.render, medium, out[size_t(k)].rig.lit, &progress, &geometry);
+    if (k == 0)
+      for (std::string& line : d) descriptions.push_back(line + " (slice 1 of " + std::to_string(n) + " over the shutter)");
+  }
+  return out;
+}
+
+// The lights of a closed shutter (or still lights) and the integrator over them: the rig
+// kept in `cache` when its key matches (else built into the cache), or built into `own`.
+std::unique_ptr<Integrator> build_still_lights(const Scene& scene, const Medium& medium, const Geometry& geometry,
+                                               double eps, Progress& progress, RenderCache* cache, LightRig& own,
+                                               std::vector<std::string>& shadow) {
+  const LightRig* rig_ptr = &own;
+  // One set of options for the key and the build: the clusters the key's fit found are
+  // the ones the build's maps are fitted to (found once, FitMemo).
+  VisibilityOptions vo = visibility_options(scene, medium, eps);
+  vo.fit_memo = make_fit_memo();
+  if (cache) {
+    const std::string key = rig_key(scene, medium, geometry, eps, vo);
+    if (cache->impl && cache->impl->key == key) {
+      ++cache->reused;
+      shadow = cache->impl->descriptions;
+      for (auto& d : shadow) d += " (reused)";
+    } else {
+      ++cache->built;
+      cache->impl.reset();  // free the old maps before building the new ones
+      auto impl = std::make_unique<RenderCache::Impl>();
+      impl->key = key;
+      impl->rig = build_lights(scene, medium, geometry, vo, progress, impl->descriptions);
+      shadow = impl->descriptions;
+      cache->impl = std::move(impl);
+    }
+    rig_ptr = &cache->impl->rig;
+  } else {
+    own = build_lights(scene, medium, geometry, vo, progress, shadow);
+  }
+  return make_model(scene, medium, geometry, *rig_ptr, progress, cache);
+}
+
+}  // namespace
+
+int shutter_slices(const Scene& scene) {
+  const Camera& c = scene.camera;
+  if (!c.shutter_is_open() || !scene.keys.applied) return 0;
+  bool keyed = false;
+  for (const KeyTrack& k : scene.keys.tracks) keyed = keyed || k.target.compare(0, 7, "lights.") == 0;
+  if (!keyed) return 0;
+  const int n = std::min(scene.render.shutter_slices, std::max(scene.render.spp, scene.render.lens_spp));
+  // Lights keyed but still over the shutter (held keys, a track ending before the frame):
+  // one set, as for a closed shutter.
+  for (int k = 0; k < n; ++k) {
+    const std::vector<Light> l = lights_at(scene, slice_time(c, k, n));
+    for (size_t i = 0; i < l.size(); ++i)
+      if (!same_light(l[i], scene.lights[i])) return n;
+  }
+  return 0;
+}
+
+bool camera_samples_lens(const Scene& scene, bool dust_moves) {
+  const Camera& c = scene.camera;
+  return c.aperture > 0 || (c.shutter_is_open() && (scene.keys.moves_camera() || dust_moves)) ||
+         shutter_slices(scene) > 0;
+}
+
+int samples_per_pixel(const Scene& scene, bool dust_moves) {
+  return camera_samples_lens(scene, dust_moves) ? std::max(scene.render.spp, scene.render.lens_spp)
+                                                : scene.render.spp;
+}
+
 double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region) {
   // The frame's 12 float layers, and per light a cube of 6 float maps, four layers each
   // (depth, its max pyramid or filter, and the PCF taps' min and max).
@@ -368,7 +478,7 @@ double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion
   const auto shadowed = std::count_if(scene.lights.begin(), scene.lights.end(),
                                       [](const Light& l) { return l.type != LightType::kAmbient; });
   const double pixels = region ? double(region->pixels()) : double(scene.camera.width) * scene.camera.height;
-  return 48.0 * pixels + map_bytes * double(shadowed);
+  return 48.0 * pixels + map_bytes * double(shadowed) * double(std::max(1, shutter_slices(scene)));
 }
 
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
@@ -393,39 +503,30 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
   const double eps = 2e-5 * extent;
 
-  // Physical model: a light volume per light, sized as LightVolume will size it.
-  const double volume_bytes = estimate_light_volume_memory(scene, medium);
+  // Physical model: a light volume per light (and shutter slice), sized as LightVolume will.
+  const int n_slices = shutter_slices(scene);
+  const double volume_bytes = estimate_light_volume_memory(scene, medium) * double(std::max(1, n_slices));
   check_memory(estimate_frame_memory(scene, R) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
   Frame frame;
   LightRig own;
-  const LightRig* rig_ptr = &own;
-  // One set of options for the key and the build: the clusters the key's fit found are
-  // the ones the build's maps are fitted to (found once, FitMemo).
-  VisibilityOptions vo = visibility_options(scene, medium, eps);
-  vo.fit_memo = make_fit_memo();
-  if (cache) {
-    const std::string key = rig_key(scene, medium, geometry, eps, vo);
-    if (cache->impl && cache->impl->key == key) {
-      ++cache->reused;
-      frame.stats.shadow = cache->impl->descriptions;
-      for (auto& d : frame.stats.shadow) d += " (reused)";
-    } else {
-      ++cache->built;
-      cache->impl.reset();  // free the old maps before building the new ones
-      auto impl = std::make_unique<RenderCache::Impl>();
-      impl->key = key;
-      impl->rig = build_lights(scene, medium, geometry, vo, progress, impl->descriptions);
-      frame.stats.shadow = impl->descriptions;
-      cache->impl = std::move(impl);
-    }
-    rig_ptr = &cache->impl->rig;
-  } else {
-    own = build_lights(scene, medium, geometry, vo, progress, frame.stats.shadow);
+  std::unique_ptr<Integrator> model;
+  std::vector<ShutterSlice> slices;
+  if (n_slices > 0)  // lights moving over the shutter: their own maps per slice, not kept
+    slices = build_slices(scene, medium, geometry, eps, n_slices, progress, frame.stats.shadow);
+  else
+    model = build_still_lights(scene, medium, geometry, eps, progress, cache, own, frame.stats.shadow);
+  std::vector<const Integrator*> integrators;
+  std::vector<const std::vector<LitLight>*> lit;
+  for (const ShutterSlice& sl : slices) {
+    integrators.push_back(sl.model.get());
+    lit.push_back(&sl.rig.lit);
   }
-  const LightRig& rig = *rig_ptr;
-  const std::unique_ptr<Integrator> model = make_model(scene, medium, geometry, rig, progress, cache);
-  const Integrator& integrator = *model;
+  if (model) {
+    integrators.push_back(model.get());
+    lit.push_back(cache ? &cache->impl->rig.lit : &own.lit);
+  }
+  const Integrator& integrator = *integrators.front();
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
   for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
     frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
@@ -456,10 +557,13 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   if (scene.model.kind == ModelKind::kPhysical)
     for (int k = 0; k < 3; ++k) sky_medium[k] = sigma_t[k] > 0 ? scene.model.density_scale[k] / sigma_t[k] : 0.0;
   const bool dust_moves = scene.camera.shutter_is_open() && info.has_velocity;
-  const bool lens =
-      scene.camera.aperture > 0 || (scene.camera.shutter_is_open() && (scene.keys.moves_camera() || dust_moves));
-  const PixelContext ctx{scene, cam, lens, dust_moves, scene.keys.fps, geometry, integrator, rig.lit, eps, scene.render.spp, scene.render.seed, sky, sky_medium};
-  tbb::enumerable_thread_specific<ThreadData> tls([&] { return ThreadData{integrator.make_state()}; });
+  const PixelContext ctx{scene, cam, camera_samples_lens(scene, dust_moves), dust_moves, scene.keys.fps, geometry,
+                         integrators, lit, eps, samples_per_pixel(scene, dust_moves), scene.render.seed, sky, sky_medium};
+  tbb::enumerable_thread_specific<ThreadData> tls([&] {
+    ThreadData td;
+    for (const Integrator* i : integrators) td.states.push_back(i->make_state());
+    return td;
+  });
   progress.begin("rendering", uint64_t(tiles));
   // Tiles in any order on any thread: each pixel is written once, from its own samples.
   tbb::parallel_for(tbb::blocked_range<int>(0, tiles, 1), [&](const tbb::blocked_range<int>& range) {
@@ -483,7 +587,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     st.camera_rays += td.rays;
     st.surface_hits += td.hits;
     st.nonfinite += td.bad;
-    march.add(td.state.stats);
+    for (const Integrator::State& state : td.states) march.add(state.stats);
   }
   march.add_to(st);
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();

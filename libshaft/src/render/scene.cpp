@@ -330,6 +330,20 @@ const Schema<RenderParams>& render_schema() {
         .preset(presets(1, 1, 1, 2))
         .feeding(kFeedsShadows);
     r.integer("spp", &RenderParams::spp, 1, "", "samples per pixel", 1, 4096).preset(presets(1, 1, 8, 64));
+    // Depth of field and motion blur need samples over the lens and the shutter: the spp
+    // at which each preset's blurred frame matches its sharp frame's noise, the larger of a
+    // panning shutter's and a wide aperture's (docs/animation.md "Noise budget",
+    // bench/lens_noise.py --preset P); `reference` is not raised (not measured).
+    r.integer("lens_spp", &RenderParams::lens_spp, 4, "",
+              "samples per pixel (at least spp) when the camera has an aperture or an open shutter moves the "
+              "camera, a light or the dust",
+              1, 4096)
+        .preset(presets(2, 4, 32, 64));
+    r.integer("shutter_slices", &RenderParams::shutter_slices, 4, "",
+              "keyed lights moving over an open shutter: the times (slice centres) their shadow maps and light "
+              "volumes are built at (at most the samples per pixel); a sample sees the slice of its time",
+              1, 64)
+        .feeding(kFeedsShadows | kFeedsLightVolume | kFeedsLightCache);
     r.integer("seed", &RenderParams::seed, 0, "", "seed of the samples (sub-pixel positions, march jitter)", 0,
               std::numeric_limits<int64_t>::max());
     r.choice<Sun05Mode>("sun05", &RenderParams::sun05,

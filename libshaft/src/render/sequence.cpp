@@ -126,7 +126,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   // descriptors) against --max-memory or the machine's available memory.
   const double max_memory = o.max_memory.empty() ? 0.0 : parse_memory_size(o.max_memory, "--max-memory");
   const double frame_bytes = estimate_frame_memory(scene, region);
-  const double grid_bytes = estimate_grid_memory(scene.volume, need_direction);
+  const double grid_bytes = estimate_grid_memory(scene.volume, need_direction, scene.camera.shutter_is_open());
   check_memory(frame_bytes + grid_bytes, max_memory,
                o.scene_file + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
                    format_bytes(frame_bytes) + ", grids " + format_bytes(grid_bytes) + ")",
@@ -184,7 +184,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   if (report)
     say(format_text("%zu geometry item(s), %zu triangles; preset %s, step %g voxels, spp %d", scene.geometry.size(),
                     geometry.triangle_count(), scene.render.preset.c_str(), scene.render.step_voxels,
-                    scene.render.spp));
+                    samples_per_pixel(scene, scene.camera.shutter_is_open() && mi.has_velocity)));
   // After the loads: they name a missing or broken input better than the digest would.
   // --resume needs the fingerprint before the render; otherwise the digests finish beside
   // it (on a core the render would otherwise wait for) and are collected before the write.

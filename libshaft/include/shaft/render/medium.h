@@ -116,7 +116,9 @@ class Medium {
 
 /// Memory the grids of `desc` will take once loaded, from the file's grid descriptors
 /// alone (no voxel is read): OpenVDB's "file_mem_bytes", else 2 × active voxels × value
-/// size, else 4 × the file size. Throws InputError when the file cannot be read.
-double estimate_grid_memory(const VolumeDesc& desc, bool need_direction);
+/// size, else 4 × the file size. `need_velocity` (an open shutter, as Medium's): the
+/// velocity grid counts too when the file has one. Throws InputError when the file cannot
+/// be read.
+double estimate_grid_memory(const VolumeDesc& desc, bool need_direction, bool need_velocity = false);
 
 }  // namespace shaft

@@ -23,8 +23,21 @@ namespace shaft {
 /// follow), naming the bounds and the camera.
 void check_camera_sees_volume(const Scene& scene, const MediumInfo& info);
 
+/// The number of shutter slices the lights are built at (render.shutter_slices, at most
+/// the samples per pixel) when a keyed light moves during the open shutter of a keyed
+/// frame; 0 when they are still (one set of lights, at the frame).
+int shutter_slices(const Scene& scene);
+
+/// True when camera samples draw a lens point and a shutter time: an aperture, or an open
+/// shutter that moves the camera, a light or (`dust_moves`: a velocity grid) the dust.
+bool camera_samples_lens(const Scene& scene, bool dust_moves);
+
+/// The samples per pixel a render takes: render.spp, raised to render.lens_spp when
+/// camera_samples_lens.
+int samples_per_pixel(const Scene& scene, bool dust_moves);
+
 /// Memory the frame buffers (12 float layers, of `region` or the whole frame) and the
-/// shadow maps will take, in bytes.
+/// shadow maps (per shutter slice) will take, in bytes.
 double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region = std::nullopt);
 
 /// What the frames of a sequence share, kept by the caller across render() calls: the

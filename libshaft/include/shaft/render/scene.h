@@ -142,6 +142,13 @@ struct RenderParams {
   int shadow_map_size = 1024;
   int shadow_pcf = 1;        ///< PCF radius, texels
   int spp = 1;
+  /// Samples per pixel when camera samples draw a lens point and a shutter time (an
+  /// aperture, or an open shutter that moves the camera, a light or the dust): the larger
+  /// of this and spp.
+  int lens_spp = 4;
+  /// Moving lights over an open shutter: the number of times (slice centres) their shadow
+  /// maps and light volumes are built at, at most the samples per pixel.
+  int shutter_slices = 4;
   uint64_t seed = 0;
   Sun05Mode sun05 = Sun05Mode::kTable;
   DensityFilter filter = DensityFilter::kNearest;
@@ -181,6 +188,11 @@ void apply_keys(Scene& scene, int64_t frame);
 /// camera tracks evaluated at that fractional frame; the scene's camera when no key was
 /// applied or no track moves the camera.
 Camera camera_at(const Scene& scene, double shutter);
+
+/// The lights at `shutter` frames from the frame apply_keys applied (motion blur): the
+/// light tracks evaluated at that fractional frame; the scene's lights when no key was
+/// applied. Throws InputError as apply_keys does for a keyed value invalid there.
+std::vector<Light> lights_at(const Scene& scene, double shutter);
 
 /// The names of the presets, coarse to fine.
 const std::vector<std::string>& preset_names();
