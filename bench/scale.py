@@ -3,6 +3,7 @@
 active voxel count, both models.
 
     /usr/bin/python3 bench/scale.py [--sizes 1e6,1e7,1e8] [--runs 3] [--res 640x360] [--bin build]
+                                    [--vdb-render] [--models paper,physical]
 
 For each size the default dust recipe (grids/default.recipe.json) is baked on its box with
 only domain.voxel_size changed so that the box holds about that many voxels; then
@@ -12,8 +13,15 @@ bake's and the renders' wall time, the load phase (shaft-render's "time:" line),
 resident memory (/usr/bin/time -v) and bytes per active voxel, with the grid bytes held
 after loading (shaft-render's "held:" report: density, direction, tables). The grids go to
 a temporary directory (--keep DIR to keep them); 1e8 takes about 1.7 GB of disk.
+
+--vdb-render adds OpenVDB's vdb_render beside (Debian libopenvdb-tools), on the same grid, camera
+and resolution, with the scene's directional light and the physical model's coefficients mapped as
+bench/peer_vdb_render.py maps them (no geometry: vdb_render has none), at its default -step 1
+and -shadowstep 3 voxels: its wall time, peak memory and bytes per active voxel, interleaved with
+shaft's runs.
 """
 import argparse
+import json
 import os
 import re
 import statistics
@@ -42,6 +50,19 @@ def size_bytes(text):
     return float(num) * {"B": 1, "KiB": 2**10, "MiB": 2**20, "GiB": 2**30, "TiB": 2**40}[unit]
 
 
+def vdb_render_cmd(grid, voxel, res, out):
+    """vdb_render's command line for the default scene's physical render of `grid`."""
+    sys.path.insert(0, HERE)
+    from peer_vdb_render import vdb_render_args
+    with open(os.path.join(ROOT, "grids/default_scene.json")) as f:
+        scene = json.load(f)
+    scene["camera"]["resolution"] = list(res)
+    scene["model"] = {"name": "physical", "density_scale": 1.0, "g": 0.0}
+    scene["lights"] = [l for l in scene["lights"] if l["type"] == "directional"][:1]
+    scene["geometry"] = []
+    return ["vdb_render", grid, out] + vdb_render_args(scene, voxel) + ["-cpus", "2"]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", default="1e6,1e7,1e8")
@@ -49,6 +70,8 @@ def main():
     ap.add_argument("--res", default="640x360")
     ap.add_argument("--bin", default=os.path.join(ROOT, "build"))
     ap.add_argument("--keep", default="")
+    ap.add_argument("--vdb-render", action="store_true", help="vdb_render beside, on the same grid")
+    ap.add_argument("--models", default="paper,physical")
     a = ap.parse_args()
     w, h = a.res.split("x")
     work = a.keep or tempfile.mkdtemp(prefix="shaft_scale_")
@@ -69,7 +92,10 @@ def main():
         file_gb = os.path.getsize(grid) / 1e9
         rows = {}
         for _ in range(a.runs):
-            for model in ("shaft", "physical"):
+            if a.vdb_render:
+                err, rss, wall = timed(vdb_render_cmd(grid, voxel, (int(w), int(h)), os.path.join(work, "vdb.exr")))
+                rows.setdefault("vdb_render", []).append((wall, float("nan"), rss, None, None))
+            for model in ["shaft" if m == "paper" else m for m in a.models.split(",")]:
                 err, rss, wall = timed([os.path.join(a.bin, "shaft-render"), os.path.join(ROOT, "grids/default_scene.json"),
                                         "--set", "volume.path=" + grid, "--set", "camera.resolution=[%s,%s]" % (w, h),
                                         "--set", "model.name=" + model, "-o", os.path.join(work, "out.exr")])
@@ -77,11 +103,15 @@ def main():
                 voxels = int(re.search(r"grid \"density\": (\d+) active voxels", err).group(1))
                 held = re.search(r"held: density ([\d.]+ \w+), direction ([\d.]+ \w+), tables ([\d.]+ \w+)", err)
                 rows.setdefault(model, []).append((wall, load, rss, voxels, [size_bytes(held.group(i)) for i in (1, 2, 3)]))
+        voxels = next(rs[0][3] for m, rs in rows.items() if m != "vdb_render")
         for model, rs in rows.items():
             wall = statistics.median(r[0] for r in rs)
             load = statistics.median(r[1] for r in rs)
             rss = statistics.median(r[2] for r in rs)
-            voxels = rs[0][3]
+            if model == "vdb_render":
+                print("| %.0e | %d | vdb_render | | | %.2f | %.2f | %.1f | |" % (
+                    n, voxels, wall, rss / 1e9, rss / voxels))
+                continue
             held = rs[0][4]
             print("| %.0e | %d | %s | %s | %.2f | %.2f (%.2f) | %.2f | %.1f | %.0f / %.0f / %.0f |" % (
                 n, voxels, "paper" if model == "shaft" else model, bake, file_gb, wall, load, rss / 1e9,
