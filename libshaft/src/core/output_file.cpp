@@ -265,13 +265,40 @@ double read_number_file(const std::string& path) {  // < 0 when missing, unreada
   return end && *end == 0 && v >= 0 ? v : -1;
 }
 
-// This process's cgroup v2 directory under /sys/fs/cgroup ("0::/path" in /proc/self/cgroup).
-std::string cgroup_dir() {
+// A value of memory.stat ("key value" lines), or 0 when absent.
+double stat_value(const std::string& path, const std::string& key) {
+  std::ifstream in(path);
+  std::string k;
+  double v = 0;
+  while (in >> k >> v)
+    if (k == key) return v;
+  return 0;
+}
+
+// This process's memory cgroup directories, innermost first, with each one's file names:
+// cgroup v2 ("0::/path" in /proc/self/cgroup, under /sys/fs/cgroup: memory.max,
+// memory.current) and cgroup v1's memory controller ("N:...memory...:/path", under
+// /sys/fs/cgroup/memory: memory.limit_in_bytes, memory.usage_in_bytes). A container on a
+// hybrid host (systemd's default before cgroup v2 alone) has its limit in v1 only.
+struct CgroupFiles {
+  std::filesystem::path dir, root;
+  const char *limit, *usage, *inactive_file;
+};
+std::vector<CgroupFiles> cgroup_dirs() {
+  std::vector<CgroupFiles> out;
   std::ifstream in("/proc/self/cgroup");
   std::string line;
-  while (std::getline(in, line))
-    if (line.rfind("0::", 0) == 0) return "/sys/fs/cgroup" + (line.size() > 3 ? line.substr(3) : std::string());
-  return "/sys/fs/cgroup";
+  while (std::getline(in, line)) {
+    const size_t a = line.find(':'), b = a == std::string::npos ? a : line.find(':', a + 1);
+    if (b == std::string::npos) continue;
+    const std::string controllers = line.substr(a + 1, b - a - 1), path = line.substr(b + 1);
+    if (line.rfind("0::", 0) == 0)
+      out.push_back({"/sys/fs/cgroup" + path, "/sys/fs/cgroup", "memory.max", "memory.current", "inactive_file"});
+    else if (("," + controllers + ",").find(",memory,") != std::string::npos)
+      out.push_back({"/sys/fs/cgroup/memory" + path, "/sys/fs/cgroup/memory", "memory.limit_in_bytes",
+                     "memory.usage_in_bytes", "total_inactive_file"});
+  }
+  return out;
 }
 
 }  // namespace
@@ -294,22 +321,29 @@ std::vector<MemoryLimit> memory_limits() {
                    "address-space limit (ulimit -v) of " + format_bytes(double(rl.rlim_cur)) + " less the " +
                        format_bytes(used) + " in use, that is", true});
   }
-  // The innermost cgroup limit on the way up (a container's memory.max, a systemd slice's).
-  for (std::filesystem::path dir = cgroup_dir(); dir.string().size() >= std::string("/sys/fs/cgroup").size();
-       dir = dir.parent_path()) {
-    const double max = read_number_file((dir / "memory.max").string());
-    if (max >= 0) {
-      const double current = std::max(0.0, read_number_file((dir / "memory.current").string()));
-      out.push_back({std::max(0.0, max - current), "cgroup memory limit (" + (dir / "memory.max").string() + ") of " +
-                                                       format_bytes(max) + " less the " + format_bytes(current) +
-                                                       " in use, that is", true});
-      break;
+  // The innermost cgroup limit on the way up (a container's, a systemd slice's). Over it the
+  // kernel does not fail an allocation: it kills the process, so this check is the only
+  // clean way out. In use = the usage less the inactive page cache the kernel reclaims first
+  // (a grid file just read is cached and charged to the cgroup).
+  for (const CgroupFiles& cg : cgroup_dirs()) {
+    bool found = false;
+    for (std::filesystem::path dir = cg.dir; dir.string().size() >= cg.root.string().size(); dir = dir.parent_path()) {
+      const double max = read_number_file((dir / cg.limit).string());
+      if (max >= 0 && max < 0x1p60) {  // v1 writes "unlimited" as about 2^63
+        const double usage = std::max(0.0, read_number_file((dir / cg.usage).string()));
+        const double current = std::max(0.0, usage - stat_value((dir / "memory.stat").string(), cg.inactive_file));
+        out.push_back({std::max(0.0, max - current), "cgroup memory limit (" + (dir / cg.limit).string() + ") of " +
+                                                         format_bytes(max) + " less the " + format_bytes(current) +
+                                                         " in use, that is", true});
+        found = true;
+        break;
+      }
+      if (dir == dir.parent_path() || dir == cg.root) break;
     }
-    if (dir == dir.parent_path() || dir.string() == "/sys/fs/cgroup") break;
+    if (found) break;
   }
   return out;
 }
-
 void check_memory(double bytes, double limit_bytes, const std::string& what, const std::string& hint) {
   // The smallest of --max-memory and what the machine lets this process have.
   MemoryLimit least{std::numeric_limits<double>::infinity(), "", false};

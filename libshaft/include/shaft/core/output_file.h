@@ -81,7 +81,8 @@ struct MemoryLimit {
 };
 /// What the machine lets this process still allocate: MemAvailable, the address-space
 /// limit (RLIMIT_AS, `ulimit -v`, `prlimit --as`) less the address space already mapped,
-/// and the cgroup v2 memory.max less memory.current (when set).
+/// and the innermost memory cgroup limit (v2 memory.max, or v1 memory.limit_in_bytes) less
+/// what the cgroup uses beyond its reclaimable page cache (when set).
 std::vector<MemoryLimit> memory_limits();
 
 /// Checks `bytes` against the smallest of `limit_bytes` (--max-memory; ≤ 0: none) and
