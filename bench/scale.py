@@ -18,7 +18,8 @@ a temporary directory (--keep DIR to keep them); 1e8 takes about 1.7 GB of disk.
 and resolution, with the scene's directional light and the physical model's coefficients mapped as
 bench/peer_vdb_render.py maps them (no geometry: vdb_render has none), at its default -step 1
 and -shadowstep 3 voxels: its wall time, peak memory and bytes per active voxel, interleaved with
-shaft's runs.
+shaft's first run; once a size (its time grows about as N^(2/3): shadow rays at every step),
+up to --vdb-max voxels (default 1e7).
 """
 import argparse
 import json
@@ -71,6 +72,7 @@ def main():
     ap.add_argument("--bin", default=os.path.join(ROOT, "build"))
     ap.add_argument("--keep", default="")
     ap.add_argument("--vdb-render", action="store_true", help="vdb_render beside, on the same grid")
+    ap.add_argument("--vdb-max", type=float, default=1e7, help="largest size vdb_render runs at")
     ap.add_argument("--models", default="paper,physical")
     a = ap.parse_args()
     w, h = a.res.split("x")
@@ -92,9 +94,9 @@ def main():
         file_gb = os.path.getsize(grid) / 1e9
         rows = {}
         for _ in range(a.runs):
-            if a.vdb_render:
+            if a.vdb_render and n <= a.vdb_max and "vdb_render" not in rows:  # once a size: minutes each
                 err, rss, wall = timed(vdb_render_cmd(grid, voxel, (int(w), int(h)), os.path.join(work, "vdb.exr")))
-                rows.setdefault("vdb_render", []).append((wall, float("nan"), rss, None, None))
+                rows["vdb_render"] = [(wall, float("nan"), rss, None, None)]
             for model in ["shaft" if m == "paper" else m for m in a.models.split(",")]:
                 err, rss, wall = timed([os.path.join(a.bin, "shaft-render"), os.path.join(ROOT, "grids/default_scene.json"),
                                         "--set", "volume.path=" + grid, "--set", "camera.resolution=[%s,%s]" % (w, h),
