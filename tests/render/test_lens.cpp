@@ -292,11 +292,11 @@ TEST_F(Lens, DustMovedByItsVelocityGridBlursToTheBoxProfile) {
 // and 256 spp each slice's 64 samples (its time strata) see the light at the slice centre
 // z_k = 1.025, 1.075, 1.125, 1.175. The independent computation: four closed-shutter
 // renders of the unkeyed scene with the light placed at z_k. The open render's total light
-// is their mean (the same pixels sampled, a quarter of the samples each: measured within
-// 0.1 %; tolerance 0.5 %), and per pixel too (RMS within 2 % of the peak). The light held
-// at the frame (z = 1, before lights were sampled over the shutter) is 17 % brighter. The
-// optically thin cluster's light goes as 1/z²: the total against the frame's within 2 % of
-// mean_k(1/z_k²). Slices are capped by the samples per pixel, and none are built for a
+// is their mean (the same pixels sampled, a quarter of the samples each: measured +0.03 %;
+// tolerance 0.3 %), and per pixel too (RMS measured 0.01 % of the peak; tolerance 0.3 %).
+// The light held at the frame (z = 1, before lights were sampled over the shutter) is 20 %
+// brighter. The optically thin cluster's light goes as 1/z²: the total against the frame's
+// is mean_k(1/z_k²) (measured 0.8335 against 0.8329; tolerance 0.5 %). Slices are capped by the samples per pixel, and none are built for a
 // light still over the shutter.
 TEST_F(Lens, MovingLightIsSampledOverTheShutterSlices) {
   Json doc = cluster_scene(256);
@@ -318,15 +318,15 @@ TEST_F(Lens, MovingLightIsSampledOverTheShutterSlices) {
     inv_z2 += 1 / (z * z) / 4;
   }
   const double total = moments(open).total, frame_total = moments(at_frame).total;
-  EXPECT_NEAR(total, mean_total, 0.005 * mean_total);
+  EXPECT_NEAR(total, mean_total, 0.003 * mean_total);
   EXPECT_GT(frame_total, 1.1 * total);
-  EXPECT_NEAR(total / frame_total, inv_z2, 0.02 * inv_z2);
+  EXPECT_NEAR(total / frame_total, inv_z2, 0.005 * inv_z2);
   double peak = 0, sq = 0;
   for (size_t i = 0; i < mean.size(); i += 4) {
     peak = std::max(peak, double(mean[i]));
     sq += (open.rgba[i] - mean[i]) * (open.rgba[i] - mean[i]);
   }
-  EXPECT_LT(std::sqrt(sq / double(mean.size() / 4)), 0.02 * peak);
+  EXPECT_LT(std::sqrt(sq / double(mean.size() / 4)), 0.003 * peak);
   std::printf("open %.6g, mean of the slices %.6g (%+.3f %%), at the frame %.6g; 1/z^2 ratio %.4f vs %.4f; "
               "per-pixel rms %.4f of the peak\n",
               total, mean_total, 100 * (total / mean_total - 1), frame_total, total / frame_total, inv_z2,
