@@ -53,7 +53,13 @@ class VdbSampler final : public Medium::Sampler {
     if (direction_) dinv_ = direction_->transform().baseMap()->getAffineMap()->getMat4().inverse();
   }
 
-  openvdb::Vec3d to_index(const dvec3& p) const { return inv_.transform(openvdb::Vec3d(p.x, p.y, p.z)); }
+  // inv_.transform(p) written out, OpenVDB's Vec3 × Mat4 term for term (the same bits): the
+  // compiler kept that call out of line, and every sample makes one.
+  openvdb::Vec3d to_index(const dvec3& p) const {
+    const double* m = inv_.asPointer();
+    return {p.x * m[0] + p.y * m[4] + p.z * m[8] + m[12], p.x * m[1] + p.y * m[5] + p.z * m[9] + m[13],
+            p.x * m[2] + p.y * m[6] + p.z * m[10] + m[14]};
+  }
 
   // BoxSampler's interpolation step: (b − a)·w in double, rounded to float, added to a.
   static float lerp(float a, float b, double w) { return a + float((b - a) * w); }
