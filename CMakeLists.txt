@@ -11,6 +11,14 @@ option(SHAFT_BUILD_BENCH "Build the benchmarks in bench/" ON)
 option(SHAFT_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(SHAFT_WERROR "Treat warnings as errors" OFF)
 option(SHAFT_FUZZ "Build the libFuzzer targets in tests/fuzz (needs clang)" OFF)
+# The instruction set the code may use (-march), e.g. x86-64-v2 (SSE4.2: a floor is one
+# instruction; the default preview's march takes 8 % less time, docs/render.md "Speed");
+# empty: the compiler's default (Debian's x86-64). Images are the same bits for any value:
+# no multiply-add is fused (-ffp-contract=off, which ISO C++17 mode implies already).
+set(SHAFT_ARCH "" CACHE STRING "-march for every target (empty: the compiler's default)")
+if(SHAFT_ARCH)
+  add_compile_options(-march=${SHAFT_ARCH} -ffp-contract=off)
+endif()
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
