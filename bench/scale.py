@@ -3,6 +3,7 @@
 active voxel count, both models.
 
     /usr/bin/python3 bench/scale.py [--sizes 1e6,1e7,1e8] [--runs 3] [--res 640x360] [--bin build]
+                                    [--store auto|grid|hashed|octahedral]
 
 For each size the default dust recipe (grids/default.recipe.json) is baked on its box with
 only domain.voxel_size changed so that the box holds about that many voxels; then
@@ -10,7 +11,9 @@ grids/default_scene.json renders it with the paper's model and with the physical
 (--runs times each, interleaved). Prints one table row per size and model: medians of the
 bake's and the renders' wall time, the load phase (shaft-render's "time:" line), the peak
 resident memory (/usr/bin/time -v) and bytes per active voxel, with the grid bytes held
-after loading (shaft-render's "held:" report: density, direction, tables). The grids go to
+after loading (shaft-render's "held:" report: density, direction, tables) and how the
+directions are stored (--store: the recipe's direction.store, default auto = hashed for the
+default recipe; docs/bake.md "Stored directions"). The grids go to
 a temporary directory (--keep DIR to keep them); 1e8 takes about 1.7 GB of disk.
 """
 import argparse
@@ -49,20 +52,22 @@ def main():
     ap.add_argument("--res", default="640x360")
     ap.add_argument("--bin", default=os.path.join(ROOT, "build"))
     ap.add_argument("--keep", default="")
+    ap.add_argument("--store", default="", help="direction.store for the bakes (default: the recipe's, auto)")
     a = ap.parse_args()
     w, h = a.res.split("x")
     work = a.keep or tempfile.mkdtemp(prefix="shaft_scale_")
     os.makedirs(work, exist_ok=True)
     print("| target voxels | active voxels | model | bake s / peak GB | file GB | render s (load s) | peak GB "
-          "| bytes/voxel | held: density / direction / tables MiB |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| bytes/voxel | held: density / direction / tables MiB | directions |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    store = ["--set", "direction.store=" + a.store] if a.store else []
     for n in [float(s) for s in a.sizes.split(",")]:
         voxel = (BOX_VOLUME / n) ** (1.0 / 3.0)
-        grid = os.path.join(work, "dust_%.0e.vdb" % n)
+        grid = os.path.join(work, "dust_%.0e%s.vdb" % (n, "_" + a.store if a.store else ""))
         bakes = []
         for _ in range(a.runs if not os.path.exists(grid) else 0):
             err, rss, wall = timed([os.path.join(a.bin, "shaft-bake"), os.path.join(ROOT, "grids/default.recipe.json"),
-                                    "--set", "domain.voxel_size=%.6g" % voxel, "-q", "-o", grid])
+                                    "--set", "domain.voxel_size=%.6g" % voxel, "-q", "-o", grid] + store)
             bakes.append((wall, rss))
         bake = "%.1f / %.2f" % (statistics.median(b[0] for b in bakes), statistics.median(b[1] for b in bakes) / 1e9) \
             if bakes else "(kept)"
@@ -76,16 +81,20 @@ def main():
                 load = float(re.search(r"time: load ([\d.]+) s", err).group(1))
                 voxels = int(re.search(r"grid \"density\": (\d+) active voxels", err).group(1))
                 held = re.search(r"held: density ([\d.]+ \w+), direction ([\d.]+ \w+), tables ([\d.]+ \w+)", err)
-                rows.setdefault(model, []).append((wall, load, rss, voxels, [size_bytes(held.group(i)) for i in (1, 2, 3)]))
+                dirs = re.search(r"direction grid: (.*?); particle cell", err).group(1)
+                dirs = "hashed" if dirs.startswith("hashed") else "octahedral" if "octahedral" in dirs else \
+                    "not read" if "not read" in dirs else "none" if dirs == "none" else "grid"
+                rows.setdefault(model, []).append((wall, load, rss, voxels, [size_bytes(held.group(i)) for i in (1, 2, 3)],
+                                                   dirs))
         for model, rs in rows.items():
             wall = statistics.median(r[0] for r in rs)
             load = statistics.median(r[1] for r in rs)
             rss = statistics.median(r[2] for r in rs)
             voxels = rs[0][3]
             held = rs[0][4]
-            print("| %.0e | %d | %s | %s | %.2f | %.2f (%.2f) | %.2f | %.1f | %.0f / %.0f / %.0f |" % (
+            print("| %.0e | %d | %s | %s | %.2f | %.2f (%.2f) | %.2f | %.1f | %.0f / %.0f / %.0f | %s |" % (
                 n, voxels, "paper" if model == "shaft" else model, bake, file_gb, wall, load, rss / 1e9,
-                rss / voxels, held[0] / 2**20, held[1] / 2**20, held[2] / 2**20))
+                rss / voxels, held[0] / 2**20, held[1] / 2**20, held[2] / 2**20, rs[0][5]))
         sys.stdout.flush()
         if not a.keep:
             os.remove(grid)

@@ -96,7 +96,7 @@ TEST(Bake, RadialDriverMatchesItsFormulaVoxelByVoxel) {
 
 TEST(Bake, SphereDomainActivatesExactlyTheCoveredVoxelCentres) {
   const shaft::Recipe r = recipe_from(R"({"domain": {"shape": "sphere", "center": [0.11, -0.2, 0.05],
-      "radius": 0.37, "voxel_size": 0.03}})");
+      "radius": 0.37, "voxel_size": 0.03}, "direction": {"store": "grid"}})");
   const auto grids = shaft::bake(r);
   uint64_t expected = 0;
   for (int i = -30; i <= 30; ++i)
@@ -127,7 +127,8 @@ TEST(Bake, ConeDomainCoversTheShaftAndNotTheSides) {
 }
 
 TEST(Bake, DirectionsAreUnitWithUniformSphereMoments) {
-  const shaft::Recipe r = recipe_from(R"({"domain": {"min": [0,0,0], "max": [1.27,1.27,1.27], "voxel_size": 0.02}})");
+  const shaft::Recipe r = recipe_from(R"({"domain": {"min": [0,0,0], "max": [1.27,1.27,1.27], "voxel_size": 0.02},
+      "direction": {"store": "grid"}})");
   const auto grids = shaft::bake(r);
   double m[3] = {}, s[3][3] = {};
   uint64_t n = 0;
@@ -166,10 +167,10 @@ void expect_same_grids(const shaft::BakedGrids& a, const shaft::BakedGrids& b) {
 }
 
 TEST(Bake, IdenticalForOneThreadAndAllThreads) {
-  for (const char* text : {R"({"domain": {"shape": "sphere", "radius": 0.6, "voxel_size": 0.02}})",
+  for (const char* text : {R"({"domain": {"shape": "sphere", "radius": 0.6, "voxel_size": 0.02}, "direction": {"store": "grid"}})",
                            R"({"domain": {"voxel_size": 0.05}, "density": {"drivers": [{"type": "white"},
                                {"type": "gabor", "frequency": 3, "bandwidth": 2, "impulses_per_cell": 4}]},
-                               "direction": {"model": "fibonacci", "count": 32}})"}) {
+                               "direction": {"model": "fibonacci", "count": 32, "store": "grid"}})"}) {
     const shaft::Recipe r = recipe_from(text);
     shaft::BakedGrids one, all;
     {
@@ -205,7 +206,8 @@ TEST(Bake, RefusesBeforeAllocatingWhenMemoryWouldRunOut) {
 
 TEST(Bake, MetadataAndConventionsSurviveTheFile) {
   const std::string dir = shaft_test::scratch_dir("bake-meta");
-  const shaft::Recipe r = recipe_from(R"({"seed": 7, "domain": {"voxel_size": 0.05}, "density": {"mu": 2, "sigma": 0.1}})");
+  const shaft::Recipe r = recipe_from(R"({"seed": 7, "domain": {"voxel_size": 0.05}, "density": {"mu": 2, "sigma": 0.1},
+      "direction": {"store": "grid"}})");
   const auto grids = shaft::bake(r);
   const std::string path = dir + "/m.vdb";
   shaft::write_baked(r, grids, path);
@@ -315,7 +317,7 @@ TEST(Bake, ExtremesStayFiniteAndBounded) {
       {"gabor zero frequency", R"({"domain": {"voxel_size": 0.1}, "density": {"model": "gabor", "gabor": {"frequency": 0}}})", 0, 1, 0},
       {"gabor huge contrast", R"({"domain": {"voxel_size": 0.1}, "density": {"model": "gabor", "contrast": 1e6}})", 0, 1, 0},
       {"gabor directions, tiny bandwidth", R"({"domain": {"voxel_size": 0.2}, "direction": {"model": "gabor", "gabor": {"bandwidth": 0.05}}})", 0, 1, 0},
-      {"fibonacci n = 1", R"({"domain": {"voxel_size": 0.2}, "direction": {"model": "fibonacci", "count": 1}})", 0, 1, 0},
+      {"fibonacci n = 1", R"({"domain": {"voxel_size": 0.2}, "direction": {"model": "fibonacci", "count": 1, "store": "grid"}})", 0, 1, 0},
   };
   for (const auto& c : cases) {
     const auto g = shaft::bake(recipe_from(c.recipe));

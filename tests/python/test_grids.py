@@ -30,6 +30,22 @@ def test_bake_dict_equals_bake_file():
     assert a.recipe["density"]["mu"] == 1.0 and a.recipe["seed"] == 3
 
 
+def test_hashed_directions_read_as_the_stored_grid(work):
+    """direction.store hashed (the default for still uniform/fibonacci bakes) stores no
+    direction grid; direction_array() recomputes what the grid would hold, bit for bit,
+    from the bake and from the file."""
+    for unit, model in ((0.02, "uniform"), (0.05, "uniform"), (0.04, "fibonacci")):
+        doc = {"domain": {"min": [-0.2, -0.2, -0.2], "max": [0.2, 0.2, 0.2], "unit": unit},
+               "direction": {"model": model}}
+        h = shaft.bake(doc, seed=5)
+        g = shaft.bake({**doc, "direction": {"model": model, "store": "grid"}}, seed=5)
+        box = ((-12, -12, -12), (12, 12, 12))  # one voxel beyond the dust on each side
+        assert h.has_direction and np.array_equal(h.direction_array(box), g.direction_array(box)), (unit, model)
+        h.write(work / "hashed.vdb")
+        back = shaft.read(work / "hashed.vdb")
+        assert back.has_direction and np.array_equal(back.direction_array(box), g.direction_array(box))
+
+
 def test_baker_sequence_equals_frames_baked_alone():
     """shaft.Baker carries a turbulent flow's checkpoint from frame to frame (as shaft-bake
     --frames does): every frame equals shaft.bake of that frame alone, bit for bit, and past

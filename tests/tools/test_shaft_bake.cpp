@@ -88,7 +88,10 @@ TEST(ShaftBake, BakesWithOverridesAndReportsASummary) {
   openvdb::io::File f(dir + "/d.vdb");
   f.open();
   EXPECT_TRUE(f.hasGrid("density"));
-  EXPECT_TRUE(f.hasGrid("direction"));
+  // The default recipe's uniform directions are hashed (direction.store auto): none stored,
+  // the density grid says how to recompute them.
+  EXPECT_FALSE(f.hasGrid("direction"));
+  EXPECT_EQ(f.readGridMetadata("density")->metaValue<std::string>("shaft:direction_store"), "hashed");
   EXPECT_EQ(f.getMetadata()->metaValue<double>("shaft:density.mu"), 2.0);
   EXPECT_EQ(f.getMetadata()->metaValue<int64_t>("shaft:seed"), 3);
 }

@@ -1,4 +1,5 @@
 // shaft.Grids: the density and direction grids of a bake, a .vdb file or numpy arrays.
+#include <array>
 #include <cmath>
 #include <memory>
 #include <optional>
@@ -222,9 +223,14 @@ Grids read(const std::string& path, const std::string& density_name, const std::
       second.close();
     }
     g.grids.direction = openvdb::gridPtrCast<openvdb::Vec3SGrid>(base);
-    if (!g.grids.direction)
+    const auto store = base->getMetadata<openvdb::StringMetadata>("shaft:direction_store");
+    if (!g.grids.direction && store && store->value() == octahedral::store_name())
+      g.grids.direction_octahedral = openvdb::gridPtrCast<openvdb::Int32Grid>(base);
+    if (!g.grids.direction && !g.grids.direction_octahedral)
       throw InputError(path + ": grid \"" + *direction_name + "\": expected a Vec3SGrid, found " + base->valueType() +
                        " grid");
+  } else {
+    g.grids.hashed = HashedDirections::read(*g.grids.density, path + ": grid \"" + density_name + "\"");
   }
   g.source = path;
   return g;
@@ -252,8 +258,27 @@ openvdb::CoordBBox bbox_arg(const Grids& g, const py::handle& bbox) {
   return openvdb::CoordBBox(openvdb::Coord(c[0], c[1], c[2]), openvdb::Coord(c[3], c[4], c[5]));
 }
 
+bool has_directions(const Grids& g) { return g.grids.direction || g.grids.direction_octahedral || g.grids.hashed; }
+
+// Compact directions as the renderer reads them (docs/bake.md "Stored directions"): hashed
+// ones at the active density voxels, octahedral codes decoded; zero elsewhere.
+void fill_compact(const Grids& g, const openvdb::CoordBBox& box, float* data) {
+  const auto dacc = g.grids.density->getConstAccessor();
+  std::optional<openvdb::Int32Grid::ConstAccessor> cacc;
+  if (g.grids.direction_octahedral) cacc.emplace(g.grids.direction_octahedral->getConstAccessor());
+  size_t n = 0;
+  for (int x = box.min().x(); x <= box.max().x(); ++x)
+    for (int y = box.min().y(); y <= box.max().y(); ++y)
+      for (int z = box.min().z(); z <= box.max().z(); ++z, n += 3) {
+        std::array<float, 3> d{0.f, 0.f, 0.f};
+        if (cacc) d = octahedral::decode(cacc->getValue({x, y, z}));
+        else if (dacc.isValueOn({x, y, z})) d = g.grids.hashed->at(x, y, z);
+        for (int a = 0; a < 3; ++a) data[n + size_t(a)] = d[size_t(a)];
+      }
+}
+
 py::array dense_array(const Grids& g, const py::handle& bbox, bool direction) {
-  if (direction && !g.grids.direction) raise_input_error(g.source + ": no direction grid");
+  if (direction && !has_directions(g)) raise_input_error(g.source + ": no direction grid");
   const openvdb::CoordBBox box = bbox_arg(g, bbox);
   if (box.empty()) return direction ? py::array_t<float>(std::vector<py::ssize_t>{0, 0, 0, 3}) : py::array_t<float>(std::vector<py::ssize_t>{0, 0, 0});
   const openvdb::Coord dim = box.dim();
@@ -267,7 +292,9 @@ py::array dense_array(const Grids& g, const py::handle& bbox, bool direction) {
   float* data = out.mutable_data();
   {
     py::gil_scoped_release release;
-    if (direction) {
+    if (direction && !g.grids.direction) {
+      fill_compact(g, box, data);
+    } else if (direction) {
       openvdb::tools::Dense<openvdb::Vec3s> dense(box, reinterpret_cast<openvdb::Vec3s*>(data));
       openvdb::tools::copyToDense(*g.grids.direction, dense);
     } else {
@@ -381,6 +408,7 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
         } else {
           openvdb::GridPtrVec list{g.grids.density};
           if (g.grids.direction) list.push_back(g.grids.direction);
+          if (g.grids.direction_octahedral) list.push_back(g.grids.direction_octahedral);
           write_vdb(path, list, g.file_meta, VdbCompression::kNone);
         }
       }, py::arg("path"), "Writes the grids to a .vdb file (a temporary name, then a rename), as shaft-bake writes them.")
@@ -389,9 +417,9 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
            "A dense float32 copy (nx, ny, nz) of the density over bbox ((i0, j0, k0), (i1, j1, k1)), inclusive voxel "
            "indices; default: the active voxels' bounds.")
       .def("direction_array", [](const Grids& g, const py::handle& bbox) { return dense_array(g, bbox, true); },
-           py::arg("bbox") = py::none(), "A dense float32 copy (nx, ny, nz, 3) of the direction grid over bbox.")
+           py::arg("bbox") = py::none(), "A dense float32 copy (nx, ny, nz, 3) of the directions over bbox (hashed or octahedral ones as the renderer reads them).")
       .def_property_readonly("voxel_size", [](const Grids& g) { return g.grids.density->voxelSize()[0]; })
-      .def_property_readonly("has_direction", [](const Grids& g) { return bool(g.grids.direction); })
+      .def_property_readonly("has_direction", [](const Grids& g) { return has_directions(g); })
       .def_property_readonly("active_voxels", [](const Grids& g) { return g.grids.density->activeVoxelCount(); })
       .def_property_readonly("index_bounds", [](const Grids& g) {
         const openvdb::CoordBBox b = g.grids.density->evalActiveVoxelBoundingBox();
@@ -424,7 +452,7 @@ density is 0 stay inactive. `origin` is the world position of voxel [0, 0, 0]'s 
       .def("__repr__", [](const Grids& g) {
         return "<shaft.Grids " + g.source + ": " + std::to_string(g.grids.density->activeVoxelCount()) +
                " active voxels, voxel " + std::to_string(g.grids.density->voxelSize()[0]) +
-               (g.grids.direction ? ", with direction>" : ", no direction>");
+               (has_directions(g) ? ", with direction>" : ", no direction>");
       });
 
   m.def("read", [](const py::handle& path_obj, const std::string& density, const std::optional<std::string>& direction) {

@@ -15,6 +15,7 @@
 #include "shaft/bake/flow_map.h"
 #include "shaft/bake/lognormal.h"
 #include "shaft/bake/motion.h"
+#include "shaft/bake/stored_directions.h"
 #include "shaft/core/error.h"
 #include "shaft/core/hash.h"
 #include "shaft/core/output_file.h"
@@ -27,6 +28,7 @@ namespace {
 using openvdb::Coord;
 using FloatLeaf = openvdb::FloatTree::LeafNodeType;
 using VecLeaf = openvdb::Vec3STree::LeafNodeType;
+using CodeLeaf = openvdb::Int32Tree::LeafNodeType;
 constexpr int kLeafDim = int(FloatLeaf::DIM);            // 8
 constexpr int kLeafVoxels = int(FloatLeaf::NUM_VALUES);  // 512
 constexpr int64_t kMaxIndex = int64_t(1) << 30;          // keep clear of int32 overflow
@@ -159,7 +161,11 @@ double bytes_per_leaf(const Recipe& r) {
   // Buffer plus masks, origin and node-table overhead (measured with memUsage: ~2.1 KiB
   // for a float leaf, ~6.2 KiB for a Vec3s leaf).
   double b = sizeof(float) * kLeafVoxels + 160;
-  if (r.direction.model != DirectionSpec::Model::kNone) b += 3 * sizeof(float) * kLeafVoxels + 160;
+  if (r.direction.model != DirectionSpec::Model::kNone) {
+    const DirectionSpec::Store store = effective_direction_store(r);
+    if (store == DirectionSpec::Store::kGrid) b += 3 * sizeof(float) * kLeafVoxels + 160;
+    if (store == DirectionSpec::Store::kOctahedral) b += sizeof(int32_t) * kLeafVoxels + 160;
+  }
   if (r.motion.enabled && r.motion.velocity) b += 3 * sizeof(float) * kLeafVoxels + 160;
   return b;
 }
@@ -272,11 +278,7 @@ double shape_falloff(DriverSpec::Falloff f, double t) {
 // The particle cell of voxel index i (docs/model.md "Units and spaces"): cells of `unit_voxels`
 // voxels centred on multiples of the unit, as voxels are centred on multiples of the voxel
 // size, so that unit = voxel size gives cell i for voxel i.
-int32_t cell_of(int i, double unit_voxels) {
-  // Wraps past ±2^31 cells (a unit 1e6 times finer than the voxel far from the origin):
-  // the hash then repeats, deterministically.
-  return int32_t(uint32_t(int64_t(std::floor(double(i) / unit_voxels + 0.5))));
-}
+int32_t cell_of(int i, double unit_voxels) { return particle_cell_of(i, unit_voxels); }
 
 // ---- the particle field ---------------------------------------------------------------
 // A still bake samples one continuous field at its voxel centres (docs/bake.md "The particle
@@ -291,21 +293,7 @@ struct CellAxis {
 };
 
 void cell_axis(int origin, double unit_voxels, CellAxis& a) {
-  for (int n = 0; n < kLeafDim; ++n) {
-    const double q = double(origin + n) / unit_voxels;
-    double fl = std::floor(q), f = q - fl;
-    // A voxel centre on a cell centre (to rounding: a voxel a whole multiple of the unit)
-    // takes that cell alone, so coarse bakes hold the cells' own values.
-    if (f < 1e-9) {
-      f = 0;
-    } else if (f > 1 - 1e-9) {
-      fl += 1;
-      f = 0;
-    }
-    // Wraps past ±2^31 cells like cell_of (a unit 1e6 times finer than the voxel, far out).
-    a.i0[n] = int32_t(uint32_t(int64_t(fl)));
-    a.f[n] = f;
-  }
+  for (int n = 0; n < kLeafDim; ++n) particle_cell_axis(origin + n, unit_voxels, a.i0[n], a.f[n]);
 }
 
 struct CellAxes {
@@ -896,6 +884,32 @@ void activate(LeafT& leaf, const bool* covered, int count) {
     if (covered[n]) leaf.setActiveState(n, true);
 }
 
+// The octahedral codes of a leaf's directions (direction.store octahedral): the Vec3f
+// values the grid store would hold, encoded; uncovered voxels hold "no direction".
+std::unique_ptr<CodeLeaf> direction_codes(const DirectionField& direction, bool moving, const Coord& o, double vs,
+                                          const Vec3d* at, const bool* covered, int count) {
+  std::vector<openvdb::Vec3s> v(kLeafVoxels, openvdb::Vec3s(0.0f));
+  if (moving) direction.fill_at(at, covered, v.data());
+  else direction.fill(o, vs, covered, v.data());
+  auto leaf = std::make_unique<CodeLeaf>(o, octahedral::kNone, false);
+  int32_t* codes = leaf->buffer().data();
+  for (int n = 0; n < kLeafVoxels; ++n)
+    if (covered[n]) codes[n] = octahedral::encode(v[n][0], v[n][1], v[n][2]);
+  activate(*leaf, covered, count);
+  return leaf;
+}
+
+HashedDirections hashed_directions(const Recipe& r) {
+  HashedDirections h;
+  h.model = r.direction.model == DirectionSpec::Model::kUniform ? HashedDirections::Model::kUniform
+                                                                : HashedDirections::Model::kFibonacci;
+  h.count = r.direction.count;
+  h.seed = r.seed;
+  h.unit_voxels = r.domain.unit_voxels();
+  return h;
+}
+
+
 // World points at t = 0 of the dust now (time t) at the covered voxels of the leaf at o.
 // A uniform flow is a shift, exact per voxel. Turbulence is traced (through the current
 // checkpoint `cp`, flow_map.h) at every `spacing`-th voxel of the leaf (the leaf's far faces
@@ -1040,7 +1054,10 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
   // Past 2^40 bytes the plan skipped enumeration; an explicit --max-memory above that lets it run.
   if (origins.empty()) origins = touched_leaves(index_bounds(recipe, cov), cov, vs);
   const DensityField density(recipe);
-  const bool with_direction = recipe.direction.model != DirectionSpec::Model::kNone;
+  const DirectionSpec::Store store = effective_direction_store(recipe);
+  const bool any_direction = recipe.direction.model != DirectionSpec::Model::kNone;
+  const bool with_direction = any_direction && store == DirectionSpec::Store::kGrid;
+  const bool with_codes = any_direction && store == DirectionSpec::Store::kOctahedral;
   const DirectionField direction(recipe);
   const MotionSpec& motion = recipe.motion;
   const Flow flow(motion, recipe.seed);
@@ -1056,6 +1073,7 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
 
   std::vector<std::unique_ptr<FloatLeaf>> dleaves(origins.size());
   std::vector<std::unique_ptr<VecLeaf>> vleaves(with_direction ? origins.size() : 0);
+  std::vector<std::unique_ptr<CodeLeaf>> cleaves(with_codes ? origins.size() : 0);
   std::vector<std::unique_ptr<VecLeaf>> uleaves(with_velocity ? origins.size() : 0);
   std::atomic<bool> bad_input{false};
   std::string bad_message;
@@ -1101,6 +1119,7 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
           activate(*vleaf, covered, count);
           vleaves[li] = std::move(vleaf);
         }
+        if (with_codes) cleaves[li] = direction_codes(direction, motion.enabled, o, vs, at.get(), covered, count);
         if (with_velocity) {
           auto uleaf = std::make_unique<VecLeaf>(o, openvdb::Vec3s(0.0f), false);
           openvdb::Vec3s* v = uleaf->buffer().data();
@@ -1140,6 +1159,13 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
     out.direction->setGridClass(openvdb::GRID_UNKNOWN);
     out.direction->setVectorType(openvdb::VEC_CONTRAVARIANT_RELATIVE);
   }
+  if (with_codes) {
+    out.direction_octahedral = openvdb::Int32Grid::create(octahedral::kNone);
+    out.direction_octahedral->setTransform(out.density->transform().copy());
+    out.direction_octahedral->setName(recipe.output.direction_name);
+    out.direction_octahedral->setGridClass(openvdb::GRID_UNKNOWN);
+  }
+  if (any_direction && store == DirectionSpec::Store::kHashed) out.hashed = hashed_directions(recipe);
   if (with_velocity) {
     out.velocity = openvdb::Vec3SGrid::create(openvdb::Vec3s(0.0f));
     out.velocity->setTransform(out.density->transform().copy());
@@ -1155,6 +1181,7 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
     if (!dleaves[li]) continue;
     out.density->tree().addLeaf(dleaves[li].release());
     if (with_direction) out.direction->tree().addLeaf(vleaves[li].release());
+    if (with_codes) out.direction_octahedral->tree().addLeaf(cleaves[li].release());
     if (with_velocity) out.velocity->tree().addLeaf(uleaves[li].release());
     const LeafStats& s = stats[li];
     if (st.active_voxels == 0) {
@@ -1171,7 +1198,8 @@ BakedGrids bake_frame(const Recipe& recipe, int64_t frame, BakeCarry& carry, Pro
     throw InputError(recipe.source + ": domain: covers no voxel centre at voxel_size " + std::to_string(vs));
   st.density_mean = sum / double(st.active_voxels);
   st.index_bounds = out.density->evalActiveVoxelBoundingBox();
-  st.memory_bytes = double(out.density->memUsage()) + (out.direction ? double(out.direction->memUsage()) : 0.0);
+  st.memory_bytes = double(out.density->memUsage()) + (out.direction ? double(out.direction->memUsage()) : 0.0) +
+                    (out.direction_octahedral ? double(out.direction_octahedral->memUsage()) : 0.0);
   st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
@@ -1230,6 +1258,12 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
   if (grids.direction) {
     tag(*grids.direction);
     list.push_back(grids.direction);
+  }
+  if (grids.hashed) grids.hashed->write(*grids.density);
+  if (grids.direction_octahedral) {
+    tag(*grids.direction_octahedral);
+    grids.direction_octahedral->insertMeta("shaft:direction_store", openvdb::StringMetadata(octahedral::store_name()));
+    list.push_back(grids.direction_octahedral);
   }
   if (grids.velocity) {
     tag(*grids.velocity);

@@ -188,6 +188,14 @@ const Schema<DirectionSpec>& direction_schema() {
         .when("model", {"fibonacci"});
     d.object("gabor", &DirectionSpec::gabor, gabor_schema(), "Gabor noise for the three components")
         .when("model", {"gabor"});
+    using St = DirectionSpec::Store;
+    d.choice<St>("store", &DirectionSpec::store,
+                 {{"auto", St::kAuto}, {"grid", St::kGrid}, {"hashed", St::kHashed}, {"octahedral", St::kOctahedral}},
+                 "auto",
+                 "how the file holds the directions: grid (Vec3f, 12 B/voxel), hashed (none: recomputed from seed and "
+                 "cell; still uniform/fibonacci), octahedral (2x16-bit Int32 grid, 4 B/voxel, error < 6.5e-5 rad); "
+                 "auto: hashed where it can, else grid")
+        .when("model", {"uniform", "fibonacci", "gabor"});
     return d;
   }();
   return s;
@@ -284,6 +292,13 @@ const Schema<Recipe>& root_schema() {
     // describes itself, exactly as a still recipe.
     r.optional_object("motion", &Recipe::motion, &MotionSpec::enabled, motion_schema(),
                       "dust over time: wind, settle, turbulence (docs/bake.md)");
+    r.check([](ParamReader& p, const Recipe& v) {
+      const bool hashable = v.direction.model == DirectionSpec::Model::kUniform ||
+                            v.direction.model == DirectionSpec::Model::kFibonacci;
+      if (v.direction.store == DirectionSpec::Store::kHashed && (!hashable || v.motion.enabled))
+        p.fail("direction.store", std::string("grid, octahedral or auto: hashed directions need a still bake ") +
+                                      "(no motion section) with direction.model uniform or fibonacci");
+    });
     return r;
   }();
   return s;
@@ -292,6 +307,13 @@ const Schema<Recipe>& root_schema() {
 }  // namespace
 
 const SchemaNode& recipe_schema() { return root_schema(); }
+
+DirectionSpec::Store effective_direction_store(const Recipe& r) {
+  if (r.direction.store != DirectionSpec::Store::kAuto) return r.direction.store;
+  const bool hashable =
+      r.direction.model == DirectionSpec::Model::kUniform || r.direction.model == DirectionSpec::Model::kFibonacci;
+  return hashable && !r.motion.enabled ? DirectionSpec::Store::kHashed : DirectionSpec::Store::kGrid;
+}
 
 std::vector<std::string> Recipe::inputs() const {
   std::vector<std::string> out;

@@ -184,6 +184,17 @@ void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
                        "; expected a unit vector or 0");
 }
 
+// An octahedral direction grid (direction.store octahedral): an Int32Grid that says so.
+openvdb::Int32Grid::Ptr octahedral_grid(const openvdb::GridBase::Ptr& base, const VolumeDesc& d) {
+  auto codes = openvdb::gridPtrCast<openvdb::Int32Grid>(base);
+  const auto store = base->getMetadata<openvdb::StringMetadata>("shaft:direction_store");
+  if (!codes || !store || store->value() != octahedral::store_name())
+    throw InputError(d.path + ": grid \"" + d.direction_grid + "\": expected a Vec3SGrid (or an Int32Grid with " +
+                     "metadata shaft:direction_store = \"" + octahedral::store_name() + "\"), found " +
+                     base->valueType() + " grid");
+  return codes;
+}
+
 // The particle cell shaft-bake recorded (docs/model.md "Units and spaces"), world units of the
 // file: the grid's own "shaft:unit", else the file's "shaft:domain.unit"; 0 when neither.
 double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file_meta) {
@@ -253,13 +264,13 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
     if (has_direction) {
       if (verr) std::rethrow_exception(verr);
       impl_->direction = openvdb::gridPtrCast<openvdb::Vec3SGrid>(vbase);
-      if (!impl_->direction)
-        throw InputError(desc.path + ": grid \"" + desc.direction_grid + "\": expected a Vec3SGrid, found " +
-                         vbase->valueType() + " grid");
-    } else if (need_direction && !info_.direction_in_file) {
-      throw InputError(desc.path + ": no grid named \"" + desc.direction_grid +
-                       "\" (needed by the I_s term; set model.is_gain=0 to render without it); the file holds " +
-                       type_list(file));
+      if (!impl_->direction) impl_->direction_codes = octahedral_grid(vbase, desc);
+    } else if (need_direction) {
+      impl_->hashed = HashedDirections::read(*impl_->density, desc.path + ": grid \"" + desc.density_grid + "\"");
+      if (!impl_->hashed)
+        throw InputError(desc.path + ": no grid named \"" + desc.direction_grid +
+                         "\" (needed by the I_s term; set model.is_gain=0 to render without it) and no hashed " +
+                         "directions recorded on grid \"" + desc.density_grid + "\"; the file holds " + type_list(file));
     }
   const openvdb::MetaMap::Ptr file_meta = file.getMetadata();
     const double unit = recorded_unit(*impl_->density, file_meta.get());
@@ -291,9 +302,12 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
 
   auto& dg = *impl_->density;
   if (impl_->direction) check_same_transform(dg, *impl_->direction, desc);
+  if (impl_->direction_codes) check_same_transform(dg, *impl_->direction_codes, desc);
   dg.setTransform(place(dg.transform(), desc, desc.density_grid));
   if (impl_->direction)
     impl_->direction->setTransform(place(impl_->direction->transform(), desc, desc.direction_grid));
+  if (impl_->direction_codes)
+    impl_->direction_codes->setTransform(place(impl_->direction_codes->transform(), desc, desc.direction_grid));
   impl_->voxel_size = dg.voxelSize()[0];
   if (!(impl_->voxel_size > 0) || !std::isfinite(impl_->voxel_size))
     throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": voxel size is not positive");
@@ -301,7 +315,8 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
   info_.path = desc.path;
   info_.density_grid = desc.density_grid;
   info_.direction_grid = desc.direction_grid;
-  info_.has_direction = bool(impl_->direction);
+  info_.has_direction = impl_->direction || impl_->direction_codes || impl_->hashed;
+  info_.direction_store = impl_->direction ? "grid" : impl_->direction_codes ? "octahedral" : impl_->hashed ? "hashed" : "";
   info_.has_velocity = bool(impl_->velocity);
   if (impl_->boundary) info_.boundary_falloff = impl_->boundary_falloff * impl_->voxel_size / impl_->file_voxel;
   info_.voxel_size = impl_->voxel_size;
@@ -358,7 +373,9 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
   if (direction_error) std::rethrow_exception(direction_error);
   build_direction_table(*impl_);
   info_.density_bytes = double(dg.memUsage());
-  info_.direction_bytes = impl_->direction ? double(impl_->direction->memUsage()) : 0.0;
+  info_.direction_bytes = impl_->direction         ? double(impl_->direction->memUsage())
+                          : impl_->direction_codes ? double(impl_->direction_codes->memUsage())
+                                                   : 0.0;
   info_.table_bytes = double(impl_->leaf_table.capacity() * sizeof(Impl::LeafEntry) +
                              impl_->direction_table.capacity() * sizeof(Impl::DirectionEntry) +
                              impl_->span_table.capacity()) +
@@ -375,7 +392,8 @@ Medium::~Medium() = default;
 Medium::Impl::~Impl() {
   if (std::uncaught_exceptions() == 0) return;  // the trees' own (parallel) clear
   intersector.reset();
-  for (openvdb::GridBase* g : {static_cast<openvdb::GridBase*>(density.get()), static_cast<openvdb::GridBase*>(direction.get())})
+  for (openvdb::GridBase* g : {static_cast<openvdb::GridBase*>(density.get()), static_cast<openvdb::GridBase*>(direction.get()),
+                               static_cast<openvdb::GridBase*>(direction_codes.get())})
     if (g) release_tree_serially(*g);
   if (span_mask) span_mask->tree().root().clear();
 }

@@ -10,6 +10,7 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/RayIntersector.h>
 
+#include "shaft/bake/stored_directions.h"
 #include "shaft/core/domain_shape.h"
 #include "shaft/render/medium.h"
 
@@ -22,6 +23,10 @@ struct Medium::Impl {
   ~Impl();  // on an out-of-memory path, frees the trees without allocating
   openvdb::FloatGrid::Ptr density;
   openvdb::Vec3SGrid::Ptr direction;
+  // Compact directions (docs/bake.md "Stored directions"), only without a Vec3f grid:
+  // recomputed from the density grid's metadata, or decoded from octahedral codes.
+  std::optional<HashedDirections> hashed;
+  openvdb::Int32Grid::Ptr direction_codes;
   openvdb::Vec3SGrid::Ptr velocity;          // an open shutter and a velocity grid in the file: world units/s
   openvdb::MaskGrid::Ptr span_mask;          // the dilated active topology (spans), without a span table
   std::unique_ptr<Intersector> intersector;  // its master; samplers hold shallow copies

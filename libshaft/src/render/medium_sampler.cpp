@@ -6,6 +6,7 @@
 #include <optional>
 
 #include "medium_impl.h"
+#include "shaft/bake/hashed_cache.h"
 
 namespace shaft {
 namespace {
@@ -29,6 +30,13 @@ class VdbSampler final : public Medium::Sampler {
       span_table_.flags = m.span_table.data();
       for (int i = 0; i < 3; ++i) span_table_.dim[i] = m.span_dim[i], span_table_.lo[i] = m.span_lo[i];
     }
+    if (m.hashed) {
+      hashed_ = &*m.hashed;
+      cell_cache_ = std::make_unique<CellDirectionCache>();
+    }
+    if (m.direction_codes) codes_ = std::make_unique<openvdb::Int32Grid::ConstAccessor>(m.direction_codes->getConstAccessor());
+    has_direction_ = has_direction_ || hashed_ || codes_;
+    if (m.hashed || m.direction_codes) dinv_ = inv_;  // one transform (checked on load)
     if (m.velocity) {
       velocity_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(m.velocity->getConstAccessor());
       uinv_ = m.velocity->transform().baseMap()->getAffineMap()->getMat4().inverse();
@@ -48,6 +56,7 @@ class VdbSampler final : public Medium::Sampler {
         voxel_size_(voxel_size) {
     if (master) inter_.emplace(*master);
     if (direction_) vacc_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(direction_->getConstAccessor());
+    has_direction_ = direction_ != nullptr;
     fwd_ = density.transform().baseMap()->getAffineMap()->getMat4();
     inv_ = fwd_.inverse();
     if (direction_) dinv_ = direction_->transform().baseMap()->getAffineMap()->getMat4().inverse();
@@ -144,7 +153,7 @@ class VdbSampler final : public Medium::Sampler {
   }
 
   dvec3 direction(const dvec3& p, const glm::ivec3& off) override {
-    if (!vacc_) return dvec3(0);
+    if (!has_direction_) return dvec3(0);
     // Density and direction share one transform (checked on load), so the voxel of the
     // last density lookup at p is the one this would compute.
     const dvec3 q = p == last_p_ || seconds_ == 0.0 ? p : moved(p);
@@ -169,7 +178,7 @@ class VdbSampler final : public Medium::Sampler {
   }
 
   dvec3 cell_direction(const glm::ivec3& c, double unit_voxels) override {
-    if (!vacc_) return dvec3(0);
+    if (!has_direction_) return dvec3(0);
     const openvdb::Vec3s v = direction_value(nearest(openvdb::Vec3d(c.x, c.y, c.z) * unit_voxels));
     const double len = std::sqrt(double(v[0]) * v[0] + double(v[1]) * v[1] + double(v[2]) * v[2]);
     if (!(len > 1e-6) || !std::isfinite(len)) return dvec3(0);
@@ -266,11 +275,36 @@ class VdbSampler final : public Medium::Sampler {
   // The direction grid's value at voxel c: from the direction table inside its box, else
   // through the accessor (the same value either way).
   openvdb::Vec3s direction_value(const openvdb::Coord& c) {
+    if (__builtin_expect(!vacc_, 0)) return compact_value(c);
     const size_t i = direction_table_ ? table_cell(c) : kNoCell;
     if (i == kNoCell) return vacc_->getValue(c);
     const Medium::Impl::DirectionEntry& e = direction_table_[i];
     return e.values ? e.values[openvdb::Vec3STree::LeafNodeType::coordToOffset(c)] : e.tile;
   }
+  // Hashed directions: the bake's value at an active density voxel (the grid it would have
+  // stored holds the same active voxels), zero elsewhere, as the stored grid's background.
+  openvdb::Vec3s compact_value(const openvdb::Coord& c) {
+    if (hashed_) return hashed_value(c);
+    const std::array<float, 3> d = octahedral::decode(codes_->getValue(c));
+    return openvdb::Vec3s(d[0], d[1], d[2]);
+  }
+  openvdb::Vec3s hashed_value(const openvdb::Coord& c) {
+    const size_t i = table_ ? table_cell(c) : kNoCell;
+    bool on;
+    if (i != kNoCell) {
+      const Medium::Impl::LeafEntry& e = table_[i];
+      on = e.leaf ? e.leaf->isValueOn(c) : e.tile_on;
+    } else {
+      on = dacc_.isValueOn(c);
+    }
+    if (!on) return openvdb::Vec3s(0.f);
+    const std::array<float, 3> d = hashed_direction_at(*hashed_, c.x(), c.y(), c.z(), *cell_cache_);
+    return openvdb::Vec3s(d[0], d[1], d[2]);
+  }
+  const HashedDirections* hashed_ = nullptr;
+  std::unique_ptr<CellDirectionCache> cell_cache_;  // with hashed directions
+  std::unique_ptr<openvdb::Int32Grid::ConstAccessor> codes_;
+  bool has_direction_ = false;
   const Medium::Impl::LeafEntry* table_ = nullptr;
   const Medium::Impl::DirectionEntry* direction_table_ = nullptr;
   openvdb::Coord table_lo_;

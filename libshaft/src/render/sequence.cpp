@@ -159,7 +159,9 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
     check_memory(volume_bytes, 0, o.scene_file + ": the light volume(s) of this render (" + format_bytes(volume_bytes) +
                                       ")", hint);
   }
-  const std::string direction_text = mi.has_direction       ? mi.direction_grid
+  const std::string direction_text = mi.direction_store == "hashed" ? std::string("hashed (recomputed per lookup, none stored)")
+                                     : mi.direction_store == "octahedral" ? mi.direction_grid + " (octahedral 2x16-bit codes)"
+                                     : mi.has_direction                   ? mi.direction_grid
                                      : mi.direction_in_file ? mi.direction_grid + " (not read: this model does not use it)"
                                                             : std::string("none");
   if (report)

@@ -4,11 +4,13 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <openvdb/openvdb.h>
 
 #include "shaft/bake/recipe.h"
+#include "shaft/bake/stored_directions.h"
 #include "shaft/core/domain_shape.h"
 #include "shaft/core/progress.h"
 
@@ -25,7 +27,9 @@ struct BakeStats {
 
 struct BakedGrids {
   openvdb::FloatGrid::Ptr density;
-  openvdb::Vec3SGrid::Ptr direction;  ///< null when the direction model is "none"
+  openvdb::Vec3SGrid::Ptr direction;  ///< direction.store grid; null otherwise or for model "none"
+  openvdb::Int32Grid::Ptr direction_octahedral;  ///< direction.store octahedral: 2×16-bit codes
+  std::optional<HashedDirections> hashed;       ///< direction.store hashed: recorded on the density grid
   openvdb::Vec3SGrid::Ptr velocity;   ///< motion.velocity: the flow at each voxel, world units/s
   int64_t frame = 1;                  ///< the frame baked (motion.start_frame for a still bake)
   double time = 0;                    ///< its time, seconds (0 for a still bake)

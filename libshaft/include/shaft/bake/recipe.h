@@ -91,6 +91,10 @@ struct DirectionSpec {
   Model model = Model::kUniform;
   uint32_t count = 64;  ///< Fibonacci directions
   GaborParams gabor;
+  /// How the file holds the directions (docs/bake.md "Stored directions"): kAuto is kHashed
+  /// for a still uniform or Fibonacci bake, else kGrid.
+  enum class Store { kAuto, kGrid, kHashed, kOctahedral };
+  Store store = Store::kAuto;
 };
 
 struct OutputSpec {
@@ -114,6 +118,11 @@ struct Recipe {
   /// Input files the bake reads (grid drivers), for the output-over-input check.
   std::vector<std::string> inputs() const;
 };
+
+/// The store a bake uses (direction.store with kAuto resolved): kHashed for a still uniform
+/// or Fibonacci bake, else kGrid. Meaningless for direction.model none (nothing is stored).
+DirectionSpec::Store effective_direction_store(const Recipe& r);
+
 
 /// The newest recipe format version this build reads.
 constexpr int kRecipeVersion = 1;

@@ -20,8 +20,12 @@ namespace shaft {
 /// What was loaded, for the tool's report and for checks.
 struct MediumInfo {
   std::string path, density_grid, direction_grid;
-  bool has_direction = false;      ///< the direction grid was loaded (only when the model reads it)
+  bool has_direction = false;      ///< directions were loaded (only when the model reads them)
   bool direction_in_file = false;  ///< the file holds a grid named direction_grid (loaded or not)
+  /// How the loaded directions are held (docs/bake.md "Stored directions"): "grid" (Vec3f),
+  /// "hashed" (recomputed per lookup from the density grid's metadata), "octahedral"
+  /// (2×16-bit codes); empty when none was loaded.
+  std::string direction_store;
   bool has_velocity = false;       ///< the velocity grid was loaded (an open shutter and one in the file)
   uint64_t active_voxels = 0;
   dvec3 world_min{0}, world_max{0};  ///< bounds of the active voxels (cell edges), world units

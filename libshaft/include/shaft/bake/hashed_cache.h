@@ -1,0 +1,56 @@
+// A per-thread cache of the particle cells' hashed directions for the renderer's lookups
+// (docs/bake.md "Stored directions"): the samples along a ray and their neighbour lookups
+// revisit the same cells (8 per lookup between cell centres), so each cell's hash and
+// trigonometry run about once. The values are the uncached ones bit for bit (a pure
+// function of the cell).
+#pragma once
+
+#include <array>
+#include <cstdint>
+
+#include "shaft/bake/stored_directions.h"
+#include "shaft/core/hash.h"
+
+namespace shaft {
+
+struct CellDirectionCache {
+  static constexpr unsigned kSize = 4096;  // direct-mapped; 132 KiB
+  uint64_t key[kSize];
+  std::array<double, 3> value[kSize];
+  bool valid[kSize] = {};
+};
+
+/// The direction of particle cell (i, j, k) (uniform or Fibonacci), uncached.
+std::array<double, 3> hashed_cell_direction(const HashedDirections& h, int32_t i, int32_t j, int32_t k);
+
+/// The cell's direction through `cache`: the hashes key on pack_coord(cell), so equal keys
+/// are equal directions.
+inline const std::array<double, 3>& cached_cell_direction(const HashedDirections& h, int32_t i, int32_t j, int32_t k,
+                                                          CellDirectionCache& cache) {
+  const uint64_t key = pack_coord(i, j, k);
+  const unsigned slot = unsigned(mix64(key) & (CellDirectionCache::kSize - 1));
+  if (!cache.valid[slot] || cache.key[slot] != key) {
+    cache.value[slot] = hashed_cell_direction(h, i, j, k);
+    cache.key[slot] = key;
+    cache.valid[slot] = true;
+  }
+  return cache.value[slot];
+}
+
+/// Between cell centres (uniform directions, unit ≠ voxel): HashedDirections::at through `cache`.
+std::array<float, 3> hashed_between_cells(const HashedDirections& h, int32_t x, int32_t y, int32_t z,
+                                          CellDirectionCache& cache);
+
+/// HashedDirections::at(x, y, z) through `cache`: the same floats.
+inline std::array<float, 3> hashed_direction_at(const HashedDirections& h, int32_t x, int32_t y, int32_t z,
+                                                CellDirectionCache& cache) {
+  if (h.model == HashedDirections::Model::kUniform && h.unit_voxels != 1.0) return hashed_between_cells(h, x, y, z, cache);
+  // particle_cell_of(i, 1.0) is i (floor(i + 0.5) of an integer).
+  const bool voxel = h.unit_voxels == 1.0;
+  const std::array<double, 3>& d =
+      cached_cell_direction(h, voxel ? x : particle_cell_of(x, h.unit_voxels), voxel ? y : particle_cell_of(y, h.unit_voxels),
+                            voxel ? z : particle_cell_of(z, h.unit_voxels), cache);
+  return {float(d[0]), float(d[1]), float(d[2])};
+}
+
+}  // namespace shaft
