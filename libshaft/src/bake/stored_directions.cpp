@@ -133,8 +133,11 @@ std::optional<HashedDirections> HashedDirections::read(const openvdb::MetaMap& g
 // ---- octahedral codes ---------------------------------------------------------------------
 namespace octahedral {
 namespace {
-constexpr double kLevels = 65535.0;
+// u = (q − kMid)/kMid for q in [0, 2·kMid]: 65535 levels with 0 exact; q = 65535 is never
+// written, so the all-ones word kNone is no direction's code.
+constexpr double kMid = 32767.0;
 inline double sign_of(double v) { return v < 0 ? -1.0 : 1.0; }
+inline uint32_t quantise(double u) { return uint32_t(std::lround(std::clamp(u, -1.0, 1.0) * kMid) + 32767); }
 }  // namespace
 
 int32_t encode(float x, float y, float z) {
@@ -146,16 +149,13 @@ int32_t encode(float x, float y, float z) {
     u = fu;
     v = fv;
   }
-  uint32_t qu = uint32_t(std::lround((std::clamp(u, -1.0, 1.0) + 1) * 0.5 * kLevels));
-  uint32_t qv = uint32_t(std::lround((std::clamp(v, -1.0, 1.0) + 1) * 0.5 * kLevels));
-  if (qu == 65535u && qv == 65535u) qu = qv = 0;  // the corner (1, 1) is (−1, −1): −z, not kNone
-  return int32_t((qu << 16) | qv);
+  return int32_t((quantise(u) << 16) | quantise(v));
 }
 
 std::array<float, 3> decode(int32_t code) {
   if (code == kNone) return {0.f, 0.f, 0.f};
   const uint32_t c = uint32_t(code);
-  const double u = double(c >> 16) / kLevels * 2 - 1, v = double(c & 0xffffu) / kLevels * 2 - 1;
+  const double u = (double(c >> 16) - kMid) / kMid, v = (double(c & 0xffffu) - kMid) / kMid;
   const double z = 1 - std::fabs(u) - std::fabs(v);
   double x = u, y = v;
   if (z < 0) {
@@ -166,7 +166,7 @@ std::array<float, 3> decode(int32_t code) {
   return {float(x / n), float(y / n), float(z / n)};
 }
 
-double max_error_radians() { return 3.0 * std::sqrt(2.0) / kLevels + 1e-6; }
+double max_error_radians() { return 3.0 * std::sqrt(2.0) / (2 * kMid) + 1e-6; }
 
 }  // namespace octahedral
 }  // namespace shaft

@@ -42,7 +42,7 @@ struct HashedDirections {
 
 /// Octahedral 2×16-bit direction codes (Cigolle et al. 2014, "A Survey of Efficient
 /// Representations for Independent Unit Vectors"): u, v ∈ [−1, 1] of the octahedral map,
-/// each rounded to one of 65535 levels, packed as (qu << 16) | qv into an int32.
+/// each rounded to one of 65535 levels (0 exact), packed as (qu << 16) | qv into an int32.
 namespace octahedral {
 /// The code of "no direction" (a zero vector): the grid's background and inactive voxels.
 constexpr int32_t kNone = -1;
@@ -53,9 +53,9 @@ int32_t encode(float x, float y, float z);
 /// The unit vector of a code (kNone: zero). The angular error of decode(encode(v)) against
 /// v is below max_error_radians().
 std::array<float, 3> decode(int32_t code);
-/// The analytic bound: half a level (1/65535) on each of u and v is at most √2/65535 in
+/// The analytic bound: half a level (1/65534) on each of u and v is at most √2/65534 in
 /// (u, v); the octahedral map moves p = (x, y, z) by at most √3 times that, and p/|p| turns
-/// by at most |Δp|/|p| with |p| ≥ 1/√3: 3·√2/65535 rad (6.5e-5), plus 1e-6 of float rounding.
+/// by at most |Δp|/|p| with |p| ≥ 1/√3: 3·√2/65534 rad (6.47e-5), plus 1e-6 of float rounding.
 double max_error_radians();
 }  // namespace octahedral
 
