@@ -14,10 +14,14 @@
 namespace shaft {
 
 struct CellDirectionCache {
-  static constexpr unsigned kSize = 4096;  // direct-mapped; 132 KiB
-  uint64_t key[kSize];
-  std::array<double, 3> value[kSize];
-  bool valid[kSize] = {};
+  static constexpr unsigned kSize = 4096;  // direct-mapped; 128 KiB
+  // One cache line's half per entry. pack_coord leaves the top bit 0: kEmpty is no cell's key.
+  static constexpr uint64_t kEmpty = ~uint64_t(0);
+  struct alignas(32) Entry {
+    uint64_t key = kEmpty;
+    std::array<double, 3> value;
+  };
+  Entry entry[kSize];
 };
 
 /// The direction of particle cell (i, j, k) (uniform or Fibonacci), uncached.
@@ -28,13 +32,12 @@ std::array<double, 3> hashed_cell_direction(const HashedDirections& h, int32_t i
 inline const std::array<double, 3>& cached_cell_direction(const HashedDirections& h, int32_t i, int32_t j, int32_t k,
                                                           CellDirectionCache& cache) {
   const uint64_t key = pack_coord(i, j, k);
-  const unsigned slot = unsigned(mix64(key) & (CellDirectionCache::kSize - 1));
-  if (!cache.valid[slot] || cache.key[slot] != key) {
-    cache.value[slot] = hashed_cell_direction(h, i, j, k);
-    cache.key[slot] = key;
-    cache.valid[slot] = true;
+  CellDirectionCache::Entry& e = cache.entry[mix64(key) & (CellDirectionCache::kSize - 1)];
+  if (e.key != key) {
+    e.value = hashed_cell_direction(h, i, j, k);
+    e.key = key;
   }
-  return cache.value[slot];
+  return e.value;
 }
 
 /// Between cell centres (uniform directions, unit ≠ voxel): HashedDirections::at through `cache`.
