@@ -12,7 +12,7 @@
 
 #include "shaft/bake/bake.h"
 #include "shaft/bake/recipe.h"
-#include "shaft/bake/stored_directions.h"
+#include "shaft/io/direction_store.h"
 #include "shaft/core/error.h"
 
 namespace {
@@ -102,7 +102,7 @@ TEST(StoredDirections, HashedMetadataRoundTripsThroughAFile) {
   EXPECT_FALSE(f.hasGrid("direction"));  // nothing stored
   const auto d = f.readGrid("density");
   f.close();
-  const auto h = shaft::HashedDirections::read(*d, "h.vdb");
+  const auto h = shaft::read_hashed_directions(*d, "h.vdb");
   ASSERT_TRUE(h);
   EXPECT_EQ(h->model, shaft::HashedDirections::Model::kFibonacci);
   EXPECT_EQ(h->count, 9u);
@@ -110,18 +110,18 @@ TEST(StoredDirections, HashedMetadataRoundTripsThroughAFile) {
   EXPECT_EQ(h->unit_voxels, r.domain.unit_voxels());
   // Incomplete or out-of-range entries are bad input naming the entry.
   openvdb::MetaMap m;
-  h->write(m);
+  shaft::write_hashed_directions(m, *h);
   m.removeMeta("shaft:direction_count");
   m.insertMeta("shaft:direction_count", openvdb::Int64Metadata(0));
   try {
-    shaft::HashedDirections::read(m, "x.vdb");
+    shaft::read_hashed_directions(m, "x.vdb");
     ADD_FAILURE();
   } catch (const shaft::InputError& e) {
     EXPECT_NE(std::string(e.what()).find("x.vdb: hashed directions: metadata shaft:direction_count"), std::string::npos)
         << e.what();
   }
   openvdb::MetaMap none;
-  EXPECT_FALSE(shaft::HashedDirections::read(none, "x.vdb"));  // older files: no entry
+  EXPECT_FALSE(shaft::read_hashed_directions(none, "x.vdb"));  // older files: no entry
 }
 
 TEST(StoredDirections, OctahedralErrorIsWithinItsAnalyticBound) {

@@ -10,7 +10,7 @@
 #include "render_fixtures.h"
 #include "shaft/bake/bake.h"
 #include "shaft/bake/recipe.h"
-#include "shaft/bake/stored_directions.h"
+#include "shaft/io/direction_store.h"
 #include "shaft/core/error.h"
 
 namespace {

@@ -41,6 +41,7 @@ Json cell_recipe(double voxel, double unit) {
                         {"max", {7.5 * kUnit, 7.5 * kUnit, 7.5 * kUnit}}, {"voxel_size", voxel}}},
             {"density", {{"mu", 1.2}, {"sigma", 0.6}}}};
   if (unit > 0) r["domain"]["unit"] = unit;
+  r["direction"] = {{"store", "grid"}};  // FinerVoxelsSampleTheSameField reads the stored vectors
   return r;
 }
 
@@ -407,7 +408,8 @@ TEST(SoftBoundary, AMalformedBoundaryIsAnInputErrorNamingIt) {
   openvdb::io::File in(soft);
   in.open();
   openvdb::GridPtrVec grids;
-  for (const char* name : {"density", "direction"}) grids.push_back(in.readGrid(name));
+  for (const char* name : {"density", "direction"})
+    if (in.hasGrid(name)) grids.push_back(in.readGrid(name));  // hashed directions: density alone
   in.close();
   grids[0]->insertMeta("shaft:boundary", openvdb::StringMetadata(R"({"shape": "blob", "falloff": 0.2})"));
   const std::string bad = dir + "/bad.vdb";

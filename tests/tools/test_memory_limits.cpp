@@ -115,7 +115,7 @@ TEST_F(MemoryLimits, BakeUnderAddressSpaceLimitIsExit3) {
   SKIP_UNDER_ASAN();
   const std::string out = dir_ + "/baked.vdb";
   const RunResult r = run("prlimit", "--as=629145600 -- '" + std::string(SHAFT_BAKE_EXE) +
-                                         "' --set domain.voxel_size=0.005 -q -o '" + out + "'");
+                                         "' --set domain.voxel_size=0.0035 -q -o '" + out + "'");
   EXPECT_EQ(r.exit_code, 3) << r.err;
   EXPECT_TRUE(one_error_line(r, "shaft-bake")) << r.err;
   EXPECT_FALSE(fs::exists(out));

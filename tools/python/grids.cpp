@@ -230,7 +230,7 @@ Grids read(const std::string& path, const std::string& density_name, const std::
       throw InputError(path + ": grid \"" + *direction_name + "\": expected a Vec3SGrid, found " + base->valueType() +
                        " grid");
   } else {
-    g.grids.hashed = HashedDirections::read(*g.grids.density, path + ": grid \"" + density_name + "\"");
+    g.grids.hashed = read_hashed_directions(*g.grids.density, path + ": grid \"" + density_name + "\"");
   }
   g.source = path;
   return g;

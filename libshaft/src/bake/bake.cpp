@@ -15,7 +15,7 @@
 #include "shaft/bake/flow_map.h"
 #include "shaft/bake/lognormal.h"
 #include "shaft/bake/motion.h"
-#include "shaft/bake/stored_directions.h"
+#include "shaft/io/direction_store.h"
 #include "shaft/core/error.h"
 #include "shaft/core/hash.h"
 #include "shaft/core/output_file.h"
@@ -1259,7 +1259,7 @@ void write_baked(const Recipe& recipe, const BakedGrids& grids, const std::strin
     tag(*grids.direction);
     list.push_back(grids.direction);
   }
-  if (grids.hashed) grids.hashed->write(*grids.density);
+  if (grids.hashed) write_hashed_directions(*grids.density, *grids.hashed);
   if (grids.direction_octahedral) {
     tag(*grids.direction_octahedral);
     grids.direction_octahedral->insertMeta("shaft:direction_store", openvdb::StringMetadata(octahedral::store_name()));

@@ -189,9 +189,9 @@ openvdb::Int32Grid::Ptr octahedral_grid(const openvdb::GridBase::Ptr& base, cons
   auto codes = openvdb::gridPtrCast<openvdb::Int32Grid>(base);
   const auto store = base->getMetadata<openvdb::StringMetadata>("shaft:direction_store");
   if (!codes || !store || store->value() != octahedral::store_name())
-    throw InputError(d.path + ": grid \"" + d.direction_grid + "\": expected a Vec3SGrid (or an Int32Grid with " +
-                     "metadata shaft:direction_store = \"" + octahedral::store_name() + "\"), found " +
-                     base->valueType() + " grid");
+    throw InputError(d.path + ": grid \"" + d.direction_grid + "\": expected a Vec3SGrid, found " + base->valueType() +
+                     " grid (octahedral directions: an Int32Grid with metadata shaft:direction_store = \"" +
+                     octahedral::store_name() + "\")");
   return codes;
 }
 
@@ -266,7 +266,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
       impl_->direction = openvdb::gridPtrCast<openvdb::Vec3SGrid>(vbase);
       if (!impl_->direction) impl_->direction_codes = octahedral_grid(vbase, desc);
     } else if (need_direction) {
-      impl_->hashed = HashedDirections::read(*impl_->density, desc.path + ": grid \"" + desc.density_grid + "\"");
+      impl_->hashed = read_hashed_directions(*impl_->density, desc.path + ": grid \"" + desc.density_grid + "\"");
       if (!impl_->hashed)
         throw InputError(desc.path + ": no grid named \"" + desc.direction_grid +
                          "\" (needed by the I_s term; set model.is_gain=0 to render without it) and no hashed " +

@@ -10,7 +10,7 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/RayIntersector.h>
 
-#include "shaft/bake/stored_directions.h"
+#include "shaft/io/direction_store.h"
 #include "shaft/core/domain_shape.h"
 #include "shaft/render/medium.h"
 

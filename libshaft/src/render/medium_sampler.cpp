@@ -6,7 +6,7 @@
 #include <optional>
 
 #include "medium_impl.h"
-#include "shaft/bake/hashed_cache.h"
+#include "shaft/core/hashed_cache.h"
 
 namespace shaft {
 namespace {

@@ -7,19 +7,12 @@
 #include <cstdint>
 
 #include "shaft/bake/gabor.h"
+#include "shaft/core/stored_directions.h"
 
 namespace shaft {
 
-using Vec3d = std::array<double, 3>;
-
-/// A unit vector uniform on the sphere, from the hash of (voxel, seed).
-Vec3d direction_uniform(int32_t x, int32_t y, int32_t z, uint64_t seed);
-
-/// Direction i of n spherical-Fibonacci points (equal-area, low discrepancy), i < n.
-Vec3d fibonacci_point(uint32_t i, uint32_t n);
-
-/// One of the n Fibonacci directions, picked by the hash of (voxel, seed).
-Vec3d direction_fibonacci(int32_t x, int32_t y, int32_t z, uint32_t n, uint64_t seed);
+// direction_uniform, fibonacci_point and direction_fibonacci live in core (the renderer
+// recomputes hashed directions with them): shaft/core/stored_directions.h.
 
 /// The normalised vector of three decorrelated Gabor noises (the paper's future-work
 /// proposal). Where all three vanish (measure zero), falls back to direction_uniform.

@@ -8,7 +8,7 @@
 #include <array>
 #include <cstdint>
 
-#include "shaft/bake/stored_directions.h"
+#include "shaft/core/stored_directions.h"
 #include "shaft/core/hash.h"
 
 namespace shaft {

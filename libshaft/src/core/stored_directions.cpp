@@ -1,15 +1,60 @@
 // How a bake stores the neighbour directions (docs/bake.md "Stored directions").
-#include "shaft/bake/stored_directions.h"
+#include "shaft/core/stored_directions.h"
 
 #include <algorithm>
 #include <cmath>
 
-#include "shaft/bake/directions.h"
-#include "shaft/bake/hashed_cache.h"
+#include <string>
+
+#include "shaft/core/hashed_cache.h"
 #include "shaft/core/hash.h"
 #include "shaft/core/error.h"
 
 namespace shaft {
+
+// ---- the hashed generators (paper Eq. 4, §6; docs/model.md "Direction field") ----------
+namespace {
+
+constexpr double kTwoPi = 6.283185307179586476925286766559;
+// 1/Φ² = 2 − Φ: the golden angle is 2π/Φ² (mod 2π).
+constexpr double kInvPhi2 = 0.38196601125010515179541316563436;
+
+/// The point with z = 1 − 2u and azimuth 2πv: uniform on the sphere for uniform (u, v)
+/// (Archimedes' hat-box theorem: area is uniform in z).
+Vec3d from_cylinder(double z, double cycles) {
+  const double s = std::sqrt(std::max(0.0, 1.0 - z * z));  // clamp: z may round past ±1
+  const double phi = kTwoPi * cycles;
+  return {s * std::cos(phi), s * std::sin(phi), z};
+}
+
+}  // namespace
+
+Vec3d direction_uniform(int32_t x, int32_t y, int32_t z, uint64_t seed) {
+  const uint64_t h = cell_hash(pack_coord(x, y, z), Channel::kDirection, seed);
+  const double u = unit_double(hash_words(h, 0));
+  const double v = unit_double(hash_words(h, 1));
+  return from_cylinder(1.0 - 2.0 * u, v);
+}
+
+Vec3d fibonacci_point(uint32_t i, uint32_t n) {
+  if (n == 0) throw InputError("fibonacci directions: the count n must be >= 1, got 0");
+  if (i >= n)
+    throw InputError("fibonacci directions: index " + std::to_string(i) + " out of range [0, " +
+                     std::to_string(n) + ")");
+  // z at the midpoints of n equal-area bands; azimuth advancing by the golden angle.
+  const double z = 1.0 - (2.0 * double(i) + 1.0) / double(n);
+  const double turns = double(i) * kInvPhi2;
+  return from_cylinder(z, turns - std::floor(turns));
+}
+
+Vec3d direction_fibonacci(int32_t x, int32_t y, int32_t z, uint32_t n, uint64_t seed) {
+  if (n == 0) throw InputError("fibonacci directions: the count n must be >= 1, got 0");
+  const uint64_t h = cell_hash(pack_coord(x, y, z), Channel::kDirectionFibonacci, seed);
+  // Multiply-shift: uniform on [0, n) up to a bias below n/2^32.
+  const uint32_t i = uint32_t(((h >> 32) * uint64_t(n)) >> 32);
+  return fibonacci_point(i, n);
+}
+
 
 int32_t particle_cell_of(int i, double unit_voxels) {
   return int32_t(uint32_t(int64_t(std::floor(double(i) / unit_voxels + 0.5))));
@@ -65,12 +110,6 @@ Vec3d uniform_between_cells(int32_t x, int32_t y, int32_t z, double unit_voxels,
   return len > 1e-6 ? Vec3d{g[0] / len, g[1] / len, g[2] / len} : near;
 }
 
-constexpr const char* kStore = "shaft:direction_store";
-constexpr const char* kModel = "shaft:direction_model";
-constexpr const char* kCount = "shaft:direction_count";
-constexpr const char* kSeed = "shaft:direction_seed";
-constexpr const char* kUnit = "shaft:direction_unit_voxels";
-
 }  // namespace
 
 std::array<float, 3> HashedDirections::at(int32_t x, int32_t y, int32_t z) const {
@@ -97,37 +136,6 @@ std::array<float, 3> hashed_between_cells(const HashedDirections& h, int32_t x, 
     return cached_cell_direction(h, i, j, k, cache);
   });
   return {float(d[0]), float(d[1]), float(d[2])};
-}
-
-void HashedDirections::write(openvdb::MetaMap& grid) const {
-  grid.insertMeta(kStore, openvdb::StringMetadata("hashed"));
-  grid.insertMeta(kModel, openvdb::StringMetadata(model == Model::kUniform ? "uniform" : "fibonacci"));
-  grid.insertMeta(kCount, openvdb::Int64Metadata(int64_t(count)));
-  grid.insertMeta(kSeed, openvdb::Int64Metadata(int64_t(seed)));
-  grid.insertMeta(kUnit, openvdb::DoubleMetadata(unit_voxels));
-}
-
-std::optional<HashedDirections> HashedDirections::read(const openvdb::MetaMap& grid, const std::string& where) {
-  const auto store = grid.getMetadata<openvdb::StringMetadata>(kStore);
-  if (!store || store->value() != "hashed") return std::nullopt;
-  const auto model = grid.getMetadata<openvdb::StringMetadata>(kModel);
-  const auto count = grid.getMetadata<openvdb::Int64Metadata>(kCount);
-  const auto seed = grid.getMetadata<openvdb::Int64Metadata>(kSeed);
-  const auto unit = grid.getMetadata<openvdb::DoubleMetadata>(kUnit);
-  const std::string w = where + ": hashed directions: metadata ";
-  if (!model || (model->value() != "uniform" && model->value() != "fibonacci"))
-    throw InputError(w + kModel + ": expected \"uniform\" or \"fibonacci\"");
-  if (!count || count->value() < 1 || count->value() > (int64_t(1) << 24))
-    throw InputError(w + kCount + ": expected an integer in [1, 2^24]");
-  if (!seed || seed->value() < 0) throw InputError(w + kSeed + ": expected an integer >= 0");
-  if (!unit || !(unit->value() >= 1e-6 && unit->value() <= 1e6))
-    throw InputError(w + kUnit + ": expected a number in [1e-6, 1e6]");
-  HashedDirections h;
-  h.model = model->value() == "uniform" ? Model::kUniform : Model::kFibonacci;
-  h.count = uint32_t(count->value());
-  h.seed = uint64_t(seed->value());
-  h.unit_voxels = unit->value();
-  return h;
 }
 
 // ---- octahedral codes ---------------------------------------------------------------------

@@ -5,12 +5,19 @@
 
 #include <array>
 #include <cstdint>
-#include <optional>
-#include <string>
-
-#include <openvdb/openvdb.h>
 
 namespace shaft {
+
+using Vec3d = std::array<double, 3>;
+
+/// A unit vector uniform on the sphere, from the hash of (voxel, seed).
+Vec3d direction_uniform(int32_t x, int32_t y, int32_t z, uint64_t seed);
+
+/// Direction i of n spherical-Fibonacci points (equal-area, low discrepancy), i < n.
+Vec3d fibonacci_point(uint32_t i, uint32_t n);
+
+/// One of the n Fibonacci directions, picked by the hash of (voxel, seed).
+Vec3d direction_fibonacci(int32_t x, int32_t y, int32_t z, uint32_t n, uint64_t seed);
 
 /// The particle cell of voxel index i (docs/model.md "Units and spaces"): cells of
 /// `unit_voxels` voxels centred on multiples of the unit; unit = voxel size gives cell i.
@@ -23,7 +30,8 @@ void particle_cell_axis(int i, double unit_voxels, int32_t& i0, double& f);
 
 /// The directions of a still uniform or Fibonacci bake, recomputed per voxel: exactly the
 /// float vector shaft-bake would store in the direction grid at that voxel (the same
-/// arithmetic), for an active voxel. Recorded on the density grid as metadata.
+/// arithmetic), for an active voxel. Recorded on the density grid as metadata
+/// (io/direction_store.h).
 struct HashedDirections {
   enum class Model { kUniform, kFibonacci };
   Model model = Model::kUniform;
@@ -32,12 +40,6 @@ struct HashedDirections {
   double unit_voxels = 1;   ///< particle cell / voxel size of the file's grid
 
   std::array<float, 3> at(int32_t x, int32_t y, int32_t z) const;
-
-  /// The metadata entries (shaft:direction_store = "hashed", model, count, seed, unit).
-  void write(openvdb::MetaMap& grid) const;
-  /// From a grid's metadata: nullopt without shaft:direction_store = "hashed"; throws
-  /// InputError (naming `where` and the entry) when the entries are incomplete or out of range.
-  static std::optional<HashedDirections> read(const openvdb::MetaMap& grid, const std::string& where);
 };
 
 /// Octahedral 2×16-bit direction codes (Cigolle et al. 2014, "A Survey of Efficient
