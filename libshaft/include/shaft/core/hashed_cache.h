@@ -6,6 +6,7 @@
 #pragma once
 
 #include <array>
+#include <climits>
 #include <cstdint>
 
 #include "shaft/core/stored_directions.h"
@@ -22,6 +23,15 @@ struct CellDirectionCache {
     std::array<double, 3> value;
   };
   Entry entry[kSize];
+  // Between cell centres, the voxels' own (interpolated) directions too: a lookup there
+  // reads 8 cells, and neighbouring rays revisit the voxel. Empty: x = INT32_MIN, outside
+  // any bake's index range (2^30).
+  static constexpr unsigned kVoxels = 4096;  // direct-mapped; 96 KiB
+  struct VoxelEntry {
+    int32_t x = INT32_MIN, y = 0, z = 0;
+    std::array<float, 3> value;
+  };
+  VoxelEntry voxel[kVoxels];
 };
 
 /// The direction of particle cell (i, j, k) (uniform or Fibonacci), uncached.
@@ -47,7 +57,17 @@ std::array<float, 3> hashed_between_cells(const HashedDirections& h, int32_t x, 
 /// HashedDirections::at(x, y, z) through `cache`: the same floats.
 inline std::array<float, 3> hashed_direction_at(const HashedDirections& h, int32_t x, int32_t y, int32_t z,
                                                 CellDirectionCache& cache) {
-  if (h.model == HashedDirections::Model::kUniform && h.unit_voxels != 1.0) return hashed_between_cells(h, x, y, z, cache);
+  if (h.model == HashedDirections::Model::kUniform && h.unit_voxels != 1.0) {
+    const uint64_t k = mix64((uint64_t(uint32_t(x)) | (uint64_t(uint32_t(y)) << 32)) ^ mix64(uint64_t(uint32_t(z))));
+    CellDirectionCache::VoxelEntry& e = cache.voxel[k & (CellDirectionCache::kVoxels - 1)];
+    if (e.x != x || e.y != y || e.z != z) {
+      e.value = hashed_between_cells(h, x, y, z, cache);
+      e.x = x;
+      e.y = y;
+      e.z = z;
+    }
+    return e.value;
+  }
   // particle_cell_of(i, 1.0) is i (floor(i + 0.5) of an integer).
   const bool voxel = h.unit_voxels == 1.0;
   const std::array<double, 3>& d =
