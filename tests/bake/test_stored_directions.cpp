@@ -67,11 +67,25 @@ TEST(StoredDirections, HashedIsTheBakedGridBitForBit) {
   }
 }
 
-TEST(StoredDirections, AutoIsHashedWhereItCanBe) {
+TEST(StoredDirections, AutoIsHashedWhereItCanBeForALargeDomain) {
   using St = shaft::DirectionSpec::Store;
-  EXPECT_EQ(shaft::effective_direction_store(recipe_from(box_recipe(0.02, R"({"model": "uniform"})"))), St::kHashed);
-  EXPECT_EQ(shaft::effective_direction_store(recipe_from(box_recipe(0.02, R"({"model": "fibonacci"})"))), St::kHashed);
-  EXPECT_EQ(shaft::effective_direction_store(recipe_from(box_recipe(0.02, R"({"model": "gabor"})"))), St::kGrid);
+  // A large box (4 x 3 x 2.6 at voxel 0.005: 2.5e8 voxels) hashes; the small test box keeps
+  // the grid (faster lookups, the same bits), as does anything not hashable.
+  const auto large = [](const std::string& direction) {
+    return recipe_from(R"({"domain": {"min": [-2, -1.5, 0], "max": [2, 1.5, 2.6], "voxel_size": 0.005},
+                           "direction": )" + direction + "}");
+  };
+  EXPECT_GT(shaft::domain_bound_voxels(large(R"({"model": "uniform"})").domain), shaft::kAutoHashedVoxels);
+  EXPECT_EQ(shaft::effective_direction_store(large(R"({"model": "uniform"})")), St::kHashed);
+  EXPECT_EQ(shaft::effective_direction_store(large(R"({"model": "fibonacci"})")), St::kHashed);
+  EXPECT_EQ(shaft::effective_direction_store(large(R"({"model": "gabor"})")), St::kGrid);
+  EXPECT_EQ(shaft::effective_direction_store(recipe_from(box_recipe(0.02, R"({"model": "uniform"})"))), St::kGrid);
+  EXPECT_EQ(shaft::effective_direction_store(recipe_from(box_recipe(0.02, R"({"model": "uniform", "store": "hashed"})"))),
+            St::kHashed);
+  // The bounding box of a sphere: (2r / voxel)^3.
+  const shaft::Recipe sphere = recipe_from(R"({"domain": {"shape": "sphere", "center": [0, 0, 0], "radius": 1,
+                                                          "voxel_size": 0.01}})");
+  EXPECT_NEAR(shaft::domain_bound_voxels(sphere.domain), 8e6, 1.0);
   shaft::Recipe moving = recipe_from(R"({"domain": {"min": [0,0,0], "max": [0.2,0.2,0.2], "voxel_size": 0.02},
                                          "motion": {"wind": [0.1, 0, 0]}})");
   EXPECT_EQ(shaft::effective_direction_store(moving), St::kGrid);
@@ -93,7 +107,7 @@ TEST(StoredDirections, HashedMetadataRoundTripsThroughAFile) {
   const std::string dir = std::string(SHAFT_BUILD_DIR) + "/test_output/StoredDirections.metadata";
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
-  const shaft::Recipe r = recipe_from(box_recipe(0.05, R"({"model": "fibonacci", "count": 9})"));
+  const shaft::Recipe r = recipe_from(box_recipe(0.05, R"({"model": "fibonacci", "count": 9, "store": "hashed"})"));
   const auto grids = shaft::bake(r);
   ASSERT_TRUE(grids.hashed);
   shaft::write_baked(r, grids, dir + "/h.vdb");

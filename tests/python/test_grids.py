@@ -31,13 +31,13 @@ def test_bake_dict_equals_bake_file():
 
 
 def test_hashed_directions_read_as_the_stored_grid(work):
-    """direction.store hashed (the default for still uniform/fibonacci bakes) stores no
+    """direction.store hashed (auto's choice for large still uniform/fibonacci bakes) stores no
     direction grid; direction_array() recomputes what the grid would hold, bit for bit,
     from the bake and from the file."""
     for unit, model in ((0.02, "uniform"), (0.05, "uniform"), (0.04, "fibonacci")):
         doc = {"domain": {"min": [-0.2, -0.2, -0.2], "max": [0.2, 0.2, 0.2], "unit": unit},
                "direction": {"model": model}}
-        h = shaft.bake(doc, seed=5)
+        h = shaft.bake({**doc, "direction": {"model": model, "store": "hashed"}}, seed=5)
         g = shaft.bake({**doc, "direction": {"model": model, "store": "grid"}}, seed=5)
         box = ((-12, -12, -12), (12, 12, 12))  # one voxel beyond the dust on each side
         assert h.has_direction and np.array_equal(h.direction_array(box), g.direction_array(box)), (unit, model)

@@ -98,7 +98,7 @@ TEST(CompactDirections, HashedPaperRenderIsTheStoredGridsBitForBit) {
   const std::string dir = test_dir();
   for (const double unit : {0.02, 0.05}) {
     const std::string g = bake_to(dir, "grid", dust_recipe(unit, "uniform", "grid"));
-    const std::string h = bake_to(dir, "hashed", dust_recipe(unit, "uniform", "auto"));
+    const std::string h = bake_to(dir, "hashed", dust_recipe(unit, "uniform", "hashed"));
     const Json model = {{"neighbours", 4}};
     const shaft::Frame a = render_doc(paper_scene(g, model), dir), b = render_doc(paper_scene(h, model), dir);
     ASSERT_EQ(a.rgba.size(), b.rgba.size());

@@ -88,10 +88,9 @@ TEST(ShaftBake, BakesWithOverridesAndReportsASummary) {
   openvdb::io::File f(dir + "/d.vdb");
   f.open();
   EXPECT_TRUE(f.hasGrid("density"));
-  // The default recipe's uniform directions are hashed (direction.store auto): none stored,
-  // the density grid says how to recompute them.
-  EXPECT_FALSE(f.hasGrid("direction"));
-  EXPECT_EQ(f.readGridMetadata("density")->metaValue<std::string>("shaft:direction_store"), "hashed");
+  // A small bake keeps its uniform directions as a grid (direction.store auto: hashed only
+  // above 2^23 voxels in the domain's box).
+  EXPECT_TRUE(f.hasGrid("direction"));
   EXPECT_EQ(f.getMetadata()->metaValue<double>("shaft:density.mu"), 2.0);
   EXPECT_EQ(f.getMetadata()->metaValue<int64_t>("shaft:seed"), 3);
 }

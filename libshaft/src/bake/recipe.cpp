@@ -1,5 +1,6 @@
 #include "shaft/bake/recipe.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -194,7 +195,7 @@ const Schema<DirectionSpec>& direction_schema() {
                  "auto",
                  "how the file holds the directions: grid (Vec3f, 12 B/voxel), hashed (none: recomputed from seed and "
                  "cell; still uniform/fibonacci), octahedral (2x16-bit Int32 grid, 4 B/voxel, error < 6.5e-5 rad); "
-                 "auto: hashed where it can, else grid")
+                 "auto: hashed where it can when the domain's box holds over 2^23 voxels, else grid")
         .when("model", {"uniform", "fibonacci", "gabor"});
     return d;
   }();
@@ -312,7 +313,27 @@ DirectionSpec::Store effective_direction_store(const Recipe& r) {
   if (r.direction.store != DirectionSpec::Store::kAuto) return r.direction.store;
   const bool hashable =
       r.direction.model == DirectionSpec::Model::kUniform || r.direction.model == DirectionSpec::Model::kFibonacci;
-  return hashable && !r.motion.enabled ? DirectionSpec::Store::kHashed : DirectionSpec::Store::kGrid;
+  if (!hashable || r.motion.enabled) return DirectionSpec::Store::kGrid;
+  // A small bake keeps the Vec3f grid: its 12 bytes a voxel are little, and a stored
+  // direction is cheaper to look up than a recomputed one (the same bits either way).
+  return domain_bound_voxels(r.domain) > kAutoHashedVoxels ? DirectionSpec::Store::kHashed
+                                                           : DirectionSpec::Store::kGrid;
+}
+
+double domain_bound_voxels(const DomainSpec& d) {
+  Vec3 lo = d.min, hi = d.max;
+  if (d.shape == DomainSpec::Shape::kSphere) {
+    for (int i = 0; i < 3; ++i) lo[i] = d.center[i] - d.radius, hi[i] = d.center[i] + d.radius;
+  } else if (d.shape == DomainSpec::Shape::kCone) {
+    const double r = d.length * std::tan(d.half_angle_deg * 3.14159265358979323846 / 180.0) + d.dilate_voxels * d.voxel_size;
+    for (int i = 0; i < 3; ++i) {
+      const double end = d.apex[i] + d.axis[i] * d.length;
+      lo[i] = std::min(d.apex[i], end) - r, hi[i] = std::max(d.apex[i], end) + r;
+    }
+  }
+  double n = 1;
+  for (int i = 0; i < 3; ++i) n *= std::max(0.0, hi[i] - lo[i]) / d.voxel_size;
+  return n;
 }
 
 std::vector<std::string> Recipe::inputs() const {

@@ -120,8 +120,15 @@ struct Recipe {
 };
 
 /// The store a bake uses (direction.store with kAuto resolved): kHashed for a still uniform
-/// or Fibonacci bake, else kGrid. Meaningless for direction.model none (nothing is stored).
+/// or Fibonacci bake over kAutoHashedVoxels, else kGrid. Meaningless for direction.model none (nothing is stored).
 DirectionSpec::Store effective_direction_store(const Recipe& r);
+
+/// Above this many voxels in the domain's bounding box `auto` hashes a still uniform or
+/// fibonacci bake's directions (no grid: 12 bytes a voxel saved); at or below it keeps the
+/// grid, faster to look up. 2^23 voxels: a Vec3f grid of up to 96 MiB.
+inline constexpr double kAutoHashedVoxels = double(1 << 23);
+/// Voxels in the bounding box of the domain's shape (box, sphere, cone with its margin).
+double domain_bound_voxels(const DomainSpec& d);
 
 
 /// The newest recipe format version this build reads.
