@@ -57,13 +57,19 @@ def empty_scene():
     return sc
 
 
-def diffuse(name, color):
+def bare_material(name):
+    """A node material holding only its Material Output: (material, node tree)."""
     mat = bpy.data.materials.new(name)
     mat.use_nodes = True
     nt = mat.node_tree
     for n in list(nt.nodes):
         if n.type != "OUTPUT_MATERIAL":
             nt.nodes.remove(n)
+    return mat, nt
+
+
+def diffuse(name, color):
+    mat, nt = bare_material(name)
     d = nt.nodes.new("ShaderNodeBsdfDiffuse")
     d.inputs["Color"].default_value = (color[0], color[1], color[2], 1)
     nt.links.new(d.outputs["BSDF"], nt.nodes["Material Output"].inputs["Surface"])
@@ -130,12 +136,7 @@ def volume(path, location=(0, 0, 0), scale=1.0, density=None):
     ob.location = location
     ob.scale = (scale, scale, scale)
     if density is not None:
-        mat = bpy.data.materials.new("dust")
-        mat.use_nodes = True
-        nt = mat.node_tree
-        for n in list(nt.nodes):
-            if n.type != "OUTPUT_MATERIAL":
-                nt.nodes.remove(n)
+        mat, nt = bare_material("dust")
         pv = nt.nodes.new("ShaderNodeVolumePrincipled")
         pv.name = "Principled Volume"
         pv.inputs["Density"].default_value = density

@@ -49,12 +49,7 @@ def emissive_sphere(name, centre):
     bpy.ops.mesh.primitive_uv_sphere_add(radius=HALF, location=centre, segments=24, ring_count=12)
     ob = bpy.context.active_object
     ob.name = name
-    mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
-    nt = mat.node_tree
-    for n in list(nt.nodes):
-        if n.type != "OUTPUT_MATERIAL":
-            nt.nodes.remove(n)
+    mat, nt = fx.bare_material(name)
     e = nt.nodes.new("ShaderNodeEmission")
     e.inputs["Strength"].default_value = 10.0
     nt.links.new(e.outputs["Emission"], nt.nodes["Material Output"].inputs["Surface"])
