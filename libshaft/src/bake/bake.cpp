@@ -82,30 +82,7 @@ class Coverage {
   bool contains(double x, double y, double z) const { return outside(x, y, z) <= 0.0; }
 
   // World-space bounding box of the domain.
-  void world_bounds(Vec3& lo, Vec3& hi) const {
-    switch (d_.shape) {
-      case DomainSpec::Shape::kBox:
-        lo = d_.min;
-        hi = d_.max;
-        return;
-      case DomainSpec::Shape::kSphere:
-        for (int i = 0; i < 3; ++i) {
-          lo[i] = d_.center[i] - d_.radius;
-          hi[i] = d_.center[i] + d_.radius;
-        }
-        return;
-      case DomainSpec::Shape::kCone: {
-        const double r = d_.length * tan_;
-        for (int i = 0; i < 3; ++i) {
-          const double base = d_.apex[i] + d_.axis[i] * d_.length;
-          const double ext = r * std::sqrt(std::max(0.0, 1.0 - d_.axis[i] * d_.axis[i]));
-          lo[i] = std::min(d_.apex[i], base - ext) - margin_;
-          hi[i] = std::max(d_.apex[i], base + ext) + margin_;
-        }
-        return;
-      }
-    }
-  }
+  void world_bounds(Vec3& lo, Vec3& hi) const { domain_world_bounds(d_, lo, hi); }
 
   // Volume of the domain (for the memory estimate), world units³.
   double volume() const {

@@ -320,17 +320,34 @@ DirectionSpec::Store effective_direction_store(const Recipe& r) {
                                                            : DirectionSpec::Store::kGrid;
 }
 
-double domain_bound_voxels(const DomainSpec& d) {
-  Vec3 lo = d.min, hi = d.max;
-  if (d.shape == DomainSpec::Shape::kSphere) {
-    for (int i = 0; i < 3; ++i) lo[i] = d.center[i] - d.radius, hi[i] = d.center[i] + d.radius;
-  } else if (d.shape == DomainSpec::Shape::kCone) {
-    const double r = d.length * std::tan(d.half_angle_deg * 3.14159265358979323846 / 180.0) + d.dilate_voxels * d.voxel_size;
-    for (int i = 0; i < 3; ++i) {
-      const double end = d.apex[i] + d.axis[i] * d.length;
-      lo[i] = std::min(d.apex[i], end) - r, hi[i] = std::max(d.apex[i], end) + r;
+void domain_world_bounds(const DomainSpec& d, Vec3& lo, Vec3& hi) {
+  switch (d.shape) {
+    case DomainSpec::Shape::kBox:
+      lo = d.min;
+      hi = d.max;
+      return;
+    case DomainSpec::Shape::kSphere:
+      for (int i = 0; i < 3; ++i) {
+        lo[i] = d.center[i] - d.radius;
+        hi[i] = d.center[i] + d.radius;
+      }
+      return;
+    case DomainSpec::Shape::kCone: {
+      const double r = d.length * std::tan(d.half_angle_deg * M_PI / 180.0), margin = d.dilate_voxels * d.voxel_size;
+      for (int i = 0; i < 3; ++i) {
+        const double base = d.apex[i] + d.axis[i] * d.length;
+        const double ext = r * std::sqrt(std::max(0.0, 1.0 - d.axis[i] * d.axis[i]));
+        lo[i] = std::min(d.apex[i], base - ext) - margin;
+        hi[i] = std::max(d.apex[i], base + ext) + margin;
+      }
+      return;
     }
   }
+}
+
+double domain_bound_voxels(const DomainSpec& d) {
+  Vec3 lo, hi;
+  domain_world_bounds(d, lo, hi);
   double n = 1;
   for (int i = 0; i < 3; ++i) n *= std::max(0.0, hi[i] - lo[i]) / d.voxel_size;
   return n;

@@ -127,7 +127,9 @@ DirectionSpec::Store effective_direction_store(const Recipe& r);
 /// fibonacci bake's directions (no grid: 12 bytes a voxel saved); at or below it keeps the
 /// grid, faster to look up. 2^23 voxels: a Vec3f grid of up to 96 MiB.
 inline constexpr double kAutoHashedVoxels = double(1 << 23);
-/// Voxels in the bounding box of the domain's shape (box, sphere, cone with its margin).
+/// World-space bounding box of the domain's shape (box, sphere, cone with its margin).
+void domain_world_bounds(const DomainSpec& d, Vec3& lo, Vec3& hi);
+/// Voxels in that box.
 double domain_bound_voxels(const DomainSpec& d);
 
 
