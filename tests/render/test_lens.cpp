@@ -342,6 +342,104 @@ TEST_F(Lens, MovingLightIsSampledOverTheShutterSlices) {
   EXPECT_EQ(shaft::shutter_slices(scene), 0);
 }
 
+// The cluster under a thin box occluder halfway to the light (z 0.49 to 0.51, x < 0 before
+// its translate t): the shadow's edge on the cluster's plane lies at about x = 2·t.
+Json occluder_scene(int spp) {
+  Json doc = cluster_scene(spp);
+  doc["geometry"] = Json::array(
+      {{{"type", "box"}, {"min", {-1.0, -1.0, 0.49}}, {"max", {0.0, 1.0, 0.51}}, {"visible", false}}});
+  return doc;
+}
+
+// The occluder slides: geometry.0.translate keyed x = −0.02 + 0.02·frame, so over the shutter
+// [0, 1] of frame 1 it moves from x = 0 to 0.02 and its shadow's edge sweeps from the
+// cluster's middle (x = 0) past its edge (x = 0.03). With 4 slices and 256 spp each slice's
+// 64 samples see the occluder at the slice centre t_k = 0.0025, 0.0075, 0.0125, 0.0175.
+// The independent computation: four closed renders of the unkeyed scene with the box at t_k;
+// the open render's total light is their mean (tolerance 0.5 %) and so is every pixel (RMS
+// tolerance 0.5 % of the peak). Held at the frame (t = 0, half the cluster lit) it is about
+// 2.7 times brighter: the lit fraction of the 0.06-wide cluster is (0.03 − 2t)/0.06, a mean
+// of 0.1875 over the slice centres against 0.5 at the frame (the light's 1/r² and the
+// shadow map's filtering move it a little; tolerance 15 %).
+TEST_F(Lens, MovingOccluderIsSampledOverTheShutterSlices) {
+  Json doc = occluder_scene(256);
+  doc["keys"] = {{"geometry.0.translate", Json::array({{{"frame", 0}, {"value", {-0.02, 0.0, 0.0}}},
+                                                       {{"frame", 2}, {"value", {0.02, 0.0, 0.0}}}})}};
+  const shaft::Frame at_frame = render_at(doc, 1);
+  doc["camera"]["shutter"] = {0.0, 1.0};
+  const shaft::Frame open = render_at(doc, 1);
+  expect_dark_border(open);
+  Json still = occluder_scene(256);
+  std::vector<float> mean(open.rgba.size(), 0.f);
+  double mean_total = 0, lit = 0;
+  for (int k = 0; k < 4; ++k) {
+    const double t = 0.02 * (k + 0.5) / 4;
+    still["geometry"][0]["translate"] = {t, 0.0, 0.0};
+    const shaft::Frame f = render_at(still);
+    for (size_t i = 0; i < mean.size(); ++i) mean[i] += f.rgba[i] / 4;
+    mean_total += moments(f).total / 4;
+    lit += std::max(0.0, (0.03 - 2 * t) / 0.06) / 4;
+  }
+  const double total = moments(open).total, frame_total = moments(at_frame).total;
+  EXPECT_NEAR(total, mean_total, 0.005 * mean_total);
+  EXPECT_GT(frame_total, 2.0 * total);
+  EXPECT_NEAR(total / frame_total, lit / 0.5, 0.15 * lit / 0.5);
+  double peak = 0, sq = 0;
+  for (size_t i = 0; i < mean.size(); i += 4) {
+    peak = std::max(peak, double(mean[i]));
+    sq += (open.rgba[i] - mean[i]) * (open.rgba[i] - mean[i]);
+  }
+  EXPECT_LT(std::sqrt(sq / double(mean.size() / 4)), 0.005 * peak);
+  std::printf("open %.6g, mean of the slices %.6g (%+.3f %%), at the frame %.6g; ratio %.4f vs lit fraction %.4f; "
+              "per-pixel rms %.4f of the peak\n",
+              total, mean_total, 100 * (total / mean_total - 1), frame_total, total / frame_total, lit / 0.5,
+              std::sqrt(sq / double(mean.size() / 4)) / peak);
+  shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+  shaft::apply_keys(scene, 1);
+  EXPECT_EQ(shaft::shutter_slices(scene), 4);
+  EXPECT_NEAR(shaft::geometry_at(scene, 0.5)[0].translate.x, 0.01, 1e-15);
+}
+
+// Geometry keyed but still over the shutter (its keys start at frame 2): one set of maps,
+// the closed shutter bit for bit, and the unkeyed scene with the held value too.
+TEST_F(Lens, StillGeometryKeysWithAnOpenShutterAreBitIdentical) {
+  Json doc = occluder_scene(4);
+  doc["geometry"][0]["translate"] = {0.005, 0.0, 0.0};
+  const shaft::Frame unkeyed = render_at(doc);
+  doc["keys"] = {{"geometry.0.translate", Json::array({{{"frame", 2}, {"value", {0.005, 0.0, 0.0}}},
+                                                       {{"frame", 3}, {"value", {0.03, 0.0, 0.0}}}})}};
+  doc["geometry"][0]["translate"] = {-0.5, 0.0, 0.0};  // the keys set it
+  const shaft::Frame closed = render_at(doc, 1);
+  doc["camera"]["shutter"] = {-0.5, 0.5};
+  const shaft::Frame open = render_at(doc, 1);
+  EXPECT_TRUE(identical(closed, unkeyed));
+  EXPECT_TRUE(identical(open, unkeyed));
+  shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+  shaft::apply_keys(scene, 1);
+  EXPECT_EQ(shaft::shutter_slices(scene), 0);
+}
+
+// A keyed ambient light over the shutter: lights.1.intensity = frame, shutter [0, 0.5] of
+// frame 1, so the 4 slices see the sky at 1.0625, 1.1875, 1.3125, 1.4375. A pixel that sees
+// only the visible box behind the cluster (albedo 0.5, the point light off) is
+// albedo · sky: the slices' mean, 0.5 · 1.25, where the frame's sky gives 0.5 · 1.
+TEST_F(Lens, KeyedAmbientLightIsSampledOverTheShutterSlices) {
+  Json doc = cluster_scene(8);
+  doc["lights"][0]["intensity"] = 0.0;
+  doc["lights"].push_back({{"type", "ambient"}, {"intensity", 1.0}});
+  doc["geometry"] = Json::array({{{"type", "box"}, {"min", {-1.0, 0.5, -1.0}}, {"max", {1.0, 0.6, 1.0}},
+                                  {"casts_shadow", false}}});
+  doc["keys"] = {{"lights.1.intensity", Json::array({{{"frame", 0}, {"value", 0.0}}, {{"frame", 2}, {"value", 2.0}}})}};
+  const shaft::Frame at_frame = render_at(doc, 1);
+  doc["camera"]["shutter"] = {0.0, 0.5};
+  const shaft::Frame open = render_at(doc, 1);
+  for (const size_t pixel : {size_t(0), size_t(kSize * kSize - 1), size_t(kSize * 3 + 60)}) {
+    EXPECT_FLOAT_EQ(at_frame.rgba[pixel * 4], 0.5f);
+    EXPECT_FLOAT_EQ(open.rgba[pixel * 4], 0.625f);
+    EXPECT_EQ(open.rgba[pixel * 4 + 3], 1.f);
+  }
+}
+
 // The paper model's light cache holds the light of the frame's dust per voxel: with moving
 // dust it is refused (one line naming the key), not silently wrong.
 TEST_F(Lens, LightCacheWithMovingDustIsRefused) {

@@ -65,6 +65,8 @@ TEST(Keys, BadKeysAreRefusedWithTheirPath) {
             std::string::npos);
   EXPECT_NE(keys_error(Json::parse(R"({"lights.3.intensity": [{"frame": 1, "value": 3}]})")).find("light index"),
             std::string::npos);
+  EXPECT_NE(keys_error(Json::parse(R"({"geometry.0.translate": [{"frame": 1, "value": [0, 0, 0]}]})"))
+                .find("geometry index in [0, 0)"), std::string::npos);
   EXPECT_NE(keys_error(Json::parse(R"({"fps": 0})")).find("keys.fps"), std::string::npos);
   EXPECT_NE(keys_error(Json::parse(R"({"camera.fov": [{"value": 3}]})")).find("\"frame\" and \"time\""),
             std::string::npos);
@@ -168,6 +170,68 @@ TEST(RenderFrames, CacheReusesShadowMapsUntilALightChanges) {
   EXPECT_EQ(cache.built, 2u);
   EXPECT_EQ(moved.rgba, moved_plain.rgba);
   EXPECT_NE(moved.rgba, plain.rgba);
+}
+
+// Geometry keys: a transform of an obj or box item, read back through the item's own
+// declaration (its ranges), refused with the key's path otherwise.
+TEST(Keys, GeometryKeysNameTheItemAndItsRange) {
+  auto error_of = [](const char* keys, int64_t frame) -> std::string {
+    Json doc = scene_doc("dust.vdb");
+    doc["geometry"] = Json::array({{{"type", "box"}}, {{"type", "quad"}}});
+    doc["keys"] = Json::parse(keys);
+    try {
+      shaft::Scene s = shaft::parse_scene(doc, "/tmp/s.json", "/tmp");
+      shaft::apply_keys(s, frame);
+    } catch (const shaft::InputError& e) {
+      return e.what();
+    }
+    return "(accepted)";
+  };
+  EXPECT_EQ(error_of(R"({"geometry.0.rotate": [{"frame": 1, "value": [0, 0, 90]}]})", 1), "(accepted)");
+  EXPECT_NE(error_of(R"({"geometry.1.translate": [{"frame": 1, "value": [0, 0, 1]}]})", 1)
+                .find("keys.geometry.1.translate: unknown key target; expected a transform of an obj or box item "
+                      "(geometry[1] is a quad)"),
+            std::string::npos)
+      << error_of(R"({"geometry.1.translate": [{"frame": 1, "value": [0, 0, 1]}]})", 1);
+  EXPECT_NE(error_of(R"({"geometry.0.albedo": [{"frame": 1, "value": [1, 1, 1]}]})", 1)
+                .find("geometry.N.translate, geometry.N.rotate or geometry.N.scale"),
+            std::string::npos);
+  const char* shrink = R"({"geometry.0.scale": [{"frame": 1, "value": [1, 1, 1]}, {"frame": 3, "value": [-1, 1, 1]}]})";
+  EXPECT_EQ(error_of(shrink, 1), "(accepted)");
+  const std::string e = error_of(shrink, 2);
+  EXPECT_NE(e.find("keys.geometry.0.scale at frame 2"), std::string::npos) << e;
+  EXPECT_NE(e.find("geometry[0].scale"), std::string::npos) << e;
+}
+
+// A sequence moves a keyed occluder per frame (closed shutter): each frame's EXR is the
+// single-frame render with the translate set by hand, and the frames differ (the shadow
+// maps are rebuilt for the moved box, not reused).
+TEST(RenderFrames, SequenceAppliesGeometryKeysPerFrame) {
+  const std::string dir = test_dir();
+  GridSpec g;
+  g.hi = openvdb::Coord(15);
+  write_grid(dir + "/dust.vdb", g);
+  Json doc = scene_doc("dust.vdb");
+  doc["geometry"] = Json::array({{{"type", "box"}, {"min", {0.3, 0.3, 2.5}}, {"max", {0.9, 0.9, 2.6}}}});
+  doc["keys"] = Json::parse(R"({"geometry.0.translate": [{"frame": 1, "value": [0, 0, 0]}, {"frame": 3, "value": [0.6, 0, 0]}]})");
+  std::ofstream(dir + "/scene.json") << doc.dump();
+  const auto r = shaft_test::run(SHAFT_RENDER_EXE, dir + "/scene.json -o " + dir + "/out.####.exr --frames 1-3");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::vector<std::vector<float>> frames;
+  for (int f : {1, 2, 3}) {
+    Json one = scene_doc("dust.vdb");
+    one["geometry"] = doc["geometry"];
+    one["geometry"][0]["translate"] = {0.3 * (f - 1), 0.0, 0.0};
+    const shaft::Frame ref = render_doc(one, dir);
+    const shaft::ExrImage got = shaft::read_exr(dir + "/out.000" + std::to_string(f) + ".exr");
+    const auto it = got.channels.find("R");
+    ASSERT_NE(it, got.channels.end());
+    ASSERT_EQ(it->second.size(), ref.rgba.size() / 4);
+    for (size_t i = 0; i < it->second.size(); ++i) ASSERT_EQ(it->second[i], ref.rgba[4 * i]) << "frame " << f;
+    frames.push_back(it->second);
+  }
+  EXPECT_NE(frames[0], frames[1]);
+  EXPECT_NE(frames[1], frames[2]);
 }
 
 TEST(RenderFrames, BadSequenceInputIsOneLineExitTwoAndWritesNothing) {

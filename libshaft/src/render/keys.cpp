@@ -1,5 +1,6 @@
 #include "shaft/render/keys.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <glm/geometric.hpp>
@@ -10,27 +11,83 @@
 namespace shaft {
 namespace {
 
+// The fields of a geometry item a track may key: its transform (obj and box items). Their
+// values are read back through geometry_schema(), which declares and checks them.
+const std::vector<std::string>& geometry_fields() {
+  static const std::vector<std::string> f{"translate", "rotate", "scale"};
+  return f;
+}
+
+// Splits "PREFIXN.field" into the index N (< count) and the field; false (with `why`) when
+// N is not a valid index.
+bool split_indexed(const std::string& target, const std::string& prefix, size_t count, const char* what, size_t& index,
+                   std::string& field, std::string& why) {
+  const size_t dot = target.find('.', prefix.size());
+  const std::string n = target.substr(prefix.size(), dot == std::string::npos ? std::string::npos : dot - prefix.size());
+  field = dot == std::string::npos ? "" : target.substr(dot + 1);
+  if (n.empty() || n.find_first_not_of("0123456789") != std::string::npos || n.size() > 6 || std::stoul(n) >= count) {
+    why = std::string("a") + what + " index in [0, " + std::to_string(count) + ")";
+    return false;
+  }
+  index = std::stoul(n);
+  return true;
+}
+
+// The arity of a geometry.N.field target (0 with `why` when it is not one): the field must
+// be one of geometry_fields() and apply to item N's type.
+int geometry_arity(const std::string& target, const std::vector<GeometryItem>* geometry, std::string& why) {
+  size_t index = 0;
+  std::string field;
+  if (!split_indexed(target, "geometry.", geometry ? geometry->size() : 0, " geometry", index, field, why)) return 0;
+  const auto& fields = geometry_fields();
+  if (std::find(fields.begin(), fields.end(), field) == fields.end()) {
+    why = "geometry.N.translate, geometry.N.rotate or geometry.N.scale";
+    return 0;
+  }
+  const Json item = geometry_schema().write((*geometry)[index]);
+  if (!geometry_schema().find(field)->applies(item)) {
+    why = "a transform of an obj or box item (geometry[" + std::to_string(index) + "] is a " +
+          item["type"].get<std::string>() + ")";
+    return 0;
+  }
+  return 3;
+}
+
 // The targets and their arity.
-int arity_of(const std::string& target, size_t light_count, std::string& why) {
+int arity_of(const std::string& target, size_t light_count, const std::vector<GeometryItem>* geometry,
+             std::string& why) {
   if (target == "camera.from" || target == "camera.to") return 3;
   if (target == "camera.fov") return 1;
+  if (target.compare(0, 9, "geometry.") == 0) return geometry_arity(target, geometry, why);
   const std::string prefix = "lights.";
   if (target.compare(0, prefix.size(), prefix) == 0) {
-    const size_t dot = target.find('.', prefix.size());
-    const std::string index = target.substr(prefix.size(), dot == std::string::npos ? std::string::npos : dot - prefix.size());
-    const std::string field = dot == std::string::npos ? "" : target.substr(dot + 1);
-    if (index.empty() || index.find_first_not_of("0123456789") != std::string::npos || index.size() > 6 ||
-        std::stoul(index) >= light_count) {
-      why = "a light index in [0, " + std::to_string(light_count) + ")";
-      return 0;
-    }
+    size_t index = 0;
+    std::string field;
+    if (!split_indexed(target, prefix, light_count, " light", index, field, why)) return 0;
     if (field == "intensity") return 1;
     if (field == "position" || field == "direction" || field == "color") return 3;
     why = "lights.N.intensity, lights.N.position, lights.N.direction or lights.N.color";
     return 0;
   }
-  why = "camera.from, camera.to, camera.fov or lights.N.{intensity,position,direction,color}";
+  why = "camera.from, camera.to, camera.fov, lights.N.{intensity,position,direction,color} or "
+        "geometry.N.{translate,rotate,scale}";
   return 0;
+}
+
+// Sets the field of the item a geometry.N.field track animates to v, read back through
+// geometry_schema() (its ranges and checks; `where` names the track and time in the error).
+void set_geometry(std::vector<GeometryItem>& items, const std::string& target, const std::vector<double>& v,
+                  const std::string& where) {
+  const size_t dot = target.find('.', 9);
+  const size_t index = std::stoul(target.substr(9, dot - 9));
+  for (double x : v)
+    if (!std::isfinite(x) || std::fabs(x) > 1e15)
+      throw InputError(where + ": the keyed value " + std::to_string(x) + " is not within [-1e15, 1e15]");
+  Json item = geometry_schema().write(items[index]);
+  item[target.substr(dot + 1)] = v;
+  ReadContext ctx;
+  ctx.resolve_paths = false;  // the item's path is resolved already
+  items[index] = geometry_schema().parse(ParamReader(item, where, "geometry[" + std::to_string(index) + "]"), ctx);
 }
 
 double smoothstep(double x) { return x * x * (3.0 - 2.0 * x); }
@@ -72,7 +129,7 @@ std::vector<double> KeyTrack::at(double time) const {
   return v;
 }
 
-Keys parse_keys(const Json& keys, const std::string& file, size_t light_count) {
+Keys parse_keys(const Json& keys, const std::string& file, size_t light_count, const std::vector<GeometryItem>* geometry) {
   Keys out;
   if (!keys.is_object()) throw InputError(file + ": keys: expected an object of tracks (see --help-scene)");
   auto number = [&](const std::string& where, const Json& j) {
@@ -93,7 +150,7 @@ Keys parse_keys(const Json& keys, const std::string& file, size_t light_count) {
     if (target == "fps" || target == "start_frame") continue;
     const std::string where = "keys." + target;
     std::string why;
-    const int arity = arity_of(target, light_count, why);
+    const int arity = arity_of(target, light_count, geometry, why);
     if (arity == 0) throw InputError(file + ": " + where + ": unknown key target; expected " + why);
     const Json& list = item.value();
     if (!list.is_array() || list.empty())
@@ -145,7 +202,14 @@ void document_keys(ParamDocs& docs) {
                   "[{\"frame\": F | \"time\": T, \"value\": V, \"interpolation\": \"linear\" | \"smooth\"}, ...] in "
                   "increasing order; held before the first key and after the last; TARGET: camera.from, camera.to "
                   "(vectors), camera.fov (degrees), lights.N.intensity, lights.N.position, lights.N.direction, "
-                  "lights.N.color"});
+                  "lights.N.color, geometry.N.translate, geometry.N.rotate, geometry.N.scale (vectors; obj and box items, "
+                  "as the item's own keys)"});
+}
+
+bool Keys::moves_geometry() const {
+  for (const KeyTrack& k : tracks)
+    if (k.target.compare(0, 9, "geometry.") == 0) return true;
+  return false;
 }
 
 bool Keys::moves_camera() const {
@@ -184,6 +248,16 @@ std::vector<Light> lights_at(const Scene& s, double shutter) {
   return lights;
 }
 
+std::vector<GeometryItem> geometry_at(const Scene& s, double shutter) {
+  std::vector<GeometryItem> items = s.geometry;
+  if (!s.keys.applied) return items;
+  const double t = s.keys.time_of(s.keys.frame) + shutter / s.keys.fps;
+  for (const KeyTrack& k : s.keys.tracks)
+    if (k.target.compare(0, 9, "geometry.") == 0)
+      set_geometry(items, k.target, k.at(t), s.file + ": keys." + k.target + " at shutter " + std::to_string(shutter));
+  return items;
+}
+
 void apply_keys(Scene& s, int64_t frame) {
   if (s.keys.empty()) return;
   s.keys.frame = frame;
@@ -203,6 +277,8 @@ void apply_keys(Scene& s, int64_t frame) {
     else if (k.target == "camera.fov") {
       if (!(v[0] > 0 && v[0] < 180)) throw InputError(where + ": fov " + std::to_string(v[0]) + " is not in (0, 180) degrees");
       s.camera.fov_deg = v[0];
+    } else if (k.target.compare(0, 9, "geometry.") == 0) {
+      set_geometry(s.geometry, k.target, v, where);
     } else {
       set_light(s.lights, k.target, v, where);
     }

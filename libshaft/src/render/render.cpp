@@ -22,8 +22,16 @@
 #include "shaft/render/sampler.h"
 #include "shaft/render/visibility.h"
 
+#include "rig.h"
+
 namespace shaft {
 namespace {
+
+using detail::build_lights;
+using detail::LightRig;
+using detail::rig_key;
+using detail::ShutterSlice;
+using detail::visibility_options;
 
 struct CameraFrame {
   dvec3 origin, fwd, right, up;
@@ -122,89 +130,6 @@ void check_camera_sees_volume(const Scene& scene, const MediumInfo& info) {
 
 namespace {
 
-// The lights with their shadowing, built once per render (shadow maps are rendered here).
-struct LightRig {
-  std::vector<std::unique_ptr<LightModel>> models;
-  std::vector<std::unique_ptr<Visibility>> visibility;
-  std::vector<LitLight> lit;
-};
-
-// The options every light's visibility is built with. The probe reads the medium's active
-// leaves (Sampler::spans) so that a directional light's map fits the active clusters.
-VisibilityOptions visibility_options(const Scene& scene, const Medium& medium, double eps) {
-  const MediumInfo& info = medium.info();
-  const double vs = info.voxel_size;
-  VisibilityOptions vo;
-  vo.mode = scene.render.shadow == ShadowMode::kAuto ? ShadowMode::kShadowMap : scene.render.shadow;
-  vo.map_size = scene.render.shadow_map_size;
-  vo.pcf = scene.render.shadow_pcf;
-  vo.reach = neighbour_reach(scene.model, vs, particle_unit(scene.model, info));
-  vo.dilate = vo.reach + vs;
-  vo.region_min = info.world_min - dvec3(vo.dilate);
-  vo.region_max = info.world_max + dvec3(vo.dilate);
-  vo.voxel_size = vs;
-  vo.epsilon = eps;
-  // The probe: does the ray cross an active leaf, and an active voxel (sampled every half
-  // voxel inside the leaves' spans)?
-  std::shared_ptr<Medium::Sampler> sampler = medium.make_sampler();
-  auto spans = std::make_shared<std::vector<Span>>();
-  vo.probe = [sampler, spans, vs](const dvec3& o, const dvec3& d, double tmax, bool& active_voxel) {
-    sampler->spans(o, d, 0.0, tmax, *spans);
-    bool active = false;
-    active_voxel = false;
-    for (auto it = spans->begin(); it != spans->end() && !active_voxel; ++it)
-      for (double t = it->t0; t <= it->t1 && !active_voxel; t += 0.5 * vs) {
-        sampler->density(o + t * d, false, active);
-        active_voxel = active;
-      }
-    return !spans->empty();
-  };
-  return vo;
-}
-
-LightRig build_lights(const Scene& scene, const Medium& medium, const Geometry& geometry, const VisibilityOptions& vo,
-                      Progress& progress, std::vector<std::string>& descriptions) {
-  const double vs = medium.info().voxel_size;
-  LightRig rig;
-  for (const Light& l : scene.lights) {
-    if (l.type == LightType::kAmbient) continue;  // no position, no shadow: added in render_pixel
-    rig.models.push_back(std::make_unique<LightModel>(l, 0.5 * vs));  // r_min: half a voxel
-    rig.visibility.push_back(make_visibility(geometry, *rig.models.back(), vo, progress));
-    rig.lit.push_back({rig.models.back().get(), rig.visibility.back().get()});
-    descriptions.push_back(rig.visibility.back()->describe());
-  }
-  return rig;
-}
-
-// What the shadowing of the lights depends on, as text: the scene's values declared as
-// feeding the shadows (scene_key(kFeedsShadows): every light field, the shadow options;
-// derived from the declarations, so a new light field is in the key by being declared),
-// the neighbour reach, the volume's bounds and voxel size, the ray offset and the active
-// clusters each map is fitted to (fit_key).
-std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
-                    const VisibilityOptions& vo) {
-  const MediumInfo& info = medium.info();
-  std::string k = scene_key(scene, kFeedsShadows).dump() + ";";
-  char buf[64];
-  auto num = [&](double v) {
-    std::snprintf(buf, sizeof buf, "%.17g,", v);
-    k += buf;
-  };
-  auto vec = [&](const dvec3& v) {
-    num(v.x);
-    num(v.y);
-    num(v.z);
-  };
-  num(neighbour_reach(scene.model, info.voxel_size, particle_unit(scene.model, info)));
-  vec(info.world_min);
-  vec(info.world_max);
-  num(info.voxel_size);
-  num(eps);
-  for (const Light& l : scene.lights)
-    if (l.type != LightType::kAmbient) k += ";" + fit_key(geometry, LightModel(l, 0.5 * info.voxel_size), vo);
-  return k;
-}
-
 struct ThreadData {
   std::vector<Integrator::State> states;  ///< one per shutter slice
   uint64_t hits = 0, rays = 0, bad = 0;
@@ -217,15 +142,16 @@ struct PixelContext {
   bool lens;             ///< a thin lens, or an open shutter moving something: samples draw a LensSampler
   bool dust_moves;       ///< an open shutter and a velocity grid: the sampler moves the dust per sample
   double fps;            ///< frames per second of the shutter's frames (keys.fps)
-  const Geometry& geometry;
-  /// Per shutter slice (one unless lights move during the shutter): the integrator and the
-  /// lights at the slice's time.
+  /// Per shutter slice (one unless lights or geometry move during the shutter): the
+  /// geometry, the integrator, the lights and the sky (Σ ambient colour · intensity: the
+  /// uniform sky's radiance) at the slice's time.
+  std::vector<const Geometry*> geometry;
   std::vector<const Integrator*> integrators;
   std::vector<const std::vector<LitLight>*> lights;
+  std::vector<dvec3> sky;
   double eps;
   int spp;
   uint64_t seed;
-  dvec3 sky;             ///< Σ ambient colour · intensity: the uniform sky's radiance
   dvec3 sky_medium;      ///< physical: σ_s/σ_t per channel, the medium's ambient in-scatter per unit (1 − T); else 0
 };
 
@@ -275,12 +201,12 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     double t_end = std::numeric_limits<double>::infinity();
     SurfaceHit hit;
     dvec3 s_rad(0);
-    if (c.geometry.intersect(o, d, 0.0, t_end, hit)) {
+    if (c.geometry[k]->intersect(o, d, 0.0, t_end, hit)) {
       t_end = hit.t;
       ++td.hits;
       s_rad = surface_radiance(hit, o + hit.t * d, *c.lights[k], c.eps, integrator, state, ps.jitter);
       // A uniform, unshadowed sky of radiance L: irradiance π·L, so albedo·L leaves the surface.
-      s_rad += hit.albedo * c.sky;
+      s_rad += hit.albedo * c.sky[k];
       depth += hit.t;
       coverage += 1;
     }
@@ -292,7 +218,7 @@ void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& fr
     // scale with d̄) and the unshadowed sky's in-scatter integrates the phase to 1, so
     // ∫ T σ_s L dt = L·(σ_s/σ_t)·(1 − T(t_end)) exactly.
     if (c.sky_medium.x > 0 || c.sky_medium.y > 0 || c.sky_medium.z > 0)
-      io += c.sky * (c.sky_medium * (1.0 - r.transmittance));
+      io += c.sky[k] * (c.sky_medium * (1.0 - r.transmittance));
     is += r.is;
     steps += r.steps;
   }
@@ -377,38 +303,6 @@ std::unique_ptr<Integrator> make_model(const Scene& scene, const Medium& medium,
 
 namespace {
 
-bool same_light(const Light& a, const Light& b) {
-  return a.position == b.position && a.direction == b.direction && a.color == b.color && a.intensity == b.intensity;
-}
-
-// The centre of slice k of n over the open shutter, frames from the frame.
-double slice_time(const Camera& c, int k, int n) {
-  return c.shutter_open + (k + 0.5) / n * (c.shutter_close - c.shutter_open);
-}
-
-// The lights of an open shutter with their shadowing and integrator, at one slice's time.
-struct ShutterSlice {
-  LightRig rig;
-  std::unique_ptr<Integrator> model;
-};
-
-std::vector<ShutterSlice> build_slices(const Scene& scene, const Medium& medium, const Geometry& geometry, double eps,
-                                       int n, Progress& progress, std::vector<std::string>& descriptions) {
-  std::vector<ShutterSlice> out(static_cast<size_t>(n));
-  for (int k = 0; k < n; ++k) {
-    Scene at = scene;
-    at.lights = lights_at(scene, slice_time(scene.camera, k, n));
-    VisibilityOptions vo = visibility_options(at, medium, eps);
-    vo.fit_memo = make_fit_memo();
-    std::vector<std::string> d;
-    out[size_t(k)].rig = build_lights(at, medium, geometry, vo, progress, d);
-    out[size_t(k)].model = make_integrator(at.model, at.render, medium, out[size_t(k)].rig.lit, &progress, &geometry);
-    if (k == 0)
-      for (std::string& line : d) descriptions.push_back(line + " (slice 1 of " + std::to_string(n) + " over the shutter)");
-  }
-  return out;
-}
-
 // The lights of a closed shutter (or still lights) and the integrator over them: the rig
 // kept in `cache` when its key matches (else built into the cache), or built into `own`.
 std::unique_ptr<Integrator> build_still_lights(const Scene& scene, const Medium& medium, const Geometry& geometry,
@@ -442,23 +336,6 @@ std::unique_ptr<Integrator> build_still_lights(const Scene& scene, const Medium&
 }
 
 }  // namespace
-
-int shutter_slices(const Scene& scene) {
-  const Camera& c = scene.camera;
-  if (!c.shutter_is_open() || !scene.keys.applied) return 0;
-  bool keyed = false;
-  for (const KeyTrack& k : scene.keys.tracks) keyed = keyed || k.target.compare(0, 7, "lights.") == 0;
-  if (!keyed) return 0;
-  const int n = std::min(scene.render.shutter_slices, std::max(scene.render.spp, scene.render.lens_spp));
-  // Lights keyed but still over the shutter (held keys, a track ending before the frame):
-  // one set, as for a closed shutter.
-  for (int k = 0; k < n; ++k) {
-    const std::vector<Light> l = lights_at(scene, slice_time(c, k, n));
-    for (size_t i = 0; i < l.size(); ++i)
-      if (!same_light(l[i], scene.lights[i])) return n;
-  }
-  return 0;
-}
 
 bool camera_samples_lens(const Scene& scene, bool dust_moves) {
   const Camera& c = scene.camera;
@@ -506,25 +383,35 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   // Physical model: a light volume per light (and shutter slice), sized as LightVolume will.
   const int n_slices = shutter_slices(scene);
   const double volume_bytes = estimate_light_volume_memory(scene, medium) * double(std::max(1, n_slices));
-  check_memory(estimate_frame_memory(scene, R) + volume_bytes, 0, "the frame buffers, shadow maps and light volumes",
+  // Geometry moving over the shutter: an Embree scene per slice (about 150 bytes a triangle).
+  const double geometry_bytes =
+      n_slices > 0 && detail::geometry_moves(scene, n_slices) ? 150.0 * double(geometry.triangle_count()) * n_slices : 0;
+  check_memory(estimate_frame_memory(scene, R) + volume_bytes + geometry_bytes, 0,
+               "the frame buffers, shadow maps, light volumes and moving geometry",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
   Frame frame;
   LightRig own;
   std::unique_ptr<Integrator> model;
   std::vector<ShutterSlice> slices;
-  if (n_slices > 0)  // lights moving over the shutter: their own maps per slice, not kept
-    slices = build_slices(scene, medium, geometry, eps, n_slices, progress, frame.stats.shadow);
+  if (n_slices > 0)  // lights or geometry moving over the shutter: their own maps per slice, not kept
+    slices = detail::build_slices(scene, medium, geometry, eps, n_slices, progress, frame.stats.shadow);
   else
     model = build_still_lights(scene, medium, geometry, eps, progress, cache, own, frame.stats.shadow);
+  std::vector<const Geometry*> geometries;
   std::vector<const Integrator*> integrators;
   std::vector<const std::vector<LitLight>*> lit;
+  std::vector<dvec3> sky;
   for (const ShutterSlice& sl : slices) {
+    geometries.push_back(sl.geometry ? sl.geometry.get() : &geometry);
     integrators.push_back(sl.model.get());
     lit.push_back(&sl.rig.lit);
+    sky.push_back(sl.sky);
   }
   if (model) {
+    geometries.push_back(&geometry);
     integrators.push_back(model.get());
     lit.push_back(cache ? &cache->impl->rig.lit : &own.lit);
+    sky.push_back(detail::sky_radiance(scene.lights));
   }
   const Integrator& integrator = *integrators.front();
   const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
@@ -549,16 +436,13 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   const int tiles = tiles_x * tiles_y;
   frame.stats.setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
-  dvec3 sky(0);
-  for (const Light& l : scene.lights)
-    if (l.type == LightType::kAmbient) sky += l.color * l.intensity;
   const dvec3 sigma_t = scene.model.density_scale + scene.model.absorption;
   dvec3 sky_medium(0);
   if (scene.model.kind == ModelKind::kPhysical)
     for (int k = 0; k < 3; ++k) sky_medium[k] = sigma_t[k] > 0 ? scene.model.density_scale[k] / sigma_t[k] : 0.0;
   const bool dust_moves = scene.camera.shutter_is_open() && info.has_velocity;
-  const PixelContext ctx{scene, cam, camera_samples_lens(scene, dust_moves), dust_moves, scene.keys.fps, geometry,
-                         integrators, lit, eps, samples_per_pixel(scene, dust_moves), scene.render.seed, sky, sky_medium};
+  const PixelContext ctx{scene, cam, camera_samples_lens(scene, dust_moves), dust_moves, scene.keys.fps, geometries,
+                         integrators, lit, sky, eps, samples_per_pixel(scene, dust_moves), scene.render.seed, sky_medium};
   tbb::enumerable_thread_specific<ThreadData> tls([&] {
     ThreadData td;
     for (const Integrator* i : integrators) td.states.push_back(i->make_state());

@@ -427,7 +427,7 @@ const Schema<Scene>& root_schema() {
         "keys", "object", Json(), "", "keyframed values for shaft-render --frames (docs/animation.md)",
         {{"type", "object"}},
         [](ParamReader& r, Scene& scene, const ReadContext&) {
-          if (r.has("keys")) scene.keys = parse_keys(r.json()["keys"], r.file(), scene.lights.size());
+          if (r.has("keys")) scene.keys = parse_keys(r.json()["keys"], r.file(), scene.lights.size(), &scene.geometry);
         },
         [](const Scene&) { return Json(); });
     return sc;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <ctime>
 #include <filesystem>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -330,10 +331,13 @@ void render_job(const Scene& scene, const RenderJob& o, Progress& progress, cons
     jobs.push_back(std::move(j));
   }
 
-  // Built once for the whole sequence: the Embree scene (and, process-wide, the Sun05 table).
+  // Built once for the whole sequence: the Embree scene (and, process-wide, the Sun05 table);
+  // keys that move the geometry rebuild it for each frame whose items differ.
   const auto t_geo = std::chrono::steady_clock::now();
   const Geometry geometry(scene.geometry);
   const double geometry_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_geo).count();
+  std::unique_ptr<Geometry> keyed;
+  std::string keyed_items;
   HeldExposure held;
   bool reported = false;  // the full report and the warnings: once, for the first frame rendered
   RenderCache cache;      // shadow maps: rebuilt only when a light, the bounds or the camera offset change
@@ -348,7 +352,13 @@ void render_job(const Scene& scene, const RenderJob& o, Progress& progress, cons
     if (sequence && !o.quiet)
       say(format_text("frame %lld (%zu/%zu) %s -> %s", (long long)j.frame, i + 1, jobs.size(),
                       j.scene.volume.path.c_str(), j.output.c_str()));
-    const FrameResult r = render_frame(o, j, geometry, cache, !o.quiet && !reported, !reported,
+    const std::string items = scene.keys.moves_geometry() ? j.scene.resolved.value("geometry", Json()).dump() : "";
+    if (!items.empty() && items != keyed_items) {
+      keyed.reset();
+      keyed = std::make_unique<Geometry>(j.scene.geometry);
+      keyed_items = items;
+    }
+    const FrameResult r = render_frame(o, j, keyed ? *keyed : geometry, cache, !o.quiet && !reported, !reported,
                                        sequence ? &held : nullptr, progress, say);
     reported = true;
     if (!r.skipped) times.push_back(r.seconds);

@@ -1,6 +1,7 @@
 // Keyframes (`keys` in a scene): what a shot animates — camera from/to/fov, light
-// intensity/position/direction/color — as tracks of (frame or time → value) with linear or
-// smooth (ease in/out) interpolation. shaft-render --frames evaluates them per frame.
+// intensity/position/direction/color, a geometry item's translate/rotate/scale — as tracks
+// of (frame or time → value) with linear or smooth (ease in/out) interpolation.
+// shaft-render --frames evaluates them per frame; an open shutter samples them over it.
 #pragma once
 
 #include <cstdint>
@@ -35,13 +36,19 @@ struct Keys {
   bool empty() const { return tracks.empty(); }
   /// True when a track animates the camera (camera.from, camera.to or camera.fov).
   bool moves_camera() const;
+  /// True when a track animates a geometry item's transform (geometry.N.*).
+  bool moves_geometry() const;
   double time_of(int64_t frame) const { return double(frame - start_frame) / fps; }
 };
 
-/// Parses the `keys` object of scene `file` (its `lights` count bounds light indices).
+struct GeometryItem;
+
+/// Parses the `keys` object of scene `file` (its `lights` count bounds light indices, its
+/// `geometry` items the geometry indices and which of them have a transform).
 /// Throws InputError naming the key path: unknown targets, wrong value types, keys out of
 /// order, fps ≤ 0.
-Keys parse_keys(const Json& keys, const std::string& file, size_t light_count);
+Keys parse_keys(const Json& keys, const std::string& file, size_t light_count,
+                const std::vector<GeometryItem>* geometry = nullptr);
 
 /// Reference lines for --help-scene.
 void document_keys(ParamDocs& docs);

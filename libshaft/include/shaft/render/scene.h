@@ -180,7 +180,7 @@ struct Scene {
   Json resolved;
 };
 
-/// Sets the keyed camera and light values of `frame` (keys.h) and re-resolves the scene.
+/// Sets the keyed camera, light and geometry values of `frame` (keys.h) and re-resolves the scene.
 /// Throws InputError naming the frame when a keyed value is invalid there.
 void apply_keys(Scene& scene, int64_t frame);
 
@@ -193,6 +193,11 @@ Camera camera_at(const Scene& scene, double shutter);
 /// light tracks evaluated at that fractional frame; the scene's lights when no key was
 /// applied. Throws InputError as apply_keys does for a keyed value invalid there.
 std::vector<Light> lights_at(const Scene& scene, double shutter);
+
+/// The geometry items at `shutter` frames from the frame apply_keys applied (motion blur):
+/// the geometry tracks evaluated at that fractional frame; the scene's items when no key
+/// was applied. Throws InputError as apply_keys does for a keyed value invalid there.
+std::vector<GeometryItem> geometry_at(const Scene& scene, double shutter);
 
 /// The names of the presets, coarse to fine.
 const std::vector<std::string>& preset_names();
