@@ -356,11 +356,13 @@ Json occluder_scene(int spp) {
 // cluster's middle (x = 0) past its edge (x = 0.03). With 4 slices and 256 spp each slice's
 // 64 samples see the occluder at the slice centre t_k = 0.0025, 0.0075, 0.0125, 0.0175.
 // The independent computation: four closed renders of the unkeyed scene with the box at t_k;
-// the open render's total light is their mean (tolerance 0.5 %) and so is every pixel (RMS
-// tolerance 0.5 % of the peak). Held at the frame (t = 0, half the cluster lit) it is about
-// 2.7 times brighter: the lit fraction of the 0.06-wide cluster is (0.03 − 2t)/0.06, a mean
-// of 0.1875 over the slice centres against 0.5 at the frame (the light's 1/r² and the
-// shadow map's filtering move it a little; tolerance 15 %).
+// the open render's total light is their mean and so is every pixel. Over seeds 0-5 the
+// total differed by −0.55 % to +0.29 % (σ ≈ 0.3 %: the shadow leaves few lit samples;
+// tolerance 1.2 %), the per-pixel RMS was 0.09-0.12 % of the peak (tolerance 0.5 %). Held
+// at the frame (t = 0, half the cluster lit) it is about 2.6 times brighter: the lit
+// fraction of the 0.06-wide cluster is (0.03 − 2t)/0.06, a mean of 0.1875 over the slice
+// centres against 0.5 at the frame; measured ratio 0.379-0.383 against 0.375 (the light's
+// 1/r² across the cluster and the shadow map's filtering; tolerance 5 %).
 TEST_F(Lens, MovingOccluderIsSampledOverTheShutterSlices) {
   Json doc = occluder_scene(256);
   doc["keys"] = {{"geometry.0.translate", Json::array({{{"frame", 0}, {"value", {-0.02, 0.0, 0.0}}},
@@ -381,9 +383,9 @@ TEST_F(Lens, MovingOccluderIsSampledOverTheShutterSlices) {
     lit += std::max(0.0, (0.03 - 2 * t) / 0.06) / 4;
   }
   const double total = moments(open).total, frame_total = moments(at_frame).total;
-  EXPECT_NEAR(total, mean_total, 0.005 * mean_total);
+  EXPECT_NEAR(total, mean_total, 0.012 * mean_total);
   EXPECT_GT(frame_total, 2.0 * total);
-  EXPECT_NEAR(total / frame_total, lit / 0.5, 0.15 * lit / 0.5);
+  EXPECT_NEAR(total / frame_total, lit / 0.5, 0.05 * lit / 0.5);
   double peak = 0, sq = 0;
   for (size_t i = 0; i < mean.size(); i += 4) {
     peak = std::max(peak, double(mean[i]));
