@@ -81,7 +81,17 @@ for _a in (0.05, 0.15):
     SCENES.append({"name": f"default_dof{_a:g}", "scene": "grids/default_scene.json", "model": "shaft",
                    "vdb": "grids/default_dust.vdb", "recipe": "grids/default.recipe.json", "lens": True,
                    "sets": [f"camera.aperture={_a}", "camera.focus_distance=2"]})
-SWEEPS_LENS = [("render.lens_spp", [1, 2, 4, 8, 16])]     # samples per pixel with a lens
+# Motion blur (issue 28): the shutter is a look too. The default scene's dust blown sideways
+# (the drift recipe's motion with a wind of 2.4 world units/s across the view, baked with
+# its velocity grid) under Blender's default shutter of half a frame at 24 fps: the dust
+# slides 0.05 world units (2.5 voxels) while the shutter is open. Its reference has the same
+# shutter; the samples that serve it (render.lens_spp) are swept. The paper model's light
+# cache holds still dust and is refused with moving dust: no light-cache series there.
+SCENES.append({"name": "default_shutter", "scene": "grids/default_scene.json", "model": "shaft",
+               "vdb": "WORK/default_wind.vdb", "recipe": "grids/drift.recipe.json",
+               "bake_sets": ["--velocity", "--set", "motion.wind=[0,2.4,0]"], "lens": True, "moving": True,
+               "sets": ["camera.shutter=[-0.25,0.25]"]})
+SWEEPS_LENS = [("render.lens_spp", [1, 2, 4, 8, 16])]     # samples per pixel with a lens or a shutter
 
 PRESETS = ["draft", "preview", "final"]
 CSV_FIELDS = ["scene", "model", "series", "value", "seconds_median", "seconds_all", "rel_rmse", "rel_bias",
@@ -135,7 +145,8 @@ class Study:
         vdb = vdb if os.path.isabs(vdb) else os.path.join(ROOT, vdb)
         if not os.path.exists(vdb):
             self.log(f"  baking {os.path.relpath(vdb, ROOT)} from {sc['recipe']}")
-            subprocess.run([self.bake_exe, os.path.join(ROOT, sc["recipe"]), "-o", vdb, "--quiet"], check=True)
+            subprocess.run([self.bake_exe, os.path.join(ROOT, sc["recipe"]), "-o", vdb, "--quiet"] +
+                           sc.get("bake_sets", []), check=True)
         return vdb
 
     def rebaked(self, sc, unit, voxel):
@@ -197,6 +208,8 @@ class Study:
         if scene_has_shadow_casters(os.path.join(ROOT, sc["scene"])):
             sweeps += SWEEPS_SHADOW
         sweeps += SWEEPS_SHAFT if sc["model"] == "shaft" else SWEEPS_PHYSICAL
+        if sc.get("moving"):
+            sweeps = [(k, v) for k, v in sweeps if k != "render.light_cache"]
         if sc.get("lens"):
             sweeps += SWEEPS_LENS
         # Convergence in the step alone: every other knob at the reference's values.
@@ -211,7 +224,7 @@ class Study:
                 values = QUICK_SWEEPS.get(key, values)
             for v in values:
                 yield (key, v, "preview", [f"{key}={fmt_value(v)}"])
-        if sc["model"] == "shaft":
+        if sc["model"] == "shaft" and not sc.get("moving"):
             for p in PRESETS:
                 yield ("light_cache.preset", p, p, LIGHT_CACHE_SETS)
             for v in ([1, 4] if self.args.quick else LIGHT_CACHE_SPP):

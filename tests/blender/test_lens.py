@@ -4,6 +4,7 @@ A 50 mm camera at f/2.8 focused by distance, then by a focus object (its depth a
 not its distance); the shutter at each of Cycles' three positions; a shutter beyond shaft's
 [-1, 1] frames is refused; DOF and motion blur off export a pinhole with a closed shutter
 (no keys at all: bit-identical to before). The exported scene renders with shaft-render.
+A moving occluder's world matrix becomes its item's geometry.N.translate/rotate/scale keys.
 
 Usage: blender -b --factory-startup --python tests/blender/test_lens.py -- --build BUILD
 """
@@ -20,6 +21,7 @@ import bpy  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
 from shaft_blender import exporter, importer  # noqa: E402
+from shaft_blender import keys as K  # noqa: E402
 
 A = fx.args()
 OUT = A["out"]
@@ -100,5 +102,41 @@ for k in ("aperture", "focus_distance", "shutter"):
     same = all(math.isclose(x, y, rel_tol=1e-5, abs_tol=1e-7) for x, y in zip(va, vb)) if isinstance(va, list) \
         else math.isclose(va, vb, rel_tol=1e-5)
     check(same, "export -> import -> export: camera.%s %s == %s" % (k, va, vb))
+
+# A moving occluder: its world matrix over frames 1-5 becomes keys on its item (the OBJ in
+# object space). shaft's rule (the importer's geometry_mesh: scale, rotations about X, Y, Z,
+# translate) applied to the OBJ with the keys at every frame lands on Blender's world
+# vertices; the scene renders a motion-blurred frame with shaft-render --frames.
+sc.frame_start, sc.frame_end = 1, 5
+occ = fx.box("occluder", (-0.3, -0.2, 1.4), (0.3, 0.2, 1.5), rotation=(0.1, 0.2, 0.3))
+for f in (1, 5):
+    if f == 5:
+        occ.location.x += 0.5
+        occ.rotation_euler.z += 0.6
+        occ.scale.x *= 1.5
+    for path in ("location", "rotation_euler", "scale"):
+        occ.keyframe_insert(path, frame=f)
+sc.frame_set(3)
+doc, p = export("moving")
+items = [i for i, g in enumerate(doc["geometry"]) if "occluder" in g["path"]]
+check(len(items) == 1, "the occluder is one item (%s)" % items)
+i = items[0]
+keys = doc.get("keys", {})
+want = {"geometry.%d.%s" % (i, k) for k in ("translate", "rotate", "scale")}
+check(want <= set(keys), "keys %s (%s)" % (sorted(want), sorted(keys)))
+worst = 0.0
+for f in range(1, 6):
+    sc.frame_set(f)
+    g = dict(doc["geometry"][i])
+    for k in ("translate", "rotate", "scale"):
+        g[k] = K.track_at(keys, "geometry.%d.%s" % (i, k), f)
+    verts, _ = importer.geometry_mesh(g, os.path.dirname(p))
+    mw = occ.evaluated_get(bpy.context.evaluated_depsgraph_get()).matrix_world
+    truth = sorted(tuple(mw @ v.co) for v in occ.data.vertices)
+    worst = max(worst, max(max(abs(a - b) for a, b in zip(u, w)) for u, w in zip(sorted(map(tuple, verts)), truth)))
+check(worst < 1e-5, "frames 1-5: the keyed item's vertices = Blender's world vertices (worst %.1e)" % worst)
+sc.frame_set(3)
+fx.shaft_render(A["build"], p, os.path.join(OUT, "moving.####.exr"), "--frames", "3", "--set", "render.spp=4")
+check(os.path.exists(os.path.join(OUT, "moving.0003.exr")), "the moving occluder's frame 3 renders, shutter open")
 
 fx.finish(fx.failures)

@@ -81,8 +81,8 @@ const Schema<Camera>& camera_schema() {
              Range::closed(0.0, 1e15));
     c.custom(
         "shutter", "array", Json::array({0.0, 0.0}), "frames",
-        "[open, close] around the frame (Blender: centred, length L is [-L/2, L/2]); camera keys and the "
-        "volume's velocity grid are sampled over it; equal ends: no motion blur",
+        "[open, close] around the frame (Blender: centred, length L is [-L/2, L/2]); camera, light and geometry "
+        "keys and the volume's velocity grid are sampled over it; equal ends: no motion blur",
         {{"type", "array"}, {"items", number_schema(Range::closed(-1, 1))}, {"minItems", 2}, {"maxItems", 2}},
         [](ParamReader& r, Camera& cam, const ReadContext&) {
           if (!r.has("shutter")) return;
@@ -340,8 +340,8 @@ const Schema<RenderParams>& render_schema() {
               1, 4096)
         .preset(presets(2, 4, 32, 64));
     r.integer("shutter_slices", &RenderParams::shutter_slices, 4, "",
-              "keyed lights moving over an open shutter: the times (slice centres) their shadow maps and light "
-              "volumes are built at (at most the samples per pixel); a sample sees the slice of its time",
+              "keyed lights or geometry moving over an open shutter: the times (slice centres) the geometry, shadow "
+              "maps and light volumes are built at (at most the samples per pixel); a sample sees the slice of its time",
               1, 64)
         .feeding(kFeedsShadows | kFeedsLightVolume | kFeedsLightCache);
     r.integer("seed", &RenderParams::seed, 0, "", "seed of the samples (sub-pixel positions, march jitter)", 0,

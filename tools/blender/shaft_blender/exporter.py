@@ -12,12 +12,14 @@ What is exported (docs/blender.md has every rule):
     shadow -> `casts_shadow`;
   * one volume: a Volume object (its .vdb, placement) or, failing that, a fluid domain whose
     cache is OpenVDB (the current frame's cache file, placed where the domain is);
-  * animation: when the camera or a light is animated (keyframes, drivers, constraints or an
-    animated parent), the scene's frame range is sampled at every frame (scene.frame_set)
-    and written as linear `keys` (camera.from/to/fov, lights.N.intensity/position/
-    direction/color; runs of identical values and linear stretches collapse to their ends).
-    What keys cannot hold (a camera whose roll changes, an animated resolution, spot cone
-    or light type) is refused.
+  * animation: when the camera, a light or a mesh object is animated (keyframes, drivers,
+    constraints or an animated parent), the scene's frame range is sampled at every frame
+    (scene.frame_set) and written as linear `keys` (camera.from/to/fov, lights.N.intensity/
+    position/direction/color, geometry.N.translate/rotate/scale; runs of identical values
+    and linear stretches collapse to their ends). An animated mesh's OBJ is in object space
+    and its world matrix becomes the item's transform; its deformation (modifiers, shape
+    keys) stays the current frame's. What keys cannot hold (a camera whose roll changes, an
+    animated resolution, spot cone or light type, a sheared or mirrored mesh) is refused.
 Anything shaft cannot represent is refused with a message naming the object and what to
 change, unless `skip_unsupported` is set (then it is skipped with a warning).
 """
@@ -30,7 +32,7 @@ import re
 import tempfile
 
 import bpy
-from mathutils import Matrix, Vector
+from mathutils import Euler, Matrix, Vector
 
 from . import convert
 from . import keys as shaft_keys
@@ -238,14 +240,32 @@ class _Exporter:
         self.used_names.add(cand)
         return cand
 
-    def mesh(self, ob):
+    def transform(self, ob, prev=None):
+        """The item keys translate, rotate (Euler XYZ, degrees) and scale of `ob`'s world
+        matrix, as shaft applies them to an OBJ item (scale, rotations about X, Y, Z, then
+        translate: Blender's T @ R @ S). `prev`: the previous frame's rotate, kept continuous.
+        Shear (a non-uniform scale under a rotated parent) and mirroring are refused."""
+        m = self.ev(ob).matrix_world
+        loc, rot, scale = m.decompose()
+        euler = rot.to_euler("XYZ", Euler([math.radians(a) for a in prev], "XYZ")) if prev else rot.to_euler("XYZ")
+        rebuilt = Matrix.LocRotScale(loc, euler, scale)
+        size = max(1.0, max(abs(x) for row in m for x in row))
+        if m.determinant() <= 0 or max(abs(a - b) for ra, rb in zip(m, rebuilt) for a, b in zip(ra, rb)) > 1e-6 * size:
+            raise ExportError("object \"%s\" is animated with a sheared or mirrored transform; shaft keys a mesh's "
+                              "translate, rotate and positive scale (apply the parent's scale, or the mirroring)"
+                              % ob.name)
+        return {"translate": _v(loc), "rotate": [math.degrees(a) for a in euler], "scale": _v(scale)}
+
+    def mesh(self, ob, moving=False):
+        """The object's items: its mesh in world space, or (`moving`: its transform is keyed)
+        in object space with the current frame's transform on the item."""
         ev = ob.evaluated_get(self.depsgraph)
         me = ev.to_mesh()
         items = []
         try:
             if me is None or len(me.polygons) == 0:
                 return items
-            mw = ev.matrix_world
+            mw = Matrix.Identity(4) if moving else ev.matrix_world
             verts = [mw @ v.co for v in me.vertices]
             by_mat = {}
             for p in me.polygons:
@@ -256,8 +276,8 @@ class _Exporter:
                 polys = by_mat[mi]
                 used = sorted({i for p in polys for i in p.vertices})
                 remap = {old: new + 1 for new, old in enumerate(used)}
-                lines = ["# shaft: exported from Blender object \"%s\"%s, world space, Z up"
-                         % (ob.name, (", material \"%s\"" % mat.name) if mat else "")]
+                lines = ["# shaft: exported from Blender object \"%s\"%s, %s space, Z up"
+                         % (ob.name, (", material \"%s\"" % mat.name) if mat else "", "object" if moving else "world")]
                 lines += ["v %.9g %.9g %.9g" % tuple(verts[i]) for i in used]
                 lines += ["f " + " ".join(str(remap[i]) for i in p.vertices) for p in polys]
                 name = ob.name if len(by_mat) == 1 else "%s_%s" % (ob.name, mat.name if mat else "default")
@@ -265,6 +285,8 @@ class _Exporter:
                 self.pending.append((os.path.join(self.out_dir, rel), "\n".join(lines) + "\n"))
                 items.append({"type": "obj", "path": rel, "up_axis": "z", "albedo": self.albedo(mat),
                               "casts_shadow": bool(ob.visible_shadow), "visible": bool(ob.visible_camera)})
+                if moving:
+                    items[-1].update(self.transform(ob))
         finally:
             ev.to_mesh_clear()
         return items
@@ -399,13 +421,13 @@ class _Exporter:
                 return cand
         return None
 
-    def animation(self, doc, light_obs):
+    def animation(self, doc, light_obs, geometry_obs=()):
         """Samples the frame range; sets doc["keys"] and (for an animated camera) its up."""
         sc = self.scene
         cam_ob = sc.camera
         want_cam = self.animated(cam_ob)
         want_lights = [(i, ob) for i, ob in enumerate(light_obs) if self.animated(ob)]
-        if not want_cam and not want_lights:
+        if not want_cam and not want_lights and not geometry_obs:
             return
         f0, f1 = sc.frame_start, sc.frame_end
         if f1 <= f0:
@@ -414,9 +436,12 @@ class _Exporter:
             raise ExportError("frame range %d-%d: more than 100 000 frames to sample (shorten the range)" % (f0, f1))
         current, current_sub = sc.frame_current, sc.frame_subframe
         cams, views, lights = [], [], {i: [] for i, _ in want_lights}
+        moves = [[] for _ in geometry_obs]
         try:
             for f in range(f0, f1 + 1):
                 sc.frame_set(f)
+                for samples, (_, ob) in zip(moves, geometry_obs):
+                    samples.append((f, self.transform(ob, samples[-1][1]["rotate"] if samples else None)))
                 if want_cam:
                     c, fwd, up = self.camera_now()
                     cams.append((f, c))
@@ -466,6 +491,11 @@ class _Exporter:
                 tr = shaft_keys.linear_keys([(f, l[k] if isinstance(l[k], list) else [l[k]]) for f, l in samples])
                 if tr:
                     out["lights.%d.%s" % (i, k)] = tr
+        for samples, (indices, _) in zip(moves, geometry_obs):
+            for k in ("translate", "rotate", "scale"):
+                tr = shaft_keys.linear_keys([(f, t[k]) for f, t in samples])
+                for i in indices if tr else ():
+                    out["geometry.%d.%s" % (i, k)] = tr
         if len(out) > 2:
             doc["keys"] = out
             self.log("keys: frames %d-%d at %g fps, %d track(s) (render them with shaft-render --frames %d-%d)"
@@ -490,10 +520,15 @@ class _Exporter:
         for ob in objects:
             if any(m.type == "FLUID" and m.fluid_type == "DOMAIN" for m in ob.modifiers):
                 has_fluid.add(ob.name)
+        geometry_obs = []  # ([item indices], object) of the meshes whose transform is keyed
         for ob in objects:
             if ob.type in ("MESH", "CURVE", "SURFACE", "META", "FONT") and ob.name not in has_fluid:
-                doc["geometry"] += self.mesh(ob)
-                if sc.frame_end > sc.frame_start and self.animated(ob):
+                animated = sc.frame_end > sc.frame_start and self.animated(ob)
+                first = len(doc["geometry"])
+                doc["geometry"] += self.mesh(ob, moving=animated and self.sample_animation)
+                if animated and self.sample_animation:
+                    geometry_obs.append((list(range(first, len(doc["geometry"]))), ob))
+                elif animated:
                     self.log("warning: object \"%s\" is animated; shaft's geometry is static, it is exported as "
                              "at frame %d" % (ob.name, sc.frame_current))
         vol, medium = self.volume(objects)
@@ -511,7 +546,7 @@ class _Exporter:
         if "shaft_render" in sc:
             doc["render"] = json.loads(sc["shaft_render"])
         if self.sample_animation:
-            self.animation(doc, light_obs)
+            self.animation(doc, light_obs, geometry_obs)
         try:
             os.makedirs(self.out_dir, exist_ok=True)  # the output folder, as shaft-render makes its own
         except OSError as e:
