@@ -136,7 +136,12 @@ for f in range(1, 6):
     worst = max(worst, max(max(abs(a - b) for a, b in zip(u, w)) for u, w in zip(sorted(map(tuple, verts)), truth)))
 check(worst < 1e-5, "frames 1-5: the keyed item's vertices = Blender's world vertices (worst %.1e)" % worst)
 sc.frame_set(3)
-fx.shaft_render(A["build"], p, os.path.join(OUT, "moving.####.exr"), "--frames", "3", "--set", "render.spp=4")
-check(os.path.exists(os.path.join(OUT, "moving.0003.exr")), "the moving occluder's frame 3 renders, shutter open")
+render = [os.path.join(A["build"], "shaft-render"), p, "--frames", "3", "--quiet", "--set", "render.lens_spp=8"]
+fx.run(render + ["-o", os.path.join(OUT, "open.####.exr")])
+fx.run(render + ["-o", os.path.join(OUT, "closed.####.exr"), "--set", "camera.shutter=[0,0]"])
+io_open, io_closed = (fx.read_exr(os.path.join(OUT, n + ".0003.exr"))["Io.R"] for n in ("open", "closed"))
+differ = int((io_open != io_closed).sum())
+check(differ > 0, "frame 3 renders with the shutter open and closed; the moving occluder's shadow differs in %d "
+      "Io values" % differ)
 
 fx.finish(fx.failures)
