@@ -104,15 +104,25 @@ for m in $merges; do
 done
 scontrol release "$array" $merges
 
-# ---- wait: nudge requeued tasks past their BeginTime hold (SLURM_NOTES) ---------------
+# ---- wait: nudge requeued tasks past their BeginTime hold ------------------------------
+# A requeued task waits ~120 s (Reason=BeginTime): its old job credential is revoked, and a
+# credential made in the same second as that revocation counts as revoked too ("Job
+# credential revoked", the task killed as non-startable). So each held task is moved, once,
+# to 2 s from now rather than to now.
+declare -A nudged=()
+nudge_requeued() {
+  local j
+  for j in $(squeue -h -t pending -o '%i %r' | awk '$2 == "BeginTime" { print $1 }'); do
+    [ -n "${nudged[$j]:-}" ] && continue
+    scontrol update jobid="$j" StartTime=now+2 2>/dev/null && nudged[$j]=1 || true
+  done
+}
 deadline=$(( $(date +%s) + 110 ))
 while :; do
   left=$(squeue -h -o '%i %T' | wc -l)
   [ "$left" = 0 ] && break
   [ "$(date +%s)" -lt "$deadline" ] || fail "jobs still queued after 110 s: $(squeue -o '%i %T %r')"
-  for j in $(squeue -h -t pending -o '%i %r' | awk '$2 == "BeginTime" { print $1 }'); do
-    scontrol update jobid="$j" StartTime=now 2>/dev/null || true
-  done
+  nudge_requeued
   sleep 0.3
 done
 note "all jobs left the queue"
@@ -206,9 +216,7 @@ array=$(python3 -c 'import json,sys; print(json.loads(sys.argv[1])["array"])' "$
 deadline=$(( $(date +%s) + 60 ))
 while [ "$(squeue -h | wc -l)" != 0 ]; do
   [ "$(date +%s)" -lt "$deadline" ] || fail "bake jobs still queued after 60 s: $(squeue -o '%i %T %r')"
-  for j in $(squeue -h -t pending -o '%i %r' | awk '$2 == "BeginTime" { print $1 }'); do
-    scontrol update jobid="$j" StartTime=now 2>/dev/null || true
-  done
+  nudge_requeued
   sleep 0.3
 done
 for i in 0 1 2; do
