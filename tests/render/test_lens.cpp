@@ -421,6 +421,30 @@ TEST_F(Lens, StillGeometryKeysWithAnOpenShutterAreBitIdentical) {
   EXPECT_EQ(shaft::shutter_slices(scene), 0);
 }
 
+// Camera rays meet the slice's geometry: a visible wall behind the cluster (y 0.5 to 0.6,
+// x up to its translate) whose edge, keyed 64 pixels a frame, lies at pixel columns 8, 24,
+// 40, 56 at the 4 slice centres of frame 1's shutter [0, 1]. Each slice has exactly a
+// quarter of the 16 samples, so a pixel column between the edges is covered (alpha) by the
+// fraction of slices whose wall reaches it: 1, 0.75, 0.5, 0.25, 0 at columns 4, 16, 32, 48,
+// 60 exactly; with the shutter closed (edge at column 0) none is.
+TEST_F(Lens, MovingSurfaceIsSeenAtEachSlice) {
+  Json doc = cluster_scene(16);
+  const double half = 2.5 * std::tan(kFov * M_PI / 360.0);  // half the frame's width at y = 0.5
+  doc["geometry"] = Json::array({{{"type", "box"}, {"min", {-3.0, 0.5, -1.0}}, {"max", {0.0, 0.6, 1.0}},
+                                  {"casts_shadow", false}}});
+  doc["keys"] = {{"geometry.0.translate", Json::array({{{"frame", 1}, {"value", {-half, 0.0, 0.0}}},
+                                                       {{"frame", 2}, {"value", {half, 0.0, 0.0}}}})}};
+  const shaft::Frame closed = render_at(doc, 1);
+  doc["camera"]["shutter"] = {0.0, 1.0};
+  const shaft::Frame open = render_at(doc, 1);
+  const std::vector<std::pair<int, float>> columns{{4, 1.f}, {16, 0.75f}, {32, 0.5f}, {48, 0.25f}, {60, 0.f}};
+  for (const int row : {2, 61})
+    for (const auto& [x, alpha] : columns) {
+      EXPECT_EQ(open.rgba[(size_t(row) * kSize + x) * 4 + 3], alpha) << "column " << x;
+      EXPECT_EQ(closed.rgba[(size_t(row) * kSize + x) * 4 + 3], 0.f) << "column " << x;
+    }
+}
+
 // A keyed ambient light over the shutter: lights.1.intensity = frame, shutter [0, 0.5] of
 // frame 1, so the 4 slices see the sky at 1.0625, 1.1875, 1.3125, 1.4375. A pixel that sees
 // only the visible box behind the cluster (albedo 0.5, the point light off) is
