@@ -529,8 +529,8 @@ class _Exporter:
                 if animated and self.sample_animation:
                     geometry_obs.append((list(range(first, len(doc["geometry"]))), ob))
                 elif animated:
-                    self.log("warning: object \"%s\" is animated; shaft's geometry is static, it is exported as "
-                             "at frame %d" % (ob.name, sc.frame_current))
+                    self.log("note: object \"%s\" is animated; this export is of one frame (no keys), it is "
+                             "exported as at frame %d" % (ob.name, sc.frame_current))
         vol, medium = self.volume(objects)
         if vol is None:
             raise ExportError("no volume: add a Volume object with the .vdb from shaft-bake (Add > Volume > Import OpenVDB)")
