@@ -97,6 +97,8 @@ set_target_properties(shaft PROPERTIES POSITION_INDEPENDENT_CODE ON)
 add_library(shaft_tool_common STATIC tools/common/tool_common.cpp)
 target_include_directories(shaft_tool_common PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/tools/common)
 target_link_libraries(shaft_tool_common PUBLIC shaft CLI11::CLI11 PRIVATE shaft_warnings)
+# PIC: the Python module links it too (tool::prefer_huge_pages, the heap policy of shaft-render).
+set_target_properties(shaft_tool_common PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
 foreach(tool shaft-bake shaft-render shaft-diff shaft-merge)
   file(GLOB _tool_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/${tool}/*.cpp)

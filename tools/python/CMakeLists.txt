@@ -2,7 +2,7 @@
 # beside shaft/__init__.py, so that PYTHONPATH=build/python imports it from the build tree.
 file(GLOB _py_src CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 pybind11_add_module(_shaft MODULE NO_EXTRAS ${_py_src})
-target_link_libraries(_shaft PRIVATE shaft OpenVDB::openvdb shaft_warnings)
+target_link_libraries(_shaft PRIVATE shaft shaft_tool_common OpenVDB::openvdb shaft_warnings)
 set(SHAFT_PYTHON_DIR ${CMAKE_BINARY_DIR}/python CACHE INTERNAL "")
 # Default visibility: OpenVDB keeps registries in template statics, which hidden copies in the
 # module would split from libopenvdb's (a crash in openvdb::initialize). pybind11's own

@@ -7,6 +7,7 @@
 #include "shaft/core/error.h"
 #include "shaft/core/version.h"
 #include "shaft/io/vdb_io.h"
+#include "tool_common.h"
 
 namespace shaft::python {
 
@@ -72,6 +73,11 @@ int threads_arg(const py::handle& value) {
 PYBIND11_MODULE(_shaft, m) {
   namespace sp = shaft::python;
   namespace py = pybind11;
+  // shaft-render's heap: one malloc arena on transparent huge pages (tool::prefer_huge_pages),
+  // set before the job threads exist so that they allocate from it. Without it a fresh
+  // process's first frame loaded the default grids in about 0.4 s instead of 0.04 s (page
+  // faults of the leaf buffers, in the job thread's own arena).
+  shaft::tool::prefer_huge_pages();
   m.doc() = "shaft: dust in a shaft of light (bake, grids, scenes, renders), in process";
   auto& e = sp::exceptions();
   e.error = PyErr_NewExceptionWithDoc("shaft.Error", "Base of the errors shaft raises on purpose.", PyExc_Exception,
