@@ -409,21 +409,47 @@ def test_light_volumes_kept_or_rebuilt(scene_file, name, change, kept):
     assert again.stats["rebuilt"]["light_volumes"] == (not kept), again.stats["rebuilt"]
 
 
+def assert_lattice(coarse, full, step, phase):
+    """coarse is every step-th pixel of full from (phase, phase), bit for bit."""
+    for k in full.layers:
+        assert coarse.layers[k].tobytes() == np.ascontiguousarray(full.layers[k][phase::step, phase::step]).tobytes(), k
+
+
 @pytest.mark.parametrize("extra", [[], ["render.light_cache=voxels"]], ids=["exact", "light cache"])
 def test_progressive_render(scene_file, extra):
-    """render(progressive=f): f gets the coarse frame (a render at that resolution), and the
-    frame returned is the plain render's, bit for bit."""
+    """render(progressive=f): f gets every 4th pixel of the frame (from (2, 2)), then every
+    2nd (from (0, 0)), each level rendering only the pixels the one before did not; the
+    frame returned is the plain render's, bit for bit, with its counts."""
     scene = shaft.Scene(scene_file, overrides=["camera.resolution=[320,180]"] + extra)
     got = []
     r = shaft.Renderer(scene, threads=2)
     refined = r.render(progressive=got.append)
-    assert len(got) == 1 and got[0].beauty.shape == (45, 80, 4)
-    assert_same(refined, shaft.Renderer(scene.copy(), threads=2).render())
-    small = shaft.Scene(scene_file, overrides=["camera.resolution=[80,45]"] + extra)
-    assert_same(got[0], shaft.Renderer(small, threads=2).render())
+    assert [g.beauty.shape for g in got] == [(45, 80, 4), (90, 160, 4)]
+    plain = shaft.Renderer(scene.copy(), threads=2).render()
+    assert_same(refined, plain)
+    for k in ("pixels", "camera_rays", "steps", "neighbours", "shadow_queries", "segment_queries"):
+        assert refined.stats[k] == plain.stats[k], k
+    assert got[0].stats["pixels"] == 80 * 45 and got[1].stats["pixels"] == 160 * 90
+    assert_lattice(got[0], plain, 4, 2)
+    assert_lattice(got[1], plain, 2, 0)
+    assert got[0].stats["rebuilt"]["shadow_maps"] and refined.stats["rebuilt"]["shadow_maps"]  # the union of the levels
     half = []
-    r.render(progressive=half.append, coarse=0.5)
-    assert half[0].beauty.shape == (90, 160, 4)
+    assert_same(r.render(progressive=half.append, coarse=0.5), plain)
+    assert [h.beauty.shape for h in half] == [(90, 160, 4)]
+    assert_lattice(half[0], plain, 2, 1)
+    third = []
+    assert_same(r.render(progressive=third.append, coarse=1 / 3), plain)
+    assert [t.beauty.shape for t in third] == [(60, 107, 4)]
+    assert_lattice(third[0], plain, 3, 1)
+    # A light moved: the first level rebuilds the shadow maps, the frame is a fresh renderer's.
+    scene["lights[0].direction"] = [d + 0.05 * (i == 1) for i, d in enumerate(scene["lights[0].direction"])]
+    moved = r.render(progressive=got.append)
+    assert moved.stats["rebuilt"]["shadow_maps"]
+    assert_same(moved, shaft.Renderer(scene.copy(), threads=2).render())
+    # The scene changed by f while the levels render: the frame is the scene's at the call.
+    before = scene.copy()
+    changed = r.render(progressive=lambda f: scene.update({"model.c2": 0.2}))
+    assert_same(changed, shaft.Renderer(before, threads=2).render())
     with pytest.raises(TypeError, match="progressive"):
         r.render(progressive=3)
     with pytest.raises(shaft.InputError, match="coarse"):

@@ -99,7 +99,7 @@ struct Renderer {
   bool busy = false;  // a render in progress (guarded by the GIL)
 
   std::shared_ptr<FrameObj> render(const std::optional<PixelRegion>& region, const std::optional<int64_t>& frame,
-                                   double scale) {
+                                   double scale, const PixelLattice& lattice = {}, const Scene* as_of = nullptr) {
     if (busy) throw py::value_error("this Renderer is rendering already (in another thread); use one Renderer per thread");
     busy = true;
     struct Idle {
@@ -107,7 +107,7 @@ struct Renderer {
       ~Idle() { b = false; }
     } idle{busy};
     auto out = std::make_shared<FrameObj>();
-    out->scene = scene->scene;
+    out->scene = as_of ? *as_of : scene->scene;
     out->scene_file = scene->from_file ? scene->file : std::string();
     out->region = region;
     Scene& frame_scene = out->scene;
@@ -168,7 +168,7 @@ struct Renderer {
         medium_id = mid;
         ++medium_loads;
       }
-      out->frame = shaft::render(s, *medium, *geometry, p, region, cache.get());
+      out->frame = shaft::render(s, *medium, *geometry, p, region, cache.get(), lattice);
     }, true);
     out->medium = medium->info();
     if (load || build)  // shaft-render's warnings before a render (a dark light, one that misses the dust, ...)
@@ -188,7 +188,38 @@ struct Renderer {
       out->rebuilt["light_cache"] = new_cache || cache->light_cache_reused == lc_before;
     if (s.model.kind == ModelKind::kPhysical && s.render.transmittance == LightTransmittance::kVolume)
       out->rebuilt["light_volumes"] = new_cache || cache->light_volumes_reused == lv_before;
+    if (!lattice.whole()) {  // the lattice's picture: its EXR is that of a camera of its size
+      out->scene.camera.width = out->frame.width;
+      out->scene.camera.height = out->frame.height;
+      out->scene.resolved = scene_to_json(out->scene);
+    }
     return out;
+  }
+
+  // render(progressive=f): the lattices of every step-th pixel (step ≈ 1/coarse, phase
+  // step/2), then of every (step/2)-th while the step is even, then all pixels; each level
+  // renders only the pixels the one before did not, takes those over (merge_lattice) and
+  // goes to f, but the last, which is returned: the plain render's pixels, rendered once.
+  std::shared_ptr<FrameObj> progressive(const std::optional<int64_t>& frame, double coarse, const py::object& f) {
+    const int first = int(std::clamp<long>(std::lround(1.0 / coarse), 2, 1 << 20));
+    std::vector<PixelLattice> levels{{first, first / 2, 0, 0}};
+    for (int t = first; t > 1;) {
+      t = t % 2 == 0 ? t / 2 : 1;
+      levels.push_back({t, (first / 2) % t, levels.back().step, levels.back().phase});
+    }
+    const Scene as_of = scene->scene;  // every level renders the scene as it was at the call (f may change it)
+    std::shared_ptr<FrameObj> last;
+    for (size_t k = 0; k < levels.size(); ++k) {
+      std::shared_ptr<FrameObj> cur = render(std::nullopt, frame, 1.0, levels[k], &as_of);
+      if (last) {
+        merge_lattice(cur->frame, levels[k], last->frame, levels[k - 1]);
+        for (const auto& [what, built] : last->rebuilt)  // what this progressive render rebuilt
+          if (built.cast<bool>()) cur->rebuilt[what] = true;
+      }
+      if (k + 1 < levels.size()) f(cur);
+      last = cur;
+    }
+    return last;
   }
 };
 
@@ -363,7 +394,7 @@ declared as feeding them changes). Images are bit-identical to a fresh Renderer'
           if (scale != 1.0 || reg) raise_input_error("progressive and scale or region: give one of them");
           if (!(coarse > 0 && coarse < 1))
             raise_input_error("coarse " + std::to_string(coarse) + ": expected a number in (0, 1)");
-          progressive(r.render(std::nullopt, frame, coarse));
+          return r.progressive(frame, coarse, progressive);
         }
         return r.render(reg, frame, scale);
       }, py::arg("region") = py::none(), py::kw_only(), py::arg("frame") = py::none(), py::arg("scale") = 1.0,

@@ -16,6 +16,7 @@
 #include "shaft/core/hash.h"
 #include "shaft/core/math.h"
 #include "shaft/core/output_file.h"
+#include "render/camera_frame.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/light_volume.h"
 #include "shaft/render/lights.h"
@@ -24,58 +25,6 @@
 
 namespace shaft {
 namespace {
-
-struct CameraFrame {
-  dvec3 origin, fwd, right, up;
-  double tan_half, aspect;
-  double aperture, focus;  ///< thin lens: radius, distance to the plane in focus (world units)
-  int width, height;
-
-  explicit CameraFrame(const Camera& c)
-      : origin(c.from), aperture(c.aperture), width(c.width), height(c.height) {
-    fwd = glm::normalize(c.to - c.from);
-    right = glm::normalize(glm::cross(fwd, c.up));
-    up = glm::cross(right, fwd);
-    tan_half = std::tan(c.fov_deg * kPi / 360.0);
-    aspect = double(c.width) * c.pixel_aspect / double(c.height);
-    focus = c.focus_distance > 0 ? c.focus_distance : glm::length(c.to - c.from);
-  }
-  // The thin lens's ray through image position (x, y) from lens point (lu, lv) ∈ [0, 1)²:
-  // the pinhole ray meets the plane in focus (distance `focus` along fwd) at P; the ray
-  // leaves the lens disc of radius `aperture` at the point lens_disc maps (lu, lv) to
-  // (uniform in area), toward P.
-  void lens_ray(double x, double y, double lu, double lv, dvec3& o, dvec3& d) const {
-    d = ray(x, y);
-    o = origin;
-    if (!(aperture > 0)) return;
-    const dvec3 p = origin + d * (focus / glm::dot(d, fwd));
-    double dx, dy;
-    lens_disc(lu, lv, dx, dy);
-    o = origin + (aperture * dx) * right + (aperture * dy) * up;
-    d = glm::normalize(p - o);
-  }
-  // Direction through image position (x, y) in pixels from the top-left corner.
-  dvec3 ray(double x, double y) const {
-    const double u = (2.0 * x / width - 1.0) * tan_half * aspect;
-    const double v = (1.0 - 2.0 * y / height) * tan_half;
-    return glm::normalize(fwd + u * right + v * up);
-  }
-};
-
-bool ray_box(const dvec3& o, const dvec3& d, const dvec3& lo, const dvec3& hi) {
-  double t0 = 0, t1 = std::numeric_limits<double>::infinity();
-  for (int i = 0; i < 3; ++i) {
-    if (std::fabs(d[i]) < 1e-300) {
-      if (o[i] < lo[i] || o[i] > hi[i]) return false;
-      continue;
-    }
-    double a = (lo[i] - o[i]) / d[i], b = (hi[i] - o[i]) / d[i];
-    if (a > b) std::swap(a, b);
-    t0 = std::max(t0, a);
-    t1 = std::min(t1, b);
-  }
-  return t1 >= t0;
-}
 
 // Lambertian surface lit by every light through its occluders and (physical model) the medium.
 dvec3 surface_radiance(const SurfaceHit& hit, const dvec3& P, const std::vector<LitLight>& lights, double eps,
@@ -104,21 +53,6 @@ float finite_or_zero(double v, uint64_t& bad) {
 }
 
 }  // namespace
-
-void check_camera_sees_volume(const Scene& scene, const MediumInfo& info) {
-  const CameraFrame cam(scene.camera);
-  const dvec3 lo = info.world_min, hi = info.world_max;
-  const bool inside = glm::all(glm::greaterThanEqual(cam.origin, lo)) && glm::all(glm::lessThanEqual(cam.origin, hi));
-  if (inside) return;
-  // A grid of rays, dense enough (128 × 128) to catch a volume covering a few pixels.
-  const int n = 128;
-  for (int j = 0; j <= n; ++j)
-    for (int i = 0; i <= n; ++i)
-      if (ray_box(cam.origin, cam.ray(double(i) / n * cam.width, double(j) / n * cam.height), lo, hi)) return;
-  throw InputError(scene.file + ": the camera (from " + vec_text(scene.camera.from) + " toward " +
-                   vec_text(scene.camera.to) + ") sees none of the volume " + info.path + " (world bounds " +
-                   vec_text(lo) + " .. " + vec_text(hi) + "); refusing to render a black frame");
-}
 
 namespace {
 
@@ -207,7 +141,7 @@ std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& ge
 
 struct ThreadData {
   std::vector<Integrator::State> states;  ///< one per shutter slice
-  uint64_t hits = 0, rays = 0, bad = 0;
+  uint64_t hits = 0, rays = 0, bad = 0, pixels = 0;
 };
 
 // What every pixel needs, shared read-only by the threads.
@@ -255,10 +189,10 @@ double camera_ray(const PixelContext& c, const LensSampler* lens, int s, double 
 }
 
 // One pixel, all its samples: a pure function of (pixel, scene, seed).
-void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, Frame& frame) {
-  // The sampler's key is the pixel's index in the full frame; the buffers hold the region.
+// `pixel`: its index in the frame's buffers (of a region or a lattice).
+void render_pixel(const PixelContext& c, ThreadData& td, int x, int y, size_t pixel, Frame& frame) {
+  // The sampler's key is the pixel's index in the full frame.
   const uint64_t key = uint64_t(y) * uint64_t(c.cam.width) + uint64_t(x);
-  const size_t pixel = size_t(y - frame.y0) * size_t(frame.width) + size_t(x - frame.x0);
   dvec3 surf(0), io(0), is(0);
   double depth = 0, coverage = 0, steps = 0;
   const PixelSampler sampler(key, c.spp, c.seed);
@@ -482,8 +416,16 @@ double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion
 }
 
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
-             const std::optional<PixelRegion>& region, RenderCache* cache) {
-  const PixelRegion R = region ? *region : full_region(scene.camera.width, scene.camera.height);
+             const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& lattice) {
+  const PixelLattice& L = lattice;
+  if (!L.whole() && (region || !(L.step > 0 && 0 <= L.phase && L.phase < L.step) || L.columns(scene.camera.width) < 1 ||
+                     L.rows(scene.camera.height) < 1 || L.skip_step < 0 || L.skip_phase < 0))
+    throw InputError(scene.file + ": a pixel lattice (step " + std::to_string(L.step) + ", phase " +
+                     std::to_string(L.phase) + "): expected 0 <= phase < step within the frame, and no region");
+  // A lattice's buffers are its own picture: R is in lattice coordinates then.
+  const PixelRegion R = region    ? *region
+                        : L.whole() ? full_region(scene.camera.width, scene.camera.height)
+                                    : full_region(L.columns(scene.camera.width), L.rows(scene.camera.height));
   if (!(0 <= R.x0 && R.x0 < R.x1 && R.x1 <= scene.camera.width && 0 <= R.y0 && R.y0 < R.y1 &&
         R.y1 <= scene.camera.height))
     throw InputError(scene.file + ": region " + R.text() + " is not a non-empty part of the " +
@@ -536,8 +478,8 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   frame.height = R.height();
   frame.x0 = R.x0;
   frame.y0 = R.y0;
-  frame.full_width = cam.width;
-  frame.full_height = cam.height;
+  frame.full_width = L.whole() ? cam.width : R.width();
+  frame.full_height = L.whole() ? cam.height : R.height();
   const size_t np = R.pixels();
   frame.rgba.assign(np * 4, 0.f);
   frame.io.assign(np * 3, 0.f);
@@ -573,7 +515,13 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
       const int x0 = R.x0 + (tile % tiles_x) * T, y0 = R.y0 + (tile / tiles_x) * T;
       for (int y = y0; y < std::min(R.y1, y0 + T); ++y) {
         progress.check_cancel();  // per row too: a tile of slow pixels (sun05 exact) takes seconds
-        for (int x = x0; x < std::min(R.x1, x0 + T); ++x) render_pixel(ctx, td, x, y, frame);
+        for (int x = x0; x < std::min(R.x1, x0 + T); ++x) {
+          const size_t pixel = size_t(y - R.y0) * size_t(R.width()) + size_t(x - R.x0);
+          const int fx = L.phase + x * L.step, fy = L.phase + y * L.step;  // x, y for the whole frame
+          if (L.skips(fx, fy)) continue;
+          render_pixel(ctx, td, fx, fy, pixel, frame);
+          ++td.pixels;
+        }
       }
       progress.advance(1);
     }
@@ -581,9 +529,9 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   progress.end();
 
   RenderStats& st = frame.stats;
-  st.pixels = np;
   MarchStats march;
   for (const auto& td : tls) {
+    st.pixels += td.pixels;
     st.camera_rays += td.rays;
     st.surface_hits += td.hits;
     st.nonfinite += td.bad;

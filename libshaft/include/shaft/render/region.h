@@ -18,6 +18,18 @@ struct PixelRegion {
   std::string text() const;
 };
 
+/// An interleaved subset of a frame's pixels, for a progressive render: the pixels
+/// (phase + i·step, phase + j·step) of the frame, as a columns × rows picture of its own,
+/// without those of a coarser lattice rendered before (skip_step > 0: the pixels whose x
+/// and y are both ≡ skip_phase mod skip_step). The default is every pixel.
+struct PixelLattice {
+  int step = 1, phase = 0, skip_step = 0, skip_phase = 0;
+  bool whole() const { return step == 1 && skip_step == 0; }
+  int columns(int width) const { return width > phase ? (width - phase + step - 1) / step : 0; }
+  int rows(int height) const { return height > phase ? (height - phase + step - 1) / step : 0; }
+  bool skips(int x, int y) const { return skip_step > 0 && x % skip_step == skip_phase && y % skip_step == skip_phase; }
+};
+
 /// The whole frame.
 inline PixelRegion full_region(int width, int height) { return {0, 0, width, height}; }
 

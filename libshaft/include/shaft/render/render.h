@@ -71,7 +71,18 @@ class RenderCache {
 /// seed only). Throws Cancelled when progress.check_cancel() fires.
 /// With `cache`, the lights' shadowing is taken from it when still valid (identical images:
 /// the same maps) and stored in it otherwise.
+/// With a `lattice` other than the whole frame (no region then), only its pixels: the
+/// frame is its columns × rows (full_width, full_height too), each pixel bit-identical to
+/// that pixel of the full render; pixels it skips are left 0.
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
-             const std::optional<PixelRegion>& region = std::nullopt, RenderCache* cache = nullptr);
+             const std::optional<PixelRegion>& region = std::nullopt, RenderCache* cache = nullptr,
+             const PixelLattice& lattice = {});
+
+/// Fills the pixels of `fine` (a frame of lattice `fl`) that it skipped with those of
+/// `coarse` (a frame of lattice `cl`, `fl`'s skip_step and skip_phase), and adds coarse's
+/// counts to fine's statistics: fine is then the whole of its lattice, as rendered at once
+/// (bit for bit; the seconds are the sum, the shadow descriptions coarse's). Throws
+/// InputError when the lattices do not nest so.
+void merge_lattice(Frame& fine, const PixelLattice& fl, const Frame& coarse, const PixelLattice& cl);
 
 }  // namespace shaft
