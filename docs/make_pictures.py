@@ -59,6 +59,7 @@ COMMANDS = [
                          "--preview docs/img/render_physical_rayleigh.png --set model.name=physical "
                          "--set model.density_scale=[0.65,1,1.94] --set 'lights=[{\"type\":\"directional\",\"direction\":[-0.78,0.2,-0.55],\"intensity\":3,\"color\":[1,0.93,0.8],\"distance\":100}]'"),
     ("docs/python.md", "/usr/bin/python3 docs/python_example.py docs/img/python_example.png --build build/"),
+    ("docs/python.md", "/usr/bin/python3 docs/python_progressive.py docs/img/python_progressive.png --build build/"),
 ]
 
 # --check: how much coarser each bake is, and the render size.
@@ -108,7 +109,7 @@ def small_variant(cmd, bindir, outdir):
             vdb = json.load(f)["volume"]["path"]
         vdb_out = os.path.join(outdir, os.path.basename(vdb))
         out += ["--set", f"camera.resolution={CHECK_RESOLUTION}", "--set", f"volume.path={vdb_out}", "--quiet"]
-    elif len(args) > 1 and args[1].endswith("python_example.py"):
+    elif len(args) > 1 and args[1].endswith(("python_example.py", "python_progressive.py")):
         out += ["--resolution", CHECK_RESOLUTION.strip("[]"), "--voxel", str(CHECK_VOXEL["default.recipe.json"])]
     return out
 
@@ -118,7 +119,7 @@ def outputs_of(argv):
     for i, a in enumerate(argv):
         if a in ("-o", "--preview") and i + 1 < len(argv):
             outs.append(argv[i + 1])
-    if len(argv) > 2 and argv[1].endswith(("make_bake_figure.py", "python_example.py")):
+    if len(argv) > 2 and argv[1].endswith(("make_bake_figure.py", "python_example.py", "python_progressive.py")):
         outs.append(argv[2])
     return outs
 
