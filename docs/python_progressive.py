@@ -3,7 +3,7 @@
 render(progressive=f), the images f receives (every 4th pixel, every 2nd) and the refined
 frame, side by side at the refined frame's exposure, each with the seconds from the call.
 
-    PYTHONPATH=build/python /usr/bin/python3 docs/python_progressive.py docs/img/python_progressive.png --build build/
+    /usr/bin/python3 docs/python_progressive.py docs/img/python_progressive.png --build build/
 
 --resolution W,H and --voxel V make it small (docs/make_pictures.py --check).
 """

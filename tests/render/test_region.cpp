@@ -4,11 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <string>
 #include <vector>
 
 #include "render_fixtures.h"
 #include "shaft/core/error.h"
 #include "shaft/render/region.h"
+#include "shaft/render/render.h"
 
 namespace {
 
@@ -77,14 +79,15 @@ Json region_scene(const std::string& model, const std::string& preset) {
           {"render", {{"preset", preset}}}};
 }
 
-shaft::Frame render_region(const Json& doc, const std::string& dir, const std::optional<PixelRegion>& region) {
+shaft::Frame render_region(const Json& doc, const std::string& dir, const std::optional<PixelRegion>& region,
+                           const shaft::PixelLattice& lattice = {}) {
   shaft::SceneOptions so;
   so.overrides = {"render.spp=3"};  // applied after the preset: more than one sample everywhere
   const shaft::Scene scene = shaft::parse_scene(doc, dir + "/scene.json", dir, so);
   EXPECT_EQ(scene.render.spp, 3);
   const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model));
   const shaft::Geometry geometry(scene.geometry);
-  return shaft::render(scene, medium, geometry, shaft::null_progress(), region);
+  return shaft::render(scene, medium, geometry, shaft::null_progress(), region, nullptr, lattice);
 }
 
 // Pixel (x, y) of `part` (a region render) against the same pixel of `full`, every layer.
@@ -137,6 +140,57 @@ TEST_F(RegionRender, ATileOfEmptySkyIsRenderedNotRefused) {
   expect_same_pixels(full, corner, "corner");
   EXPECT_THROW(render_region(doc, dir_, PixelRegion{0, 0, 38, 2}), shaft::InputError);
   EXPECT_THROW(render_region(doc, dir_, PixelRegion{4, 0, 4, 2}), shaft::InputError);
+}
+
+// A progressive render's levels (the Python module's render(progressive=f)): every 4th
+// pixel from (2, 2), then the every-2nd pixels from (0, 0) it skipped, then the rest, merged,
+// are the full render bit for bit with its counts; and so is step 3 (odd) from (1, 1).
+TEST_F(RegionRender, LatticeLevelsMergedAreTheFullRender) {
+  using shaft::PixelLattice;
+  for (const char* model : {"shaft", "physical"})
+    for (const std::string preset : {"draft", "preview"}) {
+      const Json doc = region_scene(model, preset);
+      const shaft::Frame full = render_region(doc, dir_, std::nullopt);
+      const std::string what = std::string(model) + " " + preset;
+      for (const std::vector<PixelLattice>& levels :
+           {std::vector<PixelLattice>{{4, 2, 0, 0}, {2, 0, 4, 2}, {1, 0, 2, 0}}, {{3, 1, 0, 0}, {1, 0, 3, 1}}}) {
+        shaft::Frame last = render_region(doc, dir_, std::nullopt, levels[0]);
+        // The first level is every step-th pixel of the full frame, a picture of its own.
+        ASSERT_EQ(last.width, (37 - levels[0].phase + levels[0].step - 1) / levels[0].step);
+        ASSERT_EQ(last.full_width, last.width);
+        for (int y = 0; y < last.height; ++y)
+          for (int x = 0; x < last.width; ++x) {
+            const size_t p = size_t(y) * last.width + x;
+            const size_t f = size_t(levels[0].phase + y * levels[0].step) * full.width + levels[0].phase + x * levels[0].step;
+            ASSERT_EQ(std::memcmp(&last.rgba[p * 4], &full.rgba[f * 4], 4 * sizeof(float)), 0) << what;
+          }
+        for (size_t k = 1; k < levels.size(); ++k) {
+          shaft::Frame next = render_region(doc, dir_, std::nullopt, levels[k]);
+          shaft::merge_lattice(next, levels[k], last, levels[k - 1]);
+          last = std::move(next);
+        }
+        expect_same_pixels(full, last, what + " levels from step " + std::to_string(levels[0].step));
+        EXPECT_EQ(last.stats.pixels, full.stats.pixels) << what;
+        EXPECT_EQ(last.stats.camera_rays, full.stats.camera_rays) << what;
+        EXPECT_EQ(last.stats.steps, full.stats.steps) << what;
+        EXPECT_EQ(last.stats.shadow_queries, full.stats.shadow_queries) << what;
+      }
+    }
+}
+
+TEST_F(RegionRender, LatticesThatAreNotPartOfTheFrameAreRefused) {
+  const Json doc = region_scene("shaft", "draft");
+  using shaft::PixelLattice;
+  for (const PixelLattice& bad : {PixelLattice{4, 4, 0, 0}, PixelLattice{0, 0, 0, 0}, PixelLattice{2, -1, 0, 0},
+                                  PixelLattice{64, 40, 0, 0}})
+    EXPECT_THROW(render_region(doc, dir_, std::nullopt, bad), shaft::InputError) << bad.step << " " << bad.phase;
+  EXPECT_THROW(render_region(doc, dir_, PixelRegion{0, 0, 4, 4}, PixelLattice{2, 0, 0, 0}), shaft::InputError);
+  // merge_lattice: only the lattice the finer one skipped.
+  const shaft::Frame coarse = render_region(doc, dir_, std::nullopt, {4, 2, 0, 0});
+  shaft::Frame fine = render_region(doc, dir_, std::nullopt, {2, 0, 4, 2});
+  EXPECT_THROW(shaft::merge_lattice(fine, {2, 0, 4, 2}, coarse, {4, 1, 0, 0}), shaft::InputError);
+  EXPECT_THROW(shaft::merge_lattice(fine, {2, 1, 4, 2}, coarse, {4, 2, 0, 0}), shaft::InputError);
+  EXPECT_NO_THROW(shaft::merge_lattice(fine, {2, 0, 4, 2}, coarse, {4, 2, 0, 0}));
 }
 
 }  // namespace
