@@ -2,7 +2,7 @@
 #include <cmath>
 #include <limits>
 
-#include "render/camera_frame.h"
+#include "camera_frame.h"
 #include "shaft/core/error.h"
 #include "shaft/render/render.h"
 

@@ -16,7 +16,7 @@
 #include "shaft/core/hash.h"
 #include "shaft/core/math.h"
 #include "shaft/core/output_file.h"
-#include "render/camera_frame.h"
+#include "camera_frame.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/light_volume.h"
 #include "shaft/render/lights.h"
