@@ -27,6 +27,8 @@ namespace {
 
 extern "C" void on_signal(int) { request_cancel(); }
 
+bool huge_heap_on = false;  // prefer_huge_pages() marked the brk heap
+
 // Memory kept back for destructors that allocate while an exception unwinds. OpenVDB's
 // Tree::clear() (every tree's destructor) allocates node lists; when a read runs out of
 // memory (bad_alloc under `ulimit -v` / `prlimit --as`), the half-read tree is destroyed during
@@ -159,8 +161,34 @@ void prefer_huge_pages() {
   const uintptr_t lo = (uintptr_t(probe) + page - 1) & ~(page - 1);
   const uintptr_t hi = uintptr_t(sbrk(0));
   // Only when the block came from the brk heap (not a fallback mapping elsewhere).
-  if (hi > lo && hi - lo <= 2 * kPad) madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+  if (hi > lo && hi - lo <= 2 * kPad) {
+    madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+    huge_heap_on = true;
+  }
   std::free(probe);
+#endif
+}
+
+void reserve_huge_pages(uint64_t bytes) {
+#if defined(__GLIBC__) && defined(MADV_HUGEPAGE) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+  // The heap grows past the pad in new mappings that the kernel does not merge with the
+  // huge-page one (their flags differ): a grid larger than the pad faulted in 4 KiB pages
+  // beyond its first 512 MiB. Grow the heap by `bytes` now, in one step, mark it, and keep
+  // it (trimming off: free() would hand the reserve back). Virtual memory only, as above.
+  if (!huge_heap_on || bytes <= (size_t(512) << 20) || bytes > (uint64_t(1) << 40)) return;
+  const struct mallinfo2 before = mallinfo2();
+  if (bytes <= before.keepcost) return;  // the heap's top already holds it
+  if (mallopt(M_TRIM_THRESHOLD, -1) != 1 || mallopt(M_MMAP_MAX, 0) != 1) return;
+  void* probe = std::malloc(size_t(bytes));
+  mallopt(M_MMAP_MAX, 65536);
+  if (!probe) return;  // no room for the reserve (strict overcommit): malloc as it was
+  const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
+  const uintptr_t lo = (uintptr_t(probe) + page - 1) & ~(page - 1);
+  const uintptr_t hi = uintptr_t(sbrk(0));
+  if (hi > lo && hi - lo <= bytes + (uint64_t(1) << 30)) madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+  std::free(probe);
+#else
+  (void)bytes;
 #endif
 }
 

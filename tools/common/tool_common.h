@@ -2,6 +2,7 @@
 // thread-count control, and the progress reporter on stderr.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <optional>
 #include <memory>
@@ -49,6 +50,11 @@ class ThreadLimit {
 /// the direction grid, read on a TBB worker, lands on huge pages too, and a long --frames
 /// run does not leave a freed grid's worth of memory behind in each thread's own arena.
 void prefer_huge_pages();
+
+/// After prefer_huge_pages(): grows the huge-page heap to hold `bytes` more (the grids about
+/// to be read), so that a grid larger than the pad lands on huge pages too. Virtual memory;
+/// no effect where prefer_huge_pages() had none or the heap cannot grow in place.
+void reserve_huge_pages(uint64_t bytes);
 
 /// Ends the process with `code` once every output is committed: stdio flushed, then _Exit,
 /// skipping the static destructors (TBB's scheduler, OpenEXR's pool and OpenVDB's registries
