@@ -1,5 +1,6 @@
 #include "tool_common.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cctype>
 #include <cmath>
@@ -17,7 +18,9 @@
 #include <unistd.h>
 #endif
 
+#include <tbb/blocked_range.h>
 #include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/progress.h"
@@ -169,24 +172,35 @@ void prefer_huge_pages() {
 #endif
 }
 
-void reserve_huge_pages(uint64_t bytes) {
+void ready_heap(uint64_t bytes) {
 #if defined(__GLIBC__) && defined(MADV_HUGEPAGE) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
   // The heap grows past the pad in new mappings that the kernel does not merge with the
   // huge-page one (their flags differ): a grid larger than the pad faulted in 4 KiB pages
-  // beyond its first 512 MiB. Grow the heap by `bytes` now, in one step, mark it, and keep
-  // it (trimming off: free() would hand the reserve back). Virtual memory only, as above.
-  if (!huge_heap_on || bytes <= (size_t(512) << 20) || bytes > (uint64_t(1) << 40)) return;
-  const struct mallinfo2 before = mallinfo2();
-  if (bytes <= before.keepcost) return;  // the heap's top already holds it
+  // beyond its first 512 MiB. So take `bytes` from the brk heap in one block now (growing
+  // it in one step when its top holds less), mark the block, fault it in, and give it back
+  // with trimming off: the grid's leaf buffers are then carved from resident huge pages.
+  // The caller checked `bytes` against the memory limits: faulting them in early holds no
+  // more than the load itself will.
+  if (!huge_heap_on || bytes < (uint64_t(64) << 20) || bytes > (uint64_t(1) << 40)) return;
   if (mallopt(M_TRIM_THRESHOLD, -1) != 1 || mallopt(M_MMAP_MAX, 0) != 1) return;
-  void* probe = std::malloc(size_t(bytes));
-  mallopt(M_MMAP_MAX, 65536);
-  if (!probe) return;  // no room for the reserve (strict overcommit): malloc as it was
+  char* block = static_cast<char*>(std::malloc(size_t(bytes)));
+  mallopt(M_MMAP_MAX, 65536);  // glibc's default
+  if (!block) return;  // no room (strict overcommit): malloc as it was
   const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
-  const uintptr_t lo = (uintptr_t(probe) + page - 1) & ~(page - 1);
+  const uintptr_t lo = (uintptr_t(block) + page - 1) & ~(page - 1);
   const uintptr_t hi = uintptr_t(sbrk(0));
-  if (hi > lo && hi - lo <= bytes + (uint64_t(1) << 30)) madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
-  std::free(probe);
+  if (hi > lo && hi - lo <= bytes + (uint64_t(1) << 30)) {  // the block lies in the brk heap
+    madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+    // One write a page, 32 MiB a task: the kernel zeroes the pages on the workers.
+    constexpr size_t kChunk = size_t(32) << 20;
+    const size_t n = size_t(bytes);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, (n + kChunk - 1) / kChunk, 1), [&](const tbb::blocked_range<size_t>& r) {
+      for (size_t c = r.begin(); c < r.end(); ++c)
+        for (size_t at = c * kChunk; at < std::min(n, (c + 1) * kChunk); at += page)
+          reinterpret_cast<volatile char*>(block)[at] = 0;
+    });
+  }
+  std::free(block);
 #else
   (void)bytes;
 #endif

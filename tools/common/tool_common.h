@@ -51,10 +51,12 @@ class ThreadLimit {
 /// run does not leave a freed grid's worth of memory behind in each thread's own arena.
 void prefer_huge_pages();
 
-/// After prefer_huge_pages(): grows the huge-page heap to hold `bytes` more (the grids about
-/// to be read), so that a grid larger than the pad lands on huge pages too. Virtual memory;
-/// no effect where prefer_huge_pages() had none or the heap cannot grow in place.
-void reserve_huge_pages(uint64_t bytes);
+/// After prefer_huge_pages(), right before the grids are read (their memory checked):
+/// grows the huge-page heap to hold `bytes` more, so that a grid larger than the pad lands
+/// on huge pages too, and faults those pages in on every TBB worker (the kernel zeroes
+/// each page at its first touch: 65 % of a 1e9-voxel load, serial in the reader). No
+/// effect where prefer_huge_pages() had none or the heap cannot grow in place.
+void ready_heap(uint64_t bytes);
 
 /// Ends the process with `code` once every output is committed: stdio flushed, then _Exit,
 /// skipping the static destructors (TBB's scheduler, OpenEXR's pool and OpenVDB's registries

@@ -4,7 +4,6 @@
 // shaft::tool::run.
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -60,11 +59,11 @@ int render_main(const Options& o) {
   }
   so.preset = o.preset;
   const shaft::Scene scene = shaft::load_scene(o.job.scene_file, so);
-  std::error_code ec;  // a '#' pattern (--frames) or a missing file: no reserve; the load reports it
-  const uintmax_t grid_file = std::filesystem::file_size(scene.volume.path, ec);
-  if (!ec) shaft::tool::reserve_huge_pages(uint64_t(grid_file));  // the leaf buffers about to be read
   shaft::StreamProgress progress(stderr, o.job.quiet);
-  shaft::render_job(scene, o.job, progress, shaft::tool::stderr_messages("shaft-render"));
+  shaft::RenderJob job = o.job;
+  // The leaf buffers about to be read: on huge pages, faulted in by every worker.
+  job.before_load = [](double grid_bytes) { shaft::tool::ready_heap(uint64_t(grid_bytes)); };
+  shaft::render_job(scene, job, progress, shaft::tool::stderr_messages("shaft-render"));
   return shaft::kExitOk;
 }
 

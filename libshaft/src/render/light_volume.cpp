@@ -253,7 +253,14 @@ void LightVolume::plan(const LightModel& light, const Medium& medium, const Ligh
 
 LightVolumeOptions light_volume_options(const RenderParams& render, const MediumInfo& info) {
   LightVolumeOptions vo;
-  vo.cell = render.light_volume_cell * info.voxel_size;
+  // A trilinear particle field coarser than the voxels changes only at its cells' scale:
+  // cell and samples follow the particle cell there (issue 29: the volume's cost then stops
+  // growing with the voxel count). Elsewhere, and with light_volume_unit voxel, the voxel.
+  const bool particle = render.light_volume_unit == LightVolumeUnit::kParticle && info.trilinear_field &&
+                        info.unit_voxels > 1;
+  const double unit = particle ? info.unit_voxels * info.voxel_size : info.voxel_size;
+  vo.cell = render.light_volume_cell * unit;
+  vo.sample = 0.5 * unit;
   vo.trilinear = render.filter == DensityFilter::kTrilinear;
   return vo;
 }
@@ -287,9 +294,10 @@ LightVolume::LightVolume(const LightModel& light, const Medium& medium, const Li
   tau_.assign(size_t(na_) * nb_ * ns_, 0.f);
 
   // Integrate every column from the light outward: τ_k = τ_{k−1} + ∫ σ_t over one cell,
-  // sub-sampled at half a voxel so that coarse cells do not skip thin dust. Columns are
+  // sub-sampled at opt.sample (half a voxel, or half a particle cell) so that coarse cells do
+  // not skip thin dust. Columns are
   // independent: deterministic for any thread count.
-  const int sub = std::max(1, int(std::ceil(ds_ / (0.5 * voxel_))));
+  const int sub = std::max(1, int(std::ceil(ds_ / (opt.sample > 0 ? opt.sample : 0.5 * voxel_))));
   const double h = ds_ / sub;
   tbb::enumerable_thread_specific<std::unique_ptr<Medium::Sampler>> samplers(
       [&] { return medium.make_sampler(std::numeric_limits<float>::max()); });
@@ -340,7 +348,7 @@ void LightVolume::build_sparse(const Medium& medium, const LightVolumeOptions& o
   std::vector<uint64_t>().swap(brick_keys_);
   // Each node column as the dense build integrates it (the same samples, sums and order),
   // over its bricks only: cells outside them hold no active voxel, so τ is carried over.
-  const int sub = std::max(1, int(std::ceil(ds_ / (0.5 * voxel_))));
+  const int sub = std::max(1, int(std::ceil(ds_ / (opt.sample > 0 ? opt.sample : 0.5 * voxel_))));
   const double h = ds_ / sub;
   tbb::enumerable_thread_specific<std::unique_ptr<Medium::Sampler>> samplers(
       [&] { return medium.make_sampler(std::numeric_limits<float>::max()); });

@@ -15,6 +15,8 @@
 
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Morphology.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/task_group.h>
 
 #include "medium_impl.h"
@@ -117,25 +119,24 @@ bool finite_bits(float v) {
   return (b & 0x7f800000u) != 0x7f800000u;
 }
 
-// One pass over the active density values: range, voxels outside [0, 1], no NaN or Inf.
-void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& info) {
-  const std::string where = d.path + ": grid \"" + d.density_grid + "\": ";
-  if (!std::isfinite(g.background()))
-    throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
-  // Eight independent lanes over a full leaf (a multiple of 8 values): no loop-carried
-  // dependency between neighbouring values.
-  constexpr int L = 8;
+// The range, the count of values outside [0, 1] and whether any is NaN or Inf, of a run of
+// active density values: eight independent lanes over a full leaf (a multiple of 8 values),
+// no loop-carried dependency between neighbouring values. Merges exactly in any order.
+struct DensityScan {
+  static constexpr int L = 8;
   float lo[L], hi[L];
   uint64_t outside[L] = {};
   uint32_t bad = 0;
-  for (int k = 0; k < L; ++k) lo[k] = std::numeric_limits<float>::infinity(), hi[k] = -lo[k];
-  const auto one = [&](float v, uint64_t count) {
+  DensityScan() {
+    for (int k = 0; k < L; ++k) lo[k] = std::numeric_limits<float>::infinity(), hi[k] = -lo[k];
+  }
+  void one(float v, uint64_t count) {
     bad |= uint32_t(!finite_bits(v));
     lo[0] = v < lo[0] ? v : lo[0];
     hi[0] = v > hi[0] ? v : hi[0];
     outside[0] += (v < 0.f || v > 1.f) ? count : 0;
-  };
-  const auto block = [&](const float* v, size_t n) {
+  }
+  void block(const float* v, size_t n) {
     uint32_t out[L] = {};
     for (size_t i = 0; i < n; i += L)
       for (int k = 0; k < L; ++k) {
@@ -146,22 +147,61 @@ void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& 
         out[k] += uint32_t(x < 0.f) | uint32_t(x > 1.f);
       }
     for (int k = 0; k < L; ++k) outside[k] += out[k];
-  };
-  for_each_active_value(g.tree(), block, one);
-  if (bad)  // the first one in the tree's order names the voxel
-    for (auto it = g.cbeginValueOn(); it; ++it)
-      if (!std::isfinite(*it))
-        throw InputError(where + "non-finite value (" + std::to_string(*it) + ") at voxel " +
-                         coord_text(it.getCoord()) + "; expected d̄ in [0, 1]");
-  for (int k = 1; k < L; ++k) {
+  }
+  void leaf(const openvdb::FloatTree::LeafNodeType& leaf) {
+    const float* v = leaf.buffer().data();
+    const auto& mask = leaf.getValueMask();
+    if (mask.isOn()) block(v, openvdb::FloatTree::LeafNodeType::SIZE);
+    else
+      for (auto m = mask.beginOn(); m; ++m) one(v[m.pos()], 1);
+  }
+  void join_lane(int k) {  // lane k into lane 0
     lo[0] = std::min(lo[0], lo[k]);
     hi[0] = std::max(hi[0], hi[k]);
     outside[0] += outside[k];
   }
-  info.out_of_range += outside[0];
+  void join(const DensityScan& o) {
+    bad |= o.bad;
+    for (int k = 0; k < L; ++k) {
+      lo[k] = std::min(lo[k], o.lo[k]);
+      hi[k] = std::max(hi[k], o.hi[k]);
+      outside[k] += o.outside[k];
+    }
+  }
+};
+
+// One pass over the active density values: range, voxels outside [0, 1], no NaN or Inf. The
+// leaves in parallel (a 1e9-voxel grid holds 4 GB of them), then the active tiles.
+void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& info) {
+  const std::string where = d.path + ": grid \"" + d.density_grid + "\": ";
+  if (!std::isfinite(g.background()))
+    throw InputError(where + "non-finite background value; expected d̄ in [0, 1]");
+  std::vector<const openvdb::FloatTree::LeafNodeType*> leaves;
+  leaves.reserve(g.tree().leafCount());
+  g.tree().getNodes(leaves);
+  DensityScan scan = tbb::parallel_reduce(
+      tbb::blocked_range<size_t>(0, leaves.size(), 256), DensityScan(),
+      [&](const tbb::blocked_range<size_t>& r, DensityScan s) {
+        for (size_t i = r.begin(); i < r.end(); ++i) s.leaf(*leaves[i]);
+        return s;
+      },
+      [](DensityScan a, const DensityScan& b) {
+        a.join(b);
+        return a;
+      });
+  auto tiles = g.tree().cbeginValueOn();
+  tiles.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);  // above the leaves' voxels
+  for (; tiles; ++tiles) scan.one(*tiles, tiles.getVoxelCount());
+  if (scan.bad)  // the first one in the tree's order names the voxel
+    for (auto it = g.cbeginValueOn(); it; ++it)
+      if (!std::isfinite(*it))
+        throw InputError(where + "non-finite value (" + std::to_string(*it) + ") at voxel " +
+                         coord_text(it.getCoord()) + "; expected d̄ in [0, 1]");
+  for (int k = 1; k < DensityScan::L; ++k) scan.join_lane(k);
+  info.out_of_range += scan.outside[0];
   // + 0: a −0 among the values reads as 0 whichever lane saw it first.
-  info.value_min = double(lo[0]) + 0.0;
-  info.value_max = double(hi[0]) + 0.0;
+  info.value_min = double(scan.lo[0]) + 0.0;
+  info.value_max = double(scan.hi[0]) + 0.0;
 }
 
 void scan_direction(const openvdb::Vec3SGrid& g, const VolumeDesc& d) {
@@ -276,6 +316,8 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
     const double unit = recorded_unit(*impl_->density, file_meta.get());
     // In voxels of the file's own transform, so that volume.scale scales both alike.
     if (unit > 0) info_.unit_voxels = unit / impl_->density->voxelSize()[0];
+    if (const auto f = impl_->density->getMetadata<openvdb::StringMetadata>("shaft:particle_field"))
+      info_.trilinear_field = f->value() == "trilinear";
     if (unit > 0 && !(info_.unit_voxels >= 1e-6 && info_.unit_voxels <= 1e6))
       throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:unit = " + std::to_string(unit) +
                        ": expected a particle cell within 1e6 of the voxel size " +

@@ -393,6 +393,14 @@ const Schema<RenderParams>& render_schema() {
              Range::closed(0.05, 64))
         .preset(presets(4.0, 2.0, 1.0, 0.25))
         .feeding(kFeedsLightVolume);
+    r.choice<LightVolumeUnit>("light_volume_unit", &RenderParams::light_volume_unit,
+                              {{"particle", LightVolumeUnit::kParticle}, {"voxel", LightVolumeUnit::kVoxel}},
+                              "particle",
+                              "physical: light_volume_cell and the volume's column samples (half a unit) in "
+                              "particle cells where the grid records a trilinear particle field "
+                              "(shaft:particle_field) coarser than its voxels, else in voxels; voxel: always in voxels")
+        .preset(presets("particle", "particle", "particle", "particle"))
+        .feeding(kFeedsLightVolume);
     r.number("min_transmittance", &RenderParams::min_transmittance, 1e-4, "",
              "physical: a ray stops when its transmittance falls below this (0: never)", Range::closed(0, 0.5))
         .preset(presets(1e-2, 1e-3, 1e-4, 1e-6));

@@ -136,6 +136,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   InputDigests digests(scene, j.inputs);
   std::optional<Medium> loaded;
   try {
+    if (o.before_load) o.before_load(grid_bytes);  // inside the load's time
     loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open());
   } catch (...) {
     digests.wait();  // the load's error wins; the digests' (if any) are dropped

@@ -21,6 +21,7 @@ struct LightVolumeOptions {
   double cell = 1.0;             ///< world units: node spacing along the light (and across it, at the far side)
   double sigma_t = 1.0;          ///< extinction per unit d̄, 1/world unit
   bool trilinear = true;         ///< density lookup while integrating the columns
+  double sample = 0;             ///< world units: spacing of a column's midpoint samples (0: half a voxel)
   double max_bytes = 512.0 * 1024 * 1024;  ///< the cell grows until the volume fits
 };
 

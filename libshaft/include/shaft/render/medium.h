@@ -35,6 +35,9 @@ struct MediumInfo {
   /// The particle cell recorded by shaft-bake (grid or file metadata "shaft:unit" /
   /// "shaft:domain.unit"), in voxels: 0 when the file records none (then it is the voxel).
   double unit_voxels = 0;
+  /// The grid records shaft:particle_field = "trilinear" (docs/bake.md "The particle field"):
+  /// its values are a field trilinear between the centres of its particle cells.
+  bool trilinear_field = false;
   /// The soft boundary shaft-bake recorded (grid metadata "shaft:boundary", docs/model.md
   /// "Edges only where the dust ends"): its width in world units (after volume.scale), 0
   /// when the grid records none.

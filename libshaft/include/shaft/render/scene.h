@@ -134,6 +134,9 @@ enum class Sun05Mode { kTable, kFine, kExact };
 /// The physical model's transmittance toward a light through the medium: a precomputed
 /// light-space volume (Dobashi's light map in 3D) or a march along every shadow ray.
 enum class LightTransmittance { kVolume, kMarch };
+/// What the light volume's cell and column samples are counted in: the voxel, or the
+/// particle cell when the grid records a trilinear particle field coarser than its voxels.
+enum class LightVolumeUnit { kParticle, kVoxel };
 
 struct RenderParams {
   std::string preset = "preview";
@@ -163,6 +166,7 @@ struct RenderParams {
   // The physical model.
   LightTransmittance transmittance = LightTransmittance::kVolume;
   double light_volume_cell = 1.0;  ///< voxels: light-volume cell, or the shadow-ray step when marching
+  LightVolumeUnit light_volume_unit = LightVolumeUnit::kParticle;  ///< what light_volume_cell counts
   double min_transmittance = 1e-4; ///< a ray stops once its transmittance falls below this
 };
 

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <map>
 #include <optional>
 #include <string>
@@ -31,6 +32,9 @@ struct RenderJob {
   bool quiet = false;          ///< only warnings
   std::string tool;            ///< "shaft-render 0.1.0": shaft:version
   std::string command_line;    ///< shaft:command_line
+  /// Called with the grids' estimated bytes once the memory check passed, right before
+  /// they are read (a tool readies its heap for them); may be empty.
+  std::function<void(double grid_bytes)> before_load;
 };
 
 /// Checks the job's scene and output names (a scene file and an -o given, -o an EXR, the
