@@ -60,7 +60,10 @@ int render_main(const Options& o) {
   so.preset = o.preset;
   const shaft::Scene scene = shaft::load_scene(o.job.scene_file, so);
   shaft::StreamProgress progress(stderr, o.job.quiet);
-  shaft::render_job(scene, o.job, progress, shaft::tool::stderr_messages("shaft-render"));
+  shaft::RenderJob job = o.job;
+  // The leaf buffers about to be read: on huge pages, faulted in by every worker.
+  job.before_load = [](double grid_bytes) { shaft::tool::ready_heap(uint64_t(grid_bytes)); };
+  shaft::render_job(scene, job, progress, shaft::tool::stderr_messages("shaft-render"));
   return shaft::kExitOk;
 }
 
