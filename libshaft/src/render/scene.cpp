@@ -559,39 +559,6 @@ Json scene_to_json(const Scene& s) { return root_schema().write(s); }
 
 Json scene_key(const Scene& s, unsigned feeds) { return root_schema().key(scene_to_json(s), feeds); }
 
-std::array<double, 16> world_to_camera(const Camera& c) {
-  const dvec3 fwd = glm::normalize(c.to - c.from);
-  const dvec3 right = glm::normalize(glm::cross(fwd, c.up));
-  const dvec3 up = glm::cross(right, fwd);
-  const dvec3 axes[3] = {right, up, fwd};
-  std::array<double, 16> m{};
-  for (int j = 0; j < 3; ++j) {
-    for (int i = 0; i < 3; ++i) m[size_t(i * 4 + j)] = axes[j][i];
-    m[size_t(12 + j)] = -glm::dot(c.from, axes[j]);
-  }
-  m[15] = 1;
-  return m;
-}
-
-std::array<double, 16> world_to_ndc(const Camera& c) {
-  // The camera's pinhole as render() traces it: pixel x at u = (2x/w − 1)·tan(fov/2)·aspect.
-  const double t = std::tan(c.fov_deg * kPi / 360.0);
-  const double aspect = double(c.width) / double(c.height);
-  double p[16] = {};
-  p[0 * 4 + 0] = 0.5 / (t * aspect);  // X = x/(2 t a) + z/2 → X/z = ½ + u/2
-  p[2 * 4 + 0] = 0.5;
-  p[1 * 4 + 1] = -0.5 / t;            // Y = −y/(2t) + z/2: y down, as in the image
-  p[2 * 4 + 1] = 0.5;
-  p[3 * 4 + 2] = 1.0;                 // Z = 1 → 1/z after the division
-  p[2 * 4 + 3] = 1.0;                 // W = z
-  const std::array<double, 16> w = world_to_camera(c);
-  std::array<double, 16> m{};
-  for (int i = 0; i < 4; ++i)
-    for (int j = 0; j < 4; ++j)
-      for (int k = 0; k < 4; ++k) m[size_t(i * 4 + j)] += w[size_t(i * 4 + k)] * p[k * 4 + j];
-  return m;
-}
-
 std::string scene_reference() {
   ParamDocs docs;
   root_schema().document("", docs);
