@@ -1,7 +1,9 @@
 // The `shaft` Python module (docs/python.md): the library's bake, grids, scenes and renders,
 // in process. A front end like the tools: it parses nothing the library does not, and its
 // errors are the library's, with the same one-line messages as the CLI.
+#include <cstdlib>
 #include <new>
+#include <string>
 
 #include "common.h"
 #include "shaft/core/error.h"
@@ -77,7 +79,12 @@ PYBIND11_MODULE(_shaft, m) {
   // set before the job threads exist so that they allocate from it. Without it a fresh
   // process's first frame loaded the default grids in about 0.4 s instead of 0.04 s (page
   // faults of the leaf buffers, in the job thread's own arena).
-  shaft::tool::prefer_huge_pages();
+  // SHAFT_HEAP=system leaves the host process's malloc as it is.
+  const char* heap = std::getenv("SHAFT_HEAP");
+  const std::string heap_value = heap ? heap : "huge";
+  if (heap_value != "huge" && heap_value != "system")
+    throw py::import_error("SHAFT_HEAP: expected huge (the default) or system, found '" + heap_value + "'");
+  if (heap_value == "huge") shaft::tool::prefer_huge_pages();
   m.doc() = "shaft: dust in a shaft of light (bake, grids, scenes, renders), in process";
   auto& e = sp::exceptions();
   e.error = PyErr_NewExceptionWithDoc("shaft.Error", "Base of the errors shaft raises on purpose.", PyExc_Exception,
