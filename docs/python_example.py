@@ -6,29 +6,16 @@ simulation's numpy density; the four frames side by side with matplotlib.
 
 --resolution W,H and --voxel V make it small (docs/make_pictures.py --check).
 """
-import argparse
-import os
 import pathlib
 import sys
 import tempfile
 import time
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
+from python_doc_setup import ROOT, setup
 
 
 def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("output")
-    ap.add_argument("--build", default=str(ROOT / "build"))
-    ap.add_argument("--resolution", default=None, help="W,H (default: the scene's 640x360)")
-    ap.add_argument("--voxel", type=float, default=None, help="bake voxel size (default: the recipe's)")
-    a = ap.parse_args()
-    sys.path.insert(0, os.path.join(a.build, "python"))
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-    import shaft
+    a, shaft, plt, np = setup(__doc__)
 
     tmp = pathlib.Path(tempfile.mkdtemp(prefix="shaft-example-"))
     coarse = [f"domain.voxel_size={a.voxel}"] if a.voxel else []
