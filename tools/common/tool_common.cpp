@@ -30,7 +30,7 @@ namespace {
 
 extern "C" void on_signal(int) { request_cancel(); }
 
-bool huge_heap_on = false;  // prefer_huge_pages() marked the brk heap
+[[maybe_unused]] bool huge_heap_on = false;  // prefer_huge_pages() marked the brk heap (not under sanitizers)
 
 // Memory kept back for destructors that allocate while an exception unwinds. OpenVDB's
 // Tree::clear() (every tree's destructor) allocates node lists; when a read runs out of
