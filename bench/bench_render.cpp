@@ -16,6 +16,14 @@
 #include <openvdb/openvdb.h>
 #include <openvdb/tools/Interpolation.h>
 #include <tbb/global_control.h>
+// NanoVDB (Debian libnanovdb-dev, header-only) as a read-only density tree, where it is
+// installed: its trilinear lookup is timed beside OpenVDB's and shaft's.
+#if __has_include(<nanovdb/util/OpenToNanoVDB.h>)
+#define SHAFT_BENCH_NANOVDB 1
+#include <nanovdb/NanoVDB.h>
+#include <nanovdb/util/OpenToNanoVDB.h>
+#include <nanovdb/util/SampleFromVoxels.h>
+#endif
 
 #include "shaft/bake/lognormal.h"
 #include "shaft/core/hash.h"
@@ -131,7 +139,24 @@ double bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, in
     bool active = false;
     return double(sampler->density(p, true, active));
   };
+#ifdef SHAFT_BENCH_NANOVDB
+  const auto nano_handle = nanovdb::openToNanoVDB(*grid);
+  const nanovdb::NanoGrid<float>* nano = nano_handle.grid<float>();
+  auto nano_acc = nano->getAccessor();
+  auto nano_trilinear = nanovdb::createSampler<1>(nano_acc);
+  auto nanovdb_lookup = [&](const glm::dvec3& p) {
+    return double(nano_trilinear(nano->worldToIndexF(nanovdb::Vec3f(float(p.x), float(p.y), float(p.z)))));
+  };
+  std::vector<double> t_nano;
+  double s_nano = 0;
+#endif
   for (int r = 0; r < runs; ++r) {
+#ifdef SHAFT_BENCH_NANOVDB
+    each(nanovdb_lookup);
+    auto tn = Clock::now();
+    s_nano = each(nanovdb_lookup);
+    t_nano.push_back(since(tn));
+#endif
     each(bare);
     auto t0 = Clock::now();
     s_bare = each(bare);
@@ -152,6 +177,12 @@ double bench_sampling(const shaft::Scene& scene, const shaft::Medium& medium, in
   std::printf("%-52s %8.1f %14.6g\n", "OpenVDB BoxSampler on a ValueAccessor (bare)", median(t_bare) / n * 1e9, s_bare);
   std::printf("%-52s %8.1f %14.6g\n", "shaft before: probe nearest + BoxSampler", median(t_before) / n * 1e9, s_before);
   std::printf("%-52s %8.1f %14.6g\n", "shaft now: Sampler::density (leaf-local stencil)", median(t_now) / n * 1e9, s_now);
+#ifdef SHAFT_BENCH_NANOVDB
+  std::printf("%-52s %8.1f %14.6g\n", "NanoVDB TrilinearSampler (float index point)", median(t_nano) / n * 1e9, s_nano);
+  std::printf("NanoVDB / shaft now: %.2fx the time\n", median(t_nano) / median(t_now));
+#else
+  std::printf("(NanoVDB's lookup not timed: libnanovdb-dev is not installed)\n");
+#endif
   std::printf("speed-up of the lookup, before/now: %.2fx\n", median(t_before) / median(t_now));
   return n;
 }

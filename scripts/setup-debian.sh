@@ -6,7 +6,7 @@ PKGS=(
   build-essential cmake ninja-build pkg-config
   libopenvdb-dev libboost-iostreams-dev libopenexr-dev libembree-dev libglm-dev libtbb-dev
   nlohmann-json3-dev libcli11-dev libpng-dev libjpeg-dev libssl-dev
-  libgtest-dev libbenchmark-dev
+  libgtest-dev libbenchmark-dev libnanovdb-dev
   libopenvdb-tools python3-openvdb openexr
   clang libclang-rt-14-dev
   python3 python3-numpy python3-matplotlib python3-pil python3-jsonschema
