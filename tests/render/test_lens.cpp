@@ -107,6 +107,33 @@ class Lens : public ::testing::Test {
     const shaft::Geometry geometry(scene.geometry);
     return shaft::render(scene, medium, geometry, shaft::null_progress(), region);
   }
+  // The independent computation of an open shutter sampled in four slices: the mean of four
+  // closed renders of `still` with `place(still, k)` setting slice k's value, per pixel and
+  // in total; and the open render's per-pixel RMS against it (R channel) over its peak.
+  struct SliceMean {
+    std::vector<float> rgba;
+    double total = 0;
+    double rms_of_peak(const shaft::Frame& open) const {
+      double peak = 0, sq = 0;
+      for (size_t i = 0; i < rgba.size(); i += 4) {
+        peak = std::max(peak, double(rgba[i]));
+        sq += (open.rgba[i] - rgba[i]) * (open.rgba[i] - rgba[i]);
+      }
+      return std::sqrt(sq / double(rgba.size() / 4)) / peak;
+    }
+  };
+  template <class Place>
+  SliceMean slice_mean(Json still, size_t size, Place place) {
+    SliceMean m;
+    m.rgba.assign(size, 0.f);
+    for (int k = 0; k < 4; ++k) {
+      place(still, k);
+      const shaft::Frame f = render_at(still);
+      for (size_t i = 0; i < size; ++i) m.rgba[i] += f.rgba[i] / 4;
+      m.total += moments(f).total / 4;
+    }
+    return m;
+  }
   std::string dir_;
 };
 
@@ -306,31 +333,20 @@ TEST_F(Lens, MovingLightIsSampledOverTheShutterSlices) {
   doc["camera"]["shutter"] = {0.0, 0.5};
   const shaft::Frame open = render_at(doc, 1);
   expect_dark_border(open);
-  Json still = cluster_scene(256);
-  std::vector<float> mean(open.rgba.size(), 0.f);
-  double mean_total = 0, inv_z2 = 0;
-  for (int k = 0; k < 4; ++k) {
+  double inv_z2 = 0;
+  const SliceMean mean = slice_mean(cluster_scene(256), open.rgba.size(), [&](Json& still, int k) {
     const double z = 1.0 + 0.2 * (k + 0.5) / 4;
     still["lights"][0]["position"] = {0.0, 0.0, z};
-    const shaft::Frame f = render_at(still);
-    for (size_t i = 0; i < mean.size(); ++i) mean[i] += f.rgba[i] / 4;
-    mean_total += moments(f).total / 4;
     inv_z2 += 1 / (z * z) / 4;
-  }
-  const double total = moments(open).total, frame_total = moments(at_frame).total;
-  EXPECT_NEAR(total, mean_total, 0.003 * mean_total);
+  });
+  const double total = moments(open).total, frame_total = moments(at_frame).total, rms = mean.rms_of_peak(open);
+  EXPECT_NEAR(total, mean.total, 0.003 * mean.total);
   EXPECT_GT(frame_total, 1.1 * total);
   EXPECT_NEAR(total / frame_total, inv_z2, 0.005 * inv_z2);
-  double peak = 0, sq = 0;
-  for (size_t i = 0; i < mean.size(); i += 4) {
-    peak = std::max(peak, double(mean[i]));
-    sq += (open.rgba[i] - mean[i]) * (open.rgba[i] - mean[i]);
-  }
-  EXPECT_LT(std::sqrt(sq / double(mean.size() / 4)), 0.003 * peak);
+  EXPECT_LT(rms, 0.003);
   std::printf("open %.6g, mean of the slices %.6g (%+.3f %%), at the frame %.6g; 1/z^2 ratio %.4f vs %.4f; "
               "per-pixel rms %.4f of the peak\n",
-              total, mean_total, 100 * (total / mean_total - 1), frame_total, total / frame_total, inv_z2,
-              std::sqrt(sq / double(mean.size() / 4)) / peak);
+              total, mean.total, 100 * (total / mean.total - 1), frame_total, total / frame_total, inv_z2, rms);
   shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
   shaft::apply_keys(scene, 1);
   EXPECT_EQ(shaft::shutter_slices(scene), 4);
@@ -371,31 +387,20 @@ TEST_F(Lens, MovingOccluderIsSampledOverTheShutterSlices) {
   doc["camera"]["shutter"] = {0.0, 1.0};
   const shaft::Frame open = render_at(doc, 1);
   expect_dark_border(open);
-  Json still = occluder_scene(256);
-  std::vector<float> mean(open.rgba.size(), 0.f);
-  double mean_total = 0, lit = 0;
-  for (int k = 0; k < 4; ++k) {
+  double lit = 0;
+  const SliceMean mean = slice_mean(occluder_scene(256), open.rgba.size(), [&](Json& still, int k) {
     const double t = 0.02 * (k + 0.5) / 4;
     still["geometry"][0]["translate"] = {t, 0.0, 0.0};
-    const shaft::Frame f = render_at(still);
-    for (size_t i = 0; i < mean.size(); ++i) mean[i] += f.rgba[i] / 4;
-    mean_total += moments(f).total / 4;
     lit += std::max(0.0, (0.03 - 2 * t) / 0.06) / 4;
-  }
-  const double total = moments(open).total, frame_total = moments(at_frame).total;
-  EXPECT_NEAR(total, mean_total, 0.012 * mean_total);
+  });
+  const double total = moments(open).total, frame_total = moments(at_frame).total, rms = mean.rms_of_peak(open);
+  EXPECT_NEAR(total, mean.total, 0.012 * mean.total);
   EXPECT_GT(frame_total, 2.0 * total);
   EXPECT_NEAR(total / frame_total, lit / 0.5, 0.05 * lit / 0.5);
-  double peak = 0, sq = 0;
-  for (size_t i = 0; i < mean.size(); i += 4) {
-    peak = std::max(peak, double(mean[i]));
-    sq += (open.rgba[i] - mean[i]) * (open.rgba[i] - mean[i]);
-  }
-  EXPECT_LT(std::sqrt(sq / double(mean.size() / 4)), 0.005 * peak);
+  EXPECT_LT(rms, 0.005);
   std::printf("open %.6g, mean of the slices %.6g (%+.3f %%), at the frame %.6g; ratio %.4f vs lit fraction %.4f; "
               "per-pixel rms %.4f of the peak\n",
-              total, mean_total, 100 * (total / mean_total - 1), frame_total, total / frame_total, lit / 0.5,
-              std::sqrt(sq / double(mean.size() / 4)) / peak);
+              total, mean.total, 100 * (total / mean.total - 1), frame_total, total / frame_total, lit / 0.5, rms);
   shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
   shaft::apply_keys(scene, 1);
   EXPECT_EQ(shaft::shutter_slices(scene), 4);
