@@ -30,7 +30,29 @@ namespace {
 
 extern "C" void on_signal(int) { request_cancel(); }
 
-[[maybe_unused]] bool huge_heap_on = false;  // prefer_huge_pages() marked the brk heap (not under sanitizers)
+#if defined(__GLIBC__) && defined(MADV_HUGEPAGE) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+bool huge_heap_on = false;  // prefer_huge_pages() marked the brk heap
+
+// malloc(bytes) from the brk heap: mmap off for this one allocation, then glibc's default
+// back. False when malloc would not take the setting (nothing allocated).
+bool brk_malloc(size_t bytes, void*& block) {
+  if (mallopt(M_MMAP_MAX, 0) != 1) return false;
+  block = std::malloc(bytes);
+  mallopt(M_MMAP_MAX, 65536);  // glibc's default
+  return true;
+}
+
+// Marks the heap from `block`'s first whole page to its top MADV_HUGEPAGE, when the block
+// came from the brk heap (that span is at most `max_span`; not a fallback mapping elsewhere).
+bool mark_huge_to_top(const void* block, uint64_t max_span) {
+  const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
+  const uintptr_t lo = (uintptr_t(block) + page - 1) & ~(page - 1);
+  const uintptr_t hi = uintptr_t(sbrk(0));
+  if (!(hi > lo && hi - lo <= max_span)) return false;
+  madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+  return true;
+}
+#endif
 
 // Memory kept back for destructors that allocate while an exception unwinds. OpenVDB's
 // Tree::clear() (every tree's destructor) allocates node lists; when a read runs out of
@@ -155,19 +177,11 @@ void prefer_huge_pages() {
   // against it: leave malloc as it is.
   struct rlimit as {};
   if (getrlimit(RLIMIT_AS, &as) != 0 || as.rlim_cur != RLIM_INFINITY) return;
-  if (mallopt(M_TOP_PAD, int(kPad)) != 1 || mallopt(M_MMAP_MAX, 0) != 1) return;
-  void* probe = std::malloc(size_t(1) << 20);
-  mallopt(M_MMAP_MAX, 65536);  // glibc's default
+  void* probe = nullptr;
+  if (mallopt(M_TOP_PAD, int(kPad)) != 1 || !brk_malloc(size_t(1) << 20, probe)) return;
   mallopt(M_MMAP_THRESHOLD, int(kMmapThreshold));
   if (!probe) return;
-  const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
-  const uintptr_t lo = (uintptr_t(probe) + page - 1) & ~(page - 1);
-  const uintptr_t hi = uintptr_t(sbrk(0));
-  // Only when the block came from the brk heap (not a fallback mapping elsewhere).
-  if (hi > lo && hi - lo <= 2 * kPad) {
-    madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
-    huge_heap_on = true;
-  }
+  huge_heap_on = mark_huge_to_top(probe, 2 * kPad);
   std::free(probe);
 #endif
 }
@@ -182,15 +196,12 @@ void ready_heap(uint64_t bytes) {
   // The caller checked `bytes` against the memory limits: faulting them in early holds no
   // more than the load itself will.
   if (!huge_heap_on || bytes < (uint64_t(64) << 20) || bytes > (uint64_t(1) << 40)) return;
-  if (mallopt(M_TRIM_THRESHOLD, -1) != 1 || mallopt(M_MMAP_MAX, 0) != 1) return;
-  char* block = static_cast<char*>(std::malloc(size_t(bytes)));
-  mallopt(M_MMAP_MAX, 65536);  // glibc's default
-  if (!block) return;  // no room (strict overcommit): malloc as it was
-  const uintptr_t page = uintptr_t(sysconf(_SC_PAGESIZE));
-  const uintptr_t lo = (uintptr_t(block) + page - 1) & ~(page - 1);
-  const uintptr_t hi = uintptr_t(sbrk(0));
-  if (hi > lo && hi - lo <= bytes + (uint64_t(1) << 30)) {  // the block lies in the brk heap
-    madvise(reinterpret_cast<void*>(lo), size_t(hi - lo), MADV_HUGEPAGE);
+  void* raw = nullptr;
+  if (mallopt(M_TRIM_THRESHOLD, -1) != 1 || !brk_malloc(size_t(bytes), raw)) return;
+  if (!raw) return;  // no room (strict overcommit): malloc as it was
+  char* block = static_cast<char*>(raw);
+  const size_t page = size_t(sysconf(_SC_PAGESIZE));
+  if (mark_huge_to_top(block, bytes + (uint64_t(1) << 30))) {
     // One write a page, 32 MiB a task: the kernel zeroes the pages on the workers.
     constexpr size_t kChunk = size_t(32) << 20;
     const size_t n = size_t(bytes);
