@@ -78,13 +78,14 @@ int arity_of(const std::string& target, size_t light_count, const std::vector<Ge
 // geometry_schema() (its ranges and checks; `where` names the track and time in the error).
 void set_geometry(std::vector<GeometryItem>& items, const std::string& target, const std::vector<double>& v,
                   const std::string& where) {
-  const size_t dot = target.find('.', 9);
-  const size_t index = std::stoul(target.substr(9, dot - 9));
+  size_t index = 0;
+  std::string field, why;
+  split_indexed(target, "geometry.", items.size(), " geometry", index, field, why);  // parse_keys checked it
   for (double x : v)
     if (!std::isfinite(x) || std::fabs(x) > 1e15)
       throw InputError(where + ": the keyed value " + std::to_string(x) + " is not within [-1e15, 1e15]");
   Json item = geometry_schema().write(items[index]);
-  item[target.substr(dot + 1)] = v;
+  item[field] = v;
   ReadContext ctx;
   ctx.resolve_paths = false;  // the item's path is resolved already
   items[index] = geometry_schema().parse(ParamReader(item, where, "geometry[" + std::to_string(index) + "]"), ctx);
@@ -96,9 +97,10 @@ double smoothstep(double x) { return x * x * (3.0 - 2.0 * x); }
 // `where` names the track and frame in the error).
 void set_light(std::vector<Light>& lights, const std::string& target, const std::vector<double>& v, const std::string& where) {
   const dvec3 v3 = v.size() == 3 ? dvec3(v[0], v[1], v[2]) : dvec3(0.0);
-  const size_t dot = target.find('.', 7);
-  Light& l = lights[std::stoul(target.substr(7, dot - 7))];
-  const std::string field = target.substr(dot + 1);
+  size_t index = 0;
+  std::string field, why;
+  split_indexed(target, "lights.", lights.size(), " light", index, field, why);  // parse_keys checked it
+  Light& l = lights[index];
   if (field == "intensity") {
     if (!(v[0] >= 0)) throw InputError(where + ": intensity " + std::to_string(v[0]) + " is negative");
     l.intensity = v[0];
