@@ -93,24 +93,33 @@ std::string coord_text(const openvdb::Coord& c) {
   return "(" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " + std::to_string(c.z()) + ")";
 }
 
-// The active values of a tree, leaf by leaf from the leaves' buffers, then its active
-// tiles: block(values, n) on each fully active leaf's buffer, one(value, voxel count) on
-// the other active values. Far cheaper than a value iterator; the order differs, which no
-// caller sees.
-template <class Tree, class Block, class One>
-void for_each_active_value(const Tree& tree, Block&& block, One&& one) {
-  for (auto it = tree.cbeginLeaf(); it; ++it) {
-    const auto* v = it->buffer().data();
-    const auto& mask = it->getValueMask();
-    if (mask.isOn()) {
-      block(v, size_t(Tree::LeafNodeType::SIZE));
-    } else {
-      for (auto m = mask.beginOn(); m; ++m) one(v[m.pos()], 1);
-    }
+// A leaf's active values from its buffer: block(values, n) on a fully active leaf, one(value,
+// 1) on each active value of the others.
+template <class Leaf, class Block, class One>
+void for_leaf_values(const Leaf& leaf, Block&& block, One&& one) {
+  const auto* v = leaf.buffer().data();
+  const auto& mask = leaf.getValueMask();
+  if (mask.isOn()) {
+    block(v, size_t(Leaf::SIZE));
+  } else {
+    for (auto m = mask.beginOn(); m; ++m) one(v[m.pos()], 1);
   }
+}
+
+// A tree's active tiles above the leaves: one(value, voxel count).
+template <class Tree, class One>
+void for_each_active_tile(const Tree& tree, One&& one) {
   auto tiles = tree.cbeginValueOn();
   tiles.setMaxDepth(Tree::ValueOnCIter::LEAF_DEPTH - 1);  // above the leaves' voxels
   for (; tiles; ++tiles) one(*tiles, tiles.getVoxelCount());
+}
+
+// The active values of a tree, leaf by leaf from the leaves' buffers, then its active
+// tiles. Far cheaper than a value iterator; the order differs, which no caller sees.
+template <class Tree, class Block, class One>
+void for_each_active_value(const Tree& tree, Block&& block, One&& one) {
+  for (auto it = tree.cbeginLeaf(); it; ++it) for_leaf_values(*it, block, one);
+  for_each_active_tile(tree, one);
 }
 
 bool finite_bits(float v) {
@@ -149,11 +158,7 @@ struct DensityScan {
     for (int k = 0; k < L; ++k) outside[k] += out[k];
   }
   void leaf(const openvdb::FloatTree::LeafNodeType& leaf) {
-    const float* v = leaf.buffer().data();
-    const auto& mask = leaf.getValueMask();
-    if (mask.isOn()) block(v, openvdb::FloatTree::LeafNodeType::SIZE);
-    else
-      for (auto m = mask.beginOn(); m; ++m) one(v[m.pos()], 1);
+    for_leaf_values(leaf, [this](const float* v, size_t n) { block(v, n); }, [this](float v, uint64_t c) { one(v, c); });
   }
   void join_lane(int k) {  // lane k into lane 0
     lo[0] = std::min(lo[0], lo[k]);
@@ -189,9 +194,7 @@ void scan_density(const openvdb::FloatGrid& g, const VolumeDesc& d, MediumInfo& 
         a.join(b);
         return a;
       });
-  auto tiles = g.tree().cbeginValueOn();
-  tiles.setMaxDepth(openvdb::FloatTree::ValueOnCIter::LEAF_DEPTH - 1);  // above the leaves' voxels
-  for (; tiles; ++tiles) scan.one(*tiles, tiles.getVoxelCount());
+  for_each_active_tile(g.tree(), [&](float v, uint64_t count) { scan.one(v, count); });
   if (scan.bad)  // the first one in the tree's order names the voxel
     for (auto it = g.cbeginValueOn(); it; ++it)
       if (!std::isfinite(*it))
