@@ -340,7 +340,58 @@ void release_tree_serially(openvdb::GridBase& grid) {
   else if (auto* v = dynamic_cast<openvdb::Vec3SGrid*>(&grid)) v->tree().root().clear();
 }
 
+namespace {
+
+// A grid whose buffers are read leaf by leaf, in the order Tree::readBuffers reads them (the
+// root's table, each internal node's children by offset: the leaf iterator's order), each
+// read or skipped as the clip says. A skipped leaf is read against an empty clip box (OpenVDB
+// seeks past its values and allocates nothing) and gets its value mask back.
+template <class GridT>
+class ClippedGrid final : public GridT {
+ public:
+  ClippedGrid(const BufferedVdb::LeafClip& clip, BufferedVdb::LeafCount& count) : clip_(clip), count_(count) {}
+  void readBuffers(std::istream& is) override {
+    if (this->hasMultiPassIO()) return GridT::readBuffers(is);
+    const BufferedVdb::LeafKeep keep = clip_(*this);
+    const bool half = this->saveFloatAsHalf();
+    for (auto it = this->tree().beginLeaf(); it; ++it) {
+      ++count_.total;
+      if (!keep || keep(it->origin())) {
+        it->readBuffers(is, half);
+        ++count_.read;
+      } else {
+        const auto mask = it->getValueMask();
+        it->readBuffers(is, openvdb::CoordBBox(), half);
+        it->setValueMask(mask);
+      }
+    }
+  }
+  // The grid as a plain GridT sharing this one's tree, transform and metadata.
+  typename GridT::Ptr plain() { return typename GridT::Ptr(new GridT(*this, openvdb::ShallowCopy())); }
+
+ private:
+  const BufferedVdb::LeafClip& clip_;
+  BufferedVdb::LeafCount& count_;
+};
+
+template <class GridT>
+bool make_clipped(const std::string& type, const BufferedVdb::LeafClip& clip, BufferedVdb::LeafCount& count,
+                  openvdb::GridBase::Ptr& grid, std::function<openvdb::GridBase::Ptr()>& plain) {
+  if (type != GridT::gridType()) return false;
+  auto g = std::make_shared<ClippedGrid<GridT>>(clip, count);
+  grid = g;
+  plain = [g] { return openvdb::GridBase::Ptr(g->plain()); };
+  return true;
+}
+
+}  // namespace
+
 openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name) const {
+  LeafCount count;
+  return read_grid(name, LeafClip(), count);
+}
+
+openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name, const LeafClip& clip, LeafCount& count) const {
   if (!impl_->offsets) return nullptr;
   const openvdb::io::GridDescriptor* found = nullptr;
   for (const auto& gd : impl_->grids) {
@@ -355,10 +406,16 @@ openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name) const {
   impl_->archive.tag(is, meta_ptr);
   openvdb::GridBase::Ptr grid;
   try {
-    grid = openvdb::GridBase::createGrid(found->gridType());
+    std::function<openvdb::GridBase::Ptr()> plain;
+    const std::string& type = found->gridType();
+    if (!clip || !(make_clipped<openvdb::FloatGrid>(type, clip, count, grid, plain) ||
+                   make_clipped<openvdb::Vec3SGrid>(type, clip, count, grid, plain) ||
+                   make_clipped<openvdb::Int32Grid>(type, clip, count, grid, plain)))
+      grid = openvdb::GridBase::createGrid(type);
     grid->setSaveFloatAsHalf(found->saveFloatAsHalf());
     found->seekToGrid(is);
     VdbArchive::readGrid(grid, *found, is);
+    if (plain) grid = plain();
   } catch (const std::bad_alloc&) {
     if (grid) release_tree_serially(*grid);
     grid.reset();

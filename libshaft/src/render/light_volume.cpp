@@ -282,6 +282,12 @@ double LightVolume::planned_bytes(const LightModel& light, const Medium& medium,
   return 4.0 * double(v.nodes());
 }
 
+double LightVolume::planned_cell(const LightModel& light, const Medium& medium, const LightVolumeOptions& options) {
+  LightVolume v;
+  v.plan(light, medium, options);
+  return v.cell_;
+}
+
 LightVolume::LightVolume(const LightModel& light, const Medium& medium, const LightVolumeOptions& opt,
                          Progress& progress) {
   const auto t_start = std::chrono::steady_clock::now();

@@ -23,6 +23,7 @@
 #include "shaft/core/error.h"
 #include "shaft/core/math.h"
 #include "shaft/io/vdb_io.h"
+#include "shaft/render/load_region.h"
 
 namespace shaft {
 namespace {
@@ -97,6 +98,7 @@ std::string coord_text(const openvdb::Coord& c) {
 // 1) on each active value of the others.
 template <class Leaf, class Block, class One>
 void for_leaf_values(const Leaf& leaf, Block&& block, One&& one) {
+  if (leaf.buffer().empty()) return;  // a leaf a clipped load skipped
   const auto* v = leaf.buffer().data();
   const auto& mask = leaf.getValueMask();
   if (mask.isOn()) {
@@ -251,6 +253,37 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
   return 0;
 }
 
+// The clipped load's test for grid g (its transform, metadata and topology read): a leaf is
+// read when its box, placed as the scene places the volume, lies within the region's pad
+// plus `extra` of the region. Null (read every leaf) for a transform the checks refuse later.
+BufferedVdb::LeafKeep leaf_keep(const openvdb::GridBase& g, const VolumeDesc& d, const LoadRegion& region,
+                                const openvdb::MetaMap* file_meta, double extra) {
+  const openvdb::math::Transform& xf0 = g.transform();
+  if (!xf0.isLinear() || !xf0.hasUniformScale()) return nullptr;
+  const openvdb::math::Transform::Ptr xf = place(xf0, d, g.getName());
+  MediumInfo info;  // what the pad depends on
+  info.voxel_size = xf->voxelSize()[0];
+  if (const double unit = recorded_unit(g, file_meta); unit > 0) info.unit_voxels = unit / xf0.voxelSize()[0];
+  if (const auto f = g.getMetadata<openvdb::StringMetadata>("shaft:particle_field"))
+    info.trilinear_field = f->value() == "trilinear";
+  IndexToWorld m;
+  const openvdb::Vec3d o = xf->indexToWorld(openvdb::Vec3d(0));
+  for (int j = 0; j < 3; ++j) {
+    const openvdb::Vec3d c = xf->indexToWorld(openvdb::Vec3d(j == 0, j == 1, j == 2)) - o;
+    for (int i = 0; i < 3; ++i) m.m[i][j] = c[i];
+  }
+  m.t = dvec3(o[0], o[1], o[2]);
+  auto test = std::make_shared<LeafTest>(region, m, region.pad(info) + extra);
+  return [test](const openvdb::Coord& c) { return (*test)(c.x(), c.y(), c.z()); };
+}
+
+// The largest speed of a velocity grid (its active values and background), world units/s.
+double max_speed(const openvdb::Vec3SGrid& v) {
+  double top = v.background().length();
+  for (auto it = v.cbeginValueOn(); it; ++it) top = std::max(top, double(it->length()));
+  return top;
+}
+
 }  // namespace
 
 using medium_detail::build_direction_table;
@@ -259,7 +292,8 @@ using medium_detail::build_span_table;
 
 // Out of memory anywhere in the load (a read, a scan, a table): a RuntimeFailure naming the
 // file, the half-built grids already released.
-Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) try : impl_(std::make_unique<Impl>()) {
+Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity, const LoadRegion* region) try
+    : impl_(std::make_unique<Impl>()) {
   static std::atomic<uint64_t> count{0};
   serial_ = ++count;
   // open_vdb bounds-checks the header and grid descriptors before OpenVDB parses them (a
@@ -275,6 +309,17 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
   // a serial load: the density's first.
   tbb::task_group group;
   try {
+    const openvdb::MetaMap::Ptr file_meta = file.getMetadata();
+    // A clipped load: moving dust is read where it moves from (the velocity grid first).
+    BufferedVdb::LeafClip clip;
+    BufferedVdb::LeafCount dcount, vcount;
+    if (region) {
+      if (need_velocity) impl_->velocity = read_velocity(file, desc);
+      const double extra = impl_->velocity ? max_speed(*impl_->velocity) * region->motion_seconds() : 0.0;
+      clip = [&desc, region, meta = file_meta.get(), extra](const openvdb::GridBase& g) {
+        return leaf_keep(g, desc, *region, meta, extra);
+      };
+    }
     info_.direction_in_file = file.hasGrid(desc.direction_grid);
     const bool has_direction = need_direction && info_.direction_in_file;
     openvdb::GridBase::Ptr dbase, vbase;
@@ -282,7 +327,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
     if (has_direction)
       group.run([&] {
         try {
-          vbase = buffered.read_grid(desc.direction_grid);
+          vbase = buffered.read_grid(desc.direction_grid, clip, vcount);
           if (!vbase) {
             openvdb::io::File second = open_vdb(desc.path);
             vbase = second.readGrid(desc.direction_grid);
@@ -293,7 +338,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
         }
       });
     try {
-      if (file.hasGrid(desc.density_grid)) dbase = buffered.read_grid(desc.density_grid);
+      if (file.hasGrid(desc.density_grid)) dbase = buffered.read_grid(desc.density_grid, clip, dcount);
       if (!dbase) dbase = read_grid(file, desc.path, desc.density_grid);
     } catch (...) {
       derr = std::current_exception();
@@ -315,7 +360,11 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
                          "\" (needed by the I_s term; set model.is_gain=0 to render without it) and no hashed " +
                          "directions recorded on grid \"" + desc.density_grid + "\"; the file holds " + type_list(file));
     }
-  const openvdb::MetaMap::Ptr file_meta = file.getMetadata();
+    if (region && dcount.total > 0) {
+      info_.leaves_read = dcount.read;
+      info_.leaves_total = dcount.total;
+      info_.clipped_to = region->what();
+    }
     const double unit = recorded_unit(*impl_->density, file_meta.get());
     // In voxels of the file's own transform, so that volume.scale scales both alike.
     if (unit > 0) info_.unit_voxels = unit / impl_->density->voxelSize()[0];
@@ -339,7 +388,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity) 
                          "domain shaft-bake records (" + e.what() + ")");
       }
     }
-    if (need_velocity) impl_->velocity = read_velocity(file, desc);
+    if (need_velocity && !region) impl_->velocity = read_velocity(file, desc);
   } catch (const openvdb::Exception& e) {
     throw InputError(desc.path + ": cannot read grids (" + e.what() + ")");
   }

@@ -37,7 +37,7 @@ struct Medium::Impl {
   static constexpr size_t kMaxLeafTable = size_t(1) << 21;  // 16 MiB of pointers
   struct LeafEntry {
     const openvdb::FloatTree::LeafNodeType* leaf;
-    const float* values;  // leaf->buffer().data(), loaded (no delayed loading)
+    const float* values;  // medium_detail::leaf_values(*leaf)
     float tile = 0;       // no leaf: the value of the tile (or background) over the cell
     bool tile_on = false;  // and its active state
   };
@@ -66,6 +66,14 @@ struct Medium::Impl {
 };
 
 namespace medium_detail {
+
+/// A leaf's voxel values. A leaf a clipped load skipped (render.load_clip) has no buffer
+/// (buffer().data() would allocate an uninitialised one): it reads as zeros.
+template <class Leaf>
+const typename Leaf::ValueType* leaf_values(const Leaf& leaf) {
+  static const typename Leaf::ValueType zeros[Leaf::SIZE] = {};  // static: zero-initialised
+  return leaf.buffer().empty() ? zeros : leaf.buffer().data();
+}
 
 /// The density's leaves in Medium::Impl::leaf_table (empty when their box is too large).
 void build_leaf_table(Medium::Impl& impl);

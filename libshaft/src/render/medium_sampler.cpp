@@ -256,7 +256,7 @@ class VdbSampler final : public Medium::Sampler {
       block_tile_on_[k] = e->tile_on;
     } else {
       block_[k] = dacc_.probeConstLeaf(origin);
-      block_values_[k] = block_[k] ? block_[k]->buffer().data() : nullptr;
+      block_values_[k] = block_[k] ? medium_detail::leaf_values(*block_[k]) : nullptr;
       // No leaf: one value and one active state over the whole 8³ block (a tile or the
       // background), read once.
       if (!block_[k]) block_tile_on_[k] = dacc_.probeValue(origin, block_tile_[k]);

@@ -66,7 +66,7 @@ void build_leaf_table(Medium::Impl& impl) {
   std::vector<Medium::Impl::LeafEntry> table(cells, {nullptr, nullptr});
   for (auto it = tree.cbeginLeaf(); it; ++it) {
     const openvdb::Coord c = (it->origin() >> 3) - lo;
-    table[cell_index(dim, size_t(c.x()), size_t(c.y()), size_t(c.z()))] = {&*it, it->buffer().data()};
+    table[cell_index(dim, size_t(c.x()), size_t(c.y()), size_t(c.z()))] = {&*it, leaf_values(*it)};
   }
   // A cell without a leaf lies in one tile (or the background): one value, one state
   // (margin cells past the index range: 0, off).
@@ -90,7 +90,7 @@ void build_direction_table(Medium::Impl& impl) {
     const openvdb::Coord c = (it->origin() >> 3) - lo;
     if (unsigned(c.x()) >= unsigned(dim[0]) || unsigned(c.y()) >= unsigned(dim[1]) || unsigned(c.z()) >= unsigned(dim[2]))
       continue;
-    table[cell_index(dim, size_t(c.x()), size_t(c.y()), size_t(c.z()))].values = it->buffer().data();
+    table[cell_index(dim, size_t(c.x()), size_t(c.y()), size_t(c.z()))].values = leaf_values(*it);
   }
   auto acc = impl.direction->getConstAccessor();
   for_each_leafless_cell(lo, dim, [&](size_t i) { return table[i].values != nullptr; },

@@ -401,6 +401,9 @@ const Schema<RenderParams>& render_schema() {
                               "(shaft:particle_field) coarser than its voxels, else in voxels; voxel: always in voxels")
         .preset(presets("particle", "particle", "particle", "particle"))
         .feeding(kFeedsLightVolume);
+    r.choice<bool>("load_clip", &RenderParams::load_clip, {{"auto", true}, {"off", false}}, "auto",
+                   "auto: read only the grids' leaf nodes this render's view (and, physical, the paths toward the "
+                   "lights) can read, the same image; off: every leaf (docs/render.md)");
     r.number("min_transmittance", &RenderParams::min_transmittance, 1e-4, "",
              "physical: a ray stops when its transmittance falls below this (0: never)", Range::closed(0, 0.5))
         .preset(presets(1e-2, 1e-3, 1e-4, 1e-6));

@@ -20,6 +20,7 @@
 #include "shaft/render/geometry.h"
 #include "shaft/render/integrator.h"
 #include "shaft/render/light_volume.h"
+#include "shaft/render/load_region.h"
 #include "shaft/render/medium.h"
 #include "shaft/render/render.h"
 #include "shaft/sun05/sun05.h"
@@ -113,6 +114,20 @@ std::string sun05_table_origin() {
   return how;
 }
 
+// A clipped load's pad covers the light volume's lattice at the cell it was asked for: true
+// when a light's volume (at the frame or either end of the shutter) plans a coarser one.
+bool light_volume_outgrows(const Scene& scene, const Medium& medium, const LoadRegion& clip) {
+  const double cell = clip.light_cell(medium.info());
+  if (!(cell > 0) || medium.info().clipped_to.empty()) return false;
+  const LightVolumeOptions vo = light_volume_options(scene.render, medium.info());
+  for (const double t : {0.0, scene.camera.shutter_open, scene.camera.shutter_close})
+    for (const Light& l : lights_at(scene, t))
+      if (l.type != LightType::kAmbient &&
+          LightVolume::planned_cell(LightModel(l, 0.5 * medium.info().voxel_size), medium, vo) > cell * (1 + 1e-9))
+        return true;
+  return false;
+}
+
 // One frame: the scene → the EXR (and preview) of `j`. The geometry and the cache (shadow
 // maps) are shared by every frame of a sequence.
 FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& geometry, RenderCache& cache,
@@ -136,9 +151,14 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   PhaseClock clock;
   InputDigests digests(scene, j.inputs);
   std::optional<Medium> loaded;
+  const std::optional<LoadRegion> clip = LoadRegion::of_scene(scene, region);
   try {
     if (o.before_load) o.before_load(grid_bytes);  // inside the load's time
-    loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open());
+    loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open(), clip ? &*clip : nullptr);
+    if (clip && light_volume_outgrows(scene, *loaded, *clip)) {  // the pad assumed a finer cell
+      loaded.reset();
+      loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open());
+    }
   } catch (...) {
     digests.wait();  // the load's error wins; the digests' (if any) are dropped
     throw;
@@ -177,6 +197,9 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
                     scene.model.unit > 0 ? "model.unit" : mi.unit_voxels > 0 ? "recorded in the grid" : "the voxel size",
                     format_bytes(mi.density_bytes).c_str(), format_bytes(mi.direction_bytes).c_str(),
                     format_bytes(mi.table_bytes).c_str()));
+  if (report && !mi.clipped_to.empty())
+    say(format_text("read %llu of %llu leaves: clipped to %s", (unsigned long long)mi.leaves_read,
+                    (unsigned long long)mi.leaves_total, mi.clipped_to.c_str()));
   if (mi.out_of_range > 0)  // a warning even with --quiet: the image differs from the file's values
     say(format_text("warning: %s: grid \"%s\": %llu active voxels hold d̄ outside [0, 1] (range [%g, %g]); %s",
                     mi.path.c_str(), mi.density_grid.c_str(), (unsigned long long)mi.out_of_range, mi.value_min,

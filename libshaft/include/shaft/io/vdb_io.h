@@ -1,6 +1,7 @@
 // Reading and writing .vdb files, and validating what is read (docs/model.md grid conventions).
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -47,6 +48,18 @@ class BufferedVdb {
   /// another grid, a name held by several grids, a file without grid offsets). An InputError
   /// names the file and the grid when the data is cut short or cannot be read.
   openvdb::GridBase::Ptr read_grid(const std::string& name) const;
+  /// Which leaf nodes of a FloatGrid, Vec3SGrid or Int32Grid read_grid reads: `make` is
+  /// called once the grid's metadata, transform and topology are read and returns the test
+  /// on a leaf's origin (index space). A leaf it rejects keeps its value mask (topology) and
+  /// gets no buffer: its values read as zero through OpenVDB's accessors, and
+  /// leaf.buffer().empty() is true (buffer().data() would allocate one). Other grid types
+  /// are read whole.
+  using LeafKeep = std::function<bool(const openvdb::Coord& origin)>;
+  using LeafClip = std::function<LeafKeep(const openvdb::GridBase& grid)>;
+  struct LeafCount {
+    uint64_t read = 0, total = 0;  ///< leaf nodes whose buffers were read, of all
+  };
+  openvdb::GridBase::Ptr read_grid(const std::string& name, const LeafClip& clip, LeafCount& count) const;
 
  private:
   struct Impl;

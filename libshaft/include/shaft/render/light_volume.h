@@ -44,6 +44,8 @@ class LightVolume {
   /// sizing (map, extent, cell grown to fit max_bytes), without integrating anything. What
   /// render()'s memory check adds up before any light volume is built.
   static double planned_bytes(const LightModel& light, const Medium& medium, const LightVolumeOptions& options);
+  /// The cell (world units) that volume will use: options.cell, or the cell grown to fit.
+  static double planned_cell(const LightModel& light, const Medium& medium, const LightVolumeOptions& options);
 
   /// Optical depth from p to the light through the medium (0 outside the medium's shadow).
   double optical_depth(const dvec3& p) const;

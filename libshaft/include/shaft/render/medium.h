@@ -44,7 +44,14 @@ struct MediumInfo {
   double boundary_falloff = 0;
   /// Bytes held once loaded (OpenVDB's memUsage of each tree, the tables' vectors).
   double density_bytes = 0, direction_bytes = 0, table_bytes = 0;
+  /// A clipped load (render.load_clip, a LoadRegion): the density's leaf nodes whose buffers
+  /// were read, of all, and what the region follows ("the view and the lights"); empty
+  /// `clipped_to`: every leaf was read.
+  uint64_t leaves_read = 0, leaves_total = 0;
+  std::string clipped_to;
 };
+
+class LoadRegion;
 
 /// A ray interval [t0, t1] in world units along a unit-direction ray.
 struct Span {
@@ -60,7 +67,11 @@ class Medium {
   /// d̄ outside [0, 1] is counted in info().out_of_range and clamped when sampled.
   /// `need_velocity` (an open shutter): the grid named velocity_grid is loaded when the file
   /// has one (then the samplers can move the dust, Sampler::set_time).
-  Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity = false);
+  /// `region` (render.load_clip): only the density's and the direction's leaf nodes it keeps
+  /// get their buffers read; the others keep their topology (bounds, active voxels, spans
+  /// and every structure fitted to them are those of the whole grid) and read as zero.
+  /// The value range and the finiteness checks cover the leaves read.
+  Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity = false, const LoadRegion* region = nullptr);
   ~Medium();
   Medium(const Medium&) = delete;
   Medium& operator=(const Medium&) = delete;

@@ -168,6 +168,9 @@ struct RenderParams {
   double light_volume_cell = 1.0;  ///< voxels: light-volume cell, or the shadow-ray step when marching
   LightVolumeUnit light_volume_unit = LightVolumeUnit::kParticle;  ///< what light_volume_cell counts
   double min_transmittance = 1e-4; ///< a ray stops once its transmittance falls below this
+  /// render.load_clip auto: the loader reads only the leaf nodes the view (and, physical,
+  /// the paths toward the lights) can read (docs/render.md); off: every leaf.
+  bool load_clip = true;
 };
 
 struct Scene {
