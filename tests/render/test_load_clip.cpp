@@ -39,7 +39,7 @@ void write_slab(const std::string& path, bool with_direction, bool moving = fals
 Json slab_doc(const std::string& model) {
   Json doc{{"version", 1},
            {"camera", {{"from", {1.0, -4.0, 0.8}}, {"to", {1.0, 1.6, 0.8}}, {"fov", 20}, {"resolution", {40, 30}}}},
-           {"lights", Json::array({{{"type", "directional"}, {"direction", {-1.0, 0.0, -0.4}}, {"intensity", 3.0}}})},
+           {"lights", Json::array({{{"type", "directional"}, {"direction", {0.0, 0.3, -1.0}}, {"intensity", 3.0}}})},
            {"volume", {{"path", "slab.vdb"}}},
            {"model", {{"name", model}}},
            {"render", {{"step", 1.0}, {"density_filter", "trilinear"}}}};
@@ -109,7 +109,9 @@ TEST_F(LoadClip, SparseShotReadsFewLeavesAndRendersTheSameImage) {
     EXPECT_GT(part.info.leaves_read, 0u);
     EXPECT_LT(part.info.leaves_read, 2048u * 3 / 10) << part.info.leaves_read;
     EXPECT_LT(part.info.density_bytes, 0.4 * full.info.density_bytes);
-    if (model == "shaft") EXPECT_LT(part.info.direction_bytes, 0.4 * full.info.direction_bytes);
+    if (model == "shaft") {
+      EXPECT_LT(part.info.direction_bytes, 0.4 * full.info.direction_bytes);
+    }
     // Bounds and voxel counts come from the topology, read whole.
     EXPECT_EQ(part.info.active_voxels, full.info.active_voxels);
     EXPECT_EQ(part.info.world_min, full.info.world_min);
