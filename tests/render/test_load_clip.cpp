@@ -252,3 +252,36 @@ TEST_F(LoadClip, ToolReportsTheLeavesAndMatchesOff) {
 #endif
 
 }  // namespace
+
+namespace {
+
+// The pad: what a sample reads around itself. The paper model's neighbours (particle cells
+// of 8 voxels) and the light volume's lattice (cells of 8 voxels) reach leaves off screen;
+// the image is the full load's, and the region padded only for the lookup's stencil (the
+// scene without I_s and particle cell / marched toward the light) renders a different one.
+TEST_F(LoadClip, PadCoversWhatASampleReadsAround) {
+  write_slab(dir_ + "/slab.vdb", true);
+  Json paper = slab_doc("shaft");
+  paper["model"]["unit"] = 0.4;
+  Json physical = slab_doc("physical");
+  physical["lights"] = Json::array({{{"type", "directional"}, {"direction", {-1.0, 0.0, -0.4}}, {"intensity", 3.0}}});
+  physical["render"]["light_volume_cell"] = 8.0;
+  physical["render"]["light_volume_unit"] = "voxel";
+  for (const Json& doc : {paper, physical}) {
+    SCOPED_TRACE(std::string(doc["model"]["name"]));
+    Json thin = doc;
+    if (doc["model"]["name"] == "shaft") thin["model"] = {{"name", "shaft"}, {"is_gain", 0}};  // the voxel's pad
+    else thin["render"]["transmittance"] = "march";
+    const shaft::Scene scene = scene_of(doc, dir_);
+    const auto clip = shaft::LoadRegion::of_scene(scene, std::nullopt);
+    const auto narrow = shaft::LoadRegion::of_scene(scene_of(thin, dir_), std::nullopt);
+    ASSERT_TRUE(clip && narrow);
+    const Shot full = shoot(scene, nullptr), part = shoot(scene, &*clip), less = shoot(scene, &*narrow);
+    EXPECT_LT(part.info.leaves_read, 2048u * 6 / 10) << part.info.leaves_read;
+    EXPECT_GT(part.info.leaves_read, less.info.leaves_read);
+    EXPECT_TRUE(identical(part.frame, full.frame));
+    EXPECT_FALSE(identical(less.frame, full.frame));
+  }
+}
+
+}  // namespace
