@@ -27,8 +27,8 @@ void write_slab(const std::string& path, bool with_direction, bool moving = fals
   g.field = [](const openvdb::Coord& c) {
     return float(0.45 + 0.4 * std::sin(0.37 * c.x()) * std::cos(0.23 * c.y() + 0.11 * c.z()));
   };
-  if (moving) {  // drifting toward −x at 12 units/s: a sample reads dust from up to ~0.25 away
-    g.velocity = [](const openvdb::Coord&) { return openvdb::Vec3s(-12.f, 0.f, 0.f); };
+  if (moving) {  // drifting toward −x at 200 units/s: over a shutter of ±¼ frame at 24 frames/s a sample reads dust up to 2.1 away
+    g.velocity = [](const openvdb::Coord&) { return openvdb::Vec3s(-200.f, 0.f, 0.f); };
     g.velocity_lo = g.lo;
     g.velocity_hi = g.hi;
   }
@@ -183,7 +183,7 @@ TEST_F(LoadClip, LensAndMovingDust) {
   write_slab(dir_ + "/slab.vdb", false, /*moving=*/true);
   Json doc = slab_doc("physical");
   doc["camera"]["aperture"] = 0.4;
-  doc["camera"]["focus_distance"] = 2.0;
+  doc["camera"]["focus_distance"] = 1.0;
   doc["camera"]["resolution"] = {24, 18};
   const shaft::Scene lens = scene_of(doc, dir_);
   doc["camera"]["aperture"] = 0.0;
