@@ -420,6 +420,8 @@ openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name, const Lea
     if (grid) release_tree_serially(*grid);
     grid.reset();
     throw RuntimeFailure(impl_->path + ": grid \"" + name + "\": out of memory reading it");
+  } catch (const Error&) {
+    throw;  // the clip's own (a memory check before the buffers)
   } catch (const std::exception& e) {
     throw InputError(impl_->path + ": grid \"" + name + "\": cannot read (" + e.what() + "); truncated or corrupted file?");
   }

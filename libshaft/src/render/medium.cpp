@@ -273,7 +273,15 @@ BufferedVdb::LeafKeep leaf_keep(const openvdb::GridBase& g, const VolumeDesc& d,
     for (int i = 0; i < 3; ++i) m.m[i][j] = c[i];
   }
   m.t = dvec3(o[0], o[1], o[2]);
-  auto test = std::make_shared<LeafTest>(region, m, region.pad(info) + extra);
+  const double pad = region.pad(info) + extra;
+  if (region.before_read && g.getName() == d.density_grid)
+    if (const auto* f = dynamic_cast<const openvdb::FloatGrid*>(&g)) {  // a first pass counts the leaves read
+      LeafTest count(region, m, pad);
+      uint64_t read = 0;
+      for (auto it = f->tree().cbeginLeaf(); it; ++it) read += count(it->origin().x(), it->origin().y(), it->origin().z());
+      region.before_read(read, f->tree().leafCount());
+    }
+  auto test = std::make_shared<LeafTest>(region, m, pad);
   return [test](const openvdb::Coord& c) { return (*test)(c.x(), c.y(), c.z()); };
 }
 

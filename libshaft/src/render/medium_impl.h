@@ -67,6 +67,13 @@ struct Medium::Impl {
 
 namespace medium_detail {
 
+/// The samplers' accessors: they cache the internal nodes, not the leaves. OpenVDB's
+/// leaf-caching accessor takes buffer().data() of every leaf it visits, which allocates an
+/// uninitialised buffer for a leaf a clipped load skipped (render.load_clip); through this
+/// one such a leaf's values read as zero and nothing is allocated.
+template <class Tree>
+using InnerAccessor = openvdb::tree::ValueAccessor2<const Tree, true, 1, 2>;
+
 /// A leaf's voxel values. A leaf a clipped load skipped (render.load_clip) has no buffer
 /// (buffer().data() would allocate an uninitialised one): it reads as zeros.
 template <class Leaf>

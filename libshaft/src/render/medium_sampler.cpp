@@ -34,7 +34,7 @@ class VdbSampler final : public Medium::Sampler {
       hashed_ = &*m.hashed;
       cell_cache_ = std::make_unique<CellDirectionCache>();
     }
-    if (m.direction_codes) codes_ = std::make_unique<openvdb::Int32Grid::ConstAccessor>(m.direction_codes->getConstAccessor());
+    if (m.direction_codes) codes_ = std::make_unique<medium_detail::InnerAccessor<openvdb::Int32Tree>>(m.direction_codes->tree());
     has_direction_ = has_direction_ || hashed_ || codes_;
     if (m.hashed || m.direction_codes) dinv_ = inv_;  // one transform (checked on load)
     if (m.velocity) {
@@ -51,11 +51,11 @@ class VdbSampler final : public Medium::Sampler {
              double voxel_size, float max_value)
       : max_value_(max_value),
         density_(density),
-        dacc_(density.getConstAccessor()),
+        dacc_(density.tree()),
         direction_(direction),
         voxel_size_(voxel_size) {
     if (master) inter_.emplace(*master);
-    if (direction_) vacc_ = std::make_unique<openvdb::Vec3SGrid::ConstAccessor>(direction_->getConstAccessor());
+    if (direction_) vacc_ = std::make_unique<medium_detail::InnerAccessor<openvdb::Vec3STree>>(direction_->tree());
     has_direction_ = direction_ != nullptr;
     fwd_ = density.transform().baseMap()->getAffineMap()->getMat4();
     inv_ = fwd_.inverse();
@@ -227,9 +227,9 @@ class VdbSampler final : public Medium::Sampler {
   SpanTable span_table_;  // flags null: no span table (the intersector answers)
   float max_value_;
   const openvdb::FloatGrid& density_;
-  openvdb::FloatGrid::ConstAccessor dacc_;
+  medium_detail::InnerAccessor<openvdb::FloatTree> dacc_;
   const openvdb::Vec3SGrid* direction_;
-  std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> vacc_;
+  std::unique_ptr<medium_detail::InnerAccessor<openvdb::Vec3STree>> vacc_;
   std::unique_ptr<openvdb::Vec3SGrid::ConstAccessor> velocity_;  // with a loaded velocity grid
   openvdb::Mat4d uinv_;  // its world → index map
   double seconds_ = 0;   // set_time
@@ -309,7 +309,7 @@ class VdbSampler final : public Medium::Sampler {
   }
   const HashedDirections* hashed_ = nullptr;
   std::unique_ptr<CellDirectionCache> cell_cache_;  // with hashed directions
-  std::unique_ptr<openvdb::Int32Grid::ConstAccessor> codes_;
+  std::unique_ptr<medium_detail::InnerAccessor<openvdb::Int32Tree>> codes_;
   bool has_direction_ = false;
   const Medium::Impl::LeafEntry* table_ = nullptr;
   const Medium::Impl::DirectionEntry* direction_table_ = nullptr;

@@ -143,20 +143,33 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   const double max_memory = o.max_memory.empty() ? 0.0 : parse_memory_size(o.max_memory, "--max-memory");
   const double frame_bytes = estimate_frame_memory(scene, region);
   const double grid_bytes = estimate_grid_memory(scene.volume, need_direction, scene.camera.shutter_is_open());
-  check_memory(frame_bytes + grid_bytes, max_memory,
-               o.scene_file + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
-                   format_bytes(frame_bytes) + ", grids " + format_bytes(grid_bytes) + ")",
-               "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
+  // A clipped load checks (and prepares the heap for) its share of the grids once it knows
+  // it, after the topology and before any leaf buffer.
+  std::optional<LoadRegion> clip = LoadRegion::of_scene(scene, region);
+  const auto check_grids = [&](double bytes) {
+    check_memory(frame_bytes + bytes, max_memory,
+                 o.scene_file + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
+                     format_bytes(frame_bytes) + ", grids " + format_bytes(bytes) + ")",
+                 "lower camera.resolution or render.shadow_map_size, or use a coarser grid");
+  };
+  if (clip)
+    clip->before_read = [&](uint64_t read, uint64_t total) {
+      const double bytes = total > 0 ? grid_bytes * double(read) / double(total) : grid_bytes;
+      check_grids(bytes);
+      if (o.before_load) o.before_load(bytes);
+    };
+  else
+    check_grids(grid_bytes);
   const auto t0 = std::chrono::steady_clock::now();
   PhaseClock clock;
   InputDigests digests(scene, j.inputs);
   std::optional<Medium> loaded;
-  const std::optional<LoadRegion> clip = LoadRegion::of_scene(scene, region);
   try {
-    if (o.before_load) o.before_load(grid_bytes);  // inside the load's time
+    if (o.before_load && !clip) o.before_load(grid_bytes);  // inside the load's time
     loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open(), clip ? &*clip : nullptr);
     if (clip && light_volume_outgrows(scene, *loaded, *clip)) {  // the pad assumed a finer cell
       loaded.reset();
+      check_grids(grid_bytes);
       loaded.emplace(scene.volume, need_direction, scene.camera.shutter_is_open());
     }
   } catch (...) {

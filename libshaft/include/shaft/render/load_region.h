@@ -3,6 +3,8 @@
 // it contains and leaves the others unallocated (their topology is kept).
 #pragma once
 
+#include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -41,6 +43,11 @@ class LoadRegion {
   double motion_seconds() const { return motion_seconds_; }
   /// What the region follows, for the report: "the view" or "the view and the lights".
   const std::string& what() const { return what_; }
+
+  /// Called by a clipped load once the density's topology is read and before any leaf
+  /// buffer is: how many of its leaf nodes it will read, of all (the caller's memory check
+  /// and heap preparation for that share of the grids).
+  std::function<void(uint64_t read, uint64_t total)> before_read;
 
   /// Half-spaces n·x ≤ h (|n| = 1) whose intersection holds one convex piece of the region.
   struct Axis {
