@@ -38,6 +38,7 @@ LightReach light_reach(const Light& light, const Medium& medium, const ModelPara
   const double radius = 0.5 * glm::length(mi.world_max - mi.world_min) + mi.voxel_size;
   const LightModel lm(light, 0.5 * mi.voxel_size);
   auto sampler = medium.make_sampler(std::numeric_limits<float>::max());
+  const bool clipped = !mi.clipped_to.empty();
   const double step = 0.5 * mi.voxel_size;
   // Coloured media: the most extinguished channel (the one that goes dark first).
   const dvec3 sigma_rgb = model.density_scale + model.absorption;
@@ -50,7 +51,7 @@ LightReach light_reach(const Light& light, const Medium& medium, const ModelPara
     ++out.rays;
     sampler->spans(o, d, 0.0, t_max, spans);
     double sum = 0;
-    bool hit = false;
+    bool hit = false, unread = false;
     for (const Span& s : spans) {
       for (double t = s.t0 + 0.5 * step; t < s.t1; t += step) {
         bool active = false;
@@ -58,10 +59,14 @@ LightReach light_reach(const Light& light, const Medium& medium, const ModelPara
         if (active && v > 0.f) {
           hit = true;
           sum += double(v) * step;
+        } else if (active && clipped) {
+          unread = unread || sampler->unread(o + t * d);
         }
       }
     }
-    if (hit) {
+    if (unread) {  // dust the clipped load did not read: its depth is unknown
+      ++out.rays_unread;
+    } else if (hit) {
       ++out.rays_in_dust;
       depths.push_back(sigma_t * sum);
     }
@@ -120,7 +125,7 @@ std::vector<std::string> render_warnings(const Scene& scene, const Medium& mediu
     }
     if (l.type == LightType::kAmbient) continue;  // reaches everything, unshadowed
     const LightReach reach = light_reach(l, medium, scene.model);
-    if (reach.rays_in_dust == 0) {
+    if (reach.rays_in_dust == 0 && reach.rays_unread == 0) {
       out.push_back(format_text(
                     "warning: %s: %s reaches no active voxel of the dust (%d rays from it, none met "
                     "the volume at (%g, %g, %g) .. (%g, %g, %g)); aim %s.%s at the volume%s",

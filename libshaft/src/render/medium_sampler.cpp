@@ -171,6 +171,11 @@ class VdbSampler final : public Medium::Sampler {
     return dvec3(v[0], v[1], v[2]) / len;
   }
 
+  bool unread(const dvec3& p) override {
+    const Leaf* leaf = dacc_.probeConstLeaf(nearest(to_index(seconds_ != 0.0 ? moved(p) : p)));
+    return leaf && leaf->buffer().empty();
+  }
+
   glm::ivec3 voxel(const dvec3& p) const override {
     const openvdb::Coord c = p == last_p_ ? last_voxel_ : nearest(to_index(seconds_ != 0.0 ? moved(p) : p));
     return {c.x(), c.y(), c.z()};

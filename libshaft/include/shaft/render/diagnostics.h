@@ -18,6 +18,9 @@ namespace shaft {
 struct LightReach {
   int rays = 0;           ///< rays traced
   int rays_in_dust = 0;   ///< rays that met an active voxel of positive density
+  /// Rays that crossed leaves a clipped load did not read (render.load_clip): they count
+  /// neither as in the dust nor toward the depth.
+  int rays_unread = 0;
   /// Median over those rays of the optical depth ∫ σ_t ds across the whole dust along the
   /// ray, σ_t = (density_scale + absorption)·d̄ (the physical model's medium; d̄ unclamped;
   /// the largest channel of a coloured medium).

@@ -103,6 +103,9 @@ class Medium {
     virtual dvec3 direction(const dvec3& p, const glm::ivec3& cell_offset) = 0;
     /// Index coordinate of the voxel containing p.
     virtual glm::ivec3 voxel(const dvec3& p) const = 0;
+    /// The voxel containing p lies in a leaf node a clipped load did not read (its values
+    /// read as zero; render.load_clip). False on a full load.
+    virtual bool unread(const dvec3& p) = 0;
     /// Spans of the ray o + t·d (|d| = 1), t ∈ [tmin, tmax], over active leaf nodes
     /// (dilated by one voxel), merged and sorted. Cleared first.
     virtual void spans(const dvec3& o, const dvec3& d, double tmin, double tmax, std::vector<Span>& out) = 0;
