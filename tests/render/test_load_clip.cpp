@@ -249,6 +249,41 @@ TEST_F(LoadClip, ToolReportsTheLeavesAndMatchesOff) {
     EXPECT_EQ(d.exit_code, 0) << d.out << d.err;
   }
 }
+
+// The memory check counts the clipped share of the grids: under a --max-memory the whole
+// grids exceed, the clipped render runs and the full one is refused (exit 2, one line,
+// nothing written); under a smaller limit the clipped one is refused too, naming its share.
+TEST_F(LoadClip, MemoryCheckCountsTheLeavesRead) {
+  write_slab(dir_ + "/slab.vdb", true);
+  Json doc = slab_doc("shaft");
+  doc["render"]["shadow_map_size"] = 64;
+  write_text(dir_ + "/scene.json", doc.dump());
+  const std::string scene = dir_ + "/scene.json --max-memory ";
+  const RunResult fits = run(SHAFT_RENDER_EXE, scene + "8M -o " + dir_ + "/a.exr");
+  const RunResult full = run(SHAFT_RENDER_EXE, scene + "8M --set render.load_clip=off -o " + dir_ + "/b.exr");
+  const RunResult tight = run(SHAFT_RENDER_EXE, scene + "1M -o " + dir_ + "/c.exr");
+  EXPECT_EQ(fits.exit_code, 0) << fits.err;
+  EXPECT_TRUE(fs::exists(dir_ + "/a.exr"));
+  EXPECT_EQ(full.exit_code, 2) << full.err;
+  EXPECT_EQ(tight.exit_code, 2) << tight.err;
+  EXPECT_EQ(line_count(full.err), 1) << full.err;
+  EXPECT_EQ(line_count(tight.err), 1) << tight.err;
+  // "grids X MiB" (or KiB): the clipped share is below a fifth of the whole.
+  const auto grid_bytes = [](const std::string& err) {
+    const size_t at = err.find(", grids ");
+    if (at == std::string::npos) return -1.0;
+    size_t used = 0;
+    const double v = std::stod(err.substr(at + 8), &used);
+    const std::string unit = err.substr(at + 8 + used + 1, 3);
+    return v * (unit == "MiB" ? 1048576.0 : unit == "KiB" ? 1024.0 : 1.0);
+  };
+  EXPECT_GT(grid_bytes(full.err), 8e6) << full.err;
+  EXPECT_GT(grid_bytes(tight.err), 0.0) << tight.err;
+  EXPECT_LT(grid_bytes(tight.err), 0.2 * grid_bytes(full.err)) << tight.err;
+  EXPECT_NE(tight.err.find("more than the --max-memory limit of 1.0 MiB"), std::string::npos) << tight.err;
+  EXPECT_FALSE(fs::exists(dir_ + "/b.exr"));
+  EXPECT_FALSE(fs::exists(dir_ + "/c.exr"));
+}
 #endif
 
 }  // namespace
