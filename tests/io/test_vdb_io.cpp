@@ -156,6 +156,54 @@ TEST(VdbIo, BufferedReadsAreFileReads) {
   EXPECT_EQ(m.read_grid("instance"), nullptr);
 }
 
+// Many leaves (several parallel runs of the buffer pass), a non-zero background and inactive
+// values of their own, in every compression: the parallel read is File's, leaf for leaf; a
+// clip reads the leaves it keeps as File does and leaves the others with their value masks
+// and no buffer.
+TEST(VdbIo, ParallelAndClippedReadsAreFileReads) {
+  const std::string dir = shaft_test::scratch_dir("vdbio-parallel");
+  auto g = openvdb::FloatGrid::create(0.125f);
+  g->setName("density");
+  for (int i = 0; i < 3000; ++i) {
+    const openvdb::Coord o(8 * (i % 20), 8 * ((i / 20) % 15), 8 * (i / 300));
+    for (int k = 0; k < 40; ++k) g->tree().setValueOn(o.offsetBy(k % 8, (k * 3) % 8, (k * 5) % 8), float((i * 7 + k) % 97) / 97.f);
+    g->tree().setValueOff(o.offsetBy(7, 7, 7), float(i % 5) / 5.f);
+  }
+  ASSERT_EQ(g->tree().leafCount(), 3000u);
+  const std::pair<const char*, shaft::VdbCompression> kinds[] = {
+      {"none", shaft::VdbCompression::kNone}, {"zip", shaft::VdbCompression::kZip}, {"blosc", shaft::VdbCompression::kBlosc}};
+  for (const auto& [label, compression] : kinds) {
+    SCOPED_TRACE(label);
+    const std::string path = dir + "/" + label + ".vdb";
+    shaft::write_vdb(path, {g}, openvdb::MetaMap(), compression);
+    openvdb::io::File file = shaft::open_vdb(path);
+    const auto ref = openvdb::gridPtrCast<openvdb::FloatGrid>(file.readGrid("density"));
+    const shaft::BufferedVdb buffered(path);
+    expect_same_grid<openvdb::FloatGrid>(buffered.read_grid("density"), ref);
+    shaft::BufferedVdb::LeafCount count;
+    const shaft::BufferedVdb::LeafClip clip = [](const openvdb::GridBase&) {
+      return [](const openvdb::Coord& o) { return o.x() < 64; };
+    };
+    const auto part = openvdb::gridPtrCast<openvdb::FloatGrid>(buffered.read_grid("density", clip, count));
+    ASSERT_TRUE(part);
+    EXPECT_EQ(count.total, 3000u);
+    EXPECT_EQ(count.read, 1200u);
+    EXPECT_TRUE(part->tree().hasSameTopology(ref->tree()));
+    size_t kept = 0, differ = 0;
+    for (auto it = part->tree().cbeginLeaf(); it; ++it) {
+      const auto* r = ref->tree().probeConstLeaf(it->origin());
+      ASSERT_TRUE(r);
+      EXPECT_EQ(it->getValueMask(), r->getValueMask());
+      EXPECT_EQ(it->buffer().empty(), it->origin().x() >= 64);
+      if (it->buffer().empty()) continue;
+      ++kept;
+      differ += std::memcmp(it->buffer().data(), r->buffer().data(), sizeof(float) * 512) != 0;
+    }
+    EXPECT_EQ(kept, 1200u);
+    EXPECT_EQ(differ, 0u);
+  }
+}
+
 // Every cut of a file that open_vdb() lets through reads to a grid or an InputError naming
 // the file through the buffered path too: never a crash, a hang or another exception.
 TEST(VdbIo, BufferedReadsOfCutFilesAreInputErrors) {

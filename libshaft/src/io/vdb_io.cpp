@@ -18,6 +18,8 @@
 #include <openvdb/io/File.h>
 #include <openvdb/io/GridDescriptor.h>
 #include <openvdb/io/io.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/output_file.h"
@@ -343,28 +345,52 @@ void release_tree_serially(openvdb::GridBase& grid) {
 namespace {
 
 // A grid whose buffers are read leaf by leaf, in the order Tree::readBuffers reads them (the
-// root's table, each internal node's children by offset: the leaf iterator's order), each
-// read or skipped as the clip says. A skipped leaf is read against an empty clip box (OpenVDB
-// seeks past its values and allocates nothing) and gets its value mask back.
+// root's table, each internal node's children by offset: the leaf iterator's order). A first
+// pass walks the leaves through `is`, reading each one against an empty clip box (OpenVDB
+// seeks past its values and allocates nothing; its value mask is put back) and noting where
+// the leaves the clip keeps start; the second reads those leaves' values in parallel, each
+// run of them through a window of its own on the file (pread). Each leaf's values are
+// decoded on their own, so the grid is the same for any thread count. A leaf the clip
+// rejects keeps no buffer.
 template <class GridT>
 class ClippedGrid final : public GridT {
  public:
-  ClippedGrid(const BufferedVdb::LeafClip& clip, BufferedVdb::LeafCount& count) : clip_(clip), count_(count) {}
+  using Leaf = typename GridT::TreeType::LeafNodeType;
+  ClippedGrid(const BufferedVdb::LeafClip& clip, BufferedVdb::LeafCount& count, int fd, uint64_t size)
+      : clip_(clip), count_(count), fd_(fd), size_(size) {}
   void readBuffers(std::istream& is) override {
     if (this->hasMultiPassIO()) return GridT::readBuffers(is);
-    const BufferedVdb::LeafKeep keep = clip_(*this);
+    const BufferedVdb::LeafKeep keep = clip_ ? clip_(*this) : nullptr;
     const bool half = this->saveFloatAsHalf();
+    std::vector<Leaf*> leaves;
+    std::vector<std::streamoff> at;
     for (auto it = this->tree().beginLeaf(); it; ++it) {
       ++count_.total;
-      if (!keep || keep(it->origin())) {
-        it->readBuffers(is, half);
-        ++count_.read;
-      } else {
-        const auto mask = it->getValueMask();
-        it->readBuffers(is, openvdb::CoordBBox(), half);
-        it->setValueMask(mask);
-      }
+      const std::streamoff pos = is.tellg();
+      const auto mask = it->getValueMask();
+      it->readBuffers(is, openvdb::CoordBBox(), half);
+      it->setValueMask(mask);
+      if (!keep || keep(it->origin())) leaves.push_back(&*it), at.push_back(pos);
     }
+    if (!is) throw std::runtime_error("the leaf nodes' data ends early");
+    count_.read = leaves.size();
+    const openvdb::io::StreamMetadata::Ptr meta = openvdb::io::getStreamMetadataPtr(is);
+    const void* background = openvdb::io::getGridBackgroundValuePtr(is);
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 512), [&](const tbb::blocked_range<size_t>& r) {
+      WindowBuffer buf(fd_, size_);
+      std::istream in(&buf);
+      // The grid's stream state (versions, compression, half floats, background), a copy
+      // per task: reading a leaf counts it in the metadata.
+      openvdb::io::StreamMetadata::Ptr own = std::make_shared<openvdb::io::StreamMetadata>(*meta);
+      openvdb::io::setStreamMetadataPtr(in, own, /*transfer=*/true);
+      openvdb::io::setGridBackgroundValuePtr(in, background);
+      for (size_t i = r.begin(); i < r.end(); ++i) {
+        in.seekg(at[i]);
+        leaves[i]->readBuffers(in, half);
+      }
+      if (buf.error()) throw std::runtime_error(std::string("read error (") + std::strerror(buf.error()) + ")");
+      if (!in) throw std::runtime_error("a leaf node's data ends early");
+    });
   }
   // The grid as a plain GridT sharing this one's tree, transform and metadata.
   typename GridT::Ptr plain() { return typename GridT::Ptr(new GridT(*this, openvdb::ShallowCopy())); }
@@ -372,13 +398,15 @@ class ClippedGrid final : public GridT {
  private:
   const BufferedVdb::LeafClip& clip_;
   BufferedVdb::LeafCount& count_;
+  int fd_;
+  uint64_t size_;
 };
 
 template <class GridT>
-bool make_clipped(const std::string& type, const BufferedVdb::LeafClip& clip, BufferedVdb::LeafCount& count,
-                  openvdb::GridBase::Ptr& grid, std::function<openvdb::GridBase::Ptr()>& plain) {
+bool make_clipped(const std::string& type, const BufferedVdb::LeafClip& clip, BufferedVdb::LeafCount& count, int fd,
+                  uint64_t size, openvdb::GridBase::Ptr& grid, std::function<openvdb::GridBase::Ptr()>& plain) {
   if (type != GridT::gridType()) return false;
-  auto g = std::make_shared<ClippedGrid<GridT>>(clip, count);
+  auto g = std::make_shared<ClippedGrid<GridT>>(clip, count, fd, size);
   grid = g;
   plain = [g] { return openvdb::GridBase::Ptr(g->plain()); };
   return true;
@@ -408,9 +436,11 @@ openvdb::GridBase::Ptr BufferedVdb::read_grid(const std::string& name, const Lea
   try {
     std::function<openvdb::GridBase::Ptr()> plain;
     const std::string& type = found->gridType();
-    if (!clip || !(make_clipped<openvdb::FloatGrid>(type, clip, count, grid, plain) ||
-                   make_clipped<openvdb::Vec3SGrid>(type, clip, count, grid, plain) ||
-                   make_clipped<openvdb::Int32Grid>(type, clip, count, grid, plain)))
+    const int fd = impl_->fd;
+    const uint64_t size = impl_->size;
+    if (!(make_clipped<openvdb::FloatGrid>(type, clip, count, fd, size, grid, plain) ||
+          make_clipped<openvdb::Vec3SGrid>(type, clip, count, fd, size, grid, plain) ||
+          make_clipped<openvdb::Int32Grid>(type, clip, count, fd, size, grid, plain)))
       grid = openvdb::GridBase::createGrid(type);
     grid->setSaveFloatAsHalf(found->saveFloatAsHalf());
     found->seekToGrid(is);
