@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <ostream>
 #include <stdexcept>
 
@@ -115,19 +116,23 @@ double tone_curve(double v) {
   return kToneKnee - span * std::expm1(-(v - kToneKnee) / span);
 }
 
-LuminanceStats luminance_stats(const Frame& f) {
-  LuminanceStats s;
+void LuminanceAccumulator::add(const Frame& f) {
   const size_t n = size_t(f.width) * f.height;
-  if (n == 0) return s;
-  std::vector<double> l(n);
-  size_t zeros = 0;
+  values_.reserve(values_.size() + n);
   for (size_t i = 0; i < n; ++i) {
-    l[i] = luminance(f, i);
-    zeros += l[i] == 0.0;
+    values_.push_back(luminance(f, i));
+    zeros_ += values_.back() == 0.0;
   }
+}
+
+LuminanceStats LuminanceAccumulator::stats() {
+  LuminanceStats s;
+  std::vector<double>& l = values_;
+  const size_t n = l.size();
+  if (n == 0) return s;
   // Nearest rank: the smallest value with at least p·n values at or below it. Order
   // statistics by selection, in increasing rank, each on what lies above the last: the
-  // values a full sort would give, in linear time.
+  // values a full sort would give, in linear time (whatever order the pixels came in).
   auto from = l.begin();
   const auto q = [&](double p) {
     const size_t rank = size_t(std::ceil(p * double(n)));
@@ -141,8 +146,14 @@ LuminanceStats luminance_stats(const Frame& f) {
   s.p99 = q(0.99);
   s.p999 = q(0.999);
   s.max = *std::max_element(from, l.end());
-  s.zero_fraction = double(zeros) / double(n);
+  s.zero_fraction = double(zeros_) / double(n);
   return s;
+}
+
+LuminanceStats luminance_stats(const Frame& f) {
+  LuminanceAccumulator a;
+  a.add(f);
+  return a.stats();
 }
 
 double auto_exposure(const Frame& f) { return auto_exposure(luminance_stats(f)); }
@@ -215,51 +226,73 @@ int exr_threads() {
 
 }  // namespace
 
-void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes,
-               const std::map<std::string, std::array<double, 16>>& matrices, double pixel_aspect) {
-  if (!(pixel_aspect > 0 && std::isfinite(pixel_aspect)))
-    throw InputError(path + ": pixel aspect " + std::to_string(pixel_aspect) + ": expected a positive finite number");
-  AtomicOutput out(path);
+namespace {
+
+// The header of a frame's EXR: display window the full frame, data window the rendered
+// region (a tile of a farm render), the twelve float channels, ZIPS at zlib level 1.
+Imf::Header exr_header(const Frame& f, const std::map<std::string, std::string>& attributes,
+                       const std::map<std::string, std::array<double, 16>>& matrices, double pixel_aspect) {
+  const Imath::Box2i display(Imath::V2i(0, 0), Imath::V2i(f.display_width() - 1, f.display_height() - 1));
+  const Imath::Box2i data(Imath::V2i(f.x0, f.y0), Imath::V2i(f.x0 + f.width - 1, f.y0 + f.height - 1));
+  Imf::Header header(display, data, float(pixel_aspect));
+  // Zip, one scanline per block: the pool's threads stay busy to the end (the preview's
+  // write 0.066 -> 0.044 s on 2 threads against 16-line blocks, files 2.6 % larger).
+  header.compression() = Imf::ZIPS_COMPRESSION;
+  // zlib's fastest level: the write ~30 % shorter than at OpenEXR's default level 4, for
+  // files ~2 % larger (the default scene's preview); the pixels are the same either way.
+  header.zipCompressionLevel() = 1;
+  for (const auto& [k, v] : attributes) header.insert(k, Imf::StringAttribute(v));
+  for (const auto& [k, m] : matrices) {
+    Imath::M44f x;
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) x[i][j] = float(m[size_t(i * 4 + j)]);
+    header.insert(k, Imf::M44fAttribute(x));
+  }
+  for (const char* name : {"R", "G", "B", "A", "Io.R", "Io.G", "Io.B", "Is.R", "Is.G", "Is.B", "depth.Z", "steps.Y"})
+    header.channels().insert(name, Imf::Channel(Imf::FLOAT));
+  return header;
+}
+
+// The frame buffer over f's layers: pixel (x, y) of the frame, for the rows f holds (from
+// f.y0: a whole region, or one band of it).
+Imf::FrameBuffer exr_frame_buffer(const Frame& f) {
   const Plane planes[] = {
       {"R", f.rgba.data() + 0, 4},  {"G", f.rgba.data() + 1, 4},  {"B", f.rgba.data() + 2, 4},
       {"A", f.rgba.data() + 3, 4},  {"Io.R", f.io.data() + 0, 3}, {"Io.G", f.io.data() + 1, 3},
       {"Io.B", f.io.data() + 2, 3}, {"Is.R", f.is.data() + 0, 3}, {"Is.G", f.is.data() + 1, 3},
       {"Is.B", f.is.data() + 2, 3}, {"depth.Z", f.depth.data(), 1}, {"steps.Y", f.steps.data(), 1},
   };
+  // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
+  const ptrdiff_t origin = ptrdiff_t(f.x0) + ptrdiff_t(f.y0) * f.width;
+  Imf::FrameBuffer fb;
+  for (const Plane& p : planes) {
+    const float* base = p.base - origin * ptrdiff_t(p.stride);
+    fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
+                                 sizeof(float) * p.stride * size_t(f.width)));
+  }
+  return fb;
+}
+
+void check_pixel_aspect(const std::string& path, double pixel_aspect) {
+  if (!(pixel_aspect > 0 && std::isfinite(pixel_aspect)))
+    throw InputError(path + ": pixel aspect " + std::to_string(pixel_aspect) + ": expected a positive finite number");
+}
+
+}  // namespace
+
+void write_exr(const std::string& path, const Frame& f, const std::map<std::string, std::string>& attributes,
+               const std::map<std::string, std::array<double, 16>>& matrices, double pixel_aspect) {
+  check_pixel_aspect(path, pixel_aspect);
+  AtomicOutput out(path);
   try {
-    // Display window: the full frame; data window: the rendered region (a tile of a farm render).
-    const Imath::Box2i display(Imath::V2i(0, 0), Imath::V2i(f.display_width() - 1, f.display_height() - 1));
-    const Imath::Box2i data(Imath::V2i(f.x0, f.y0), Imath::V2i(f.x0 + f.width - 1, f.y0 + f.height - 1));
-    Imf::Header header(display, data, float(pixel_aspect));
-    // Zip, one scanline per block: the pool's threads stay busy to the end (the preview's
-    // write 0.066 -> 0.044 s on 2 threads against 16-line blocks, files 2.6 % larger).
-    header.compression() = Imf::ZIPS_COMPRESSION;
-    // zlib's fastest level: the write ~30 % shorter than at OpenEXR's default level 4, for
-    // files ~2 % larger (the default scene's preview); the pixels are the same either way.
-    header.zipCompressionLevel() = 1;
-    // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
-    const ptrdiff_t origin = ptrdiff_t(f.x0) + ptrdiff_t(f.y0) * f.width;
-    for (const auto& [k, v] : attributes) header.insert(k, Imf::StringAttribute(v));
-    for (const auto& [k, m] : matrices) {
-      Imath::M44f x;
-      for (int i = 0; i < 4; ++i)
-        for (int j = 0; j < 4; ++j) x[i][j] = float(m[size_t(i * 4 + j)]);
-      header.insert(k, Imf::M44fAttribute(x));
-    }
-    Imf::FrameBuffer fb;
-    for (const Plane& p : planes) {
-      header.channels().insert(p.name, Imf::Channel(Imf::FLOAT));
-      const float* base = p.base - origin * ptrdiff_t(p.stride);
-      fb.insert(p.name, Imf::Slice(Imf::FLOAT, (char*)base, sizeof(float) * p.stride,
-                                   sizeof(float) * p.stride * size_t(f.width)));
-    }
+    const Imf::Header header = exr_header(f, attributes, matrices, pixel_aspect);
     // The blocks are compressed independently: OpenEXR's pool compresses them on the cores
     // TBB may use (--threads) and writes them in order, so the bytes do not depend on the
     // thread count.
     ExrOutStream stream(out.stream(), path);
     {
       Imf::OutputFile file(stream, header, exr_threads());
-      file.setFrameBuffer(fb);
+      file.setFrameBuffer(exr_frame_buffer(f));
       file.writePixels(f.height);
     }  // the destructor writes the line offset table
   } catch (const std::exception& e) {
@@ -267,6 +300,82 @@ void write_exr(const std::string& path, const Frame& f, const std::map<std::stri
     throw RuntimeFailure(path + ": cannot write EXR (" + e.what() + ")");
   }
   out.commit();
+}
+
+struct ExrBandWriter::Impl {
+  std::string path;
+  Frame shape;  // the data and display windows (no pixels)
+  double pixel_aspect = 1;
+  int next_y = 0;
+  AtomicOutput pixels;  // the temporary EXR, never committed: removed with the writer
+  std::optional<ExrOutStream> stream;
+  std::optional<Imf::OutputFile> file;
+  explicit Impl(const std::string& p) : path(p), pixels(p) {}
+};
+
+ExrBandWriter::ExrBandWriter(const std::string& path, const Frame& shape, double pixel_aspect) {
+  check_pixel_aspect(path, pixel_aspect);
+  impl_ = std::make_unique<Impl>(path);
+  Impl& m = *impl_;
+  m.shape.width = shape.width;
+  m.shape.height = shape.height;
+  m.shape.x0 = shape.x0;
+  m.shape.y0 = shape.y0;
+  m.shape.full_width = shape.full_width;
+  m.shape.full_height = shape.full_height;
+  m.pixel_aspect = pixel_aspect;
+  m.next_y = shape.y0;
+  try {
+    m.stream.emplace(m.pixels.stream(), path);
+    m.file.emplace(*m.stream, exr_header(m.shape, {}, {}, pixel_aspect), exr_threads());
+  } catch (const std::exception& e) {
+    m.pixels.throw_if_failed();
+    throw RuntimeFailure(path + ": cannot write EXR (" + e.what() + ")");
+  }
+}
+
+ExrBandWriter::~ExrBandWriter() = default;
+
+void ExrBandWriter::write(const Frame& band) {
+  Impl& m = *impl_;
+  if (!m.file || band.y0 != m.next_y || band.x0 != m.shape.x0 || band.width != m.shape.width ||
+      band.y0 + band.height > m.shape.y0 + m.shape.height)
+    throw RuntimeFailure(m.path + ": EXR band at row " + std::to_string(band.y0) + " out of order (expected row " +
+                         std::to_string(m.next_y) + ")");
+  try {
+    m.file->setFrameBuffer(exr_frame_buffer(band));
+    m.file->writePixels(band.height);
+  } catch (const std::exception& e) {
+    m.pixels.throw_if_failed();
+    throw RuntimeFailure(m.path + ": cannot write EXR (" + e.what() + ")");
+  }
+  m.next_y += band.height;
+}
+
+void ExrBandWriter::finish(const std::map<std::string, std::string>& attributes,
+                           const std::map<std::string, std::array<double, 16>>& matrices) {
+  Impl& m = *impl_;
+  if (m.next_y != m.shape.y0 + m.shape.height)
+    throw RuntimeFailure(m.path + ": EXR finished at row " + std::to_string(m.next_y) + " of " +
+                         std::to_string(m.shape.y0 + m.shape.height));
+  AtomicOutput out(m.path);
+  try {
+    m.file.reset();  // writes the temporary's line offset table
+    m.stream.reset();
+    m.pixels.stream().flush();
+    m.pixels.throw_if_failed();
+    // The temporary's compressed blocks, copied as they are behind the full header.
+    Imf::InputFile in(m.pixels.temp_path().c_str());
+    ExrOutStream stream(out.stream(), m.path);
+    Imf::OutputFile file(stream, exr_header(m.shape, attributes, matrices, m.pixel_aspect));
+    file.copyPixels(in);
+  } catch (const std::exception& e) {
+    m.pixels.throw_if_failed();
+    out.throw_if_failed();
+    throw RuntimeFailure(m.path + ": cannot write EXR (" + e.what() + ")");
+  }
+  out.commit();
+  impl_.reset();  // removes the temporary
 }
 
 void write_png_preview(const std::string& path, const Frame& f, double exposure_stops) {

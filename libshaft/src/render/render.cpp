@@ -11,6 +11,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_pipeline.h>
+#include <tbb/task_arena.h>
 
 #include "shaft/core/error.h"
 #include "shaft/core/hash.h"
@@ -282,24 +284,47 @@ int samples_per_pixel(const Scene& scene, bool dust_moves) {
                                                 : scene.render.spp;
 }
 
-double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region) {
+namespace {
+// The bands render_bands() holds at once: two per thread and one.
+int bands_in_flight() { return 2 * std::max(1, tbb::this_task_arena::max_concurrency()) + 1; }
+}  // namespace
+
+double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region, bool bands) {
   // The frame's 12 float layers, and per light a cube of 6 float maps, four layers each
   // (depth, its max pyramid or filter, and the PCF taps' min and max).
   const double map_bytes = 4.0 * 6 * double(scene.render.shadow_map_size + 1) * (scene.render.shadow_map_size + 1) * 4;
   const auto shadowed = std::count_if(scene.lights.begin(), scene.lights.end(),
                                       [](const Light& l) { return l.type != LightType::kAmbient; });
   const double pixels = region ? double(region->pixels()) : double(scene.camera.width) * scene.camera.height;
-  return 48.0 * pixels + map_bytes * double(shadowed) * double(std::max(1, shutter_slices(scene)));
+  const double width = region ? double(region->width()) : double(scene.camera.width);
+  const double pixel_bytes =
+      bands ? std::min(48.0 * pixels, 48.0 * width * band_rows(scene, region) * bands_in_flight()) + 8.0 * pixels
+            : 48.0 * pixels;
+  return pixel_bytes + map_bytes * double(shadowed) * double(std::max(1, shutter_slices(scene)));
 }
 
-Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
-             const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& lattice) {
-  const PixelLattice& L = lattice;
+namespace {
+
+// What render() builds before the pixels: the checked region, the lights and their
+// shadowing, the integrators per shutter slice, and the context every pixel reads.
+struct RenderSetup {
+  PixelRegion R;
+  LightRig own;
+  std::unique_ptr<Integrator> model;
+  std::vector<ShutterSlice> slices;
+  std::vector<std::string> shadow;
+  std::optional<CameraFrame> cam;
+  std::optional<PixelContext> ctx;
+  std::chrono::steady_clock::time_point t_start;
+};
+
+// The region a render covers (a lattice's buffers are its own picture: R is in lattice
+// coordinates then), checked against the frame; InputError otherwise.
+PixelRegion checked_region(const Scene& scene, const std::optional<PixelRegion>& region, const PixelLattice& L) {
   if (!L.whole() && (region || !(L.step > 0 && 0 <= L.phase && L.phase < L.step) || L.columns(scene.camera.width) < 1 ||
                      L.rows(scene.camera.height) < 1 || L.skip_step < 0 || L.skip_phase < 0))
     throw InputError(scene.file + ": a pixel lattice (step " + std::to_string(L.step) + ", phase " +
                      std::to_string(L.phase) + "): expected 0 <= phase < step within the frame, and no region");
-  // A lattice's buffers are its own picture: R is in lattice coordinates then.
   const PixelRegion R = region    ? *region
                         : L.whole() ? full_region(scene.camera.width, scene.camera.height)
                                     : full_region(L.columns(scene.camera.width), L.rows(scene.camera.height));
@@ -307,7 +332,16 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
         R.y1 <= scene.camera.height))
     throw InputError(scene.file + ": region " + R.text() + " is not a non-empty part of the " +
                      std::to_string(scene.camera.width) + "×" + std::to_string(scene.camera.height) + " frame");
-  const auto t_start = std::chrono::steady_clock::now();
+  return R;
+}
+
+// Checks the render's inputs and memory, then builds the lights and integrators into `s`.
+// `pixel_bytes`: the frame buffers' bytes as this render will hold them.
+void prepare(RenderSetup& s, const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+             const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& L,
+             double pixel_bytes) {
+  s.R = checked_region(scene, region, L);
+  s.t_start = std::chrono::steady_clock::now();
   check_camera_sees_volume(scene, medium.info());
   const MediumInfo& info = medium.info();
   // The light cache holds one value per voxel, of the frame's dust: moving dust has none.
@@ -328,91 +362,89 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   // Geometry moving over the shutter: an Embree scene per slice (about 150 bytes a triangle).
   const double geometry_bytes =
       n_slices > 0 && detail::geometry_moves(scene, n_slices) ? 150.0 * double(geometry.triangle_count()) * n_slices : 0;
-  check_memory(estimate_frame_memory(scene, R) + volume_bytes + geometry_bytes, 0,
-               "the frame buffers, shadow maps, light volumes and moving geometry",
+  check_memory(estimate_frame_memory(scene, s.R) - 48.0 * double(s.R.pixels()) + pixel_bytes + volume_bytes +
+                   geometry_bytes,
+               0, "the frame buffers, shadow maps, light volumes and moving geometry",
                "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
-  Frame frame;
-  LightRig own;
-  std::unique_ptr<Integrator> model;
-  std::vector<ShutterSlice> slices;
   if (n_slices > 0)  // lights or geometry moving over the shutter: their own maps per slice, not kept
-    slices = detail::build_slices(scene, medium, geometry, eps, n_slices, progress, frame.stats.shadow);
+    s.slices = detail::build_slices(scene, medium, geometry, eps, n_slices, progress, s.shadow);
   else
-    model = build_still_lights(scene, medium, geometry, eps, progress, cache, own, frame.stats.shadow);
+    s.model = build_still_lights(scene, medium, geometry, eps, progress, cache, s.own, s.shadow);
   std::vector<const Geometry*> geometries;
   std::vector<const Integrator*> integrators;
   std::vector<const std::vector<LitLight>*> lit;
   std::vector<dvec3> sky;
-  for (const ShutterSlice& sl : slices) {
+  for (const ShutterSlice& sl : s.slices) {
     geometries.push_back(sl.geometry ? sl.geometry.get() : &geometry);
     integrators.push_back(sl.model.get());
     lit.push_back(&sl.rig.lit);
     sky.push_back(sl.sky);
   }
-  if (model) {
+  if (s.model) {
     geometries.push_back(&geometry);
-    integrators.push_back(model.get());
-    lit.push_back(cache ? &cache->impl->rig.lit : &own.lit);
+    integrators.push_back(s.model.get());
+    lit.push_back(cache ? &cache->impl->rig.lit : &s.own.lit);
     sky.push_back(detail::sky_radiance(scene.lights));
   }
-  const Integrator& integrator = *integrators.front();
-  const std::vector<std::string> medium_shadow = integrator.describe_transmittance();
-  for (size_t i = 0; i < medium_shadow.size() && i < frame.stats.shadow.size(); ++i)
-    frame.stats.shadow[i] += "; medium: " + medium_shadow[i];
-  const CameraFrame cam(scene.camera);
-  const int T = scene.render.tile_size;
-  frame.width = R.width();
-  frame.height = R.height();
-  frame.x0 = R.x0;
-  frame.y0 = R.y0;
-  frame.full_width = L.whole() ? cam.width : R.width();
-  frame.full_height = L.whole() ? cam.height : R.height();
-  const size_t np = R.pixels();
-  frame.rgba.assign(np * 4, 0.f);
-  frame.io.assign(np * 3, 0.f);
-  frame.is.assign(np * 3, 0.f);
-  frame.depth.assign(np, 0.f);
-  frame.steps.assign(np, 0.f);
-  // Render tiles cover the region from its corner; which tile a pixel falls in changes no bit.
-  const int tiles_x = (R.width() + T - 1) / T, tiles_y = (R.height() + T - 1) / T;
-  const int tiles = tiles_x * tiles_y;
-  frame.stats.setup_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-
+  const std::vector<std::string> medium_shadow = integrators.front()->describe_transmittance();
+  for (size_t i = 0; i < medium_shadow.size() && i < s.shadow.size(); ++i) s.shadow[i] += "; medium: " + medium_shadow[i];
+  s.cam.emplace(scene.camera);
   const dvec3 sigma_t = scene.model.density_scale + scene.model.absorption;
   dvec3 sky_medium(0);
   if (scene.model.kind == ModelKind::kPhysical)
     for (int k = 0; k < 3; ++k) sky_medium[k] = sigma_t[k] > 0 ? scene.model.density_scale[k] / sigma_t[k] : 0.0;
   const bool dust_moves = scene.camera.shutter_is_open() && info.has_velocity;
-  const PixelContext ctx{scene, cam, camera_samples_lens(scene, dust_moves), dust_moves, scene.keys.fps, geometries,
-                         integrators, lit, sky, eps, samples_per_pixel(scene, dust_moves), scene.render.seed, sky_medium};
-  tbb::enumerable_thread_specific<ThreadData> tls([&] {
+  s.ctx.emplace(PixelContext{scene, *s.cam, camera_samples_lens(scene, dust_moves), dust_moves, scene.keys.fps,
+                             geometries, integrators, lit, sky, eps, samples_per_pixel(scene, dust_moves),
+                             scene.render.seed, sky_medium});
+}
+
+using ThreadStates = tbb::enumerable_thread_specific<ThreadData>;
+
+ThreadStates thread_states(const PixelContext& ctx) {
+  return ThreadStates([&ctx] {
     ThreadData td;
-    for (const Integrator* i : integrators) td.states.push_back(i->make_state());
+    for (const Integrator* i : ctx.integrators) td.states.push_back(i->make_state());
     return td;
   });
-  progress.begin("rendering", uint64_t(tiles));
-  // Tiles in any order on any thread: each pixel is written once, from its own samples.
-  tbb::parallel_for(tbb::blocked_range<int>(0, tiles, 1), [&](const tbb::blocked_range<int>& range) {
-    ThreadData& td = tls.local();
-    for (int tile = range.begin(); tile < range.end(); ++tile) {
-      progress.check_cancel();
-      const int x0 = R.x0 + (tile % tiles_x) * T, y0 = R.y0 + (tile / tiles_x) * T;
-      for (int y = y0; y < std::min(R.y1, y0 + T); ++y) {
-        progress.check_cancel();  // per row too: a tile of slow pixels (sun05 exact) takes seconds
-        for (int x = x0; x < std::min(R.x1, x0 + T); ++x) {
-          const size_t pixel = size_t(y - R.y0) * size_t(R.width()) + size_t(x - R.x0);
-          const int fx = L.phase + x * L.step, fy = L.phase + y * L.step;  // x, y for the whole frame
-          if (L.skips(fx, fy)) continue;
-          render_pixel(ctx, td, fx, fy, pixel, frame);
-          ++td.pixels;
-        }
-      }
-      progress.advance(1);
-    }
-  });
-  progress.end();
+}
 
-  RenderStats& st = frame.stats;
+// Buffers of `rows` rows of the region's width, for the band starting at region row y0.
+void size_buffers(Frame& f, const PixelRegion& R, int y0, int rows) {
+  f.width = R.width();
+  f.height = rows;
+  f.x0 = R.x0;
+  f.y0 = y0;
+  const size_t np = size_t(f.width) * size_t(rows);
+  f.rgba.assign(np * 4, 0.f);
+  f.io.assign(np * 3, 0.f);
+  f.is.assign(np * 3, 0.f);
+  f.depth.assign(np, 0.f);
+  f.steps.assign(np, 0.f);
+}
+
+// Render tile `tile` of the region's tiles_x-wide grid of T×T tiles into `out`, whose
+// buffers start at region row out.y0 (in the region's or lattice's coordinates).
+void render_tile(const RenderSetup& s, ThreadData& td, const PixelLattice& L, int T, int tiles_x, int tile,
+                 Progress& progress, Frame& out) {
+  const PixelRegion& R = s.R;
+  const int x0 = R.x0 + (tile % tiles_x) * T, y0 = R.y0 + (tile / tiles_x) * T;
+  for (int y = y0; y < std::min(R.y1, y0 + T); ++y) {
+    progress.check_cancel();  // per row too: a tile of slow pixels (sun05 exact) takes seconds
+    for (int x = x0; x < std::min(R.x1, x0 + T); ++x) {
+      const size_t pixel = size_t(y - out.y0) * size_t(R.width()) + size_t(x - R.x0);
+      const int fx = L.phase + x * L.step, fy = L.phase + y * L.step;  // x, y for the whole frame
+      if (L.skips(fx, fy)) continue;
+      render_pixel(*s.ctx, td, fx, fy, pixel, out);
+      ++td.pixels;
+    }
+  }
+  progress.advance(1);
+}
+
+RenderStats collect_stats(RenderSetup& s, const ThreadStates& tls) {
+  RenderStats st;
+  st.shadow = std::move(s.shadow);
   MarchStats march;
   for (const auto& td : tls) {
     st.pixels += td.pixels;
@@ -422,9 +454,108 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
     for (const Integrator::State& state : td.states) march.add(state.stats);
   }
   march.add_to(st);
-  st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  st.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - s.t_start).count();
   st.peak_memory = peak_memory_bytes();
+  return st;
+}
+
+}  // namespace
+
+Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+             const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& lattice) {
+  const PixelLattice& L = lattice;
+  RenderSetup s;
+  const PixelRegion R0 = checked_region(scene, region, L);
+  prepare(s, scene, medium, geometry, progress, region, cache, L, 48.0 * double(R0.pixels()));
+  const PixelRegion& R = s.R;
+  const int T = scene.render.tile_size;
+  Frame frame;
+  size_buffers(frame, R, R.y0, R.height());
+  frame.full_width = L.whole() ? s.cam->width : R.width();
+  frame.full_height = L.whole() ? s.cam->height : R.height();
+  // Render tiles cover the region from its corner; which tile a pixel falls in changes no bit.
+  const int tiles_x = (R.width() + T - 1) / T, tiles_y = (R.height() + T - 1) / T;
+  const int tiles = tiles_x * tiles_y;
+  const double setup = std::chrono::duration<double>(std::chrono::steady_clock::now() - s.t_start).count();
+  ThreadStates tls = thread_states(*s.ctx);
+  progress.begin("rendering", uint64_t(tiles));
+  // Tiles in any order on any thread: each pixel is written once, from its own samples.
+  tbb::parallel_for(tbb::blocked_range<int>(0, tiles, 1), [&](const tbb::blocked_range<int>& range) {
+    ThreadData& td = tls.local();
+    for (int tile = range.begin(); tile < range.end(); ++tile) {
+      progress.check_cancel();
+      render_tile(s, td, L, T, tiles_x, tile, progress, frame);
+    }
+  });
+  progress.end();
+  frame.stats = collect_stats(s, tls);
+  frame.stats.setup_seconds = setup;
   return frame;
+}
+
+int band_rows(const Scene& scene, const std::optional<PixelRegion>& region) {
+  const int T = scene.render.tile_size;
+  const PixelRegion R = region ? *region : full_region(scene.camera.width, scene.camera.height);
+  const int tiles_x = (R.width() + T - 1) / T;
+  // At least 16 tiles a band: bands side by side in the pipeline keep every core busy.
+  const int tile_rows = std::max(1, (16 + tiles_x - 1) / tiles_x);
+  return std::min(R.height(), T * tile_rows);
+}
+
+RenderStats render_bands(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+                         const std::optional<PixelRegion>& region, RenderCache* cache, const BandSink& sink) {
+  const int B = band_rows(scene, region), T = scene.render.tile_size;
+  const int tokens = bands_in_flight();
+  RenderSetup s;
+  const PixelRegion R0 = checked_region(scene, region, {});
+  prepare(s, scene, medium, geometry, progress, region, cache, {},
+          std::min(48.0 * double(R0.pixels()), 48.0 * double(R0.width()) * B * tokens) + 8.0 * double(R0.pixels()));
+  const PixelRegion& R = s.R;
+  const int tiles_x = (R.width() + T - 1) / T, tiles_y = (R.height() + T - 1) / T;
+  const int bands = (R.height() + B - 1) / B, tiles_per_band = tiles_x * ((B + T - 1) / T);
+  const double setup = std::chrono::duration<double>(std::chrono::steady_clock::now() - s.t_start).count();
+  ThreadStates tls = thread_states(*s.ctx);
+  progress.begin("rendering", uint64_t(tiles_x * tiles_y));
+  int next = 0;
+  // Bands are taken from the top, rendered side by side (their tiles in parallel) and handed
+  // to the sink in order: at most `tokens` bands are held at once.
+  tbb::parallel_pipeline(
+      size_t(tokens),
+      tbb::make_filter<void, std::shared_ptr<Frame>>(
+          tbb::filter_mode::serial_in_order,
+          [&](tbb::flow_control& fc) -> std::shared_ptr<Frame> {
+            if (next == bands) {
+              fc.stop();
+              return nullptr;
+            }
+            auto band = std::make_shared<Frame>();
+            const int y0 = R.y0 + next * B;
+            size_buffers(*band, R, y0, std::min(B, R.y1 - y0));
+            band->full_width = s.cam->width;
+            band->full_height = s.cam->height;
+            ++next;
+            return band;
+          }) &
+          tbb::make_filter<std::shared_ptr<Frame>, std::shared_ptr<Frame>>(
+              tbb::filter_mode::parallel,
+              [&](std::shared_ptr<Frame> band) {
+                const int first = (band->y0 - R.y0) / T * tiles_x;
+                const int count = std::min(tiles_per_band, tiles_x * tiles_y - first);
+                tbb::parallel_for(tbb::blocked_range<int>(first, first + count, 1), [&](const tbb::blocked_range<int>& r) {
+                  ThreadData& td = tls.local();
+                  for (int tile = r.begin(); tile < r.end(); ++tile) {
+                    progress.check_cancel();
+                    render_tile(s, td, {}, T, tiles_x, tile, progress, *band);
+                  }
+                });
+                return band;
+              }) &
+          tbb::make_filter<std::shared_ptr<Frame>, void>(tbb::filter_mode::serial_in_order,
+                                                        [&](std::shared_ptr<Frame> band) { sink(*band); }));
+  progress.end();
+  RenderStats st = collect_stats(s, tls);
+  st.setup_seconds = setup;
+  return st;
 }
 
 }  // namespace shaft

@@ -213,15 +213,17 @@ struct DepthImage {
   }
 
   // Max pyramid of the depth (level k: max over 2^k × 2^k texels), for dark_within().
-  // Perspective maps use it: their footprint in texels varies with the distance.
+  // Perspective maps use it: their footprint in texels varies with the distance. Level 0
+  // is `depth` itself (not a copy); `levels` holds levels 1 and up.
   std::vector<std::vector<float>> levels;
   std::vector<int> sizes;
+  const std::vector<float>& level(size_t k) const { return k == 0 ? depth : levels[k - 1]; }
   void build_pyramid() {
-    levels = {depth};
+    levels.clear();
     sizes = {n};
     while (sizes.back() > 1) {
       const int m = sizes.back(), h = (m + 1) / 2;
-      const auto& src = levels.back();
+      const auto& src = level(sizes.size() - 1);
       std::vector<float> dst(size_t(h) * h);
       for (int j = 0; j < h; ++j)
         for (int i = 0; i < h; ++i) {
@@ -239,15 +241,16 @@ struct DepthImage {
   }
   // Max depth over texels [i0, i1] × [j0, j1]; +inf when the rectangle leaves the image.
   double max_over(int i0, int i1, int j0, int j1) const {
-    if (levels.empty() || i0 < 0 || j0 < 0 || i1 >= n || j1 >= n) return std::numeric_limits<double>::infinity();
+    if (sizes.empty() || i0 < 0 || j0 < 0 || i1 >= n || j1 >= n) return std::numeric_limits<double>::infinity();
     int k = 0;
     // The finest level at which the rectangle spans at most 4 × 4 texels: the covered area
     // is then at most twice the rectangle's extent per axis.
     while ((i1 >> k) - (i0 >> k) > 3 || (j1 >> k) - (j0 >> k) > 3) ++k;
     const int m = sizes[size_t(k)];
+    const std::vector<float>& lv = level(size_t(k));
     double v = 0;
     for (int j = j0 >> k; j <= (j1 >> k); ++j)
-      for (int i = i0 >> k; i <= (i1 >> k); ++i) v = std::max(v, double(levels[size_t(k)][size_t(j) * m + i]));
+      for (int i = i0 >> k; i <= (i1 >> k); ++i) v = std::max(v, double(lv[size_t(j) * m + i]));
     return v;
   }
 };
@@ -592,7 +595,7 @@ class OrthoShadowMap final : public Visibility {
       const double w = std::max(q.x1 - q.x0, q.y1 - q.y0) + 2 * pad;
       const int nt = std::min(n, std::max(int(std::ceil(w / texel)), 4 * dark_r + 4));
       const double cx = 0.5 * (q.x0 + q.x1), cy = 0.5 * (q.y0 + q.y1);
-      plan.push_back({cx - 0.5 * nt * texel, cy - 0.5 * nt * texel, {}, {}, {}, 0});
+      plan.push_back({cx - 0.5 * nt * texel, cy - 0.5 * nt * texel, {}, {}, 0});
       plan.back().image.n = nt;
       texels += double(nt) * nt;
     }
@@ -638,9 +641,8 @@ class OrthoShadowMap final : public Visibility {
       // A fixed footprint in texels: the exact max filter of that radius is the tightest test.
       tile.dark_radius = int(std::ceil(reach_ / texel_)) + pcf_ + 2;
       if (reach_ > 0 && tile.dark_radius < nt / 4) {
-        tile.max_depth = tile.image.max_filtered(tile.dark_radius);
-        tile.dark.n = nt;  // the max pyramid of the filtered depth, for dark_along()
-        tile.dark.depth = tile.max_depth;
+        tile.dark.n = nt;  // the filtered depth and its max pyramid, for dark_within() and dark_along()
+        tile.dark.depth = tile.image.max_filtered(tile.dark_radius);
         tile.dark.build_pyramid();
       }
     }
@@ -680,9 +682,9 @@ class OrthoShadowMap final : public Visibility {
     for (const Tile& tile : tiles_) {
       const double s = (pr - tile.x0) / texel_, t = (pu - tile.y0) / texel_;
       const int n = tile.image.n;
-      if (tile.max_depth.empty() || s < m || t < m || s > n - m || t > n - m) continue;
+      if (tile.dark.depth.empty() || s < m || t < m || s > n - m || t > n - m) continue;
       const double bias = 2.0 * texel_ + eps_;
-      return d - radius - bias > double(tile.max_depth[size_t(t) * n + size_t(s)]);
+      return d - radius - bias > double(tile.dark.depth[size_t(t) * n + size_t(s)]);
     }
     return false;
   }
@@ -696,7 +698,7 @@ class OrthoShadowMap final : public Visibility {
     const double dmin = std::min(glm::dot(a, f_), glm::dot(b, f_)) - z0_;
     const double m = radius / texel_ + pcf_ + 2;
     for (const Tile& tile : tiles_) {
-      if (tile.dark.levels.empty()) continue;
+      if (tile.dark.sizes.empty()) continue;
       const double sa = (ar - tile.x0) / texel_, ta = (au - tile.y0) / texel_;
       const double sb = (br - tile.x0) / texel_, tb = (bu - tile.y0) / texel_;
       const int n = tile.image.n;
@@ -724,8 +726,7 @@ class OrthoShadowMap final : public Visibility {
   struct Tile {
     double x0, y0;  // light-plane corner (along r_, u_) of texel (0, 0)
     DepthImage image;
-    std::vector<float> max_depth;  // max filter of the depth, radius dark_radius texels
-    DepthImage dark;               // max_depth and its max pyramid (dark_along)
+    DepthImage dark;  // max filter of the depth (radius dark_radius texels) and its max pyramid
     int dark_radius;
   };
   ExactShadow exact_;

@@ -5,6 +5,7 @@
 
 #include <array>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,30 @@ namespace shaft {
 void write_exr(const std::string& path, const Frame& frame, const std::map<std::string, std::string>& attributes,
                const std::map<std::string, std::array<double, 16>>& matrices = {}, double pixel_aspect = 1.0);
 
+/// An EXR written band by band as a render finishes them (render_bands), holding no frame:
+/// the bands go to a temporary EXR beside `path` (hidden, locked, removed with the writer)
+/// as they arrive, in increasing y; finish() then writes `path` through AtomicOutput with
+/// the header's attributes, known only after the render, and the temporary's compressed
+/// blocks copied unchanged: the file write_exr() writes of the whole frame, byte for byte.
+/// `shape` gives the data and display windows (its buffers are not read). Throws
+/// RuntimeFailure on I/O errors or bands out of order; destroyed without finish(), nothing
+/// is written at `path`.
+class ExrBandWriter {
+ public:
+  ExrBandWriter(const std::string& path, const Frame& shape, double pixel_aspect = 1.0);
+  ~ExrBandWriter();
+  ExrBandWriter(const ExrBandWriter&) = delete;
+  ExrBandWriter& operator=(const ExrBandWriter&) = delete;
+  /// The next rows: band.y0 the row after the last band's, band.x0 and width the shape's.
+  void write(const Frame& band);
+  void finish(const std::map<std::string, std::string>& attributes,
+              const std::map<std::string, std::array<double, 16>>& matrices = {});
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
 /// The preview's tone curve, per channel of the exposed linear value v: the identity up to
 /// the knee 0.7, then a soft shoulder 0.7 + 0.3·(1 − e^{−(v − 0.7)/0.3}) that is continuous
 /// with slope 1 at the knee and approaches 1 without reaching it (no hard clip).
@@ -32,6 +57,19 @@ struct LuminanceStats {
   double zero_fraction = 0;  ///< pixels whose luminance is exactly 0
 };
 LuminanceStats luminance_stats(const Frame& frame);
+
+/// luminance_stats() of a frame that arrives in parts (the bands of a render): add() each
+/// part, then stats() once. Holds 8 bytes a pixel; the statistics are luminance_stats()'s
+/// of the whole frame, bit for bit, in any order of the parts.
+class LuminanceAccumulator {
+ public:
+  void add(const Frame& part);
+  LuminanceStats stats();  ///< reorders the values held; call once
+
+ private:
+  std::vector<double> values_;
+  size_t zeros_ = 0;
+};
 
 /// `render.exposure: "auto"`: the stops that put the 99th percentile of the luminance at
 /// the tone curve's knee (0.7): log2(0.7 / p99), using the maximum when p99 is 0, and 0 for

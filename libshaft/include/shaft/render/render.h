@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -36,9 +37,11 @@ bool camera_samples_lens(const Scene& scene, bool dust_moves);
 /// camera_samples_lens.
 int samples_per_pixel(const Scene& scene, bool dust_moves);
 
-/// Memory the frame buffers (12 float layers, of `region` or the whole frame) and the
-/// shadow maps (per shutter slice) will take, in bytes.
-double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region = std::nullopt);
+/// Memory the frame buffers (12 float layers, of `region` or the whole frame; with `bands`,
+/// render_bands()'s bands in flight and the luminance, 8 bytes a pixel) and the shadow maps
+/// (per shutter slice) will take, in bytes.
+double estimate_frame_memory(const Scene& scene, const std::optional<PixelRegion>& region = std::nullopt,
+                             bool bands = false);
 
 /// What the frames of a sequence share, kept by the caller across render() calls: the
 /// lights and their visibility (the shadow maps of the static geometry), reused while the
@@ -77,6 +80,22 @@ class RenderCache {
 Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
              const std::optional<PixelRegion>& region = std::nullopt, RenderCache* cache = nullptr,
              const PixelLattice& lattice = {});
+
+/// Receives a render's pixels in bands of whole rows of the region, from the top, in order
+/// (render_bands): `band` holds rows [band.y0, band.y0 + band.height) of the frame, columns
+/// [band.x0, band.x0 + band.width); its stats are empty.
+using BandSink = std::function<void(const Frame& band)>;
+
+/// The rows of a band of render_bands(): whole tile rows (render.tile_size), enough that a
+/// band holds at least 16 tiles, at most the region's height.
+int band_rows(const Scene& scene, const std::optional<PixelRegion>& region = std::nullopt);
+
+/// render() of the whole frame or of `region`, handing the pixels to `sink` band by band as
+/// they finish instead of holding the frame: a few bands are held at once (2 × threads + 1,
+/// 48 bytes a pixel of them). The pixels are bit-identical to render()'s; returns the
+/// statistics render() would.
+RenderStats render_bands(const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+                         const std::optional<PixelRegion>& region, RenderCache* cache, const BandSink& sink);
 
 /// Fills the pixels of `fine` (a frame of lattice `fl`) that it skipped with those of
 /// `coarse` (a frame of lattice `cl`, `fl`'s skip_step and skip_phase), and adds coarse's
