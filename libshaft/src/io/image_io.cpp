@@ -118,7 +118,6 @@ double tone_curve(double v) {
 
 void LuminanceAccumulator::add(const Frame& f) {
   const size_t n = size_t(f.width) * f.height;
-  values_.reserve(values_.size() + n);
   for (size_t i = 0; i < n; ++i) {
     values_.push_back(luminance(f, i));
     zeros_ += values_.back() == 0.0;

@@ -20,6 +20,7 @@ VisibilityOptions visibility_options(const Scene& scene, const Medium& medium, d
   vo.map_size = scene.render.shadow_map_size;
   vo.pcf = scene.render.shadow_pcf;
   vo.reach = neighbour_reach(scene.model, vs, particle_unit(scene.model, info));
+  vo.dark_tests = scene.model.kind == ModelKind::kShaft;  // the paper's neighbour light asks them
   vo.dilate = vo.reach + vs;
   vo.region_min = info.world_min - dvec3(vo.dilate);
   vo.region_max = info.world_max + dvec3(vo.dilate);
@@ -82,6 +83,7 @@ std::string rig_key(const Scene& scene, const Medium& medium, const Geometry& ge
   vec(info.world_max);
   num(info.voxel_size);
   num(eps);
+  k += vo.dark_tests ? "dark tests" : "no dark tests";
   for (const Light& l : scene.lights)
     if (l.type != LightType::kAmbient) k += ";" + fit_key(geometry, LightModel(l, 0.5 * info.voxel_size), vo);
   return k;

@@ -219,7 +219,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   // the EXR as they finish, and only their luminance (8 bytes a pixel) is kept.
   std::optional<Frame> whole;
   std::optional<ExrBandWriter> bands;
-  LuminanceAccumulator luminance;
+  LuminanceAccumulator luminance(preview.empty() ? out_region.pixels() : 0);
   RenderStats st;
   if (preview.empty()) {
     Frame shape;

@@ -301,7 +301,7 @@ class PerspectiveShadowMap final : public Visibility {
     texel_angle_ = 2 * tan_half_ / n;
     for (auto& face : faces_) face.image.build_tap_bounds(pcf_);
     reach_ = o.reach;
-    if (reach_ > 0)
+    if (reach_ > 0 && o.dark_tests)
       for (auto& face : faces_) face.image.build_pyramid();
   }
 
@@ -640,7 +640,7 @@ class OrthoShadowMap final : public Visibility {
       tile.image.build_tap_bounds(pcf_);
       // A fixed footprint in texels: the exact max filter of that radius is the tightest test.
       tile.dark_radius = int(std::ceil(reach_ / texel_)) + pcf_ + 2;
-      if (reach_ > 0 && tile.dark_radius < nt / 4) {
+      if (reach_ > 0 && o.dark_tests && tile.dark_radius < nt / 4) {
         tile.dark.n = nt;  // the filtered depth and its max pyramid, for dark_within() and dark_along()
         tile.dark.depth = tile.image.max_filtered(tile.dark_radius);
         tile.dark.build_pyramid();

@@ -63,6 +63,8 @@ LuminanceStats luminance_stats(const Frame& frame);
 /// of the whole frame, bit for bit, in any order of the parts.
 class LuminanceAccumulator {
  public:
+  /// `pixels`: how many will be added (room taken once).
+  explicit LuminanceAccumulator(size_t pixels = 0) { values_.reserve(pixels); }
   void add(const Frame& part);
   LuminanceStats stats();  ///< reorders the values held; call once
 

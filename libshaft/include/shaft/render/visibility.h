@@ -51,6 +51,9 @@ struct VisibilityOptions {
   double voxel_size = 0, dilate = 0;
   /// Largest radius dark_within() is asked about (world units): the neighbour reach.
   double reach = 0;
+  /// False when the model never asks dark_within() or dark_along() (the physical model):
+  /// the maps then build no max filter or pyramid for them (they answer "not dark").
+  bool dark_tests = true;
   /// Ray offset (world units) that avoids self-intersection.
   double epsilon = 1e-5;
   /// The active clusters found by the probe, per light frame, kept for copies of these
