@@ -9,6 +9,11 @@
 #include <jpeglib.h>
 
 #include <algorithm>
+#include <array>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <map>
 #include <random>
 
 #include "render_fixtures.h"
@@ -62,6 +67,100 @@ TEST(ImageIo, ExrRoundTripsEveryLayerAndAttribute) {
   }
   EXPECT_EQ(img.attributes.at("shaft:scene"), "{\"version\":1}");
   EXPECT_EQ(img.attributes.at("shaft:seed"), "9");
+}
+
+std::string file_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// The band writer's file is write_exr()'s of the whole frame, byte for byte (a tile of a
+// larger frame, bands of uneven heights, attributes and matrices given only at the end),
+// and it leaves no temporary behind.
+TEST(ImageIo, ExrWrittenInBandsIsWriteExrsFile) {
+  const std::string dir = test_dir();
+  shaft::Frame f = ramp(37, 29);
+  f.x0 = 3;
+  f.y0 = 5;
+  f.full_width = 50;
+  f.full_height = 40;
+  const std::map<std::string, std::string> attrs{{"shaft:scene", "{\"version\":1}"}, {"shaft:render_seconds", "1.5"}};
+  const std::map<std::string, std::array<double, 16>> m{{"worldToCamera", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}}};
+  shaft::write_exr(dir + "/a.exr", f, attrs, m, 1.25);
+  {
+    shaft::Frame shape = f;
+    shape.rgba.clear();
+    shaft::ExrBandWriter w(dir + "/b.exr", shape, 1.25);
+    int y = 0;
+    for (int rows : {7, 1, 13, 8}) {
+      shaft::Frame band;
+      band.width = f.width;
+      band.height = rows;
+      band.x0 = f.x0;
+      band.y0 = f.y0 + y;
+      const size_t at = size_t(y) * f.width, n = size_t(rows) * f.width;
+      band.rgba.assign(f.rgba.begin() + std::ptrdiff_t(at * 4), f.rgba.begin() + std::ptrdiff_t((at + n) * 4));
+      band.io.assign(f.io.begin() + std::ptrdiff_t(at * 3), f.io.begin() + std::ptrdiff_t((at + n) * 3));
+      band.is.assign(f.is.begin() + std::ptrdiff_t(at * 3), f.is.begin() + std::ptrdiff_t((at + n) * 3));
+      band.depth.assign(f.depth.begin() + std::ptrdiff_t(at), f.depth.begin() + std::ptrdiff_t(at + n));
+      band.steps.assign(f.steps.begin() + std::ptrdiff_t(at), f.steps.begin() + std::ptrdiff_t(at + n));
+      w.write(band);
+      y += rows;
+    }
+    EXPECT_FALSE(fs::exists(dir + "/b.exr"));  // nothing at the path before finish()
+    w.finish(attrs, m);
+  }
+  const std::string a = file_bytes(dir + "/a.exr"), b = file_bytes(dir + "/b.exr");
+  ASSERT_GT(a.size(), 1000u);
+  EXPECT_TRUE(a == b) << a.size() << " against " << b.size() << " bytes";
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 2);
+}
+
+TEST(ImageIo, ExrBandsOutOfOrderAreRefusedAndNothingIsWritten) {
+  const std::string dir = test_dir();
+  const shaft::Frame f = ramp(6, 4);
+  {
+    shaft::ExrBandWriter w(dir + "/b.exr", f);
+    shaft::Frame band = f;
+    band.height = 2;
+    band.y0 = 1;  // row 0 skipped
+    EXPECT_THROW(w.write(band), shaft::RuntimeFailure);
+    EXPECT_THROW(w.finish({}), shaft::RuntimeFailure);  // rows missing
+  }
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 0);
+}
+
+// The luminance statistics of parts added in any order are the whole frame's, and both are
+// the nearest-rank percentiles of a full sort (brute force), ties and zeros included.
+TEST(ImageIo, LuminanceOfBandsIsTheWholeFramesInAnyOrder) {
+  shaft::Frame f = ramp(23, 19);
+  std::mt19937 rng(7);
+  for (float& v : f.rgba) v = rng() % 5 == 0 ? 0.f : float(rng() % 1000) * 1e-3f;  // ties and zeros
+  const shaft::LuminanceStats whole = shaft::luminance_stats(f);
+  shaft::LuminanceAccumulator acc(size_t(f.width) * f.height);
+  for (int y0 : {15, 0, 9, 4}) {  // rows [15, 19), [0, 4), [9, 15), [4, 9)
+    const int y1 = y0 == 15 ? 19 : y0 == 0 ? 4 : y0 == 9 ? 15 : 9;
+    shaft::Frame part;
+    part.width = f.width;
+    part.height = y1 - y0;
+    part.rgba.assign(f.rgba.begin() + std::ptrdiff_t(size_t(y0) * f.width * 4),
+                     f.rgba.begin() + std::ptrdiff_t(size_t(y1) * f.width * 4));
+    acc.add(part);
+  }
+  const shaft::LuminanceStats parts = acc.stats();
+  std::vector<double> l;
+  for (size_t i = 0; i < f.rgba.size() / 4; ++i)
+    l.push_back(0.2126 * f.rgba[i * 4] + 0.7152 * f.rgba[i * 4 + 1] + 0.0722 * f.rgba[i * 4 + 2]);
+  std::sort(l.begin(), l.end());
+  const auto rank = [&](double p) { return l[size_t(std::ceil(p * double(l.size()))) - 1]; };
+  for (const shaft::LuminanceStats& s : {whole, parts}) {
+    EXPECT_EQ(s.p50, rank(0.5));
+    EXPECT_EQ(s.p90, rank(0.9));
+    EXPECT_EQ(s.p99, rank(0.99));
+    EXPECT_EQ(s.p999, rank(0.999));
+    EXPECT_EQ(s.max, l.back());
+    EXPECT_EQ(s.zero_fraction, double(std::count(l.begin(), l.end(), 0.0)) / double(l.size()));
+  }
 }
 
 TEST(ImageIo, PreviewIsExposedSrgb) {

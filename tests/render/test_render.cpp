@@ -3,7 +3,10 @@
 // docs/model.md "Stability at the extremes" (no NaN/Inf ever reaches the image).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <optional>
 
 #include <glm/geometric.hpp>
 #include <tbb/global_control.h>
@@ -157,6 +160,58 @@ TEST_F(RenderFull, BitIdenticalForOneAndTwoThreads) {
     EXPECT_GT(sum, 0) << "the I_s term contributed nothing";
     EXPECT_TRUE(all_finite(a));
   }
+}
+
+// render_bands() against render(): the bands, put together, are the frame bit for bit, for
+// both models, the whole frame and a region, tiles narrower than a band's 16 (bands of
+// several tile rows) and 1 or 2 threads; they come in order, each the rows after the last.
+TEST_F(RenderFull, BandsPutTogetherAreTheFrame) {
+  for (const char* model : {"shaft", "physical"})
+    for (int tile : {2, 4})
+      for (int threads : {1, 2})
+        for (bool in_region : {false, true}) {
+          SCOPED_TRACE(std::string(model) + " tile " + std::to_string(tile) + " threads " + std::to_string(threads) +
+                       (in_region ? " region" : ""));
+          tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+          Json doc = full_scene("shadow_map");
+          doc["model"]["name"] = model;
+          doc["render"]["tile_size"] = tile;
+          const shaft::Scene scene = shaft::parse_scene(doc, dir_ + "/scene.json", dir_);
+          const shaft::Medium medium(scene.volume, shaft::needs_direction(scene.model), false);
+          const shaft::Geometry geometry(scene.geometry);
+          const std::optional<shaft::PixelRegion> region =
+              in_region ? std::optional<shaft::PixelRegion>(shaft::PixelRegion{5, 3, 41, 30}) : std::nullopt;
+          const shaft::Frame whole = shaft::render(scene, medium, geometry, shaft::null_progress(), region);
+          shaft::Frame joined = whole;  // the same shape, every layer overwritten by the bands
+          for (auto* v : {&joined.rgba, &joined.io, &joined.is, &joined.depth, &joined.steps})
+            std::fill(v->begin(), v->end(), -1.f);
+          int next = whole.y0, bands = 0;
+          const shaft::RenderStats st = shaft::render_bands(
+              scene, medium, geometry, shaft::null_progress(), region, nullptr, [&](const shaft::Frame& b) {
+                ASSERT_EQ(b.y0, next);
+                ASSERT_EQ(b.x0, whole.x0);
+                ASSERT_EQ(b.width, whole.width);
+                ASSERT_LE(b.height, shaft::band_rows(scene, region));
+                const size_t at = size_t(b.y0 - whole.y0) * size_t(whole.width), n = size_t(b.width) * b.height;
+                std::copy(b.rgba.begin(), b.rgba.end(), joined.rgba.begin() + std::ptrdiff_t(at * 4));
+                std::copy(b.io.begin(), b.io.end(), joined.io.begin() + std::ptrdiff_t(at * 3));
+                std::copy(b.is.begin(), b.is.end(), joined.is.begin() + std::ptrdiff_t(at * 3));
+                std::copy(b.depth.begin(), b.depth.begin() + std::ptrdiff_t(n), joined.depth.begin() + std::ptrdiff_t(at));
+                std::copy(b.steps.begin(), b.steps.begin() + std::ptrdiff_t(n), joined.steps.begin() + std::ptrdiff_t(at));
+                next += b.height;
+                ++bands;
+              });
+          EXPECT_EQ(next, whole.y0 + whole.height);
+          EXPECT_GT(bands, 1);
+          EXPECT_EQ(0, std::memcmp(whole.rgba.data(), joined.rgba.data(), whole.rgba.size() * sizeof(float)));
+          EXPECT_EQ(0, std::memcmp(whole.io.data(), joined.io.data(), whole.io.size() * sizeof(float)));
+          EXPECT_EQ(0, std::memcmp(whole.is.data(), joined.is.data(), whole.is.size() * sizeof(float)));
+          EXPECT_EQ(0, std::memcmp(whole.depth.data(), joined.depth.data(), whole.depth.size() * sizeof(float)));
+          EXPECT_EQ(0, std::memcmp(whole.steps.data(), joined.steps.data(), whole.steps.size() * sizeof(float)));
+          EXPECT_EQ(st.pixels, whole.stats.pixels);
+          EXPECT_EQ(st.steps, whole.stats.steps);
+          EXPECT_EQ(st.shadow, whole.stats.shadow);
+        }
 }
 
 TEST_F(RenderFull, SkippingProvablyDarkSamplesChangesNoPixel) {

@@ -271,7 +271,9 @@ TEST_F(Tool, MaxMemoryRefusesBeforeRendering) {
   j["camera"]["resolution"] = {4, 4};
   j["render"] = {{"shadow_map_size", 16}};
   j["model"]["is_gain"] = 1.0;
-  expect_failure("grids", j.dump(), "(frame and 1 shadow map(s) 27.8 KiB, grids ", "--max-memory 1M");
+  // 28.0 KiB: the 16² map's cube (27744 bytes), the frame's one band (48 bytes a pixel) and
+  // its luminance (8 bytes a pixel).
+  expect_failure("grids", j.dump(), "(frame and 1 shadow map(s) 28.0 KiB, grids ", "--max-memory 1M");
   expect_failure("bad_size", good_scene().dump(), "--max-memory", "--max-memory lots");
 }
 
