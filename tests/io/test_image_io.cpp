@@ -116,6 +116,50 @@ TEST(ImageIo, ExrWrittenInBandsIsWriteExrsFile) {
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 2);
 }
 
+// The header alone (--resume's check): no channel held, yet a file cut short still throws.
+TEST(ImageIo, ExrHeaderReadDecodesEveryBlockButHoldsNoChannel) {
+  const std::string dir = test_dir();
+  shaft::Frame f = ramp(40, 30);
+  f.x0 = 2;
+  f.y0 = 3;
+  f.full_width = 50;
+  f.full_height = 40;
+  shaft::write_exr(dir + "/a.exr", f, {{"shaft:fingerprint", "abc"}});
+  const shaft::ExrImage h = shaft::read_exr(dir + "/a.exr", false);
+  EXPECT_TRUE(h.channels.empty());
+  EXPECT_EQ(h.attributes.at("shaft:fingerprint"), "abc");
+  EXPECT_EQ(h.x0, 2);
+  EXPECT_EQ(h.y0, 3);
+  EXPECT_EQ(h.width, 40);
+  EXPECT_EQ(h.height, 30);
+  EXPECT_EQ(h.display_width, 50);
+  const std::string bytes = file_bytes(dir + "/a.exr");
+  std::ofstream(dir + "/cut.exr", std::ios::binary) << bytes.substr(0, bytes.size() * 2 / 3);
+  EXPECT_THROW(shaft::read_exr(dir + "/cut.exr", false), shaft::InputError);
+}
+
+// The preview made from the EXR read back row by row is the frame's preview, byte for byte
+// (PNG and JPEG, a tile's data window), with the same fraction at full white.
+TEST(ImageIo, PreviewOfTheExrIsTheFramesPreview) {
+  const std::string dir = test_dir();
+  shaft::Frame f = ramp(31, 17);
+  f.x0 = 4;
+  f.y0 = 6;
+  f.full_width = 40;
+  f.full_height = 30;
+  for (size_t i = 0; i < f.rgba.size(); ++i) f.rgba[i] = float(i % 97) * 0.013f;  // some over white at +1
+  shaft::write_exr(dir + "/a.exr", f, {});
+  for (const char* name : {"p.png", "p.jpg"}) {
+    shaft::write_preview(dir + "/frame_" + name, f, 1.0);
+    const double sat = shaft::write_preview_of_exr(dir + "/exr_" + name, dir + "/a.exr", 1.0);
+    EXPECT_TRUE(file_bytes(dir + "/frame_" + name) == file_bytes(dir + "/exr_" + name)) << name;
+    EXPECT_EQ(sat, shaft::preview_saturated_fraction(f, 1.0));
+    EXPECT_GT(sat, 0.0);
+  }
+  EXPECT_THROW(shaft::write_preview_of_exr(dir + "/q.png", dir + "/missing.exr", 0.0), shaft::RuntimeFailure);
+  EXPECT_FALSE(fs::exists(dir + "/q.png"));
+}
+
 TEST(ImageIo, ExrBandsOutOfOrderAreRefusedAndNothingIsWritten) {
   const std::string dir = test_dir();
   const shaft::Frame f = ramp(6, 4);

@@ -7,6 +7,7 @@
 #include <csetjmp>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -55,12 +56,23 @@ uint8_t srgb8(double v) {
   return uint8_t(std::lround(s * 255.0));
 }
 
-std::vector<uint8_t> preview_rows(const Frame& f, double exposure_stops) {
+// The preview's rows, asked for in increasing y: a pointer to row y's 8-bit RGB, valid
+// until the next call.
+using RowSource = std::function<const uint8_t*(int y)>;
+
+void encode_row(const float* rgba, int width, double gain, uint8_t* out) {
+  for (size_t i = 0; i < size_t(width); ++i)
+    for (int c = 0; c < 3; ++c) out[i * 3 + c] = srgb8(double(rgba[i * 4 + c]) * gain);
+}
+
+// The rows of f's beauty exposed by `exposure_stops`, one row held.
+RowSource frame_rows(const Frame& f, double exposure_stops, std::vector<uint8_t>& row) {
+  row.assign(size_t(f.width) * 3, 0);
   const double gain = std::exp2(exposure_stops);
-  std::vector<uint8_t> rows(size_t(f.width) * f.height * 3);
-  for (size_t i = 0; i < size_t(f.width) * f.height; ++i)
-    for (int c = 0; c < 3; ++c) rows[i * 3 + c] = srgb8(double(f.rgba[i * 4 + c]) * gain);
-  return rows;
+  return [&f, &row, gain](int y) {
+    encode_row(f.rgba.data() + size_t(y) * size_t(f.width) * 4, f.width, gain, row.data());
+    return row.data();
+  };
 }
 
 struct JpegError {
@@ -70,9 +82,8 @@ struct JpegError {
 
 void jpeg_fail(j_common_ptr c) { std::longjmp(reinterpret_cast<JpegError*>(c->err)->jump, 1); }
 
-void write_jpeg_preview(const std::string& path, const Frame& f, double exposure_stops) {
+void write_jpeg_rows(const std::string& path, int width, int height, const RowSource& rows) {
   AtomicOutput out(path);
-  std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
   jpeg_compress_struct cinfo{};
   JpegError err{};
   unsigned char* buf = nullptr;
@@ -86,16 +97,22 @@ void write_jpeg_preview(const std::string& path, const Frame& f, double exposure
   }
   jpeg_create_compress(&cinfo);
   jpeg_mem_dest(&cinfo, &buf, &size);
-  cinfo.image_width = JDIMENSION(f.width);
-  cinfo.image_height = JDIMENSION(f.height);
+  cinfo.image_width = JDIMENSION(width);
+  cinfo.image_height = JDIMENSION(height);
   cinfo.input_components = 3;
   cinfo.in_color_space = JCS_RGB;
   jpeg_set_defaults(&cinfo);
   jpeg_set_quality(&cinfo, 92, TRUE);
   jpeg_start_compress(&cinfo, TRUE);
-  while (cinfo.next_scanline < cinfo.image_height) {
-    JSAMPROW row = rows.data() + size_t(cinfo.next_scanline) * size_t(f.width) * 3;
-    jpeg_write_scanlines(&cinfo, &row, 1);
+  try {
+    while (cinfo.next_scanline < cinfo.image_height) {
+      JSAMPROW row = const_cast<uint8_t*>(rows(int(cinfo.next_scanline)));
+      jpeg_write_scanlines(&cinfo, &row, 1);
+    }
+  } catch (...) {  // the rows' source failed (an EXR read back)
+    jpeg_destroy_compress(&cinfo);
+    std::free(buf);
+    throw;
   }
   jpeg_finish_compress(&cinfo);
   jpeg_destroy_compress(&cinfo);
@@ -106,6 +123,32 @@ void write_jpeg_preview(const std::string& path, const Frame& f, double exposure
 
 double luminance(const Frame& f, size_t i) {
   return 0.2126 * f.rgba[i * 4] + 0.7152 * f.rgba[i * 4 + 1] + 0.0722 * f.rgba[i * 4 + 2];
+}
+
+void write_png_rows(const std::string& path, int width, int height, const RowSource& rows) {
+  AtomicOutput out(path);
+  std::ostream& os = out.stream();
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png ? png_create_info_struct(png) : nullptr;
+  if (!png || !info || setjmp(png_jmpbuf(png))) {
+    png_destroy_write_struct(&png, &info);
+    out.throw_if_failed();
+    throw RuntimeFailure(path + ": libpng failed to write the preview");
+  }
+  png_set_write_fn(png, &os, png_write_to_stream, png_flush_stream);
+  png_set_IHDR(png, info, png_uint_32(width), png_uint_32(height), 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
+               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_set_sRGB(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
+  png_write_info(png, info);
+  try {
+    for (int y = 0; y < height; ++y) png_write_row(png, rows(y));
+  } catch (...) {  // the rows' source failed (an EXR read back)
+    png_destroy_write_struct(&png, &info);
+    throw;
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  out.commit();
 }
 
 }  // namespace
@@ -163,12 +206,23 @@ double auto_exposure(const LuminanceStats& s) {
   return std::clamp(std::log2(kToneKnee / ref), -64.0, 64.0);
 }
 
+namespace {
+
+size_t saturated(const uint8_t* row, int width) {
+  size_t sat = 0;
+  for (size_t i = 0; i < size_t(width); ++i) sat += row[i * 3] == 255 || row[i * 3 + 1] == 255 || row[i * 3 + 2] == 255;
+  return sat;
+}
+
+}  // namespace
+
 double preview_saturated_fraction(const Frame& f, double exposure_stops) {
   const size_t n = size_t(f.width) * f.height;
   if (n == 0) return 0;
-  const std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
+  std::vector<uint8_t> row;
+  const RowSource rows = frame_rows(f, exposure_stops, row);
   size_t sat = 0;
-  for (size_t i = 0; i < n; ++i) sat += rows[i * 3] == 255 || rows[i * 3 + 1] == 255 || rows[i * 3 + 2] == 255;
+  for (int y = 0; y < f.height; ++y) sat += saturated(rows(y), f.width);
   return double(sat) / double(n);
 }
 
@@ -183,13 +237,57 @@ PreviewFormat preview_format(const std::string& path) {
   return PreviewFormat::kUnknown;
 }
 
-void write_preview(const std::string& path, const Frame& f, double exposure_stops) {
+namespace {
+
+void write_preview_rows(const std::string& path, int width, int height, const RowSource& rows) {
   switch (preview_format(path)) {
-    case PreviewFormat::kPng: return write_png_preview(path, f, exposure_stops);
-    case PreviewFormat::kJpeg: return write_jpeg_preview(path, f, exposure_stops);
+    case PreviewFormat::kPng: return write_png_rows(path, width, height, rows);
+    case PreviewFormat::kJpeg: return write_jpeg_rows(path, width, height, rows);
     case PreviewFormat::kUnknown: break;
   }
   throw InputError(path + ": unknown preview format; expected a name ending in .png, .jpg or .jpeg");
+}
+
+}  // namespace
+
+void write_preview(const std::string& path, const Frame& f, double exposure_stops) {
+  std::vector<uint8_t> row;
+  write_preview_rows(path, f.width, f.height, frame_rows(f, exposure_stops, row));
+}
+
+void write_png_preview(const std::string& path, const Frame& f, double exposure_stops) {
+  std::vector<uint8_t> row;
+  write_png_rows(path, f.width, f.height, frame_rows(f, exposure_stops, row));
+}
+
+double write_preview_of_exr(const std::string& path, const std::string& exr_path, double exposure_stops) {
+  try {
+    Imf::InputFile file(exr_path.c_str());
+    const Imath::Box2i dw = file.header().dataWindow();
+    const int width = dw.max.x - dw.min.x + 1, height = dw.max.y - dw.min.y + 1;
+    // One row of R, G, B (A unread) as rgba: every row decoded into the same buffer.
+    std::vector<float> rgba(size_t(width) * 4, 0.f);
+    std::vector<uint8_t> row(size_t(width) * 3, 0);
+    Imf::FrameBuffer fb;
+    const char* names[] = {"R", "G", "B"};
+    for (int c = 0; c < 3; ++c)
+      fb.insert(names[c], Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(rgba.data() + c - ptrdiff_t(dw.min.x) * 4),
+                                     4 * sizeof(float), 0));
+    file.setFrameBuffer(fb);
+    const double gain = std::exp2(exposure_stops);
+    size_t sat = 0;
+    write_preview_rows(path, width, height, [&](int y) {
+      file.readPixels(dw.min.y + y);
+      encode_row(rgba.data(), width, gain, row.data());
+      sat += saturated(row.data(), width);
+      return row.data();
+    });
+    return width > 0 && height > 0 ? double(sat) / (double(width) * double(height)) : 0.0;
+  } catch (const Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw RuntimeFailure(path + ": cannot read back " + exr_path + " for the preview (" + e.what() + ")");
+  }
 }
 
 ExrOutStream::ExrOutStream(std::ostream& os, const std::string& name) : Imf::OStream(name.c_str()), os_(os) {}
@@ -377,29 +475,7 @@ void ExrBandWriter::finish(const std::map<std::string, std::string>& attributes,
   impl_.reset();  // removes the temporary
 }
 
-void write_png_preview(const std::string& path, const Frame& f, double exposure_stops) {
-  AtomicOutput out(path);
-  std::vector<uint8_t> rows = preview_rows(f, exposure_stops);
-  std::ostream& os = out.stream();
-  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
-  png_infop info = png ? png_create_info_struct(png) : nullptr;
-  if (!png || !info || setjmp(png_jmpbuf(png))) {
-    png_destroy_write_struct(&png, &info);
-    out.throw_if_failed();
-    throw RuntimeFailure(path + ": libpng failed to write the preview");
-  }
-  png_set_write_fn(png, &os, png_write_to_stream, png_flush_stream);
-  png_set_IHDR(png, info, png_uint_32(f.width), png_uint_32(f.height), 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
-               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
-  png_set_sRGB(png, info, PNG_sRGB_INTENT_PERCEPTUAL);
-  png_write_info(png, info);
-  for (int y = 0; y < f.height; ++y) png_write_row(png, rows.data() + size_t(y) * f.width * 3);
-  png_write_end(png, nullptr);
-  png_destroy_write_struct(&png, &info);
-  out.commit();
-}
-
-ExrImage read_exr(const std::string& path) {
+ExrImage read_exr(const std::string& path, bool pixels) {
   ExrImage img;
   try {
     Imf::InputFile file(path.c_str());
@@ -417,18 +493,23 @@ ExrImage read_exr(const std::string& path) {
     Imf::FrameBuffer fb;
     // Every channel is read into a FLOAT slice: OpenEXR converts HALF (what vdb_render
     // writes) and UINT on the way in. Sub-sampled channels would need another layout.
+    // Without `pixels`, every row is decoded into the same one-row buffers (y stride 0):
+    // a damaged file still throws, and no more than a row is held.
+    const size_t rows = pixels ? size_t(img.height) : 1;
     for (auto it = file.header().channels().begin(); it != file.header().channels().end(); ++it) {
       if (it.channel().xSampling != 1 || it.channel().ySampling != 1)
         throw InputError(path + ": channel \"" + std::string(it.name()) + "\" is sub-sampled, which is not supported");
       auto& v = img.channels[it.name()];
-      v.assign(size_t(img.width) * img.height, 0.f);
+      v.assign(size_t(img.width) * rows, 0.f);
       // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
-      const ptrdiff_t origin = (ptrdiff_t(dw.min.x) + ptrdiff_t(dw.min.y) * img.width) * ptrdiff_t(sizeof(float));
+      const ptrdiff_t origin =
+          (ptrdiff_t(dw.min.x) + (pixels ? ptrdiff_t(dw.min.y) * img.width : 0)) * ptrdiff_t(sizeof(float));
       fb.insert(it.name(), Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(v.data()) - origin, sizeof(float),
-                                      sizeof(float) * size_t(img.width)));
+                                      pixels ? sizeof(float) * size_t(img.width) : 0));
     }
     file.setFrameBuffer(fb);
     file.readPixels(dw.min.y, dw.max.y);
+    if (!pixels) img.channels.clear();
     for (auto it = file.header().begin(); it != file.header().end(); ++it) {
       if (const auto* s = dynamic_cast<const Imf::StringAttribute*>(&it.attribute())) img.attributes[it.name()] = s->value();
       if (const auto* m = dynamic_cast<const Imf::M44fAttribute*>(&it.attribute())) {

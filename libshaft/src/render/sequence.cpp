@@ -54,7 +54,7 @@ std::optional<PixelRegion> job_region(const RenderJob& o, const Scene& scene) {
 bool already_done(const std::string& path, const std::string& fingerprint, const PixelRegion& r) {
   if (!std::filesystem::exists(path)) return false;
   try {
-    const ExrImage old = read_exr(path);
+    const ExrImage old = read_exr(path, false);  // the header: no frame read for a check
     const auto it = old.attributes.find("shaft:fingerprint");
     return it != old.attributes.end() && it->second == fingerprint && old.x0 == r.x0 && old.y0 == r.y0 &&
            old.width == r.width() && old.height == r.height();
@@ -126,7 +126,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
   // descriptors) against --max-memory or the machine's available memory.
   const double max_memory = o.max_memory.empty() ? 0.0 : parse_memory_size(o.max_memory, "--max-memory");
-  const double frame_bytes = estimate_frame_memory(scene, region, preview.empty());
+  const double frame_bytes = estimate_frame_memory(scene, region, true);
   const double grid_bytes = estimate_grid_memory(scene.volume, need_direction, scene.camera.shutter_is_open());
   check_memory(frame_bytes + grid_bytes, max_memory,
                o.scene_file + ": this render (frame and " + std::to_string(scene.lights.size()) + " shadow map(s) " +
@@ -215,29 +215,21 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
     const std::string how = sun05_table_origin();
     if (!o.quiet) say("Sun05 tables: " + how);
   }
-  // Without a preview (which tones the whole beauty) the frame is not held: its bands go to
-  // the EXR as they finish, and only their luminance (8 bytes a pixel) is kept.
-  std::optional<Frame> whole;
-  std::optional<ExrBandWriter> bands;
-  LuminanceAccumulator luminance(preview.empty() ? out_region.pixels() : 0);
-  RenderStats st;
-  if (preview.empty()) {
-    Frame shape;
-    shape.width = out_region.width();
-    shape.height = out_region.height();
-    shape.x0 = out_region.x0;
-    shape.y0 = out_region.y0;
-    shape.full_width = scene.camera.width;
-    shape.full_height = scene.camera.height;
-    bands.emplace(output, shape, scene.camera.pixel_aspect);
-    st = render_bands(scene, medium, geometry, progress, region, &cache, [&](const Frame& band) {
-      bands->write(band);
-      luminance.add(band);
-    });
-  } else {
-    whole.emplace(render(scene, medium, geometry, progress, region, &cache));
-    st = whole->stats;
-  }
+  // The frame is not held: its bands go to the EXR as they finish, and only their
+  // luminance (8 bytes a pixel) is kept; the preview is made from the EXR, row by row.
+  LuminanceAccumulator luminance(out_region.pixels());
+  Frame shape;
+  shape.width = out_region.width();
+  shape.height = out_region.height();
+  shape.x0 = out_region.x0;
+  shape.y0 = out_region.y0;
+  shape.full_width = scene.camera.width;
+  shape.full_height = scene.camera.height;
+  ExrBandWriter bands(output, shape, scene.camera.pixel_aspect);
+  const RenderStats st = render_bands(scene, medium, geometry, progress, region, &cache, [&](const Frame& band) {
+    bands.write(band);
+    luminance.add(band);
+  });
   clock.lap("render");
   const RenderFingerprint fp = digests.fingerprint();
   const std::string input_hashes = digests.hashes();
@@ -246,12 +238,11 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   const std::map<std::string, std::array<double, 16>> matrices{{"worldToCamera", world_to_camera(scene.camera)},
                                                                  {"worldToNDC", world_to_ndc(scene.camera)}};
   const auto attributes = frame_attributes(scene, st, o, fp, input_hashes, region);
-  if (bands) bands->finish(attributes, matrices);
-  else write_exr(output, *whole, attributes, matrices, scene.camera.pixel_aspect);
+  bands.finish(attributes, matrices);
   clock.lap("write exr");
   // One pass over the beauty's luminance (linear-time selection) serves the auto exposure,
   // the all-black warning and the report.
-  const LuminanceStats lum = whole ? luminance_stats(*whole) : luminance.stats();
+  const LuminanceStats lum = luminance.stats();
   double exposure = scene.render.exposure;
   if (scene.render.exposure_auto) {
     if (held && held->held) {
@@ -261,8 +252,9 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
       if (held) *held = {true, exposure};
     }
   }
+  double saturated = 0;  // the preview's fraction of pixels at full white
   if (!preview.empty()) {
-    write_preview(preview, *whole, exposure);
+    saturated = write_preview_of_exr(preview, output, exposure);
     clock.lap("write preview");
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -290,7 +282,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
                                "sequence)"
                              : " (auto: the 99th percentile at the tone curve's knee; pin it with --exposure for a "
                                "sequence rendered frame by frame)",
-                      100.0 * preview_saturated_fraction(*whole, exposure)));
+                      100.0 * saturated));
     if (st.cached_voxels > 0)
       say(format_text("light cache: %llu voxels lit once, each shared by %.3g samples",
                       (unsigned long long)st.cached_voxels, double(st.steps) / double(st.cached_voxels)));

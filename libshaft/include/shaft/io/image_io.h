@@ -90,6 +90,11 @@ PreviewFormat preview_format(const std::string& path);
 /// Writes the beauty as 8-bit sRGB: value · 2^exposure through tone_curve(), sRGB-encoded,
 /// as PNG or JPEG (quality 92) by the extension; any other extension is an InputError.
 void write_preview(const std::string& path, const Frame& frame, double exposure_stops);
+/// write_preview() of the beauty of the EXR at `exr_path` (written by write_exr or
+/// ExrBandWriter), read back one row at a time: the same file as write_preview() of the
+/// frame, holding a row. Returns preview_saturated_fraction() of it. RuntimeFailure when
+/// the EXR cannot be read back.
+double write_preview_of_exr(const std::string& path, const std::string& exr_path, double exposure_stops);
 /// The same, always PNG.
 void write_png_preview(const std::string& path, const Frame& frame, double exposure_stops);
 
@@ -105,6 +110,8 @@ struct ExrImage {
   std::map<std::string, std::array<double, 16>> matrices;  ///< M44f attributes, row-major
   double pixel_aspect = 1.0;  ///< the header's pixelAspectRatio
 };
-ExrImage read_exr(const std::string& path);
+/// With `pixels` false no channel is returned (windows, attributes, matrices), but every
+/// block is still decoded, one row at a time: a damaged file throws all the same.
+ExrImage read_exr(const std::string& path, bool pixels = true);
 
 }  // namespace shaft
