@@ -207,6 +207,40 @@ TEST(ImageIo, LuminanceOfBandsIsTheWholeFramesInAnyOrder) {
   }
 }
 
+// Luminances closer than a float's spacing: the statistics of parts are still the exact
+// doubles of a full sort (the luminance is held as doubles, not rounded).
+TEST(ImageIo, LuminanceIsExactBelowTheFloatsSpacing) {
+  shaft::Frame f = ramp(64, 9);
+  std::mt19937 rng(3);
+  for (size_t i = 0; i < f.rgba.size() / 4; ++i) {
+    // R = G = 0.5, B a few float ulps apart: 0.0722·ulp(B) is below the ulp of the luminance.
+    f.rgba[i * 4] = f.rgba[i * 4 + 1] = 0.5f;
+    f.rgba[i * 4 + 2] = std::nextafter(0.5f, 1.f) + float(rng() % 5) * 6e-8f;
+  }
+  std::vector<double> sorted;
+  for (size_t i = 0; i < f.rgba.size() / 4; ++i)
+    sorted.push_back(0.2126 * f.rgba[i * 4] + 0.7152 * f.rgba[i * 4 + 1] + 0.0722 * f.rgba[i * 4 + 2]);
+  std::sort(sorted.begin(), sorted.end());
+  ASSERT_NE(sorted.front(), sorted.back());
+  ASSERT_EQ(float(sorted.front()), float(sorted.back()));  // one float: only the doubles tell them apart
+  shaft::LuminanceAccumulator acc;
+  for (int y0 = 0; y0 < f.height; y0 += 4) {
+    shaft::Frame part;
+    part.width = f.width;
+    part.height = std::min(4, f.height - y0);
+    part.rgba.assign(f.rgba.begin() + std::ptrdiff_t(size_t(y0) * f.width * 4),
+                     f.rgba.begin() + std::ptrdiff_t(size_t(y0 + part.height) * f.width * 4));
+    acc.add(part);
+  }
+  const shaft::LuminanceStats s = acc.stats();
+  const auto rank = [&](double p) { return sorted[size_t(std::ceil(p * double(sorted.size()))) - 1]; };
+  EXPECT_EQ(s.p50, rank(0.5));
+  EXPECT_EQ(s.p90, rank(0.9));
+  EXPECT_EQ(s.p99, rank(0.99));
+  EXPECT_EQ(s.p999, rank(0.999));
+  EXPECT_EQ(s.max, sorted.back());
+}
+
 TEST(ImageIo, PreviewIsExposedSrgb) {
   const std::string dir = test_dir();
   shaft::Frame f = ramp(4, 1);

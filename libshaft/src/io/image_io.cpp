@@ -265,20 +265,29 @@ double write_preview_of_exr(const std::string& path, const std::string& exr_path
     Imf::InputFile file(exr_path.c_str());
     const Imath::Box2i dw = file.header().dataWindow();
     const int width = dw.max.x - dw.min.x + 1, height = dw.max.y - dw.min.y + 1;
-    // One row of R, G, B (A unread) as rgba: every row decoded into the same buffer.
-    std::vector<float> rgba(size_t(width) * 4, 0.f);
+    // R, G, B (A unread) of kRows rows at a time as rgba: OpenEXR's pool decodes a band's
+    // blocks in parallel.
+    constexpr int kRows = 16;
+    std::vector<float> rgba(size_t(width) * kRows * 4, 0.f);
     std::vector<uint8_t> row(size_t(width) * 3, 0);
-    Imf::FrameBuffer fb;
-    const char* names[] = {"R", "G", "B"};
-    for (int c = 0; c < 3; ++c)
-      fb.insert(names[c], Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(rgba.data() + c - ptrdiff_t(dw.min.x) * 4),
-                                     4 * sizeof(float), 0));
-    file.setFrameBuffer(fb);
     const double gain = std::exp2(exposure_stops);
     size_t sat = 0;
+    int band = -1;  // the band held
     write_preview_rows(path, width, height, [&](int y) {
-      file.readPixels(dw.min.y + y);
-      encode_row(rgba.data(), width, gain, row.data());
+      if (y / kRows != band) {
+        band = y / kRows;
+        const int y0 = dw.min.y + band * kRows, y1 = std::min(dw.max.y, y0 + kRows - 1);
+        // OpenEXR addresses pixel (x, y) of the data window at base + x·xStride + y·yStride.
+        const ptrdiff_t origin = (ptrdiff_t(dw.min.x) + ptrdiff_t(y0) * width) * 4;
+        Imf::FrameBuffer fb;
+        const char* names[] = {"R", "G", "B"};
+        for (int c = 0; c < 3; ++c)
+          fb.insert(names[c], Imf::Slice(Imf::FLOAT, reinterpret_cast<char*>(rgba.data() + c - origin),
+                                         4 * sizeof(float), 4 * sizeof(float) * size_t(width)));
+        file.setFrameBuffer(fb);
+        file.readPixels(y0, y1);
+      }
+      encode_row(rgba.data() + size_t(y % kRows) * size_t(width) * 4, width, gain, row.data());
       sat += saturated(row.data(), width);
       return row.data();
     });
