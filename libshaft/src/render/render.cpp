@@ -335,41 +335,9 @@ PixelRegion checked_region(const Scene& scene, const std::optional<PixelRegion>&
   return R;
 }
 
-// Checks the render's inputs and memory, then builds the lights and integrators into `s`.
-// `pixel_bytes`: the frame buffers' bytes as this render will hold them.
-void prepare(RenderSetup& s, const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
-             const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& L,
-             double pixel_bytes) {
-  s.R = checked_region(scene, region, L);
-  s.t_start = std::chrono::steady_clock::now();
-  check_camera_sees_volume(scene, medium.info());
-  const MediumInfo& info = medium.info();
-  // The light cache holds one value per voxel, of the frame's dust: moving dust has none.
-  if (scene.camera.shutter_is_open() && info.has_velocity && scene.render.light_cache &&
-      scene.model.kind == ModelKind::kShaft)
-    throw InputError(scene.file + ": render.light_cache: expected \"off\" with camera.shutter open on a volume with " +
-                     "a velocity grid (the cache holds the light of still dust)");
-
-  // The whole frame is checked, not the region: a tile of empty sky is a valid tile.
-  // A length that sets ray offsets: Embree works in float, so offsets scale with the scene.
-  double extent = glm::length(info.world_max - info.world_min);
-  extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
-  const double eps = 2e-5 * extent;
-
-  // Physical model: a light volume per light (and shutter slice), sized as LightVolume will.
-  const int n_slices = shutter_slices(scene);
-  const double volume_bytes = estimate_light_volume_memory(scene, medium) * double(std::max(1, n_slices));
-  // Geometry moving over the shutter: an Embree scene per slice (about 150 bytes a triangle).
-  const double geometry_bytes =
-      n_slices > 0 && detail::geometry_moves(scene, n_slices) ? 150.0 * double(geometry.triangle_count()) * n_slices : 0;
-  check_memory(estimate_frame_memory(scene, s.R) - 48.0 * double(s.R.pixels()) + pixel_bytes + volume_bytes +
-                   geometry_bytes,
-               0, "the frame buffers, shadow maps, light volumes and moving geometry",
-               "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
-  if (n_slices > 0)  // lights or geometry moving over the shutter: their own maps per slice, not kept
-    s.slices = detail::build_slices(scene, medium, geometry, eps, n_slices, progress, s.shadow);
-  else
-    s.model = build_still_lights(scene, medium, geometry, eps, progress, cache, s.own, s.shadow);
+// The context every pixel reads, from the integrators and lights `s` holds.
+void make_context(RenderSetup& s, const Scene& scene, const MediumInfo& info, const Geometry& geometry,
+                  RenderCache* cache, double eps) {
   std::vector<const Geometry*> geometries;
   std::vector<const Integrator*> integrators;
   std::vector<const std::vector<LitLight>*> lit;
@@ -397,6 +365,43 @@ void prepare(RenderSetup& s, const Scene& scene, const Medium& medium, const Geo
   s.ctx.emplace(PixelContext{scene, *s.cam, camera_samples_lens(scene, dust_moves), dust_moves, scene.keys.fps,
                              geometries, integrators, lit, sky, eps, samples_per_pixel(scene, dust_moves),
                              scene.render.seed, sky_medium});
+}
+
+// Checks the render's inputs and memory (the frame's buffers as this render holds them:
+// the whole region, or with `bands` render_bands()'s), then builds the lights and
+// integrators into `s`.
+void prepare(RenderSetup& s, const Scene& scene, const Medium& medium, const Geometry& geometry, Progress& progress,
+             const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& L, bool bands) {
+  s.R = checked_region(scene, region, L);
+  s.t_start = std::chrono::steady_clock::now();
+  check_camera_sees_volume(scene, medium.info());
+  const MediumInfo& info = medium.info();
+  // The light cache holds one value per voxel, of the frame's dust: moving dust has none.
+  if (scene.camera.shutter_is_open() && info.has_velocity && scene.render.light_cache &&
+      scene.model.kind == ModelKind::kShaft)
+    throw InputError(scene.file + ": render.light_cache: expected \"off\" with camera.shutter open on a volume with " +
+                     "a velocity grid (the cache holds the light of still dust)");
+
+  // The whole frame is checked, not the region: a tile of empty sky is a valid tile.
+  // A length that sets ray offsets: Embree works in float, so offsets scale with the scene.
+  double extent = glm::length(info.world_max - info.world_min);
+  extent = std::max({extent, glm::length(scene.camera.from - info.world_min), info.voxel_size});
+  const double eps = 2e-5 * extent;
+
+  // Physical model: a light volume per light (and shutter slice), sized as LightVolume will.
+  const int n_slices = shutter_slices(scene);
+  const double volume_bytes = estimate_light_volume_memory(scene, medium) * double(std::max(1, n_slices));
+  // Geometry moving over the shutter: an Embree scene per slice (about 150 bytes a triangle).
+  const double geometry_bytes =
+      n_slices > 0 && detail::geometry_moves(scene, n_slices) ? 150.0 * double(geometry.triangle_count()) * n_slices : 0;
+  check_memory(estimate_frame_memory(scene, s.R, bands) + volume_bytes + geometry_bytes, 0,
+               "the frame buffers, shadow maps, light volumes and moving geometry",
+               "lower camera.resolution, render.shadow_map_size or raise render.light_volume_cell");
+  if (n_slices > 0)  // lights or geometry moving over the shutter: their own maps per slice, not kept
+    s.slices = detail::build_slices(scene, medium, geometry, eps, n_slices, progress, s.shadow);
+  else
+    s.model = build_still_lights(scene, medium, geometry, eps, progress, cache, s.own, s.shadow);
+  make_context(s, scene, info, geometry, cache, eps);
 }
 
 using ThreadStates = tbb::enumerable_thread_specific<ThreadData>;
@@ -465,8 +470,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
              const std::optional<PixelRegion>& region, RenderCache* cache, const PixelLattice& lattice) {
   const PixelLattice& L = lattice;
   RenderSetup s;
-  const PixelRegion R0 = checked_region(scene, region, L);
-  prepare(s, scene, medium, geometry, progress, region, cache, L, 48.0 * double(R0.pixels()));
+  prepare(s, scene, medium, geometry, progress, region, cache, L, false);
   const PixelRegion& R = s.R;
   const int T = scene.render.tile_size;
   Frame frame;
@@ -507,9 +511,7 @@ RenderStats render_bands(const Scene& scene, const Medium& medium, const Geometr
   const int B = band_rows(scene, region), T = scene.render.tile_size;
   const int tokens = bands_in_flight();
   RenderSetup s;
-  const PixelRegion R0 = checked_region(scene, region, {});
-  prepare(s, scene, medium, geometry, progress, region, cache, {},
-          std::min(48.0 * double(R0.pixels()), 48.0 * double(R0.width()) * B * tokens) + 8.0 * double(R0.pixels()));
+  prepare(s, scene, medium, geometry, progress, region, cache, {}, true);
   const PixelRegion& R = s.R;
   const int tiles_x = (R.width() + T - 1) / T, tiles_y = (R.height() + T - 1) / T;
   const int bands = (R.height() + B - 1) / B, tiles_per_band = tiles_x * ((B + T - 1) / T);
