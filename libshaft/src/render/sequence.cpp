@@ -216,7 +216,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
     if (!o.quiet) say("Sun05 tables: " + how);
   }
   // The frame is not held: its bands go to the EXR as they finish, and only their
-  // luminance (8 bytes a pixel) is kept; the preview is made from the EXR, row by row.
+  // luminance (8 bytes a pixel) is kept; the preview is made from the EXR read back.
   LuminanceAccumulator luminance(out_region.pixels());
   Frame shape;
   shape.width = out_region.width();
