@@ -55,7 +55,7 @@ std::optional<PixelRegion> job_region(const RenderJob& o, const Scene& scene) {
 bool already_done(const std::string& path, const std::string& fingerprint, const PixelRegion& r) {
   if (!std::filesystem::exists(path)) return false;
   try {
-    const ExrImage old = read_exr(path);
+    const ExrImage old = read_exr(path, false);  // the header: no frame read for a check
     const auto it = old.attributes.find("shaft:fingerprint");
     return it != old.attributes.end() && it->second == fingerprint && old.x0 == r.x0 && old.y0 == r.y0 &&
            old.width == r.width() && old.height == r.height();
@@ -141,7 +141,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
   // Before anything large is allocated: frame, shadow maps and grids (from the .vdb's
   // descriptors) against --max-memory or the machine's available memory.
   const double max_memory = o.max_memory.empty() ? 0.0 : parse_memory_size(o.max_memory, "--max-memory");
-  const double frame_bytes = estimate_frame_memory(scene, region);
+  const double frame_bytes = estimate_frame_memory(scene, region, true);
   const double grid_bytes = estimate_grid_memory(scene.volume, need_direction, scene.camera.shutter_is_open());
   // A clipped load checks (and prepares the heap for) its share of the grids once it knows
   // it, after the topology and before any leaf buffer.
@@ -251,21 +251,34 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
     const std::string how = sun05_table_origin();
     if (!o.quiet) say("Sun05 tables: " + how);
   }
-  const Frame frame = render(scene, medium, geometry, progress, region, &cache);
+  // The frame is not held: its bands go to the EXR as they finish, and only their
+  // luminance (8 bytes a pixel) is kept; the preview is made from the EXR read back.
+  LuminanceAccumulator luminance(out_region.pixels());
+  Frame shape;
+  shape.width = out_region.width();
+  shape.height = out_region.height();
+  shape.x0 = out_region.x0;
+  shape.y0 = out_region.y0;
+  shape.full_width = scene.camera.width;
+  shape.full_height = scene.camera.height;
+  ExrBandWriter bands(output, shape, scene.camera.pixel_aspect);
+  const RenderStats st = render_bands(scene, medium, geometry, progress, region, &cache, [&](const Frame& band) {
+    bands.write(band);
+    luminance.add(band);
+  });
   clock.lap("render");
   const RenderFingerprint fp = digests.fingerprint();
   const std::string input_hashes = digests.hashes();
   if (!o.resume) clock.lap("digests");
-  const auto& st = frame.stats;
 
   const std::map<std::string, std::array<double, 16>> matrices{{"worldToCamera", world_to_camera(scene.camera)},
                                                                  {"worldToNDC", world_to_ndc(scene.camera)}};
-  write_exr(output, frame, frame_attributes(scene, st, o, fp, input_hashes, region), matrices,
-            scene.camera.pixel_aspect);
+  const auto attributes = frame_attributes(scene, st, o, fp, input_hashes, region);
+  bands.finish(attributes, matrices);
   clock.lap("write exr");
   // One pass over the beauty's luminance (linear-time selection) serves the auto exposure,
   // the all-black warning and the report.
-  const LuminanceStats lum = luminance_stats(frame);
+  const LuminanceStats lum = luminance.stats();
   double exposure = scene.render.exposure;
   if (scene.render.exposure_auto) {
     if (held && held->held) {
@@ -275,8 +288,9 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
       if (held) *held = {true, exposure};
     }
   }
+  double saturated = 0;  // the preview's fraction of pixels at full white
   if (!preview.empty()) {
-    write_preview(preview, frame, exposure);
+    saturated = write_preview_of_exr(preview, output, exposure);
     clock.lap("write preview");
   }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -304,7 +318,7 @@ FrameResult render_frame(const RenderJob& o, const FrameJob& j, const Geometry& 
                                "sequence)"
                              : " (auto: the 99th percentile at the tone curve's knee; pin it with --exposure for a "
                                "sequence rendered frame by frame)",
-                      100.0 * preview_saturated_fraction(frame, exposure)));
+                      100.0 * saturated));
     if (st.cached_voxels > 0)
       say(format_text("light cache: %llu voxels lit once, each shared by %.3g samples",
                       (unsigned long long)st.cached_voxels, double(st.steps) / double(st.cached_voxels)));
