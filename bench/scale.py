@@ -42,7 +42,8 @@ def timed(cmd):
     """Runs cmd under /usr/bin/time -v: (stderr text, peak RSS bytes, wall seconds)."""
     p = subprocess.run(["/usr/bin/time", "-v"] + cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if p.returncode != 0:
-        sys.exit("scale.py: %s failed (exit %d): %s" % (cmd[0], p.returncode, p.stderr.strip()[-500:]))
+        sys.exit("%s: %s failed (exit %d): %s" % (os.path.basename(sys.argv[0]), cmd[0], p.returncode,
+                                                 p.stderr.strip()[-500:]))
     rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1)) * 1024
     m = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (?:(\d+):)?(\d+):([\d.]+)", p.stderr)
     wall = int(m.group(1) or 0) * 3600 + int(m.group(2)) * 60 + float(m.group(3))

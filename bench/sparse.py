@@ -1,5 +1,5 @@
 #!/usr/bin/python3
-"""A sparse shot of a large grid (issue 29, render.load_clip): the view of a part of it,
+"""A sparse shot of a large grid (render.load_clip): the view of a part of it,
 rendered with the load clipped to what the render can read and with every leaf read.
 
     /usr/bin/python3 bench/sparse.py [--grid G.vdb] [--runs 3] [--res 320x180] [--fov 12]
@@ -23,17 +23,8 @@ import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-
-
-def timed(cmd):
-    """Runs cmd under /usr/bin/time -v: (stderr text, peak RSS bytes, wall seconds)."""
-    p = subprocess.run(["/usr/bin/time", "-v"] + cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    if p.returncode != 0:
-        sys.exit("sparse.py: %s failed (exit %d): %s" % (cmd[0], p.returncode, p.stderr.strip()[-500:]))
-    rss = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", p.stderr).group(1)) * 1024
-    m = re.search(r"Elapsed \(wall clock\) time \(h:mm:ss or m:ss\): (?:(\d+):)?(\d+):([\d.]+)", p.stderr)
-    wall = int(m.group(1) or 0) * 3600 + int(m.group(2)) * 60 + float(m.group(3))
-    return p.stderr, rss, wall
+sys.path.insert(0, HERE)
+from scale import timed  # noqa: E402  (runs under /usr/bin/time -v: stderr, peak RSS, wall)
 
 
 def main():

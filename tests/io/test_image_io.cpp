@@ -49,6 +49,16 @@ shaft::Frame ramp(int w, int h) {
   return f;
 }
 
+// The ramp as a w × h tile at (x0, y0) of a full_w × full_h frame (a region render's EXR).
+shaft::Frame tile_ramp(int w, int h, int x0, int y0, int full_w, int full_h) {
+  shaft::Frame f = ramp(w, h);
+  f.x0 = x0;
+  f.y0 = y0;
+  f.full_width = full_w;
+  f.full_height = full_h;
+  return f;
+}
+
 TEST(ImageIo, ExrRoundTripsEveryLayerAndAttribute) {
   const std::string dir = test_dir();
   const shaft::Frame f = ramp(7, 5);
@@ -79,11 +89,7 @@ std::string file_bytes(const std::string& path) {
 // and it leaves no temporary behind.
 TEST(ImageIo, ExrWrittenInBandsIsWriteExrsFile) {
   const std::string dir = test_dir();
-  shaft::Frame f = ramp(37, 29);
-  f.x0 = 3;
-  f.y0 = 5;
-  f.full_width = 50;
-  f.full_height = 40;
+  shaft::Frame f = tile_ramp(37, 29, 3, 5, 50, 40);
   const std::map<std::string, std::string> attrs{{"shaft:scene", "{\"version\":1}"}, {"shaft:render_seconds", "1.5"}};
   const std::map<std::string, std::array<double, 16>> m{{"worldToCamera", {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}}};
   shaft::write_exr(dir + "/a.exr", f, attrs, m, 1.25);
@@ -119,11 +125,7 @@ TEST(ImageIo, ExrWrittenInBandsIsWriteExrsFile) {
 // The header alone (--resume's check): no channel held, yet a file cut short still throws.
 TEST(ImageIo, ExrHeaderReadDecodesEveryBlockButHoldsNoChannel) {
   const std::string dir = test_dir();
-  shaft::Frame f = ramp(40, 30);
-  f.x0 = 2;
-  f.y0 = 3;
-  f.full_width = 50;
-  f.full_height = 40;
+  shaft::Frame f = tile_ramp(40, 30, 2, 3, 50, 40);
   shaft::write_exr(dir + "/a.exr", f, {{"shaft:fingerprint", "abc"}});
   const shaft::ExrImage h = shaft::read_exr(dir + "/a.exr", false);
   EXPECT_TRUE(h.channels.empty());
@@ -142,11 +144,7 @@ TEST(ImageIo, ExrHeaderReadDecodesEveryBlockButHoldsNoChannel) {
 // (PNG and JPEG, a tile's data window), with the same fraction at full white.
 TEST(ImageIo, PreviewOfTheExrIsTheFramesPreview) {
   const std::string dir = test_dir();
-  shaft::Frame f = ramp(31, 17);
-  f.x0 = 4;
-  f.y0 = 6;
-  f.full_width = 40;
-  f.full_height = 30;
+  shaft::Frame f = tile_ramp(31, 17, 4, 6, 40, 30);
   for (size_t i = 0; i < f.rgba.size(); ++i) f.rgba[i] = float(i % 97) * 0.013f;  // some over white at +1
   shaft::write_exr(dir + "/a.exr", f, {});
   for (const char* name : {"p.png", "p.jpg"}) {
