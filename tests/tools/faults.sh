@@ -180,7 +180,9 @@ vanished)
     wait $pid
     echo $?
   }
-  code=$(run_and_remove baking "$BAKE" recipe.json -o out/x.vdb --set domain.voxel_size=0.005)
+  # The first "baking" line is printed 0.5 s in: the bake must outlast it by far (about 1.5 s
+  # of baking at 0.0035, where 0.005 finished in 0.6 s and raced the removal).
+  code=$(run_and_remove baking "$BAKE" recipe.json -o out/x.vdb --set domain.voxel_size=0.0035)
   [ "$code" = 3 ] || fail "bake: exit $code, expected 3: $(tail -1 err.txt)"
   grep -q "out/x.vdb: output directory out does not exist (removed during the run?)" err.txt ||
     fail "bake message: $(tail -1 err.txt)"
