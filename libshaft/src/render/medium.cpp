@@ -253,6 +253,17 @@ double recorded_unit(const openvdb::GridBase& grid, const openvdb::MetaMap* file
   return 0;
 }
 
+// The particle cell of grid g as MediumInfo counts it (unit_voxels, in voxels of the file's
+// own transform, so that volume.scale scales both alike; trilinear_field); returns the
+// recorded unit (0: none).
+double read_particle_cell(const openvdb::GridBase& g, const openvdb::MetaMap* file_meta, MediumInfo& info) {
+  const double unit = recorded_unit(g, file_meta);
+  if (unit > 0) info.unit_voxels = unit / g.voxelSize()[0];
+  if (const auto f = g.getMetadata<openvdb::StringMetadata>("shaft:particle_field"))
+    info.trilinear_field = f->value() == "trilinear";
+  return unit;
+}
+
 // The clipped load's test for grid g (its transform, metadata and topology read): a leaf is
 // read when its box, placed as the scene places the volume, lies within the region's pad
 // plus `extra` of the region. Null (read every leaf) for a transform the checks refuse later.
@@ -263,9 +274,7 @@ BufferedVdb::LeafKeep leaf_keep(const openvdb::GridBase& g, const VolumeDesc& d,
   const openvdb::math::Transform::Ptr xf = place(xf0, d, g.getName());
   MediumInfo info;  // what the pad depends on
   info.voxel_size = xf->voxelSize()[0];
-  if (const double unit = recorded_unit(g, file_meta); unit > 0) info.unit_voxels = unit / xf0.voxelSize()[0];
-  if (const auto f = g.getMetadata<openvdb::StringMetadata>("shaft:particle_field"))
-    info.trilinear_field = f->value() == "trilinear";
+  read_particle_cell(g, file_meta, info);
   IndexToWorld m;
   const openvdb::Vec3d o = xf->indexToWorld(openvdb::Vec3d(0));
   for (int j = 0; j < 3; ++j) {
@@ -273,15 +282,13 @@ BufferedVdb::LeafKeep leaf_keep(const openvdb::GridBase& g, const VolumeDesc& d,
     for (int i = 0; i < 3; ++i) m.m[i][j] = c[i];
   }
   m.t = dvec3(o[0], o[1], o[2]);
-  const double pad = region.pad(info) + extra;
+  auto test = std::make_shared<LeafTest>(region, m, region.pad(info) + extra);
   if (region.before_read && g.getName() == d.density_grid)
     if (const auto* f = dynamic_cast<const openvdb::FloatGrid*>(&g)) {  // a first pass counts the leaves read
-      LeafTest count(region, m, pad);
       uint64_t read = 0;
-      for (auto it = f->tree().cbeginLeaf(); it; ++it) read += count(it->origin().x(), it->origin().y(), it->origin().z());
+      for (auto it = f->tree().cbeginLeaf(); it; ++it) read += (*test)(it->origin().x(), it->origin().y(), it->origin().z());
       region.before_read(read, f->tree().leafCount());
     }
-  auto test = std::make_shared<LeafTest>(region, m, pad);
   return [test](const openvdb::Coord& c) { return (*test)(c.x(), c.y(), c.z()); };
 }
 
@@ -373,11 +380,7 @@ Medium::Medium(const VolumeDesc& desc, bool need_direction, bool need_velocity, 
       info_.leaves_total = dcount.total;
       info_.clipped_to = region->what();
     }
-    const double unit = recorded_unit(*impl_->density, file_meta.get());
-    // In voxels of the file's own transform, so that volume.scale scales both alike.
-    if (unit > 0) info_.unit_voxels = unit / impl_->density->voxelSize()[0];
-    if (const auto f = impl_->density->getMetadata<openvdb::StringMetadata>("shaft:particle_field"))
-      info_.trilinear_field = f->value() == "trilinear";
+    const double unit = read_particle_cell(*impl_->density, file_meta.get(), info_);
     if (unit > 0 && !(info_.unit_voxels >= 1e-6 && info_.unit_voxels <= 1e6))
       throw InputError(desc.path + ": grid \"" + desc.density_grid + "\": metadata shaft:unit = " + std::to_string(unit) +
                        ": expected a particle cell within 1e6 of the voxel size " +
