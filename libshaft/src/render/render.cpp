@@ -447,6 +447,19 @@ void render_tile(const RenderSetup& s, ThreadData& td, const PixelLattice& L, in
   progress.advance(1);
 }
 
+// Tiles [first, first + count) into `out`, in any order on any thread: each pixel is written
+// once, from its own samples.
+void render_tiles(const RenderSetup& s, ThreadStates& tls, const PixelLattice& L, int T, int tiles_x, int first,
+                  int count, Progress& progress, Frame& out) {
+  tbb::parallel_for(tbb::blocked_range<int>(first, first + count, 1), [&](const tbb::blocked_range<int>& r) {
+    ThreadData& td = tls.local();
+    for (int tile = r.begin(); tile < r.end(); ++tile) {
+      progress.check_cancel();
+      render_tile(s, td, L, T, tiles_x, tile, progress, out);
+    }
+  });
+}
+
 RenderStats collect_stats(RenderSetup& s, const ThreadStates& tls) {
   RenderStats st;
   st.shadow = std::move(s.shadow);
@@ -483,14 +496,7 @@ Frame render(const Scene& scene, const Medium& medium, const Geometry& geometry,
   const double setup = std::chrono::duration<double>(std::chrono::steady_clock::now() - s.t_start).count();
   ThreadStates tls = thread_states(*s.ctx);
   progress.begin("rendering", uint64_t(tiles));
-  // Tiles in any order on any thread: each pixel is written once, from its own samples.
-  tbb::parallel_for(tbb::blocked_range<int>(0, tiles, 1), [&](const tbb::blocked_range<int>& range) {
-    ThreadData& td = tls.local();
-    for (int tile = range.begin(); tile < range.end(); ++tile) {
-      progress.check_cancel();
-      render_tile(s, td, L, T, tiles_x, tile, progress, frame);
-    }
-  });
+  render_tiles(s, tls, L, T, tiles_x, 0, tiles, progress, frame);
   progress.end();
   frame.stats = collect_stats(s, tls);
   frame.stats.setup_seconds = setup;
@@ -543,13 +549,7 @@ RenderStats render_bands(const Scene& scene, const Medium& medium, const Geometr
               [&](std::shared_ptr<Frame> band) {
                 const int first = (band->y0 - R.y0) / T * tiles_x;
                 const int count = std::min(tiles_per_band, tiles_x * tiles_y - first);
-                tbb::parallel_for(tbb::blocked_range<int>(first, first + count, 1), [&](const tbb::blocked_range<int>& r) {
-                  ThreadData& td = tls.local();
-                  for (int tile = r.begin(); tile < r.end(); ++tile) {
-                    progress.check_cancel();
-                    render_tile(s, td, {}, T, tiles_x, tile, progress, *band);
-                  }
-                });
+                render_tiles(s, tls, {}, T, tiles_x, first, count, progress, *band);
                 return band;
               }) &
           tbb::make_filter<std::shared_ptr<Frame>, void>(tbb::filter_mode::serial_in_order,
