@@ -526,34 +526,38 @@ RenderStats render_bands(const Scene& scene, const Medium& medium, const Geometr
   progress.begin("rendering", uint64_t(tiles_x * tiles_y));
   int next = 0;
   // Bands are taken from the top, rendered side by side (their tiles in parallel) and handed
-  // to the sink in order: at most `tokens` bands are held at once.
+  // to the sink in order: at most `tokens` bands are held at once. The pipeline passes band
+  // indices; the bands live in `held`, so that a cancelled pipeline (an interrupt, an error)
+  // frees the ones in flight.
+  std::vector<std::unique_ptr<Frame>> held(static_cast<size_t>(bands));
   tbb::parallel_pipeline(
       size_t(tokens),
-      tbb::make_filter<void, std::shared_ptr<Frame>>(
-          tbb::filter_mode::serial_in_order,
-          [&](tbb::flow_control& fc) -> std::shared_ptr<Frame> {
-            if (next == bands) {
-              fc.stop();
-              return nullptr;
-            }
-            auto band = std::make_shared<Frame>();
-            const int y0 = R.y0 + next * B;
-            size_buffers(*band, R, y0, std::min(B, R.y1 - y0));
-            band->full_width = s.cam->width;
-            band->full_height = s.cam->height;
-            ++next;
-            return band;
-          }) &
-          tbb::make_filter<std::shared_ptr<Frame>, std::shared_ptr<Frame>>(
-              tbb::filter_mode::parallel,
-              [&](std::shared_ptr<Frame> band) {
-                const int first = (band->y0 - R.y0) / T * tiles_x;
-                const int count = std::min(tiles_per_band, tiles_x * tiles_y - first);
-                render_tiles(s, tls, {}, T, tiles_x, first, count, progress, *band);
-                return band;
-              }) &
-          tbb::make_filter<std::shared_ptr<Frame>, void>(tbb::filter_mode::serial_in_order,
-                                                        [&](std::shared_ptr<Frame> band) { sink(*band); }));
+      tbb::make_filter<void, int>(tbb::filter_mode::serial_in_order,
+                                  [&](tbb::flow_control& fc) -> int {
+                                    if (next == bands) {
+                                      fc.stop();
+                                      return 0;
+                                    }
+                                    auto band = std::make_unique<Frame>();
+                                    const int y0 = R.y0 + next * B;
+                                    size_buffers(*band, R, y0, std::min(B, R.y1 - y0));
+                                    band->full_width = s.cam->width;
+                                    band->full_height = s.cam->height;
+                                    held[size_t(next)] = std::move(band);
+                                    return next++;
+                                  }) &
+          tbb::make_filter<int, int>(tbb::filter_mode::parallel,
+                                     [&](int i) {
+                                       Frame& band = *held[size_t(i)];
+                                       const int first = (band.y0 - R.y0) / T * tiles_x;
+                                       const int count = std::min(tiles_per_band, tiles_x * tiles_y - first);
+                                       render_tiles(s, tls, {}, T, tiles_x, first, count, progress, band);
+                                       return i;
+                                     }) &
+          tbb::make_filter<int, void>(tbb::filter_mode::serial_in_order, [&](int i) {
+            sink(*held[size_t(i)]);
+            held[size_t(i)].reset();
+          }));
   progress.end();
   RenderStats st = collect_stats(s, tls);
   st.setup_seconds = setup;
